@@ -1,0 +1,44 @@
+"""The controller protocol: what the simulation harness asks of every controller.
+
+A controller receives the measured states of all vessels at time t and returns the
+forces to hold over the next sampling period (zero-order hold, (3.10)), plus per-vessel
+log columns and events (recoveries, waypoint switches, ...). It never sees the plant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from waterborne.scenario import Scenario
+
+
+@dataclass
+class ControlOutput:
+    """One control step's decision.
+
+    ``tau``: full-scale (τ_u, τ_v, τ_r) per vessel; ``log``: extra results-table columns per
+    vessel (floats); ``events``: human-readable lines ("recovery: ..." counts as a recovery);
+    ``done``: vessels that have finished their task (the harness stops when all are done).
+    """
+
+    tau: dict[str, np.ndarray]
+    log: dict[str, dict[str, float]] = field(default_factory=dict)
+    events: list[str] = field(default_factory=list)
+    done: dict[str, bool] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """State in, force out: the one protocol every controller implements."""
+
+    name: str
+
+    def reset(self, scenario: "Scenario", vessel_ids: list[str]) -> None:
+        """Prepare for a run of ``scenario`` controlling ``vessel_ids``."""
+
+    def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
+        """Decide the forces for the period [t_s, t_s + Ts) from the measured states."""
