@@ -52,7 +52,7 @@ def test_two_clusters_and_a_singleton():
 
 def test_boundary_distance_equal_to_range_couples():
     """d = D_c exactly couples (e = 1 iff d <= D_c); a millimetre further does not."""
-    pos = np.array([[0.0, 0.0], [300.0, 400.0], [0.0, 500.001]])
+    pos = np.array([[0.0, 0.0], [300.0, 400.0], [0.0, -500.001]])
     assert coupling_edges(pos, [0, 1, 2], 500.0) == [(0, 1)]
     assert coupling_edges(pos, [0, 2], 500.0) == []
 
