@@ -1,0 +1,201 @@
+"""Li & Lim PDPTW reader, independent checker and PyVRP-based solver."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from waterborne.errors import WaterborneError
+from waterborne.schedule.pdptw import (
+    check_pdptw,
+    format_pdptw,
+    pdptw_cli,
+    read_pdptw,
+    route_distance,
+    solve_pdptw,
+    subinstance,
+)
+
+LC101 = Path(__file__).parent / "data" / "lilim" / "lc101.txt"
+
+
+@pytest.fixture(scope="module")
+def lc101():
+    return read_pdptw(LC101)
+
+
+@pytest.fixture(scope="module")
+def small(lc101):
+    """The first 8 requests of lc101 and a solution found in 2 s."""
+    inst = subinstance(lc101, 8)
+    sol = solve_pdptw(inst, 2.0)
+    return inst, sol
+
+
+def test_reader_real_instance(lc101):
+    """lc101 reads as 25 vehicles of capacity 200, 106 task nodes in 53 consistent pairs."""
+    assert (lc101.n_vehicles, lc101.capacity, lc101.speed) == (25, 200.0, 1.0)
+    assert lc101.n_nodes == 106
+    assert len(lc101.pickups) == 53
+    assert lc101.latest[0] == 1236
+    # node 1 is the delivery of pickup 11 (line "1 45 68 -10 912 967 90 11 0")
+    assert tuple(lc101.xy[1]) == (45.0, 68.0)
+    assert lc101.demand[1] == -10 and lc101.pickup_of[1] == 11 and lc101.delivery_of[11] == 1
+    assert (lc101.earliest[1], lc101.latest[1], lc101.service[1]) == (912, 967, 90)
+    for p in lc101.pickups:
+        d = lc101.delivery_of[p]
+        assert lc101.pickup_of[d] == p and lc101.demand[d] == -lc101.demand[p]
+
+
+def test_format_roundtrip(lc101, tmp_path):
+    """format_pdptw writes a file that read_pdptw reads back to identical arrays."""
+    path = tmp_path / "copy.txt"
+    path.write_text(format_pdptw(lc101))
+    again = read_pdptw(path)
+    for name in ("xy", "demand", "earliest", "latest", "service", "pickup_of", "delivery_of"):
+        assert np.array_equal(getattr(again, name), getattr(lc101, name)), name
+    assert (again.n_vehicles, again.capacity) == (lc101.n_vehicles, lc101.capacity)
+
+
+@pytest.mark.parametrize(
+    "edit, needle",
+    [
+        (lambda L: L[:3] + [L[3].rsplit("\t", 1)[0]] + L[4:], ":4: expected 9 fields"),
+        (lambda L: L[:2] + [L[2].replace("-10", "abc", 1)] + L[3:], ":3: field demand: expected a number"),
+        (lambda L: L[:2] + [L[2].replace("\t11\t0", "\t12\t0")] + L[3:], ":3: delivery node 1 names pickup 12"),
+        (lambda L: L[:2] + L[3:], ":3: field id: expected node 1"),
+        (lambda L: ["25\t200"] + L[1:], ":1: header: expected 3 fields"),
+        (lambda L: L[:2] + [L[2].replace("912\t967", "967\t912")] + L[3:], ":3: time window"),
+    ],
+)
+def test_reader_rejects_malformed(tmp_path, edit, needle):
+    """A malformed file raises WaterborneError naming the file and the offending line."""
+    lines = LC101.read_text().splitlines()
+    bad = tmp_path / "bad.txt"
+    bad.write_text("\n".join(edit(lines)) + "\n")
+    with pytest.raises(WaterborneError) as info:
+        read_pdptw(bad)
+    assert str(bad) in str(info.value)
+    assert needle in str(info.value)
+
+
+def test_reader_missing_file(tmp_path):
+    """A missing file is a WaterborneError naming the path."""
+    with pytest.raises(WaterborneError, match="not found"):
+        read_pdptw(tmp_path / "nope.txt")
+
+
+def test_solver_small_instance_feasible(small):
+    """The solver returns a checker-feasible solution of 8 lc101 requests within its 2 s limit."""
+    inst, sol = small
+    assert sol.feasible, sol.violations
+    assert check_pdptw(inst, sol.routes) == []
+    assert sol.time_s < 2.5
+    served = sorted(i for r in sol.routes for i in r)
+    assert served == list(range(1, inst.n_nodes + 1))
+    assert sol.distance == pytest.approx(route_distance(inst, sol.routes))
+    assert sol.vehicles == len(sol.routes) >= 1
+
+
+def test_route_distance_by_hand(lc101):
+    """route_distance sums unrounded Euclidean arcs depot -> 3 -> 75 -> depot."""
+    xy = lc101.xy
+    expect = sum(math.dist(xy[a], xy[b]) for a, b in ((0, 3), (3, 75), (75, 0)))
+    assert route_distance(lc101, [[3, 75], []]) == pytest.approx(expect, abs=1e-12)
+
+
+def _first_route_with_two_requests(routes, inst):
+    for k, r in enumerate(routes):
+        if sum(inst.demand[i] > 0 for i in r) >= 2:
+            return k
+    raise AssertionError("expected a route with two requests")
+
+
+def test_checker_catches_each_rule(small):
+    """Each broken rule (coverage, duplicates, pairing, order, capacity, windows, fleet) is named."""
+    inst, sol = small
+    routes = [list(r) for r in sol.routes]
+    assert check_pdptw(inst, routes) == []
+    k = _first_route_with_two_requests(routes, inst)
+    r = routes[k]
+    p = next(i for i in r if inst.demand[i] > 0)
+    d = int(inst.delivery_of[p])
+
+    dropped = [list(x) for x in routes]
+    dropped[k] = [i for i in r if i not in (p, d)]
+    assert any("not served" in m for m in check_pdptw(inst, dropped))
+
+    dup = [list(x) for x in routes] + [[p, d]]
+    msgs = check_pdptw(inst, dup)
+    assert any("more than once" in m for m in msgs)
+
+    order = [list(x) for x in routes]
+    ip, idd = order[k].index(p), order[k].index(d)
+    order[k][ip], order[k][idd] = d, p
+    assert any(f"delivery {d} is visited before its pickup {p}" in m for m in check_pdptw(inst, order))
+
+    split = [list(x) for x in routes]
+    split[k] = [i for i in r if i != d]
+    split.append([d])
+    msgs = check_pdptw(inst, split)
+    assert any(f"pickup {p} is on this route but its delivery {d} is not" in m for m in msgs)
+
+    small_cap = replace(inst, capacity=float(inst.demand[p]) - 1)
+    assert any("exceeds capacity" in m for m in check_pdptw(small_cap, routes))
+
+    first = routes[k][0]
+    travel = math.dist(inst.xy[0], inst.xy[first])
+    assert travel > 0
+    # close the first node's window before a vehicle can reach it from the depot
+    is_first = np.arange(len(inst.latest)) == first
+    late_inst = replace(inst, latest=np.where(is_first, travel / 2, inst.latest),
+                        earliest=np.where(is_first, 0.0, inst.earliest))
+    assert any(f"node {first} service starts" in m for m in check_pdptw(late_inst, routes))
+
+    short_day = inst.latest.copy()
+    short_day[0] = float(max(inst.earliest[i] for i in routes[k]))
+    assert any("returns to the depot" in m for m in check_pdptw(replace(inst, latest=short_day), routes))
+
+    if len(routes) >= 2:
+        few = replace(inst, n_vehicles=len(routes) - 1)
+        assert any("vehicles available" in m for m in check_pdptw(few, routes))
+    one_route = [[i for x in routes for i in x]]
+    assert not any("vehicles available" in m for m in check_pdptw(replace(inst, n_vehicles=1), one_route))
+
+
+def test_cli_prints_json_last_line(lc101, tmp_path, capsys):
+    """pdptw_cli prints the result as one JSON object on its last line, feasible, within the limit."""
+    path = tmp_path / "lc101_6.txt"
+    path.write_text(format_pdptw(subinstance(lc101, 6)))
+    rc = pdptw_cli(path, 1.5)
+    out = capsys.readouterr().out.strip().splitlines()
+    res = json.loads(out[-1])
+    assert set(res) == {"instance", "vehicles", "distance", "feasible", "time_s"}
+    assert res["instance"] == "lc101_6" and res["feasible"] is True and rc == 0
+    assert isinstance(res["vehicles"], int) and res["vehicles"] >= 1
+    assert res["time_s"] <= 1.5 + 0.3
+    routes = [list(map(int, line.split(":")[1].split())) for line in out if line.startswith("route ")]
+    inst = read_pdptw(path)
+    assert check_pdptw(inst, routes) == []
+    assert res["distance"] == pytest.approx(route_distance(inst, routes), abs=1e-5)
+
+
+def test_cli_rejects_bad_time_limit(tmp_path):
+    """A non-positive --time-limit is a WaterborneError naming the option."""
+    with pytest.raises(WaterborneError, match="--time-limit"):
+        pdptw_cli(LC101, 0)
+
+
+def test_solver_reports_infeasible_capacity(lc101):
+    """A request heavier than the capacity gives feasible=False with a capacity violation, no crash."""
+    inst = subinstance(lc101, 3)
+    p = inst.pickups[0]
+    heavy = replace(inst, capacity=float(inst.demand[p]) - 1)
+    sol = solve_pdptw(heavy, 0.5)
+    assert not sol.feasible
+    assert any("capacity" in m or "not served" in m for m in sol.violations)
