@@ -1,0 +1,178 @@
+"""Line-of-sight (LOS) guidance with PID heading and PI surge-speed loops: the baseline.
+
+The textbook scheme (Fossen, *Handbook of Marine Craft Hydrodynamics and Motion Control*,
+2011, ch. 10.3) that users of the field know:
+
+* waypoint switching by acceptance circle: segment j → j+1 once ‖p − w_{j+1}‖ ≤ R_acc;
+* lookahead-based LOS steering: ψ_d = χ_j + atan(−e/Δ), e the cross-track error of
+  segment j (positive to the left), Δ the lookahead distance;
+* heading autopilot as a cascade: the heading error ψ̃ = wrap(ψ_d − ψ) asks for a yaw
+  rate r_d = sat(ψ̃/T_ψ, ±u/R_turn) (turn no tighter than radius R_turn), and a yaw-rate
+  PI loop with damping feedforward tracks it: τ_r = d_r(r_d) + K_r (r_d − r) + K_ir ∫(r_d − r),
+  d_r(r) = −(N_r + N_|r|r |r|) r, clamped anti-windup (a PID on ψ with the rate loop inside);
+* surge PI with damping feedforward: τ_u = d_u(u_d) + K_pu (u_d − u) + K_iu ∫(u_d − u),
+  where d_u(u) = −(X_u + X_|u|u |u| + X_uuu u²) u is the steady surge resistance;
+* the desired speed is arrival-time aware (a fair comparison with PPF-ATA):
+  u_d = remaining path length / remaining time to the preferred arrival, clipped to
+  [0, u_max], and limited by a braking profile √(2 a_b d) near the final waypoint;
+* the speed demand shrinks with cos ψ̃ while the heading is far off (turn, then go);
+* the hull is fully actuated (as in the thesis), so a sway loop holds v_d = 0:
+  τ_v = −K_v v (without it, the strong sway–yaw coupling of the CSII model, Y_r, lets the
+  hull crab at drift angles beyond the sway limit of (3.3) in every turn).
+
+Every output saturates at the τ limits (3.3). Gains are chosen by pole placement on the
+linearised yaw and surge dynamics (see :func:`default_gains`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from waterborne.control.base import ControlOutput
+from waterborne.vessel.model import PSI, R, TAU_R, TAU_U, TAU_V, U, V, X, Y
+
+
+def wrap(a: float) -> float:
+    """Angle wrapped to (−π, π]."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass
+class LOSGains:
+    lookahead_m: float
+    acceptance_m: float
+    heading_time_s: float
+    turn_radius_m: float
+    kp_r: float
+    ki_r: float
+    kp_v: float
+    min_turn_rate_radps: float
+    kp_u: float
+    ki_u: float
+    brake_mps2: float
+    arrival_tol_m: float
+
+
+def default_gains(params, limits, ts: float, length_m: float) -> LOSGains:
+    """Pole placement on the rate loops m_r ṙ = −N_r r + τ_r and m_u u̇ = −X_u u + τ_u.
+
+    Rate and surge loops get bandwidth 0.3/Ts (the sampling rate bounds a discrete PI);
+    the heading loop is slower, T_ψ = 4 Ts. Lookahead 3 hull lengths, acceptance circle
+    2 hull lengths, tightest turn radius 3 hull lengths: the usual textbook ranges.
+    """
+    m_r = params.I_z - params.N_rdot
+    m_u = params.m - params.X_udot
+    w = 0.3 / ts
+    return LOSGains(
+        lookahead_m=3.0 * length_m,
+        acceptance_m=2.0 * length_m,
+        heading_time_s=4.0 * ts,
+        turn_radius_m=3.0 * length_m,
+        kp_r=m_r * w,
+        ki_r=m_r * w * w / 4.0,
+        kp_v=(params.m - params.Y_vdot) * w,
+        min_turn_rate_radps=1.5 * float(limits.nu_max[0]) / (3.0 * length_m),
+        kp_u=m_u * w,
+        ki_u=m_u * w * w / 4.0,
+        brake_mps2=0.3 * float(limits.tau_max[TAU_U]) / m_u,
+        arrival_tol_m=0.5 * length_m,
+    )
+
+
+class LOSController:
+    """LOS guidance + PID autopilot for every vessel with a task (one route each)."""
+
+    name = "los"
+
+    def __init__(self, gains: LOSGains | None = None):
+        self._gains_override = gains
+
+    def reset(self, scenario, vessel_ids: list[str]) -> None:
+        vt = scenario.vessel_type
+        self.params, self.limits, self.ts = vt.params, vt.limits, float(scenario.sampling_time_s)
+        self.gains = self._gains_override or default_gains(vt.params, vt.limits, self.ts, vt.length_m)
+        self.tasks = {t.vessel: t for t in scenario.tasks if t.vessel in vessel_ids}
+        self.segment = {vid: 0 for vid in self.tasks}
+        self.int_r = {vid: 0.0 for vid in self.tasks}
+        self.int_u = {vid: 0.0 for vid in self.tasks}
+        self.done = {vid: False for vid in vessel_ids}
+        self.u_max = float(vt.limits.nu_max[0])
+
+    def _yaw_resistance(self, r: float) -> float:
+        p = self.params
+        return -(p.N_r + p.N_absr_r * abs(r)) * r
+
+    def _surge_resistance(self, u: float) -> float:
+        p = self.params
+        return -(p.X_u + p.X_absu_u * abs(u) + p.X_uuu * u * u) * u
+
+    def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
+        g = self.gains
+        out = ControlOutput(tau={}, log={}, events=[], done={})
+        for vid, x in states.items():
+            task = self.tasks.get(vid)
+            if task is None or t_s < task.departure_s - 1e-9 or self.done[vid]:
+                out.tau[vid] = np.zeros(3)
+                out.done[vid] = self.done.get(vid, True) if task is not None else True
+                continue
+            route = task.route
+            p = np.array([x[X], x[Y]])
+            j = self.segment[vid]
+            # acceptance-circle switching
+            while j < route.n_segments - 1 and np.hypot(*(p - route.waypoints[j + 1])) <= g.acceptance_m:
+                j += 1
+                out.events.append(f"waypoint: vessel {vid} switched to segment {j}")
+            self.segment[vid] = j
+            w0 = route.waypoints[j]
+            chi = float(route.headings[j])
+            rel = p - w0
+            along = math.cos(chi) * rel[0] + math.sin(chi) * rel[1]
+            e = -math.sin(chi) * rel[0] + math.cos(chi) * rel[1]
+            d_end = float(np.hypot(*(p - route.end)))
+            if j == route.n_segments - 1 and (d_end <= g.arrival_tol_m or along >= route.segment_lengths[j]):
+                self.done[vid] = True
+                out.tau[vid] = np.zeros(3)
+                out.done[vid] = True
+                out.log[vid] = {"segment": j, "cross_track_m": e, "u_ref_mps": 0.0}
+                continue
+            psi_d = chi + math.atan2(-e, g.lookahead_m)
+            psi_err = wrap(psi_d - x[PSI])
+            # remaining path length along the route from the projection on segment j
+            s_here = route.cumulative[j] + min(max(along, 0.0), route.segment_lengths[j])
+            remaining = route.length - s_here
+            if task.preferred_arrival_s is not None:
+                t_left = max(task.preferred_arrival_s - t_s, self.ts)
+                u_d = min(self.u_max, remaining / t_left)
+            else:
+                u_d = self.u_max
+            u_d = min(u_d, math.sqrt(2.0 * g.brake_mps2 * max(d_end, 0.0)))
+            # slow down while the heading is far off (turn first, then go)
+            # (keeping steerage way: a little headway while turning on the spot)
+            u_d = min(max(u_d * math.cos(psi_err), 0.1 * self.u_max), u_d)
+            # heading -> yaw-rate demand (turn radius bound) -> yaw-rate PI with clamped integrator
+            r_turn = max(x[U] / g.turn_radius_m, g.min_turn_rate_radps)
+            r_d = float(np.clip(psi_err / g.heading_time_s, -r_turn, r_turn))
+            r_err = r_d - x[R]
+            tau_r_unsat = self._yaw_resistance(r_d) + g.kp_r * r_err + g.ki_r * self.int_r[vid]
+            tau_r = float(np.clip(tau_r_unsat, self.limits.tau_min[TAU_R], self.limits.tau_max[TAU_R]))
+            if tau_r == tau_r_unsat:
+                self.int_r[vid] += r_err * self.ts
+            # surge PI + feedforward with clamped integrator
+            u_err = u_d - x[U]
+            tau_u_unsat = self._surge_resistance(u_d) + g.kp_u * u_err + g.ki_u * self.int_u[vid]
+            tau_u = float(np.clip(tau_u_unsat, self.limits.tau_min[TAU_U], self.limits.tau_max[TAU_U]))
+            # speed-limit loop: never ask for more than holding u_max needs
+            tau_u = min(tau_u, self._surge_resistance(self.u_max) + g.kp_u * (self.u_max - x[U]))
+            u_min = float(self.limits.nu_min[0])
+            tau_u = max(tau_u, self._surge_resistance(u_min) + g.kp_u * (u_min - x[U]))
+            if tau_u == tau_u_unsat:
+                self.int_u[vid] += u_err * self.ts
+            tau_v = float(np.clip(-g.kp_v * x[V], self.limits.tau_min[TAU_V], self.limits.tau_max[TAU_V]))
+            tau = np.array([tau_u, tau_v, tau_r])
+            out.tau[vid] = tau
+            out.done[vid] = False
+            out.log[vid] = {"segment": j, "cross_track_m": e, "heading_err_rad": psi_err, "u_ref_mps": u_d}
+        return out

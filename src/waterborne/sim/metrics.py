@@ -1,0 +1,147 @@
+"""Run metrics per the metrics.json contract of DESIGN.md, computed from the results table.
+
+All figures are full scale, SI, computed here from the logged states — independently of
+what a controller believes about itself:
+
+* ``energy_kJ``: Σ_k ½ ν(k)ᵀ M ν(k) over the control steps while the vessel works (the
+  thesis's figure of ch. 4.6, a sum over steps; THESIS_NOTES), in kJ;
+* ``propulsion_work_kJ``: ∫ max(τᵀν, 0) dt, with ν averaged over each hold period;
+* cross-track errors: distance from the hull centre to the vessel's route polyline;
+* ``max_overshoot_m``: worst cross-track error within 100 m (along track) after each
+  intermediate waypoint;
+* ``min_obstacle_clearance_m``: least signed distance from the hull centre to an obstacle;
+* ``constraint_violations``: steps where the commanded τ or the state ν left the box (3.3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from itertools import combinations
+
+import numpy as np
+
+from waterborne.vessel.model import INPUT_NAMES, kinetic_energy
+
+OVERSHOOT_WINDOW_M = 100.0
+
+
+def _task_for(scenario, vid):
+    for task in getattr(scenario, "tasks", ()):
+        if task.vessel == vid:
+            return task
+    return None
+
+
+def vessel_metrics(result, vid: str) -> dict:
+    """The per-vessel block of metrics.json."""
+    scn = result.scenario
+    vt = scn.vessel_type
+    rows = result.vessel(vid)
+    t = rows["t_s"]
+    nu = np.column_stack([rows["u_mps"], rows["v_mps"], rows["r_radps"]])
+    tau = np.column_stack([rows[n] for n in INPUT_NAMES])
+    tau_cmd = np.asarray(result.commanded_tau.get(vid, tau), dtype=float).reshape(-1, 3)[: len(t)]
+    task = _task_for(scn, vid)
+    arrival = result.arrival_time_s.get(vid)
+    dep = task.departure_s if task is not None else 0.0
+    working = (t >= dep - 1e-9) & (t <= (arrival if arrival is not None else np.inf) + 1e-9)
+    if "mass_kg" in rows and np.all(np.isfinite(rows["mass_kg"])):
+        masses = rows["mass_kg"]
+    else:
+        masses = np.full(len(t), vt.params.m)
+    energy_J = 0.0
+    for k in np.flatnonzero(working):
+        energy_J += kinetic_energy(nu[k], replace(vt.params, m=float(masses[k])))
+    ts = result.sampling_time_s
+    work_J = 0.0
+    for k in range(len(t) - 1):
+        if working[k]:
+            nu_mid = 0.5 * (nu[k] + nu[k + 1])
+            work_J += max(float(tau[k] @ nu_mid), 0.0) * ts
+    out = {
+        "arrival_time_s": arrival,
+        "preferred_arrival_s": None if task is None else task.preferred_arrival_s,
+        "mean_cross_track_m": math.nan,
+        "max_cross_track_m": math.nan,
+        "energy_kJ": energy_J / 1e3,
+        "propulsion_work_kJ": work_J / 1e3,
+        "max_overshoot_m": math.nan,
+        "min_obstacle_clearance_m": None,
+        "constraint_violations": int(
+            sum(vt.limits.violations(nu[k], tau_cmd[k]) for k in range(len(t)) if working[k])
+        ),
+    }
+    if task is not None and np.any(working):
+        route = task.route
+        proj = [route.project((x, y)) for x, y in zip(rows["x_m"][working], rows["y_m"][working])]
+        s = np.array([p[0] for p in proj])
+        e = np.abs(np.array([p[1] for p in proj]))
+        out["mean_cross_track_m"] = float(e.mean())
+        out["max_cross_track_m"] = float(e.max())
+        over = 0.0
+        for j in range(1, route.n_segments):
+            s_wp = route.cumulative[j]
+            window = (s >= s_wp) & (s <= s_wp + OVERSHOOT_WINDOW_M)
+            if np.any(window):
+                over = max(over, float(e[window].max()))
+        out["max_overshoot_m"] = over
+    obstacles = getattr(scn, "obstacles", ())
+    if obstacles and np.any(working):
+        pts = np.column_stack([rows["x_m"][working], rows["y_m"][working]])
+        out["min_obstacle_clearance_m"] = float(
+            min(np.min(np.atleast_1d(ob.signed_distance(pts))) for ob in obstacles)
+        )
+    return out
+
+
+def min_pairwise_distance(result) -> float | None:
+    """Least distance between any two vessels over the run (both present at the step)."""
+    ids = list(result.arrival_time_s)
+    if len(ids) < 2:
+        return None
+    tracks = {vid: result.vessel(vid) for vid in ids}
+    best = math.inf
+    for a, b in combinations(ids, 2):
+        n = min(len(tracks[a]["t_s"]), len(tracks[b]["t_s"]))
+        d = np.hypot(tracks[a]["x_m"][:n] - tracks[b]["x_m"][:n], tracks[a]["y_m"][:n] - tracks[b]["y_m"][:n])
+        if n:
+            best = min(best, float(d.min()))
+    return best if math.isfinite(best) else None
+
+
+def run_metrics(result) -> dict:
+    """The whole metrics.json object (DESIGN.md contract)."""
+    scn = result.scenario
+    st = np.asarray(result.step_times_ms) if result.step_times_ms else np.zeros(1)
+    cols = result.columns
+    admm = None
+    if "admm_iterations" in cols:
+        it = np.asarray(cols["admm_iterations"], dtype=float)
+        coupled = np.isfinite(it) & (it > 0)
+        if np.any(coupled):
+            admm = {
+                "iterations_median": float(np.median(it[coupled])),
+                "iterations_max": int(it[coupled].max()),
+                "coupled_steps": int(np.unique(np.asarray(cols["t_s"], dtype=float)[coupled]).size),
+            }
+    fleet = getattr(scn, "fleet", None)
+    return {
+        "scenario": scn.name,
+        "controller": result.controller,
+        "sampling_time_s": float(result.sampling_time_s),
+        "steps": int(result.steps),
+        "wall_time_s": float(result.wall_time_s),
+        "real_time_factor": float(result.steps * result.sampling_time_s / max(result.wall_time_s, 1e-9)),
+        "step_time_ms": {
+            "median": float(np.median(st)),
+            "p99": float(np.percentile(st, 99)),
+            "max": float(st.max()),
+        },
+        "vessels": {vid: vessel_metrics(result, vid) for vid in result.arrival_time_s},
+        "min_pairwise_distance_m": min_pairwise_distance(result),
+        "safety_distance_m": None if fleet is None else fleet.safety_distance_m,
+        "admm": admm,
+        "recoveries": int(result.recoveries),
+        "events": [f"t={t:.1f}s: {e}" for t, e in result.events[:200]],
+    }

@@ -1,0 +1,47 @@
+"""Writing a run's outputs: the tidy results table (CSV), events, metrics.json — atomically."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+from waterborne.io import atomic_write_text, write_json
+
+from .metrics import run_metrics
+
+
+def table_csv(result) -> str:
+    """The results table as CSV text: one row per vessel per control step."""
+    cols = result.columns
+    names = list(cols)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(names)
+    for i in range(len(cols["t_s"])):
+        w.writerow([_fmt(cols[n][i]) for n in names])
+    return buf.getvalue()
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return "" if v != v else repr(v)
+    return v
+
+
+def write_run(result, out_dir: str | Path, extra_metrics: dict | None = None) -> dict:
+    """Write ``results.csv``, ``events.csv`` and ``metrics.json`` into ``out_dir``; return the metrics."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "results.csv", table_csv(result))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["t_s", "event"])
+    for t, e in result.events:
+        w.writerow([repr(float(t)), e])
+    atomic_write_text(out / "events.csv", buf.getvalue())
+    metrics = run_metrics(result)
+    if extra_metrics:
+        metrics.update(extra_metrics)
+    write_json(out / "metrics.json", metrics)
+    return metrics
