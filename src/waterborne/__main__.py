@@ -1,0 +1,5 @@
+import sys
+
+from waterborne.cli import main
+
+sys.exit(main())

@@ -1,0 +1,92 @@
+"""The ``waterborne`` command: a thin layer over the Python API.
+
+    waterborne validate FILE                         check a scenario file
+    waterborne simulate SCENARIO --controller NAME   simulate a scenario under a controller
+    waterborne schedule SCENARIO                     solve the ITT scheduling problem
+    waterborne run [SCENARIO]                        the main job: schedule + closed loop + report
+    waterborne pdptw INSTANCE --time-limit S         solve a Li & Lim PDPTW instance
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from waterborne import __version__
+from waterborne.errors import WaterborneError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="waterborne",
+        description="Plan and control fleets of waterborne AGVs for inter-terminal transport "
+        "(scheduling, predictive path following, distributed MPC). Scenarios are TOML files; "
+        "see docs/scenario_format.md.",
+    )
+    p.add_argument("--version", action="version", version=f"waterborne {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    v = sub.add_parser("validate", help="check a scenario file; prints 'ok' or every problem (exit 1)")
+    v.add_argument("file", help="scenario TOML file")
+
+    s = sub.add_parser("simulate", help="simulate a scenario under one controller; writes results.csv, metrics.json, PNGs")
+    s.add_argument("scenario", help="scenario TOML file")
+    s.add_argument("--controller", default="los",
+                   help="los | replay | ppf-ata | central | dppf-ata-admm | dppf-ata-fast (default: los)")
+    s.add_argument("--out", default="out/simulate", help="output folder (default: out/simulate)")
+    s.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    c = sub.add_parser("schedule", help="schedule the scenario's transport requests; writes schedule.json, metrics.json, PNGs")
+    c.add_argument("scenario", help="scenario TOML file")
+    c.add_argument("--out", default="out/schedule", help="output folder (default: out/schedule)")
+    c.add_argument("--solver", choices=["milp", "heuristic"], default="milp", help="exact MILP (HiGHS) or the large-scale heuristic")
+    c.add_argument("--time-limit", type=float, default=None, help="solver time limit in seconds")
+
+    r = sub.add_parser("run", help="the main job: schedule, closed-loop simulation, open-loop comparison, report.html")
+    r.add_argument("scenario", nargs="?", default=None, help="scenario TOML file (default: the embedded ch. 7 port scenario)")
+    r.add_argument("--out", default="out/run", help="report folder (default: out/run)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    d = sub.add_parser("pdptw", help="solve a Li & Lim PDPTW instance; last line is a JSON summary")
+    d.add_argument("instance", help="instance file in the Li & Lim format")
+    d.add_argument("--time-limit", type=float, default=60.0, help="seconds (default 60)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        if args.command == "validate":
+            from waterborne.scenario import validate_main
+
+            return validate_main(args.file)
+        if args.command == "simulate":
+            from waterborne.sim.api import simulate_cli
+
+            return simulate_cli(args)
+        if args.command == "schedule":
+            from waterborne.schedule.cli import schedule_cli
+
+            return schedule_cli(args.scenario, args.out, args.solver, args.time_limit)
+        if args.command == "run":
+            from waterborne.sim.itt import run_cli
+
+            return run_cli(args)
+        if args.command == "pdptw":
+            from waterborne.schedule.pdptw import pdptw_cli
+
+            return pdptw_cli(args.instance, args.time_limit)
+    except WaterborneError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    parser.error(f"unknown command {args.command}")
+    return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
