@@ -107,6 +107,15 @@ class ITTInstance:
     max_delay_s: float  # d_max (7.12)
     weights: Weights = field(default_factory=Weights)
     start_time_s: float = 0.0  # no vessel leaves its start berth before this time
+    speed_min_mps: float | None = None  # continuous range (7.19); None: lowest level
+    speed_max_mps: float | None = None  # None: highest level
+
+    @property
+    def speed_range_mps(self) -> tuple[float, float]:
+        """[u_min, u_max] of (7.19) for continuous speeds (the level range by default)."""
+        lo = float(self.speed_levels_mps[0]) if self.speed_min_mps is None else float(self.speed_min_mps)
+        hi = float(self.speed_levels_mps[-1]) if self.speed_max_mps is None else float(self.speed_max_mps)
+        return lo, hi
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -135,6 +144,7 @@ class ITTInstance:
         weights: Weights | Mapping[str, float] | None = None,
         name: str = "itt",
         start_time_s: float = 0.0,
+        speed_range_mps: tuple[float, float] | None = None,
     ) -> "ITTInstance":
         """Build and validate an instance from berth ids and plain sequences.
 
@@ -216,6 +226,13 @@ class ITTInstance:
         lev = np.sort(np.asarray(speed_levels_mps, dtype=float).ravel())
         if lev.size == 0 or np.any(lev <= 0):
             problems.append(f"speed_levels_mps: expected positive speeds, got {lev.tolist()}")
+        elif speed_range_mps is not None and not (
+            0 < speed_range_mps[0] <= lev[0] and lev[-1] <= speed_range_mps[1]
+        ):
+            problems.append(
+                f"speed_range_mps: expected 0 < u_min <= lowest level <= highest level <= u_max, "
+                f"got {tuple(speed_range_mps)} for levels {lev.tolist()}"
+            )
         for r in range(n):
             rid = request_ids[r]
             if q[r] <= 0:
@@ -271,6 +288,8 @@ class ITTInstance:
             max_delay_s=float(max_delay_s),
             weights=weights,
             start_time_s=float(start_time_s),
+            speed_min_mps=None if speed_range_mps is None else float(speed_range_mps[0]),
+            speed_max_mps=None if speed_range_mps is None else float(speed_range_mps[1]),
         )
 
     @classmethod
