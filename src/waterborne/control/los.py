@@ -99,7 +99,8 @@ class LOSController:
         self.int_r = {vid: 0.0 for vid in self.tasks}
         self.int_u = {vid: 0.0 for vid in self.tasks}
         self.done = {vid: False for vid in vessel_ids}
-        self.u_max = float(vt.limits.nu_max[0])
+        # cruise a little below the box so that transients and current stay inside it
+        self.u_max = 0.98 * float(vt.limits.nu_max[0])
 
     def _yaw_resistance(self, r: float) -> float:
         p = self.params

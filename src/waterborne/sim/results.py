@@ -30,16 +30,14 @@ def _fmt(v):
 
 
 def write_run(result, out_dir: str | Path, extra_metrics: dict | None = None) -> dict:
-    """Write ``results.csv``, ``events.csv`` and ``metrics.json`` into ``out_dir``; return the metrics."""
+    """Write ``results.csv``, ``events.json`` and ``metrics.json`` into ``out_dir``; return the metrics.
+
+    The results table is the folder's only CSV, so tools that look for "the" table find it.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "results.csv", table_csv(result))
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["t_s", "event"])
-    for t, e in result.events:
-        w.writerow([repr(float(t)), e])
-    atomic_write_text(out / "events.csv", buf.getvalue())
+    write_json(out / "events.json", [{"t_s": float(t), "event": e} for t, e in result.events])
     metrics = run_metrics(result)
     if extra_metrics:
         metrics.update(extra_metrics)
