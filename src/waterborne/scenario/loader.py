@@ -1,0 +1,899 @@
+"""Reading and validating scenario files (TOML, stdlib ``tomllib``).
+
+``load_scenario(path)`` parses the file, checks every section and returns a
+:class:`~waterborne.scenario.model.Scenario`; on bad input it raises
+``ScenarioError(path, problems)`` listing *every* problem found, each naming the file,
+the key path (``requests[2].due_s``) and what was expected. ``validate_file`` returns
+that list (empty when the file is fine). The format is documented in
+docs/scenario_format.md.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from waterborne.errors import ScenarioError
+from waterborne.port import Berth, RectObstacle, Route, geodetic_to_local, local_to_geodetic
+from waterborne.vessel.model import Environment
+from waterborne.vessel.params import CYBERSHIP_II, Limits, VesselParams
+from waterborne.vessel.scaling import FroudeScale
+
+from .model import (
+    THESIS_WEIGHTS,
+    FleetSettings,
+    Request,
+    Scenario,
+    SchedulingSettings,
+    Task,
+    VesselSpec,
+    VesselType,
+)
+
+#: Hull parameter sets a scenario can name in ``vessel_type.params`` (all model scale).
+PARAM_SETS: dict[str, VesselParams] = {"cybership2": CYBERSHIP_II}
+
+# Allowed keys of every table (the values say what is expected, used in messages).
+SECTIONS = {
+    "meta": "table",
+    "origin": "table",
+    "scale": "table",
+    "environment": "table",
+    "vessel_type": "table",
+    "vessels": "array of tables",
+    "tasks": "array of tables",
+    "obstacles": "array of tables",
+    "berths": "array of tables",
+    "junctions": "table",
+    "lanes": "array of tables",
+    "requests": "array of tables",
+    "scheduling": "table",
+    "fleet": "table",
+    "controller": "table",
+    "replay": "table",
+}
+KEYS: dict[str, tuple[str, ...]] = {
+    "meta": ("name", "description", "seed", "duration_s", "sampling_time_s", "sampling_time_model_s"),
+    "origin": ("lat_deg", "lon_deg"),
+    "scale": ("lambda", "density_ratio"),
+    "environment": (
+        "current_speed_mps", "current_direction_deg", "force_mean_N", "force_direction_deg", "force_std_N",
+    ),
+    "vessel_type": ("params", "overrides", "limits", "limits_model", "length_m", "capacity_teu", "container_mass_kg"),
+    "limits": ("nu_min", "nu_max", "tau_min", "tau_max"),
+    "vessels": (
+        "id", "start_berth", "position", "position_latlon", "heading_deg", "surge_mps", "sway_mps", "yaw_rate_degps",
+    ),
+    "tasks": (
+        "vessel", "waypoints", "waypoints_latlon", "waypoint_names", "departure_s", "preferred_arrival_s",
+        "delay_tolerance_s", "final_heading_deg",
+    ),
+    "obstacles": ("name", "center", "center_latlon", "length_m", "width_m", "heading_deg"),
+    "berths": ("id", "name", "position", "lat_deg", "lon_deg"),
+    "junction": ("position", "lat_deg", "lon_deg"),
+    "lanes": ("from", "to", "via"),
+    "requests": ("id", "origin", "destination", "volume_teu", "release_s", "due_s"),
+    "scheduling": (
+        "speed_min_mps", "speed_max_mps", "speed_levels", "speed_levels_mps", "capacity_teu", "service_time_s",
+        "berth_interval_s", "weights", "max_wait_s", "max_delay_s", "time_limit_s", "mip_gap",
+    ),
+    "weights": tuple(THESIS_WEIGHTS),
+    "fleet": ("safety_distance_m", "comm_margin_m", "arrival_tolerance_m"),
+    "replay": ("csv",),
+}  # fmt: skip
+
+_MISSING = object()
+
+
+class _Reader:
+    """Collects problems while reading one file; every accessor returns None on a problem."""
+
+    def __init__(self, path: Path | str):
+        self.path = str(path)
+        self.problems: list[str] = []
+
+    # -------------------------------------------------------------- reporting
+    def problem(self, key: str, message: str) -> None:
+        self.problems.append(f"{self.path}: {key}: {message}")
+
+    def check_keys(self, table: dict, where: str, allowed: tuple[str, ...]) -> None:
+        for k in table:
+            if k not in allowed:
+                near = difflib.get_close_matches(k, allowed, n=1, cutoff=0.6)
+                hint = f"; did you mean '{near[0]}'?" if near else f"; expected one of {', '.join(allowed)}"
+                self.problem(_join(where, k), f"unknown key '{k}'{hint}")
+
+    # -------------------------------------------------------------- scalar accessors
+    def number(
+        self,
+        tbl: dict,
+        key: str,
+        where: str,
+        *,
+        required: bool = False,
+        default: Any = None,
+        minimum: float | None = None,
+        positive: bool = False,
+        maximum: float | None = None,
+    ) -> float | None:
+        kp = _join(where, key)
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            if required:
+                self.problem(kp, "missing; expected a number")
+            return default
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.problem(kp, f"expected a number, got {_describe(v)}")
+            return None
+        v = float(v)
+        if not math.isfinite(v):
+            self.problem(kp, f"expected a finite number, got {v}")
+            return None
+        if positive and v <= 0:
+            self.problem(kp, f"expected a positive number, got {_fmt(v)}")
+            return None
+        if minimum is not None and v < minimum:
+            self.problem(kp, f"expected a number >= {_fmt(minimum)}, got {_fmt(v)}")
+            return None
+        if maximum is not None and v > maximum:
+            self.problem(kp, f"expected a number <= {_fmt(maximum)}, got {_fmt(v)}")
+            return None
+        return v
+
+    def integer(self, tbl: dict, key: str, where: str, *, default: Any = None, minimum: int | None = None) -> int | None:
+        kp = _join(where, key)
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            return default
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.problem(kp, f"expected an integer, got {_describe(v)}")
+            return None
+        if minimum is not None and v < minimum:
+            self.problem(kp, f"expected an integer >= {minimum}, got {v}")
+            return None
+        return int(v)
+
+    def string(self, tbl: dict, key: str, where: str, *, required: bool = False, default: Any = None) -> str | None:
+        kp = _join(where, key)
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            if required:
+                self.problem(kp, "missing; expected a string")
+            return default
+        if not isinstance(v, str):
+            self.problem(kp, f"expected a string, got {_describe(v)}")
+            return None
+        return v
+
+    def ident(self, tbl: dict, key: str, where: str, *, required: bool = False) -> str | None:
+        """An id or a reference to one: a string, or an integer (Table 7.1 numbers berths) taken as its decimal text."""
+        kp = _join(where, key)
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            if required:
+                self.problem(kp, "missing; expected an id (string or integer)")
+            return None
+        if isinstance(v, bool) or not isinstance(v, (str, int)) or (isinstance(v, str) and not v.strip()):
+            self.problem(kp, f"expected an id (non-empty string or integer), got {_describe(v)}")
+            return None
+        return str(v)
+
+    def table(self, tbl: dict, key: str, where: str) -> dict | None:
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            return None
+        if not isinstance(v, dict):
+            self.problem(_join(where, key), f"expected a table, got {_describe(v)}")
+            return None
+        return v
+
+    def array_of_tables(self, tbl: dict, key: str) -> list[dict]:
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            return []
+        if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+            self.problem(key, f"expected an array of tables ([[{key}]] entries), got {_describe(v)}")
+            return []
+        return v
+
+    # -------------------------------------------------------------- vectors and points
+    def vector(self, tbl: dict, key: str, where: str, n: int, *, required: bool = False) -> np.ndarray | None:
+        kp = _join(where, key)
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            if required:
+                self.problem(kp, f"missing; expected an array of {n} numbers")
+            return None
+        return self._vector_value(v, kp, n)
+
+    def _vector_value(self, v: Any, kp: str, n: int) -> np.ndarray | None:
+        if not isinstance(v, list) or len(v) != n:
+            self.problem(kp, f"expected an array of {n} numbers, got {_describe(v)}")
+            return None
+        if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
+            self.problem(kp, f"expected an array of {n} numbers, got {_describe(v)}")
+            return None
+        a = np.array(v, dtype=float)
+        if not np.all(np.isfinite(a)):
+            self.problem(kp, f"expected finite numbers, got {v} (NaN or infinite coordinates)")
+            return None
+        return a
+
+    def latlon(self, v: Any, kp: str) -> tuple[float, float] | None:
+        a = self._vector_value(v, kp, 2)
+        if a is None:
+            return None
+        return self._check_latlon(a[0], a[1], kp)
+
+    def _check_latlon(self, lat: float, lon: float, kp: str) -> tuple[float, float] | None:
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            self.problem(kp, f"expected latitude in [-90, 90] and longitude in [-180, 180] degrees, got ({lat}, {lon})")
+            return None
+        return float(lat), float(lon)
+
+    def points(self, v: Any, kp: str) -> np.ndarray | None:
+        if not isinstance(v, list) or not all(isinstance(p, list) for p in v):
+            self.problem(kp, f"expected an array of [x, y] pairs, got {_describe(v)}")
+            return None
+        out = []
+        ok = True
+        for i, p in enumerate(v):
+            a = self._vector_value(p, f"{kp}[{i}]", 2)
+            if a is None:
+                ok = False
+            else:
+                out.append(a)
+        return np.array(out).reshape(-1, 2) if ok else None
+
+
+def _join(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+def _describe(v: Any) -> str:
+    kind = {bool: "boolean", int: "integer", float: "number", str: "string", list: "array", dict: "table"}.get(type(v))
+    if kind is None:
+        kind = type(v).__name__
+    text = repr(v)
+    if len(text) > 40:
+        text = text[:37] + "..."
+    return f"{kind} {text}"
+
+
+# ====================================================================== public API
+def load_scenario(path: str | Path) -> Scenario:
+    """Read, validate and build the scenario in ``path``; raise ``ScenarioError`` listing every problem."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(str(path), [f"{path}: cannot read the file ({exc.strerror or exc})"]) from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(str(path), [f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), [f"{path}: not valid TOML: {exc}"]) from None
+    return _build(data, path)
+
+
+def validate_file(path: str | Path) -> list[str]:
+    """Every problem of the scenario file ``path`` (file, key path, what was expected); [] when it is valid."""
+    try:
+        load_scenario(path)
+    except ScenarioError as exc:
+        return list(exc.problems)
+    return []
+
+
+def validate_main(path: str | Path) -> int:
+    """``waterborne validate FILE``: print "ok" or the problems, one per line; return 0 or 1."""
+    problems = validate_file(path)
+    if not problems:
+        print("ok")
+        return 0
+    print(f"{path}: {len(problems)} problem(s)")
+    for p in problems:
+        print(f"  - {p}")
+    return 1
+
+
+# ====================================================================== building
+def _build(data: dict, path: Path) -> Scenario:
+    rd = _Reader(path)
+    for k, v in data.items():
+        if k not in SECTIONS:
+            near = difflib.get_close_matches(k, list(SECTIONS), n=1, cutoff=0.6)
+            hint = f"; did you mean '{near[0]}'?" if near else f"; expected one of {', '.join(SECTIONS)}"
+            rd.problem(k, f"unknown section '{k}'{hint}")
+        elif SECTIONS[k] == "table" and not isinstance(v, dict):
+            rd.problem(k, f"expected a table [{k}], got {_describe(v)}")
+
+    def section(name: str) -> dict:
+        v = data.get(name, {})
+        if isinstance(v, dict):
+            if name in KEYS:
+                rd.check_keys(v, name, KEYS[name])
+            return v
+        return {}
+
+    # --- meta
+    meta = section("meta")
+    if "meta" not in data:
+        rd.problem("meta", "missing section; expected [meta] with name, duration_s and a sampling time")
+    name = rd.string(meta, "name", "meta", required="meta" in data) or path.stem
+    description = rd.string(meta, "description", "meta", default="") or ""
+    seed = rd.integer(meta, "seed", "meta", default=0, minimum=0)
+    duration = rd.number(meta, "duration_s", "meta", required="meta" in data, positive=True)
+
+    # --- scale (needed for the model-scale sampling time)
+    sc = section("scale")
+    lam = rd.number(sc, "lambda", "scale", default=70.0, positive=True)
+    rho = rd.number(sc, "density_ratio", "scale", default=1.0, positive=True)
+    scale = FroudeScale(lam=lam or 70.0, density_ratio=rho or 1.0)
+
+    ts_full = rd.number(meta, "sampling_time_s", "meta", positive=True)
+    ts_model = rd.number(meta, "sampling_time_model_s", "meta", positive=True)
+    sampling_time = None
+    if "sampling_time_s" in meta and "sampling_time_model_s" in meta:
+        rd.problem("meta.sampling_time_s", "give either sampling_time_s (full scale) or sampling_time_model_s, not both")
+    elif ts_full is not None:
+        sampling_time = ts_full
+    elif ts_model is not None:
+        sampling_time = float(scale.to_full(ts_model, "time"))
+    elif "sampling_time_s" not in meta and "sampling_time_model_s" not in meta and "meta" in data:
+        rd.problem("meta.sampling_time_s", "missing; expected a positive sampling time (sampling_time_s at full scale or sampling_time_model_s)")
+
+    # --- origin
+    origin = None
+    if "origin" in data:
+        o = section("origin")
+        lat = rd.number(o, "lat_deg", "origin", required=True, minimum=-90.0, maximum=90.0)
+        lon = rd.number(o, "lon_deg", "origin", required=True, minimum=-180.0, maximum=180.0)
+        if lat is not None and lon is not None:
+            origin = (lat, lon)
+    origin_given = "origin" in data
+
+    def to_local(latlon: tuple[float, float] | None, kp: str) -> np.ndarray | None:
+        if latlon is None:
+            return None
+        if origin is None:
+            if not origin_given:
+                rd.problem(kp, "lat/lon given but the file has no [origin]; expected [origin] lat_deg/lon_deg")
+            return None
+        e, n = geodetic_to_local(latlon[0], latlon[1], origin[0], origin[1])
+        return np.array([float(e), float(n)])
+
+    def point_or_latlon(tbl: dict, local_key: str, latlon_key: str, where: str, what: str) -> np.ndarray | None:
+        has_l, has_g = local_key in tbl, latlon_key in tbl
+        if has_l and has_g:
+            rd.problem(_join(where, local_key), f"give either {local_key} or {latlon_key}, not both")
+            return None
+        if has_l:
+            return rd.vector(tbl, local_key, where, 2)
+        if has_g:
+            return to_local(rd.latlon(tbl[latlon_key], _join(where, latlon_key)), _join(where, latlon_key))
+        return _MISSING  # type: ignore[return-value]
+
+    # --- environment
+    env_t = section("environment")
+    env = Environment(
+        current_speed_mps=rd.number(env_t, "current_speed_mps", "environment", default=0.0, minimum=0.0) or 0.0,
+        current_direction_rad=math.radians(rd.number(env_t, "current_direction_deg", "environment", default=0.0) or 0.0),
+        force_N=rd.number(env_t, "force_mean_N", "environment", default=0.0) or 0.0,
+        force_direction_rad=math.radians(rd.number(env_t, "force_direction_deg", "environment", default=0.0) or 0.0),
+        force_std_N=rd.number(env_t, "force_std_N", "environment", default=0.0, minimum=0.0) or 0.0,
+    )
+
+    # --- vessel type
+    vessel_type = _vessel_type(rd, section("vessel_type"), "vessel_type" in data, scale)
+
+    # --- berths
+    berths: dict[str, Berth] = {}
+    declared: set[str] = set()  # ids written in the file, valid or not (no follow-up errors)
+    for i, b in enumerate(rd.array_of_tables(data, "berths")):
+        where = f"berths[{i}]"
+        bid = rd.ident(b, "id", where, required=True)
+        if bid is not None:
+            if bid in declared:
+                rd.problem(f"berths[{i}].id", f"duplicate berth id '{bid}'; expected unique ids")
+                continue
+            declared.add(bid)
+            where = f"berths[{i}] (id '{bid}')"
+        rd.check_keys(b, where, KEYS["berths"])
+        bname = rd.string(b, "name", where, default=bid or "") or (bid or "")
+        pos, lat, lon = _berth_position(rd, b, where, origin, origin_given)
+        if bid is None or pos is None:
+            continue
+        berths[bid] = Berth(bid, bname, pos, lat, lon)
+
+    def berth_ref(tbl: dict, key: str, where: str, *, required: bool) -> str | None:
+        ref = rd.ident(tbl, key, where, required=required)
+        if ref is not None and ref in declared and ref not in berths:
+            return None  # the berth itself is broken and already reported
+        if ref is not None and ref not in berths and "berths" in data:
+            near = difflib.get_close_matches(ref, sorted(declared), n=1, cutoff=0.5)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            rd.problem(_join(where, key), f"unknown berth '{ref}'{hint}; expected one of {', '.join(sorted(declared)) or '(none defined)'}")
+            return None
+        if ref is not None and "berths" not in data:
+            rd.problem(_join(where, key), f"unknown berth '{ref}'; the file defines no [[berths]]")
+            return None
+        return ref
+
+    # --- junctions (named points of the fairway network)
+    junctions: dict[str, np.ndarray] = {}
+    jt = data.get("junctions", {})
+    if isinstance(jt, dict):
+        for jname, jv in jt.items():
+            kp = f"junctions.{jname}"
+            if isinstance(jv, list):
+                p = rd._vector_value(jv, kp, 2)
+            elif isinstance(jv, dict):
+                rd.check_keys(jv, kp, KEYS["junction"])
+                p, _, _ = _berth_position(rd, jv, kp, origin, origin_given)
+            else:
+                rd.problem(kp, f"expected [x, y] or a table with lat_deg/lon_deg, got {_describe(jv)}")
+                p = None
+            if p is not None:
+                junctions[jname] = p
+
+    # --- lanes
+    lanes: dict[tuple[str, str], Route] = {}
+    for i, ln in enumerate(rd.array_of_tables(data, "lanes")):
+        where = f"lanes[{i}]"
+        rd.check_keys(ln, where, KEYS["lanes"])
+        a = berth_ref(ln, "from", where, required=True)
+        b = berth_ref(ln, "to", where, required=True)
+        via = ln.get("via", [])
+        pts: list[np.ndarray] = []
+        names: list[str] = []
+        ok = True
+        if not isinstance(via, list):
+            rd.problem(f"{where}.via", f"expected an array of junction names or [x, y] points, got {_describe(via)}")
+            ok = False
+            via = []
+        for j, v in enumerate(via):
+            kp = f"{where}.via[{j}]"
+            if isinstance(v, str):
+                if v not in junctions:
+                    near = difflib.get_close_matches(v, list(junctions), n=1, cutoff=0.5)
+                    hint = f" (did you mean '{near[0]}'?)" if near else ""
+                    rd.problem(kp, f"unknown junction '{v}'{hint}; expected a name under [junctions]")
+                    ok = False
+                else:
+                    pts.append(junctions[v])
+                    names.append(v)
+            else:
+                p = rd._vector_value(v, kp, 2)
+                if p is None:
+                    ok = False
+                else:
+                    pts.append(p)
+                    names.append(f"via {j}")
+        if a is None or b is None or not ok:
+            continue
+        if a == b:
+            rd.problem(f"{where}.to", f"lane joins berth '{a}' to itself; expected two different berths")
+            continue
+        if (a, b) in lanes or (b, a) in lanes:
+            rd.problem(where, f"second lane between berths '{a}' and '{b}'; expected at most one per pair (lanes are used both ways)")
+            continue
+        route = _route(rd, np.vstack([berths[a].position, *pts, berths[b].position]), where,
+                       (berths[a].name, *names, berths[b].name))  # fmt: skip
+        if route is not None:
+            lanes[(a, b)] = route
+
+    # --- vessels and tasks
+    task_tables = rd.array_of_tables(data, "tasks")
+    vessel_tables = rd.array_of_tables(data, "vessels")
+    vessel_ids = [v.get("id") for v in vessel_tables]
+    vessel_ids_s = {str(v) for v in vessel_ids if isinstance(v, (str, int)) and not isinstance(v, bool)}
+
+    tasks: list[Task] = []
+    first_task: dict[str, Task] = {}
+    for i, t in enumerate(task_tables):
+        where = f"tasks[{i}]"
+        rd.check_keys(t, where, KEYS["tasks"])
+        vid = rd.ident(t, "vessel", where, required=True)
+        if vid is not None and vid not in vessel_ids_s:
+            near = difflib.get_close_matches(vid, sorted(vessel_ids_s), n=1, cutoff=0.5)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            rd.problem(f"{where}.vessel", f"unknown vessel '{vid}'{hint}; expected an id from [[vessels]]")
+            vid = None
+        wp = None
+        has_l, has_g = "waypoints" in t, "waypoints_latlon" in t
+        if has_l and has_g:
+            rd.problem(f"{where}.waypoints", "give either waypoints (local metres) or waypoints_latlon, not both")
+        elif has_l:
+            wp = rd.points(t["waypoints"], f"{where}.waypoints")
+        elif has_g:
+            ll = rd.points(t["waypoints_latlon"], f"{where}.waypoints_latlon")
+            if ll is not None:
+                conv = [to_local(rd._check_latlon(la, lo, f"{where}.waypoints_latlon[{j}]"), f"{where}.waypoints_latlon[{j}]")
+                        for j, (la, lo) in enumerate(ll)]  # fmt: skip
+                wp = None if any(c is None for c in conv) else np.array(conv)
+        else:
+            rd.problem(f"{where}.waypoints", "missing route; expected waypoints = [[x, y], ...] (at least two) or waypoints_latlon")
+        names = None
+        if "waypoint_names" in t:
+            wn = t["waypoint_names"]
+            if not isinstance(wn, list) or not all(isinstance(s, str) for s in wn):
+                rd.problem(f"{where}.waypoint_names", f"expected an array of strings, got {_describe(wn)}")
+            elif wp is not None and len(wn) != len(wp):
+                rd.problem(f"{where}.waypoint_names", f"{len(wn)} names for {len(wp)} waypoints; expected one name per waypoint")
+            else:
+                names = tuple(wn)
+        kp_route = f"{where}.waypoints" if not has_g else f"{where}.waypoints_latlon"
+        route = _route(rd, wp, kp_route, names) if wp is not None else None
+        dep = rd.number(t, "departure_s", where, default=0.0, minimum=0.0)
+        arr = rd.number(t, "preferred_arrival_s", where)
+        if arr is not None and dep is not None and arr <= dep:
+            rd.problem(f"{where}.preferred_arrival_s", f"arrival {_fmt(arr)} s is not after the departure {_fmt(dep)} s; expected preferred_arrival_s > departure_s")
+            arr = None
+        tol = rd.number(t, "delay_tolerance_s", where, minimum=0.0)
+        fh = rd.number(t, "final_heading_deg", where)
+        if vid is None or route is None or dep is None:
+            continue
+        task = Task(vid, route, dep, arr, tol, None if fh is None else math.radians(fh))
+        tasks.append(task)
+        first_task.setdefault(vid, task)
+
+    vessels: list[VesselSpec] = []
+    seen: set[str] = set()
+    for i, v in enumerate(vessel_tables):
+        where = f"vessels[{i}]"
+        vid = rd.ident(v, "id", where, required=True)
+        if vid is not None:
+            if vid in seen:
+                rd.problem(f"{where}.id", f"duplicate vessel id '{vid}'; expected unique ids")
+                continue
+            seen.add(vid)
+            where = f"vessels[{i}] (id '{vid}')"
+        rd.check_keys(v, where, KEYS["vessels"])
+        sb = berth_ref(v, "start_berth", where, required=False)
+        pos = point_or_latlon(v, "position", "position_latlon", where, "vessel position")
+        task = first_task.get(vid) if vid is not None else None
+        if pos is _MISSING:
+            if sb is not None:
+                pos = berths[sb].position.copy()
+            elif task is not None:
+                pos = task.route.start.copy()
+            elif "start_berth" not in v:
+                rd.problem(f"{where}.position", "missing coordinates; expected position = [x, y], position_latlon, start_berth or a task whose first waypoint is the start")
+                pos = None
+            else:
+                pos = None
+        heading = rd.number(v, "heading_deg", where)
+        if heading is None and "heading_deg" not in v:
+            heading_rad = float(task.route.headings[0]) if task is not None else 0.0
+        else:
+            heading_rad = math.radians(heading) if heading is not None else None
+        u = rd.number(v, "surge_mps", where, default=0.0)
+        vv = rd.number(v, "sway_mps", where, default=0.0)
+        r = rd.number(v, "yaw_rate_degps", where, default=0.0)
+        if vid is None or pos is None or heading_rad is None or None in (u, vv, r):
+            continue
+        x0 = np.array([pos[0], pos[1], heading_rad, u, vv, math.radians(r)], dtype=float)
+        x0.setflags(write=False)
+        vessels.append(VesselSpec(vid, x0, sb))
+
+    # --- obstacles
+    obstacles: list[RectObstacle] = []
+    for i, o in enumerate(rd.array_of_tables(data, "obstacles")):
+        where = f"obstacles[{i}]"
+        rd.check_keys(o, where, KEYS["obstacles"])
+        oname = rd.string(o, "name", where, default=f"obstacle {i + 1}")
+        c = point_or_latlon(o, "center", "center_latlon", where, "obstacle centre")
+        if c is _MISSING:
+            rd.problem(f"{where}.center", "missing coordinates; expected center = [x, y] or center_latlon = [lat, lon]")
+            c = None
+        L = rd.number(o, "length_m", where, required=True, positive=True)
+        W = rd.number(o, "width_m", where, required=True, positive=True)
+        h = rd.number(o, "heading_deg", where, default=0.0)
+        if c is None or L is None or W is None or h is None:
+            continue
+        obstacles.append(RectObstacle(c, L, W, math.radians(h), oname or ""))
+
+    # --- requests
+    requests: list[Request] = []
+    vt_raw = data.get("vessel_type") if isinstance(data.get("vessel_type"), dict) else {}
+    cap_raw = vt_raw.get("capacity_teu")
+    cap = float(cap_raw) if isinstance(cap_raw, (int, float)) and not isinstance(cap_raw, bool) else None
+    sched_t = data.get("scheduling") if isinstance(data.get("scheduling"), dict) else {}
+    cap_s = sched_t.get("capacity_teu") if isinstance(sched_t.get("capacity_teu"), (int, float)) and not isinstance(sched_t.get("capacity_teu"), bool) else None
+    capacity = float(cap_s) if cap_s is not None else cap
+    rids: set[str] = set()
+    req_tables = rd.array_of_tables(data, "requests")
+    for i, q in enumerate(req_tables):
+        where = f"requests[{i}]"
+        rid = rd.ident(q, "id", where, required=True)
+        if rid is not None:
+            if rid in rids:
+                rd.problem(f"{where}.id", f"duplicate request id '{rid}'; expected unique ids")
+            rids.add(rid)
+            where = f"requests[{i}] (id '{rid}')"
+        rd.check_keys(q, where, KEYS["requests"])
+        a = berth_ref(q, "origin", where, required=True)
+        b = berth_ref(q, "destination", where, required=True)
+        if a is not None and a == b:
+            rd.problem(f"{where}.destination", f"destination equals origin '{a}'; expected two different berths")
+            b = None
+        vol = rd.number(q, "volume_teu", where, required=True)
+        if vol is not None:
+            if vol <= 0:
+                rd.problem(f"{where}.volume_teu", f"volume {_fmt(vol)} TEU; expected a positive number of TEU")
+                vol = None
+            elif capacity is not None and capacity > 0 and vol > capacity:
+                rd.problem(f"{where}.volume_teu", f"volume {_fmt(vol)} TEU exceeds the vessel capacity of {_fmt(capacity)} TEU; expected volume_teu <= capacity_teu (requests are not split, ch. 7.2)")
+                vol = None
+        rel = rd.number(q, "release_s", where, required=True, minimum=0.0)
+        due = rd.number(q, "due_s", where, required=True)
+        if rel is not None and due is not None and due <= rel:
+            rd.problem(f"{where}.due_s", f"due time {_fmt(due)} s is not after the release time {_fmt(rel)} s; expected due_s > release_s")
+            due = None
+        if None in (rid, a, b, vol, rel, due):
+            continue
+        requests.append(Request(rid, a, b, vol, rel, due))  # type: ignore[arg-type]
+    if requests and "capacity_teu" not in vt_raw and not (capacity and capacity > 0):
+        rd.problem("vessel_type.capacity_teu", "requests need a vessel capacity; expected capacity_teu > 0")
+
+    # --- scheduling
+    scheduling = None
+    if "scheduling" in data:
+        scheduling = _scheduling(rd, section("scheduling"), capacity, duration)
+    elif requests:
+        rd.problem("scheduling", "requests given but no [scheduling] section; expected speeds, service time, berth interval")
+
+    # --- fleet
+    fl = section("fleet")
+    defaults = FleetSettings()
+    fleet = FleetSettings(
+        safety_distance_m=rd.number(fl, "safety_distance_m", "fleet", default=defaults.safety_distance_m, positive=True) or defaults.safety_distance_m,
+        comm_margin_m=_or(rd.number(fl, "comm_margin_m", "fleet", default=defaults.comm_margin_m, minimum=0.0), defaults.comm_margin_m),
+        arrival_tolerance_m=rd.number(fl, "arrival_tolerance_m", "fleet", default=defaults.arrival_tolerance_m, positive=True) or defaults.arrival_tolerance_m,
+    )  # fmt: skip
+
+    # --- controller settings (raw, validated by each controller)
+    controller: dict[str, dict] = {}
+    ct = data.get("controller", {})
+    if isinstance(ct, dict):
+        for cname, cv in ct.items():
+            if not isinstance(cv, dict):
+                rd.problem(f"controller.{cname}", f"expected a table [controller.{cname}], got {_describe(cv)}")
+            else:
+                controller[cname] = cv
+
+    # --- replay
+    replay = None
+    if "replay" in data:
+        rp = section("replay")
+        csv = rd.string(rp, "csv", "replay", required=True)
+        if csv is not None:
+            p = Path(csv)
+            replay = p if p.is_absolute() else (path.parent / p)
+            if not replay.is_file():
+                rd.problem("replay.csv", f"file '{replay}' not found; expected a CSV with columns t_s, tau_u_N, tau_v_N, tau_r_Nm (paths are relative to the scenario file)")
+
+    if rd.problems:
+        raise ScenarioError(str(path), rd.problems)
+    return Scenario(
+        name=name,
+        source=path,
+        description=description,
+        origin=origin,
+        sampling_time_s=float(sampling_time),  # type: ignore[arg-type]
+        duration_s=float(duration),  # type: ignore[arg-type]
+        seed=int(seed),  # type: ignore[arg-type]
+        scale=scale,
+        environment=env,
+        vessel_type=vessel_type,  # type: ignore[arg-type]
+        vessels=tuple(vessels),
+        tasks=tuple(tasks),
+        obstacles=tuple(obstacles),
+        berths=berths,
+        lanes=lanes,
+        requests=tuple(requests),
+        scheduling=scheduling,
+        fleet=fleet,
+        controller=controller,
+        replay_csv=replay,
+    )
+
+
+def _or(v, d):
+    return d if v is None else v
+
+
+def _route(rd: _Reader, wp: np.ndarray | None, kp: str, names) -> Route | None:
+    if wp is None:
+        return None
+    if len(wp) < 2:
+        rd.problem(kp, f"route has {len(wp)} point(s); expected at least two waypoints")
+        return None
+    d = np.hypot(*np.diff(wp, axis=0).T)
+    if np.any(d <= 0):
+        j = int(np.flatnonzero(d <= 0)[0])
+        rd.problem(kp, f"points {j} and {j + 1} coincide; expected consecutive waypoints to differ")
+        return None
+    return Route(wp, names)
+
+
+def _berth_position(rd: _Reader, b: dict, where: str, origin, origin_given: bool):
+    """(position, lat, lon) of a berth or junction table: position = [x, y] or lat_deg + lon_deg."""
+    has_l = "position" in b
+    has_g = "lat_deg" in b or "lon_deg" in b
+    if has_l and has_g:
+        rd.problem(f"{where}.position", "give either position (local metres) or lat_deg/lon_deg, not both")
+        return None, None, None
+    if has_l:
+        p = rd.vector(b, "position", where, 2)
+        if p is None:
+            return None, None, None
+        lat = lon = None
+        if origin is not None:
+            la, lo = local_to_geodetic(p[0], p[1], origin[0], origin[1])
+            lat, lon = float(la), float(lo)
+        return p, lat, lon
+    if has_g:
+        lat = rd.number(b, "lat_deg", where, required=True, minimum=-90.0, maximum=90.0)
+        lon = rd.number(b, "lon_deg", where, required=True, minimum=-180.0, maximum=180.0)
+        if lat is None or lon is None:
+            return None, None, None
+        if origin is None:
+            if not origin_given:
+                rd.problem(f"{where}.lat_deg", "lat/lon given but the file has no [origin]; expected [origin] lat_deg/lon_deg")
+            return None, None, None
+        e, n = geodetic_to_local(lat, lon, origin[0], origin[1])
+        return np.array([float(e), float(n)]), lat, lon
+    rd.problem(f"{where}.position", "missing coordinates; expected position = [x, y] or lat_deg and lon_deg")
+    return None, None, None
+
+
+def _vessel_type(rd: _Reader, vt: dict, present: bool, scale: FroudeScale) -> VesselType | None:
+    where = "vessel_type"
+    if not present:
+        rd.problem(where, "missing section; expected [vessel_type] with limits")
+        return None
+    pname = rd.string(vt, "params", where, default="cybership2")
+    base = None
+    if pname is not None:
+        if pname not in PARAM_SETS:
+            near = difflib.get_close_matches(pname, list(PARAM_SETS), n=1, cutoff=0.5)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            rd.problem(f"{where}.params", f"unknown parameter set '{pname}'{hint}; expected one of {', '.join(PARAM_SETS)}")
+        else:
+            base = PARAM_SETS[pname].to_full_scale(scale)
+    ov = rd.table(vt, "overrides", where)
+    if ov and base is not None:
+        names = tuple(f.name for f in fields(VesselParams))
+        rd.check_keys(ov, f"{where}.overrides", names)
+        changes = {}
+        for k in ov:
+            if k in names:
+                v = rd.number(ov, k, f"{where}.overrides")
+                if v is not None:
+                    changes[k] = v
+        try:
+            base = replace(base, **changes)
+        except ValueError as exc:
+            rd.problem(f"{where}.overrides", f"{exc}; expected a physical parameter set")
+            base = None
+    length = rd.number(vt, "length_m", where, positive=True)
+    if base is not None and length is not None:
+        base = replace(base, length=length)
+    cap = rd.number(vt, "capacity_teu", where, default=0.0, minimum=0.0)
+    mc = rd.number(vt, "container_mass_kg", where, default=0.0, minimum=0.0)
+
+    limits = None
+    has_full, has_model = "limits" in vt, "limits_model" in vt
+    if has_full and has_model:
+        rd.problem(f"{where}.limits", "give either limits (full scale) or limits_model (model scale), not both")
+    elif not has_full and not has_model:
+        rd.problem(f"{where}.limits", "missing; expected [vessel_type.limits] with nu_min, nu_max, tau_min, tau_max (full scale SI)")
+    else:
+        key = "limits" if has_full else "limits_model"
+        lt = rd.table(vt, key, where)
+        if lt is not None:
+            kp = f"{where}.{key}"
+            rd.check_keys(lt, kp, KEYS["limits"])
+            vecs = {k: rd.vector(lt, k, kp, 3, required=True) for k in KEYS["limits"]}
+            if all(v is not None for v in vecs.values()):
+                if has_model:
+                    nu_f = np.array([scale.factor("speed"), scale.factor("speed"), scale.factor("yaw_rate")])
+                    tau_f = np.array([scale.factor("force"), scale.factor("force"), scale.factor("moment")])
+                    vecs = {k: v * (nu_f if k.startswith("nu") else tau_f) for k, v in vecs.items()}
+                bad = False
+                for lo, hi in (("nu_min", "nu_max"), ("tau_min", "tau_max")):
+                    for c in range(3):
+                        if vecs[lo][c] > vecs[hi][c]:
+                            rd.problem(f"{kp}.{lo}", f"component {c} ({_fmt(vecs[lo][c])}) is above {hi} ({_fmt(vecs[hi][c])}); expected {lo} <= {hi}")
+                            bad = True
+                if vecs["tau_max"][0] <= 0:
+                    rd.problem(f"{kp}.tau_max", "surge force limit must be positive; expected tau_max[0] > 0")
+                    bad = True
+                if vecs["nu_max"][0] <= 0:
+                    rd.problem(f"{kp}.nu_max", "surge speed limit must be positive; expected nu_max[0] > 0")
+                    bad = True
+                if not bad:
+                    limits = Limits(vecs["nu_min"], vecs["nu_max"], vecs["tau_min"], vecs["tau_max"])
+    if base is None or limits is None or cap is None or mc is None:
+        return None
+    return VesselType(params=base, limits=limits, length_m=float(base.length), capacity_teu=cap, container_mass_kg=mc)
+
+
+def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float | None) -> SchedulingSettings | None:
+    where = "scheduling"
+    umin = rd.number(st, "speed_min_mps", where, positive=True)
+    umax = rd.number(st, "speed_max_mps", where, positive=True)
+    levels = None
+    if "speed_levels_mps" in st and "speed_levels" in st:
+        rd.problem(f"{where}.speed_levels", "give either speed_levels (a count n_u) or speed_levels_mps (the speeds), not both")
+    elif "speed_levels_mps" in st:
+        sl = st["speed_levels_mps"]
+        if not isinstance(sl, list) or not sl or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in sl):
+            rd.problem(f"{where}.speed_levels_mps", f"expected a non-empty array of speeds in m/s, got {_describe(sl)}")
+        elif any(not math.isfinite(x) or x <= 0 for x in sl):
+            rd.problem(f"{where}.speed_levels_mps", f"expected positive finite speeds, got {sl}")
+        else:
+            levels = tuple(sorted(float(x) for x in sl))
+            if umin is not None and levels[0] < umin - 1e-9 or umax is not None and levels[-1] > umax + 1e-9:
+                rd.problem(f"{where}.speed_levels_mps", f"speeds {list(levels)} leave [speed_min_mps, speed_max_mps]; expected them inside")
+    else:
+        n_u = rd.integer(st, "speed_levels", where, minimum=1)
+        if n_u is None and "speed_levels" not in st:
+            rd.problem(f"{where}.speed_levels", "missing; expected speed_levels = n_u (with speed_min_mps, speed_max_mps) or speed_levels_mps = [...]")
+        elif n_u is not None:
+            if umin is None or umax is None:
+                rd.problem(f"{where}.speed_min_mps", "speed_levels needs speed_min_mps and speed_max_mps; expected both")
+            elif umax <= umin:
+                rd.problem(f"{where}.speed_max_mps", f"{_fmt(umax)} m/s is not above speed_min_mps {_fmt(umin)} m/s; expected speed_max_mps > speed_min_mps")
+            else:
+                # (7.3.3): n_u equal intervals of [u_min, u_max], each represented by its mid-point
+                edges = np.linspace(umin, umax, n_u + 1)
+                levels = tuple(float(x) for x in 0.5 * (edges[:-1] + edges[1:]))
+    cap = rd.number(st, "capacity_teu", where, positive=True)
+    cap = cap if cap is not None else capacity
+    if cap is None or cap <= 0:
+        rd.problem(f"{where}.capacity_teu", "no vessel capacity; expected capacity_teu > 0 here or in [vessel_type]")
+    service = rd.number(st, "service_time_s", where, required=True, minimum=0.0)
+    interval = rd.number(st, "berth_interval_s", where, default=0.0, minimum=0.0)
+    horizon = duration if duration is not None else float("inf")
+    wmax = rd.number(st, "max_wait_s", where, default=horizon, minimum=0.0)
+    dmax = rd.number(st, "max_delay_s", where, default=horizon, minimum=0.0)
+    tl = rd.number(st, "time_limit_s", where, positive=True)
+    gap = rd.number(st, "mip_gap", where, minimum=0.0)
+    weights = dict(THESIS_WEIGHTS)
+    wt = rd.table(st, "weights", where)
+    if wt is not None:
+        rd.check_keys(wt, f"{where}.weights", KEYS["weights"])
+        for k in wt:
+            if k in THESIS_WEIGHTS:
+                v = rd.number(wt, k, f"{where}.weights", minimum=0.0)
+                if v is not None:
+                    weights[k] = v
+    if levels is None or cap is None or cap <= 0 or None in (service, interval, wmax, dmax):
+        return None
+    return SchedulingSettings(
+        speed_levels_mps=levels,
+        capacity_teu=float(cap),
+        service_time_s=float(service),  # type: ignore[arg-type]
+        berth_interval_s=float(interval),  # type: ignore[arg-type]
+        weights=weights,
+        max_wait_s=float(wmax),  # type: ignore[arg-type]
+        max_delay_s=float(dmax),  # type: ignore[arg-type]
+        time_limit_s=tl,
+        mip_gap=gap,
+        speed_min_mps=umin if umin is not None else levels[0],
+        speed_max_mps=umax if umax is not None else levels[-1],
+    )

@@ -1,0 +1,173 @@
+"""Typed scenario objects: what a validated scenario file turns into.
+
+Everything here is full scale SI in the scenario's local east/north frame; angles are
+radians (degrees only in the file). See docs/scenario_format.md for the file format.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from waterborne.port import Berth, RectObstacle, Route
+from waterborne.vessel.model import Environment
+from waterborne.vessel.params import Limits, VesselParams
+from waterborne.vessel.scaling import FroudeScale
+
+#: The thesis's weights of (7.1), (7.34), (7.46) (ch. 7.5); defaults of [scheduling.weights].
+THESIS_WEIGHTS: dict[str, float] = {
+    "c1": 1e4, "c2": 1e-2, "c3": 1e2, "c4": 1e3, "c5": 1e8, "c6": 1e8, "c7": 100.0, "c8": 100.0, "c9": 1.0,
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class VesselType:
+    """The homogeneous fleet's hull: full-scale parameters, limits (3.3), size and cargo figures."""
+
+    params: VesselParams
+    limits: Limits
+    length_m: float
+    capacity_teu: float = 0.0
+    container_mass_kg: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class VesselSpec:
+    """One vessel: id, initial state x0 = [x, y, psi, u, v, r] (6,) and the berth it starts at."""
+
+    id: str
+    initial_state: np.ndarray
+    start_berth: str | None = None
+
+
+@dataclass(frozen=True)
+class Task:
+    """An ITT task of chapters 4-6: one route for one vessel with a departure and arrival time.
+
+    ``delay_tolerance_s`` is the acceptable delay Delta-t of ch. 4.6 (167 s there);
+    ``final_heading_rad`` the berthing heading of the final pose (4.30).
+    """
+
+    vessel: str
+    route: Route
+    departure_s: float = 0.0
+    preferred_arrival_s: float | None = None
+    delay_tolerance_s: float | None = None
+    final_heading_rad: float | None = None
+
+    @property
+    def destination(self) -> np.ndarray:
+        return self.route.end
+
+
+@dataclass(frozen=True)
+class Request:
+    """An ITT request of ch. 7.2 (Table 7.1): volume from origin berth to destination berth in a time window."""
+
+    id: str
+    origin: str
+    destination: str
+    volume_teu: float
+    release_s: float
+    due_s: float
+
+
+@dataclass(frozen=True)
+class SchedulingSettings:
+    """Settings of the ch. 7 scheduling problems (7.1)-(7.29) and (7.34)-(7.42).
+
+    ``speed_levels_mps`` are the n_u mid-points u_r of the discretised speed range (7.3.3).
+    """
+
+    speed_levels_mps: tuple[float, ...]
+    capacity_teu: float
+    service_time_s: float
+    berth_interval_s: float
+    weights: dict[str, float]
+    max_wait_s: float
+    max_delay_s: float
+    time_limit_s: float | None = None
+    mip_gap: float | None = None
+    speed_min_mps: float | None = None
+    speed_max_mps: float | None = None
+
+
+@dataclass(frozen=True)
+class FleetSettings:
+    """Coupling of ch. 3.1.2: safety distance D_s (3.8), margin alpha of D_c, arrival tolerance d_tol (3.7)."""
+
+    safety_distance_m: float = 100.0
+    comm_margin_m: float = 50.0
+    arrival_tolerance_m: float = 10.0
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario (see docs/scenario_format.md); build it with ``load_scenario``."""
+
+    name: str
+    source: Path | None
+    description: str
+    origin: tuple[float, float] | None
+    sampling_time_s: float
+    duration_s: float
+    seed: int
+    scale: FroudeScale
+    environment: Environment
+    vessel_type: VesselType
+    vessels: tuple[VesselSpec, ...] = ()
+    tasks: tuple[Task, ...] = ()
+    obstacles: tuple[RectObstacle, ...] = ()
+    berths: dict[str, Berth] = field(default_factory=dict)
+    lanes: dict[tuple[str, str], Route] = field(default_factory=dict)
+    requests: tuple[Request, ...] = ()
+    scheduling: SchedulingSettings | None = None
+    fleet: FleetSettings = field(default_factory=FleetSettings)
+    controller: dict[str, dict[str, Any]] = field(default_factory=dict)
+    replay_csv: Path | None = None
+
+    # ------------------------------------------------------------------ derived facts
+    @property
+    def sampling_time_model_s(self) -> float:
+        """T_s at model scale (the thesis quotes these: 1 s, 0.5 s, 0.6 s)."""
+        return float(self.scale.to_model(self.sampling_time_s, "time"))
+
+    def vessel(self, vessel_id: str) -> VesselSpec:
+        for v in self.vessels:
+            if v.id == vessel_id:
+                return v
+        raise KeyError(vessel_id)
+
+    def tasks_for(self, vessel_id: str) -> tuple[Task, ...]:
+        return tuple(t for t in self.tasks if t.vessel == vessel_id)
+
+    def route_between(self, a: str, b: str) -> Route:
+        """The lane from berth a to berth b (a lane b -> a is used reversed); else the straight line."""
+        if (a, b) in self.lanes:
+            return self.lanes[(a, b)]
+        if (b, a) in self.lanes:
+            return self.lanes[(b, a)].reversed()
+        pa, pb = self.berths[a].position, self.berths[b].position
+        names = (self.berths[a].name, self.berths[b].name)
+        return Route(np.vstack([pa, pb]), names)
+
+    def distance_matrix(self, ids: Sequence[str]) -> np.ndarray:
+        """Route lengths d_ij (metres) between the berths ``ids``; zero on the diagonal."""
+        n = len(ids)
+        d = np.zeros((n, n))
+        for i, a in enumerate(ids):
+            for j, b in enumerate(ids):
+                if i != j:
+                    d[i, j] = self.route_between(a, b).length
+        return d
+
+    def communication_range(self, horizon: int) -> float:
+        """D_c = 2 u_max T_s N_p + l + alpha (ch. 3.1.2) with u_max the surge limit of the vessel type."""
+        from waterborne.fleet import communication_range
+
+        u_max = float(self.vessel_type.limits.nu_max[0])
+        return communication_range(u_max, self.sampling_time_s, horizon, self.vessel_type.length_m, self.fleet.comm_margin_m)
