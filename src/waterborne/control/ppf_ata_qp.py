@@ -1,0 +1,468 @@
+"""The vessel-local QP of PPF-ATA, (4.27)–(4.29), with every binary fixed.
+
+For fixed binaries (the switching index of (4.21)–(4.22) and one obstacle face per stage
+of (4.29g)–(4.29k)) the MPC problem of one step is a convex QP in OSQP form
+
+    min ½ zᵀPz + qᵀz   s.t.  l ≤ Az ≤ u.
+
+Decision vector z, per prediction stage (i = 0 … Np−1 for inputs, i+1 for states):
+
+    Δu(i) (3)      input deviation from the seed, u = u⁰ + Δu (3.14)
+    Δx(i+1) (6)    state deviation from the seed, x = x⁰ + Δx (3.13)
+    s_l(i+1), v_l(i+1), a_l(i)   the lower-level double integrator (4.7)
+    e(i+1) (3)     the tracking error vector (4.20) in the frame the switch selects (4.22)
+
+Cost (4.28): ‖e‖²_{w4} + ‖Δu‖²_{w5} + ‖ν‖²_{w6 M/2} + ‖s_l − s^r‖²_{w7}, with ν = ν⁰ + Δν.
+``Δu`` is the argmin variable of (4.27): the deviation from the seed, i.e. from the shifted
+previous plan, which is how the thesis penalises changes of the input sequence.
+
+Constraint rows (in this order):
+
+    dynamics   Δx(i+1) = A(i)Δx(i) + B(i)Δu(i), Δx(0) = 0          (4.29a), (4.29d), (3.18)
+    lower lvl  (4.7) from x_s,l(k)
+    errors a   e(i) = G_j pose(i) + h_j − [s_l, 0, 0]  (frame j)     (4.20)
+    errors b   e(i) = G_j+1 pose(i) + h_j+1 − [s_l, 0, 0]           (4.23)–(4.26)
+    τ box      τ_min ≤ u⁰ + Δu ≤ τ_max                                (4.29e)
+    ν box      ν_min ≤ ν⁰ + Δν ≤ ν_max                                (4.29f)
+    v_l box    0 ≤ v_l ≤ u_max
+    switch     x_pj(i) ≤ l_j (stages in frame j) or ≥ l_j (in j+1)   (4.21)
+    obstacles  4 rows per obstacle slot per stage, a_f·r(i) ≥ b_f + d_s for the chosen face (4.29g–k)
+
+A binary choice only moves bounds: the "errors a/b" rows of a stage are equalities for the
+frame the switch selects and free (±∞) for the other; a face row is active or free. So the
+sparsity and values of A are the same for every binary choice of a step, and the structured
+search of :mod:`waterborne.control.ppf_ata` re-solves with new bounds only (no new
+factorisation).
+
+Units: z is in Froude model-scale units (the weights (4.31) are the thesis's model-scale
+numbers); :attr:`LocalQP.z_scale` gives the full-scale value of one unit of each entry and
+``pos_sel @ z + pos_off`` the predicted positions in full-scale metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from waterborne.vessel.model import NU, NX, PSI, U, X, Y
+from waterborne.vessel.scaling import FroudeScale
+
+INF = np.inf
+#: Quantities of the state and input entries, for Froude scaling.
+STATE_QUANTITIES = ("length", "length", "angle", "speed", "speed", "yaw_rate")
+INPUT_QUANTITIES = ("force", "force", "moment")
+
+
+@dataclass(frozen=True)
+class MPCWeights:
+    """w4 (3,), w5 (3,), w6 (3,), w7 of (4.28); defaults (4.31). Model-scale units."""
+
+    w4: tuple[float, float, float] = (1000.0, 1000.0, 100.0)
+    w5: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    w6: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    w7: float = 100.0
+
+
+@dataclass
+class StepProblem:
+    """Everything one step's QP depends on, full scale SI (the layout scales).
+
+    ``frame_a`` / ``frame_b``: (G (3,3), h (3,)) error maps of (4.20) for segment j and
+    j+1 (``frame_b`` None on the last segment); ``switch_row``: (t (2,), l_j − t·w_j) so
+    that x_pj(i) − l_j = t·r(i) − bound; ``obstacles``: list of (A (4,2), b (4,)) half-planes
+    of the enlarged rectangles (inside ⇔ A r < b) in the slots of the layout.
+    """
+
+    seed_x: np.ndarray  # (Np+1, 6)
+    seed_u: np.ndarray  # (Np, 3)
+    A: np.ndarray  # (Np, 6, 6)
+    B: np.ndarray  # (Np, 6, 3)
+    s_l0: float
+    v_l0: float
+    s_ref: np.ndarray  # (Np,)
+    frame_a: tuple[np.ndarray, np.ndarray]
+    frame_b: tuple[np.ndarray, np.ndarray] | None
+    switch_row: tuple[np.ndarray, float] | None
+    obstacles: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+
+
+@dataclass
+class LocalQP:
+    """One vessel's QP with its binaries fixed, OSQP form (model-scale z)."""
+
+    P: sp.csc_matrix  # upper triangle
+    q: np.ndarray
+    A: sp.csc_matrix
+    l: np.ndarray
+    u: np.ndarray
+    pos_sel: sp.csc_matrix  # (2Np, nz)
+    pos_off: np.ndarray  # (2Np,) full-scale metres: r = pos_sel @ z + pos_off, [x1, y1, x2, y2, ...]
+    z_scale: np.ndarray  # (nz,)
+    layout: "QPLayout"
+    switch_index: int  # m: stages 1..m in frame j, m+1..Np in frame j+1 (Np: no switch)
+    faces: dict[tuple[int, int], int]  # (slot, stage i-1) -> face index 0..3
+    constant: float = 0.0  # cost terms independent of z
+
+    def inputs(self, z: np.ndarray, seed_u: np.ndarray) -> np.ndarray:
+        """Full-scale τ(i|k) = u⁰ + Δu, (Np, 3)."""
+        return self.layout.inputs(z, seed_u)
+
+
+class QPLayout:
+    """Index arithmetic, the fixed sparsity pattern and the value assembly of the local QP.
+
+    Build once per (horizon, obstacle slots, weights, mass matrix, limits); then
+    :meth:`assemble` fills values for a step and :meth:`bounds` the bounds for a choice of
+    binaries.
+    """
+
+    def __init__(
+        self,
+        horizon: int,
+        ts: float,
+        scale: FroudeScale,
+        mass_matrix: np.ndarray,
+        nu_min: np.ndarray,
+        nu_max: np.ndarray,
+        tau_min: np.ndarray,
+        tau_max: np.ndarray,
+        u_max: float,
+        weights: MPCWeights = MPCWeights(),
+        n_obstacle_slots: int = 0,
+    ) -> None:
+        Np = self.Np = int(horizon)
+        self.n_slots = int(n_obstacle_slots)
+        self.scale = scale
+        self.sx = np.array([scale.factor(q) for q in STATE_QUANTITIES])
+        self.su = np.array([scale.factor(q) for q in INPUT_QUANTITIES])
+        self.L = scale.factor("length")
+        self.V = scale.factor("speed")
+        self.ts = float(ts) / scale.factor("time")  # model-scale T_s
+        self.M = np.asarray(mass_matrix, float) / scale.factor("mass")  # model-scale M (entries: mass, mass·length, inertia)
+        # M = [[m11, 0, 0], [0, m22, m23], [0, m32, m33]]: m23 scales as mass·length, m33 as inertia
+        self.M[1, 2] = mass_matrix[1, 2] / scale.factor("mass_length")
+        self.M[2, 1] = mass_matrix[2, 1] / scale.factor("mass_length")
+        self.M[2, 2] = mass_matrix[2, 2] / scale.factor("inertia")
+        self.nu_min = np.asarray(nu_min, float) / self.sx[3:]
+        self.nu_max = np.asarray(nu_max, float) / self.sx[3:]
+        self.tau_min = np.asarray(tau_min, float) / self.su
+        self.tau_max = np.asarray(tau_max, float) / self.su
+        self.u_max = float(u_max) / self.V
+        self.weights = weights
+        # variable offsets
+        self.o_du, self.o_dx = 0, 3 * Np
+        self.o_sl, self.o_vl, self.o_al = 9 * Np, 10 * Np, 11 * Np
+        self.o_e = 12 * Np
+        self.nz = 15 * Np
+        # row offsets
+        self.r_dyn, self.r_di, self.r_ea, self.r_eb = 0, 6 * Np, 8 * Np, 11 * Np
+        self.r_tau, self.r_nu, self.r_vl, self.r_sw = 14 * Np, 17 * Np, 20 * Np, 21 * Np
+        self.r_obs = 22 * Np
+        self.nrows = 22 * Np + 4 * self.n_slots * Np
+        self._build_pattern()
+        self._build_cost()
+
+    # ------------------------------------------------------------------ indices
+    def du(self, i: int, c: int) -> int:
+        return self.o_du + 3 * i + c
+
+    def dx(self, i: int, c: int) -> int:
+        """Δx(i+1) entry c."""
+        return self.o_dx + 6 * i + c
+
+    @property
+    def z_scale(self) -> np.ndarray:
+        Np = self.Np
+        zs = np.ones(self.nz)
+        zs[self.o_du : self.o_dx] = np.tile(self.su, Np)
+        zs[self.o_dx : self.o_sl] = np.tile(self.sx, Np)
+        zs[self.o_sl : self.o_vl] = self.L
+        zs[self.o_vl : self.o_al] = self.V
+        zs[self.o_al : self.o_e] = self.scale.factor("acceleration")
+        zs[self.o_e : self.nz] = np.tile([self.L, self.L, 1.0], Np)
+        return zs
+
+    # ------------------------------------------------------------------ pattern
+    def _build_pattern(self) -> None:
+        Np = self.Np
+        rows: list[np.ndarray] = []
+        cols: list[np.ndarray] = []
+        ar = np.arange
+        # dynamics: +I on Δx(i+1), −A(i) on Δx(i) (i ≥ 1), −B(i) on Δu(i)
+        i6 = ar(Np)[:, None] * 6 + ar(6)[None, :]
+        rows.append(self.r_dyn + i6.ravel())
+        cols.append(self.o_dx + i6.ravel())
+        self.k_dyn_I = (0, Np * 6)
+        ii, rr, cc = np.meshgrid(ar(1, Np), ar(6), ar(6), indexing="ij")
+        rows.append((self.r_dyn + 6 * ii + rr).ravel())
+        cols.append((self.o_dx + 6 * (ii - 1) + cc).ravel())
+        ii, rr, cc = np.meshgrid(ar(Np), ar(6), ar(3), indexing="ij")
+        rows.append((self.r_dyn + 6 * ii + rr).ravel())
+        cols.append((self.o_du + 3 * ii + cc).ravel())
+        # lower level: row 2i: s(i+1) − s(i) − Ts v(i) − Ts²/2 a(i);  row 2i+1: v(i+1) − v(i) − Ts a(i)
+        for i in range(Np):
+            r0 = self.r_di + 2 * i
+            rows.append(np.array([r0, r0, r0 + 1, r0 + 1]))
+            cols.append(np.array([self.o_sl + i, self.o_al + i, self.o_vl + i, self.o_al + i]))
+            if i >= 1:
+                rows.append(np.array([r0, r0, r0 + 1]))
+                cols.append(np.array([self.o_sl + i - 1, self.o_vl + i - 1, self.o_vl + i - 1]))
+        # error rows (two frames)
+        for base in (self.r_ea, self.r_eb):
+            for i in range(Np):
+                r0 = base + 3 * i
+                e0 = self.o_e + 3 * i
+                dxx, dxy, dxp = self.dx(i, X), self.dx(i, Y), self.dx(i, PSI)
+                rows.append(np.array([r0, r0, r0, r0, r0 + 1, r0 + 1, r0 + 1, r0 + 2, r0 + 2]))
+                cols.append(np.array([e0, dxx, dxy, self.o_sl + i, e0 + 1, dxx, dxy, e0 + 2, dxp]))
+        # τ box, ν box, v_l box
+        rows.append(self.r_tau + ar(3 * Np))
+        cols.append(self.o_du + ar(3 * Np))
+        rows.append(self.r_nu + ar(3 * Np))
+        cols.append(np.array([self.dx(i, U + c) for i in range(Np) for c in range(3)]))
+        rows.append(self.r_vl + ar(Np))
+        cols.append(self.o_vl + ar(Np))
+        # switch rows and obstacle face rows: coefficients on Δr(i)
+        rows.append(np.repeat(self.r_sw + ar(Np), 2))
+        cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
+        for s in range(self.n_slots):
+            for f in range(4):
+                base = self.r_obs + (4 * s + f) * Np
+                rows.append(np.repeat(base + ar(Np), 2))
+                cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
+        r = np.concatenate(rows)
+        c = np.concatenate(cols)
+        order = np.lexsort((r, c))
+        self._coo_rows, self._coo_cols = r, c
+        self._order = order
+        indptr = np.zeros(self.nz + 1, dtype=np.int64)
+        np.add.at(indptr, c + 1, 1)
+        self._indptr = np.cumsum(indptr)
+        self._indices = r[order].astype(np.int64)
+        if np.any((np.diff(c[order]) == 0) & (np.diff(r[order]) == 0)):
+            raise AssertionError("duplicate entries in the QP pattern")
+        # constant part of the values (everything except A(i), B(i))
+        n = r.shape[0]
+        vals = np.zeros(n)
+        pos = 0
+        vals[pos : pos + 6 * Np] = 1.0
+        pos += 6 * Np
+        self._k_A = (pos, pos + 36 * (Np - 1))
+        pos += 36 * (Np - 1)
+        self._k_B = (pos, pos + 18 * Np)
+        pos += 18 * Np
+        ts = self.ts
+        for i in range(Np):
+            vals[pos : pos + 4] = [1.0, -ts * ts / 2.0, 1.0, -ts]
+            pos += 4
+            if i >= 1:
+                vals[pos : pos + 3] = [-1.0, -ts, -1.0]
+                pos += 3
+        self._k_err = []
+        for _base in (0, 1):
+            ks = []
+            for _i in range(Np):
+                # e_s, −G00, −G01, +1 (s_l), e_y, −G10, −G11, e_ψ, −1
+                vals[pos : pos + 9] = [1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, -1.0]
+                ks.append(pos)
+                pos += 9
+            self._k_err.append(np.array(ks))
+        vals[pos : pos + 3 * Np] = 1.0
+        pos += 3 * Np
+        vals[pos : pos + 3 * Np] = 1.0
+        pos += 3 * Np
+        vals[pos : pos + Np] = 1.0
+        pos += Np
+        self._k_sw = pos
+        pos += 2 * Np
+        self._k_obs = pos
+        pos += 2 * Np * 4 * self.n_slots
+        assert pos == n
+        self._vals0 = vals
+
+    def _build_cost(self) -> None:
+        Np, w = self.Np, self.weights
+        w6M = np.diag(w.w6) @ self.M  # ½νᵀ(w6 M)ν ⇒ Hessian w6 M (symmetrised)
+        w6M = 0.5 * (w6M + w6M.T)
+        self._w6M = w6M
+        P = sp.lil_matrix((self.nz, self.nz))
+        for i in range(Np):
+            for c in range(3):
+                P[self.du(i, c), self.du(i, c)] = 2.0 * w.w5[c]
+                P[self.o_e + 3 * i + c, self.o_e + 3 * i + c] = 2.0 * w.w4[c]
+            for a in range(3):
+                for b in range(a, 3):
+                    if w6M[a, b] != 0.0:
+                        P[self.dx(i, U + a), self.dx(i, U + b)] = w6M[a, b]
+            P[self.o_sl + i, self.o_sl + i] = 2.0 * w.w7
+        self.P = sp.csc_matrix(P)
+
+    # ------------------------------------------------------------------ values
+    def scaled_jacobians(self, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A_m = S_x⁻¹ A S_x, B_m = S_x⁻¹ B S_u: the incremental model (3.18) in model units."""
+        Am = A * (self.sx[None, None, :] / self.sx[None, :, None])
+        Bm = B * (self.su[None, None, :] / self.sx[None, :, None])
+        return Am, Bm
+
+    def assemble(self, prob: StepProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """Values for one step: (A data in CSC order, q, l_base, u_base, rhs info, constant).
+
+        ``l_base``/``u_base`` have every binary-dependent row free; :meth:`bounds` fixes them.
+        """
+        Np, L = self.Np, self.L
+        Am, Bm = self.scaled_jacobians(prob.A, prob.B)
+        vals = self._vals0.copy()
+        a0, a1 = self._k_A
+        vals[a0:a1] = -Am[1:].ravel()
+        b0, b1 = self._k_B
+        vals[b0:b1] = -Bm.ravel()
+        frames = [prob.frame_a, prob.frame_b]
+        for f, fr in enumerate(frames):
+            if fr is None:
+                continue
+            G = fr[0]
+            ks = self._k_err[f]
+            vals[ks + 1] = -G[0, 0]
+            vals[ks + 2] = -G[0, 1]
+            vals[ks + 5] = -G[1, 0]
+            vals[ks + 6] = -G[1, 1]
+        if prob.switch_row is not None:
+            t = prob.switch_row[0]
+            vals[self._k_sw : self._k_sw + 2 * Np] = np.tile(t, Np)
+        for s, (Ah, _bh) in enumerate(prob.obstacles[: self.n_slots]):
+            for f in range(4):
+                k0 = self._k_obs + (4 * s + f) * 2 * Np
+                # outside through face f ⇔ A_f r ≥ b_f (the row reversed): row −A_f r ≤ −b_f
+                vals[k0 : k0 + 2 * Np] = np.tile(Ah[f], Np)
+        data = vals[self._order]
+
+        # linear cost and the seed quantities in model units
+        xs = prob.seed_x[1:] / self.sx  # (Np, 6), states at stages 1..Np
+        nu0 = xs[:, U : U + 3]
+        q = np.zeros(self.nz)
+        w = self.weights
+        for i in range(Np):
+            q[self.dx(i, U) : self.dx(i, U) + 3] = self._w6M @ nu0[i]
+        s_ref = np.asarray(prob.s_ref, float) / L
+        q[self.o_sl : self.o_sl + Np] = -2.0 * w.w7 * s_ref
+        const = float(np.sum(0.5 * np.einsum("ij,jk,ik->i", nu0, self._w6M, nu0)) + w.w7 * np.sum(s_ref**2))
+
+        l = np.full(self.nrows, -INF)
+        u = np.full(self.nrows, INF)
+        l[self.r_dyn : self.r_dyn + 6 * Np] = 0.0
+        u[self.r_dyn : self.r_dyn + 6 * Np] = 0.0
+        s0, v0 = prob.s_l0 / L, prob.v_l0 / self.V
+        di = np.zeros(2 * Np)
+        di[0] = s0 + self.ts * v0
+        di[1] = v0
+        l[self.r_di : self.r_di + 2 * Np] = di
+        u[self.r_di : self.r_di + 2 * Np] = di
+        u0 = prob.seed_u / self.su
+        l[self.r_tau : self.r_tau + 3 * Np] = (self.tau_min[None, :] - u0).ravel()
+        u[self.r_tau : self.r_tau + 3 * Np] = (self.tau_max[None, :] - u0).ravel()
+        l[self.r_nu : self.r_nu + 3 * Np] = (self.nu_min[None, :] - nu0).ravel()
+        u[self.r_nu : self.r_nu + 3 * Np] = (self.nu_max[None, :] - nu0).ravel()
+        l[self.r_vl : self.r_vl + Np] = 0.0
+        u[self.r_vl : self.r_vl + Np] = self.u_max
+        # error-row right-hand sides per frame: e + (−G) Δpose + [s_l,0,0] = G pose⁰ + h
+        pose0 = np.column_stack([xs[:, X], xs[:, Y], xs[:, PSI]])
+        self._err_rhs = []
+        for fr in frames:
+            if fr is None:
+                self._err_rhs.append(None)
+                continue
+            G, h = fr
+            hm = np.array([h[0] / L, h[1] / L, h[2]])
+            self._err_rhs.append((pose0 @ G.T + hm).ravel())
+        if prob.switch_row is not None:
+            t, bound = prob.switch_row
+            self._sw_rhs = bound / L - xs[:, [X, Y]] @ t  # t·Δr(i) ≤ / ≥ this
+        else:
+            self._sw_rhs = None
+        self._obs_rhs = []
+        for Ah, bh in prob.obstacles[: self.n_slots]:
+            # face f active: A_f (r⁰ + Δr) ≥ b_f  ⇔  A_f Δr ≥ b_f − A_f r⁰ (outside through face f)
+            self._obs_rhs.append(bh[None, :] / L - xs[:, [X, Y]] @ Ah.T)  # (Np, 4)
+        return data, q, l, u, pose0, const
+
+    def bounds(
+        self, l: np.ndarray, u: np.ndarray, switch_index: int, faces: dict[tuple[int, int], int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds for a binary choice (after :meth:`assemble` of the same step).
+
+        ``switch_index`` m: stages 1..m use frame j (b_p = 1 of (4.21)), m+1..Np frame j+1.
+        ``faces``: (slot, i) -> f, the face the stage-(i+1) position lies beyond.
+        """
+        Np = self.Np
+        l = l.copy()
+        u = u.copy()
+        ra, rb = self._err_rhs
+        m = Np if rb is None else int(switch_index)
+        ka = slice(self.r_ea, self.r_ea + 3 * m)
+        l[ka] = ra[: 3 * m]
+        u[ka] = ra[: 3 * m]
+        if m < Np:
+            kb = slice(self.r_eb + 3 * m, self.r_eb + 3 * Np)
+            l[kb] = rb[3 * m :]
+            u[kb] = rb[3 * m :]
+        if self._sw_rhs is not None:
+            sw = self._sw_rhs
+            u[self.r_sw : self.r_sw + m] = sw[:m]
+            l[self.r_sw + m : self.r_sw + Np] = sw[m:]
+        for (s, i), f in faces.items():
+            r = self.r_obs + (4 * s + f) * Np + i
+            l[r] = self._obs_rhs[s][i, f]
+        return l, u
+
+    # ------------------------------------------------------------------ outputs
+    def a_matrix(self, data: np.ndarray) -> sp.csc_matrix:
+        return sp.csc_matrix((data, self._indices.copy(), self._indptr.copy()), shape=(self.nrows, self.nz))
+
+    def position_selector(self, seed_x: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
+        """pos_sel (2Np, nz), pos_off (2Np,): full-scale r(i|k) = r⁰(i) + L·Δr_model(i), i = 1..Np."""
+        Np = self.Np
+        rows = np.arange(2 * Np)
+        cols = np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)])
+        sel = sp.csc_matrix((np.full(2 * Np, self.L), (rows, cols)), shape=(2 * Np, self.nz))
+        return sel, np.asarray(seed_x[1:, :2], float).ravel()
+
+    def inputs(self, z: np.ndarray, seed_u: np.ndarray) -> np.ndarray:
+        du = z[self.o_du : self.o_dx].reshape(self.Np, NU) * self.su
+        return np.asarray(seed_u, float) + du
+
+    def states(self, z: np.ndarray, seed_x: np.ndarray) -> np.ndarray:
+        """Predicted x(i|k), i = 1..Np, full scale."""
+        dx = z[self.o_dx : self.o_sl].reshape(self.Np, NX) * self.sx
+        return np.asarray(seed_x[1:], float) + dx
+
+    def lower_level(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(s_l(1..Np), v_l(1..Np)) full scale."""
+        return z[self.o_sl : self.o_vl] * self.L, z[self.o_vl : self.o_al] * self.V
+
+    def errors(self, z: np.ndarray) -> np.ndarray:
+        """e(i|k), i = 1..Np, full scale (m, m, rad)."""
+        return z[self.o_e : self.nz].reshape(self.Np, 3) * np.array([self.L, self.L, 1.0])
+
+
+def build_local_qp(
+    layout: QPLayout,
+    problem: StepProblem,
+    switch_index: int | None = None,
+    faces: dict[tuple[int, int], int] | None = None,
+) -> LocalQP:
+    """The QP (4.27)–(4.29) of one vessel and step with the binaries fixed (OSQP form).
+
+    ``switch_index`` defaults to Np (no switch inside the horizon), ``faces`` to none.
+    This is the local problem the fleet MPC (ch. 5) couples through ``pos_sel``/``pos_off``.
+    """
+    m = layout.Np if switch_index is None else int(switch_index)
+    fc = {} if faces is None else dict(faces)
+    data, q, l, u, _pose0, const = layout.assemble(problem)
+    l, u = layout.bounds(l, u, m, fc)
+    sel, off = layout.position_selector(problem.seed_x)
+    return LocalQP(
+        P=layout.P.copy(), q=q, A=layout.a_matrix(data), l=l, u=u, pos_sel=sel, pos_off=off,
+        z_scale=layout.z_scale, layout=layout, switch_index=m, faces=fc, constant=const,
+    )
