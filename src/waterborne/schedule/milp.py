@@ -529,7 +529,7 @@ def decode(inst: ITTInstance, model: MilpModel, xval: np.ndarray) -> Schedule:
             if L[i] == L[j]:
                 u = None
             visits.append(Visit(j, arr, st, st + float(s[j]), load, u))
-            load += q[j]
+            load += float(q[j])
             i = j
         if len(visits) == 1:
             # an unused vessel: its start time is meaningless in the model

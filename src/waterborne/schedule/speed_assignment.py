@@ -1,0 +1,321 @@
+"""Real-time speed assignment (7.34)-(7.42): routes fixed, re-decide speeds, times, berth order.
+
+Given each vessel's remaining node list N_v(k), where it stands now (distance left on its
+current leg, or being served at a berth) and its load, solve
+
+    min  c3 sum u_l^2 d_l + c4 sum_v (last departure_v - now_v) + c5 sum w + c6 sum d   (7.34)
+    s.t. a_next = max(a_i, t_i,min) + s_i + d_l / u_l along every route              (7.35)
+         t_min - w <= a,  service end <= t_max + d,  0 <= w <= w_max, 0 <= d <= d_max  (7.36)-(7.38)
+         I_ij + I_ji = 1 for nodes i, j of different vessels at one berth             (7.39)
+         I_ij = 1  =>  departure_i + T <= a_j                                         (7.40)
+         u_min <= u_l <= u_max                                                        (7.41)
+
+with the I_ij the only binaries (7.42). Speeds are continuous by default: the leg's travel
+time tau_l = d_l / u_l is the variable and its energy u_l^2 d_l = d_l^3 / tau_l^2 (convex in
+tau) is bounded from below by tangent cuts, so the model is an MILP; the reported energy is
+evaluated at the chosen speed. ``speeds="discrete"`` instead picks one of the levels (7.21)
+per leg with binaries, which makes the result consistent with the scheduling MILP; that is
+the exact timing/speed/berth-interval repair of a heuristic's routes.
+
+The matrices are assembled as coordinate arrays and passed to HiGHS in one ``passModel``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from waterborne.errors import WaterborneError
+from waterborne.schedule.backends import HighsBackend, ModelBuilder
+from waterborne.schedule.instance import START, ITTInstance
+from waterborne.schedule.result import Schedule, ScheduleResult, VesselSchedule, Visit, schedule_cost
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class VesselState:
+    """Where a vessel stands at ``time_s`` with respect to the first node of its remaining route.
+
+    - sailing (``at_berth=False``): ``remaining_distance_m`` left to that node's berth
+      (projected position on the current leg, ch. 7.4.2);
+    - at the berth (``at_berth=True``): it arrived at ``arrival_s``; if ``service_elapsed_s``
+      > 0 its service started ``service_elapsed_s`` ago, otherwise it is waiting.
+    ``load_teu`` is the load on board on arrival at that node (before its service).
+    """
+
+    time_s: float
+    remaining_distance_m: float = 0.0
+    at_berth: bool = False
+    arrival_s: float | None = None
+    service_elapsed_s: float = 0.0
+    load_teu: float = 0.0
+
+
+def _tangent_points(u_lo: float, u_hi: float, n: int) -> np.ndarray:
+    return np.linspace(u_lo, u_hi, n)
+
+
+def build_speed_assignment(
+    inst: ITTInstance,
+    routes: Sequence[Sequence[int]],
+    state: Sequence[VesselState | None] | None = None,
+    *,
+    speeds: str = "continuous",
+    n_tangents: int = 12,
+    relax_windows: bool = False,
+    vessels: Sequence[int] | None = None,
+):
+    """Builder of (7.34)-(7.42): returns the MilpModel (``meta`` holds the decoding maps).
+
+    ``routes[k]`` lists the remaining request nodes of vessel ``vessels[k]`` (default: k);
+    ``state[k]`` is its :class:`VesselState`, or None for a vessel at its start berth with a
+    free departure time (the initial schedule). ``relax_windows`` drops w_max and d_max.
+    """
+    if speeds not in ("continuous", "discrete"):
+        raise WaterborneError(f"speeds={speeds!r}: expected 'continuous' or 'discrete'")
+    Kr = len(routes)
+    vessels = list(range(Kr)) if vessels is None else list(vessels)
+    if len(vessels) != Kr:
+        raise WaterborneError("assign_speeds: one vessel index per route expected")
+    if state is None:
+        state = [None] * Kr
+    if len(state) != Kr:
+        raise WaterborneError(f"assign_speeds: {Kr} routes but {len(state)} states")
+    w = inst.weights
+    L = inst.node_berth
+    s_node = inst.node_service
+    rel = inst.node_release
+    due = inst.node_due
+    lev = np.asarray(inst.speed_levels_mps, float)
+    u_lo, u_hi = inst.speed_range_mps
+    if speeds == "discrete":
+        u_lo, u_hi = float(lev[0]), float(lev[-1])
+    wmax = math.inf if relax_windows else inst.max_wait_s
+    dmax = math.inf if relax_windows else inst.max_delay_s
+    T = inst.berth_interval_s
+    H = inst.horizon_s + 10 * T + float(np.max(inst.distance_m, initial=0.0)) / u_lo * (inst.n_nodes + 1)
+    if relax_windows:
+        H *= 4
+    ug = _tangent_points(u_lo, u_hi, n_tangents)
+    mb = ModelBuilder()
+    # per vessel: slots (node, a col, sigma col, s) and legs
+    plan = []
+    stays: dict[int, list[tuple[int, int, int, float, int]]] = {}  # berth -> (vessel k, a, sig, s, node)
+    for k, (route, st) in enumerate(zip(routes, state)):
+        v = vessels[k]
+        route = [int(i) for i in route]
+        if not route and st is not None:
+            plan.append(None)
+            continue
+        entries = []
+        now = inst.start_time_s if st is None else float(st.time_s)
+        if st is None:
+            # start node: free departure t_o >= start time
+            t0 = mb.var(f"t[{v}]", inst.start_time_s, H)
+            entries.append(("start", v, t0, t0, 0.0))
+            prev_sig, prev_s, prev_berth = t0, 0.0, int(inst.start_berth[v])
+            first_leg = None
+        else:
+            t0 = None
+            prev_sig = prev_s = prev_berth = None
+            first_leg = st
+        legs = []
+        for pos, node in enumerate(route):
+            kind = inst.node_kind(node)
+            if kind == START:
+                raise WaterborneError(f"route of vessel {inst.vessel_ids[v]} contains a start node")
+            lo_a = -math.inf if relax_windows else rel[node] - wmax
+            a = mb.var(f"a[{v},{node}]", lo_a, H)
+            sg = mb.var(f"sigma[{v},{node}]", rel[node], H)
+            dl = mb.var(f"delay[{v},{node}]", 0.0, dmax, cost=w.c6)
+            mb.row([(sg, 1.0), (a, -1.0)], 0.0, wmax, f"wait[{v},{node}]")
+            mb.cost[sg] += w.c5
+            mb.cost[a] -= w.c5
+            mb.row([(dl, 1.0), (sg, -1.0)], s_node[node] - due[node], math.inf, f"delay_def[{v},{node}]")
+            if pos == 0 and first_leg is not None:
+                fs = first_leg
+                if fs.at_berth:
+                    arr = fs.time_s if fs.arrival_s is None else float(fs.arrival_s)
+                    mb.lo[a] = mb.hi[a] = arr
+                    mb.lo[a] = min(mb.lo[a], arr)
+                    if fs.service_elapsed_s > 0:
+                        st0 = fs.time_s - fs.service_elapsed_s
+                        mb.lo[sg] = mb.hi[sg] = st0
+                    else:
+                        mb.lo[sg] = max(mb.lo[sg], fs.time_s)
+                    # already at the berth: windows on the past are not re-decided
+                    mb.lo[sg] = min(mb.lo[sg], mb.hi[sg])
+                    mb.r_hi[-2] = math.inf  # wait row: the wait already happened
+                    legs.append(None)
+                else:
+                    dist = float(fs.remaining_distance_m)
+                    legs.append(_leg(mb, inst, v, -1, node, dist, None, a, fs.time_s, 0.0, speeds, lev, ug, u_lo, u_hi))
+            else:
+                dist = float(inst.distance_m[prev_berth, L[node]])
+                legs.append(_leg(mb, inst, v, prev_node if pos else v, node, dist, prev_sig, a, None, prev_s, speeds, lev, ug, u_lo, u_hi))
+            entries.append(("node", node, a, sg, float(s_node[node])))
+            stays.setdefault(int(L[node]), []).append((k, a, sg, float(s_node[node]), node))
+            prev_sig, prev_s, prev_berth, prev_node = sg, float(s_node[node]), int(L[node]), node
+        if st is None and route:
+            stays.setdefault(int(inst.start_berth[v]), []).append((k, t0, t0, 0.0, v))
+        # sojourn (7.34): c4 (last departure - start), last departure = sigma_last + s_last
+        if route:
+            mb.cost[prev_sig] += w.c4
+            mb.offset += w.c4 * prev_s
+            if t0 is not None:
+                mb.cost[t0] -= w.c4
+            else:
+                mb.offset -= w.c4 * now
+        elif t0 is not None:
+            mb.hi[t0] = inst.start_time_s
+        plan.append({"vessel": v, "entries": entries, "legs": legs, "state": st})
+    # berth order between different vessels (7.39)-(7.40)
+    pairs = []
+    for b, items in stays.items():
+        for x_ in range(len(items)):
+            for y_ in range(x_ + 1, len(items)):
+                ki, ai, si, svi, ni = items[x_]
+                kj, aj, sj, svj, nj = items[y_]
+                if ki == kj:
+                    continue
+                I = mb.binary(f"I[{ni}@{vessels[ki]},{nj}@{vessels[kj]}]")
+                M = 2 * H
+                # I = 1: sigma_i + s_i + T <= a_j ; I = 0: sigma_j + s_j + T <= a_i
+                mb.row([(si, 1.0), (aj, -1.0), (I, M)], -math.inf, M - svi - T)
+                mb.row([(sj, 1.0), (ai, -1.0), (I, -M)], -math.inf, -svj - T)
+                pairs.append((I, ki, ni, kj, nj))
+    model = mb.build({"plan": plan, "pairs": pairs, "speeds": speeds})
+    return model
+
+
+def _leg(mb, inst, v, i, j, dist, prev_sig, a_col, fixed_dep, prev_s, speeds, lev, ug, u_lo, u_hi):
+    """One leg into node j: a_j = departure + tau; returns (kind, columns) for decoding."""
+    w = inst.weights
+    if dist <= 0.0:
+        if prev_sig is None:
+            mb.row([(a_col, 1.0)], fixed_dep, fixed_dep)
+        else:
+            mb.row([(a_col, 1.0), (prev_sig, -1.0)], prev_s, prev_s)
+        return ("none", dist, [])
+    if speeds == "discrete":
+        cols = [mb.binary(f"b[{v},{j},{r}]", w.c3 * u * u * dist) for r, u in enumerate(lev)]
+        mb.row([(c, 1.0) for c in cols], 1.0, 1.0)
+        terms = [(a_col, 1.0)] + [(c, -dist / u) for c, u in zip(cols, lev)]
+        if prev_sig is None:
+            mb.row(terms, fixed_dep, fixed_dep)
+        else:
+            mb.row(terms + [(prev_sig, -1.0)], prev_s, prev_s)
+        return ("discrete", dist, cols)
+    tau = mb.var(f"tau[{v},{j}]", dist / u_hi, dist / u_lo)
+    e = mb.var(f"energy[{v},{j}]", 0.0, math.inf, cost=w.c3)
+    # tangents of g(tau) = d^3 / tau^2 at tau_k = d / u_k:  e >= g(tau_k) + g'(tau_k)(tau - tau_k)
+    for u in ug:
+        tk = dist / u
+        g = dist ** 3 / tk ** 2
+        gp = -2.0 * dist ** 3 / tk ** 3
+        mb.row([(e, 1.0), (tau, -gp)], g - gp * tk, math.inf)
+    if prev_sig is None:
+        mb.row([(a_col, 1.0), (tau, -1.0)], fixed_dep, fixed_dep)
+    else:
+        mb.row([(a_col, 1.0), (tau, -1.0), (prev_sig, -1.0)], prev_s, prev_s)
+    return ("continuous", dist, [tau])
+
+
+def _decode(inst: ITTInstance, model, x: np.ndarray, routes, state) -> Schedule:
+    lev = np.asarray(inst.speed_levels_mps, float)
+    q = inst.node_load
+    out = {}
+    for k, p in enumerate(model.meta["plan"]):
+        if p is None:
+            continue
+        v = p["vessel"]
+        st = p["state"]
+        visits = []
+        if st is None:
+            t0 = float(x[p["entries"][0][2]])
+            visits.append(Visit(node=v, arrival_s=t0, service_start_s=t0, departure_s=t0))
+            load = 0.0
+            nodes = p["entries"][1:]
+        else:
+            t = float(st.time_s)
+            visits.append(Visit(node=v, arrival_s=t, service_start_s=t, departure_s=t))
+            load = float(st.load_teu)
+            nodes = p["entries"]
+        for (tag, node, a, sg, sv), leg in zip(nodes, p["legs"]):
+            speed = None
+            if leg is not None:
+                kind, dist, cols = leg
+                if kind == "discrete":
+                    r = int(np.argmax([x[c] for c in cols]))
+                    speed = float(lev[r])
+                elif kind == "continuous":
+                    speed = dist / float(x[cols[0]])
+            arr, st_ = float(x[a]), float(x[sg])
+            visits.append(Visit(node, arr, st_, st_ + sv, load, speed))
+            load += float(q[node])
+        out[v] = VesselSchedule(vessel=v, visits=tuple(visits))
+    vs_all = []
+    for v in range(inst.n_vessels):
+        if v in out:
+            vs_all.append(out[v])
+        else:
+            t0 = inst.start_time_s
+            vs_all.append(VesselSchedule(v, (Visit(v, t0, t0, t0),)))
+    return Schedule(vessels=tuple(vs_all))
+
+
+_BACKEND = HighsBackend()
+
+
+def assign_speeds(
+    inst: ITTInstance,
+    routes: Sequence[Sequence[int]],
+    state: Sequence[VesselState | None] | None = None,
+    *,
+    speeds: str = "continuous",
+    vessels: Sequence[int] | None = None,
+    time_limit_s: float | None = 5.0,
+    n_tangents: int = 12,
+) -> ScheduleResult:
+    """Solve (7.34)-(7.42) for fixed routes; see :func:`build_speed_assignment` for arguments.
+
+    Returns a :class:`ScheduleResult`; its schedule has one entry per fleet vessel (vessels
+    without a route stay at their start). With a ``state`` the first visit of a vessel
+    stands for its position at ``state.time_s``, not for a berth stay. If the windows
+    cannot be kept (a vessel already too late), the problem is solved again without
+    w_max/d_max and the result says so in ``message`` (status stays "optimal"/"feasible").
+    """
+    t0 = time.perf_counter()
+    model = build_speed_assignment(inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels)
+    sol = _BACKEND.solve(model, time_limit_s, 1e-6)
+    msg = ""
+    if sol.x is None and sol.status in ("infeasible", "no_solution"):
+        model = build_speed_assignment(
+            inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels, relax_windows=True
+        )
+        sol = _BACKEND.solve(model, time_limit_s, 1e-6)
+        msg = "windows relaxed: the maximum wait or delay cannot be kept"
+        log.info("speed assignment: %s", msg)
+    size = {"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer}
+    if sol.x is None:
+        return ScheduleResult(sol.status, None, None, None, None, time.perf_counter() - t0, "highs/speed", {}, sol.message, size)
+    sched = _decode(inst, model, sol.x, routes, state)
+    terms = schedule_cost(inst, sched) if state is None or all(s is None for s in state) else {}
+    return ScheduleResult(
+        status=sol.status,
+        schedule=sched,
+        objective=sol.objective,
+        bound=sol.bound,
+        mip_gap=sol.mip_gap,
+        solve_time_s=time.perf_counter() - t0,
+        solver=f"highs/speed-{speeds}",
+        cost_terms=terms,
+        message=msg or sol.message,
+        model_size=size,
+    )
