@@ -1,0 +1,676 @@
+"""Large-neighbourhood search for ITT scheduling at scale (50-500 requests, 5-50 vessels).
+
+Same problem and objective as the MILP (7.1)-(7.29), solved in two layers:
+
+1. **Routes** (which vessel serves which request, in which order) by a ruin-and-recreate
+   large-neighbourhood search of our own. A candidate route is judged by an exact
+   feasibility test of the timing rules of one vessel and a proxy cost:
+
+   - timing: with speeds u in [u_min, u_max] (7.19), a leg of length d takes
+     tau in [d/u_max, d/u_min] (zero for a zero-length leg, (7.23)); service starts
+     S_j in [max(a_j, t_j,min), a_j + w_max] (7.10)-(7.11) and must end by
+     t_j,max (+ d_max when delays are allowed) (7.12); departure S_j + s_j (7.9).
+     Departure times reachable after a prefix of the route form an interval, so
+     feasibility is an O(length) interval propagation; the departures from which a
+     suffix stays feasible form an interval too, which makes a pickup/delivery insertion
+     test O(1) per position pair on top of an O(length) scan;
+   - capacity 0 <= y <= Q at every node (7.16)-(7.18), pickup before delivery on the same
+     vessel (7.3), (7.8);
+   - proxy cost: c1 per vessel used + c2 sum (m + m_c y_j) d_ij (exact for the route)
+     + c3 sum u_min^2 d_ij (a lower bound of the speed term (7.21)); the sojourn, waiting
+     and delay terms and the berth intervals are left to layer 2.
+
+2. **Times, speeds and berth order** with the routes fixed: the real-time speed
+   assignment :func:`waterborne.schedule.assign_speeds` ((7.34)-(7.42), an exact small
+   MILP over the berth-order binaries I_ij only), which also enforces the berth safety
+   interval T between different vessels (7.13)-(7.15). The objective of a finished
+   schedule is (7.1) evaluated by :func:`waterborne.schedule.result.schedule_cost`.
+
+The LNS keeps a pool of the best distinct route sets by proxy cost; the exact layer
+evaluates them (best first, and during the search on small instances) and the schedule
+with the lowest (7.1) cost that passes :func:`waterborne.schedule.validate_schedule` is
+returned.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from waterborne.errors import WaterborneError
+from waterborne.schedule.instance import ITTInstance
+from waterborne.schedule.result import Schedule, ScheduleResult, empty_schedule, schedule_cost
+
+log = logging.getLogger(__name__)
+
+INF = math.inf
+_EPS = 1e-7
+#: proxy penalty per request left unserved (far above any real route cost)
+UNSERVED_PENALTY = 1e15
+
+
+class RouteModel:
+    """Per-node data of an instance and the single-vessel timing/capacity rules.
+
+    Nodes are numbered as in :class:`ITTInstance` (starts 0..K-1, pickups K+r,
+    deliveries K+n+r). ``allow_delay`` uses the soft latest end t_max + d_max of (7.12);
+    otherwise the route must meet every due time.
+    """
+
+    def __init__(self, inst: ITTInstance, allow_delay: bool = False, speed_range: tuple[float, float] | None = None):
+        self.inst = inst
+        self.K, self.n = inst.n_vessels, inst.n_requests
+        self.berth = [int(b) for b in inst.node_berth]
+        self.load = [float(x) for x in inst.node_load]
+        self.service = [float(x) for x in inst.node_service]
+        self.release = [float(x) for x in inst.node_release]
+        due = inst.node_due
+        extra = inst.max_delay_s if allow_delay else 0.0
+        # latest service start so that service ends by due (+ d_max)
+        self.latest_start = [float(d + extra - s) for d, s in zip(due, inst.node_service)]
+        self.allow_delay = allow_delay
+        u_lo, u_hi = speed_range if speed_range is not None else inst.speed_range_mps
+        self.u_lo, self.u_hi = float(u_lo), float(u_hi)
+        D = np.asarray(inst.distance_m, dtype=float)
+        self.dist = D.tolist()
+        self.tmin = (D / self.u_hi).tolist()
+        self.tmax = (D / self.u_lo).tolist()
+        self.wmax = float(inst.max_wait_s)
+        self.Q = float(inst.capacity_teu)
+        self.t0 = float(inst.start_time_s)
+        w = inst.weights
+        # proxy cost per metre: empty hull mass (c2) and the speed term at u_min (c3)
+        self.per_m = float(w.c2 * inst.empty_mass_kg + w.c3 * self.u_lo**2)
+        self.per_m_teu = float(w.c2 * inst.container_mass_kg)
+        self.c1 = float(w.c1)
+
+    # ------------------------------------------------------------------ single routes
+    def step(self, lo: float, hi: float, b_from: int, node: int) -> tuple[float, float] | None:
+        """Departure interval at ``node`` given the departure interval at berth ``b_from``."""
+        b = self.berth[node]
+        tmin = self.tmin[b_from][b]
+        if tmin == 0.0 and self.dist[b_from][b] == 0.0:
+            a_lo, a_hi = lo, hi
+        else:
+            a_lo, a_hi = lo + tmin, hi + self.tmax[b_from][b]
+        s_lo = a_lo if a_lo > self.release[node] else self.release[node]
+        s_hi = a_hi + self.wmax
+        if s_hi > self.latest_start[node]:
+            s_hi = self.latest_start[node]
+        if s_lo > s_hi + _EPS:
+            return None
+        sv = self.service[node]
+        return s_lo + sv, s_hi + sv
+
+    def forward(self, v: int, route: Sequence[int]) -> list[tuple[float, float]] | None:
+        """Departure intervals after the start and after each node; None if infeasible."""
+        out = [(self.t0, INF)]
+        lo, hi = self.t0, INF
+        b = self.berth[v]
+        for node in route:
+            nxt = self.step(lo, hi, b, node)
+            if nxt is None:
+                return None
+            lo, hi = nxt
+            b = self.berth[node]
+            out.append(nxt)
+        return out
+
+    def backward(self, route: Sequence[int]) -> list[tuple[float, float]]:
+        """[E_k, L_k]: departures from route[k] after which the rest of the route is feasible.
+
+        For the leg k -> k+1 (times tau_min, tau_max, next node j):
+        L_k = min(lst_j - tau_min, L_{k+1} - s_j - tau_min),
+        E_k = max(t_j,min - tau_max - w_max, E_{k+1} - s_j - tau_max - w_max);
+        the last node has (-inf, inf).
+        """
+        m = len(route)
+        out = [(-INF, INF)] * m
+        E, L = -INF, INF
+        for k in range(m - 2, -1, -1):
+            i, j = route[k], route[k + 1]
+            bi, bj = self.berth[i], self.berth[j]
+            tmin, tmax = self.tmin[bi][bj], self.tmax[bi][bj]
+            sj = self.service[j]
+            L = min(self.latest_start[j] - tmin, L - sj - tmin)
+            E = max(self.release[j] - tmax - self.wmax, E - sj - tmax - self.wmax)
+            out[k] = (E, L)
+        return out
+
+    def route_feasible(self, v: int, route: Sequence[int]) -> bool:
+        """Timing, capacity and precedence feasibility of one vessel's route."""
+        if self.forward(v, route) is None:
+            return False
+        y = 0.0
+        seen = set()
+        K, n = self.K, self.n
+        for node in route:
+            if node >= K + n and (node - n) not in seen:
+                return False
+            seen.add(node)
+            y += self.load[node]
+            if y > self.Q + 1e-9 or y < -1e-9:
+                return False
+        return abs(y) < 1e-9
+
+    def route_cost(self, v: int, route: Sequence[int]) -> float:
+        """Proxy cost of a route: c1 + sum over legs (c2 (m + m_c y) + c3 u_min^2) d."""
+        if not route:
+            return 0.0
+        cost = self.c1
+        y = 0.0
+        b = self.berth[v]
+        for node in route:
+            bn = self.berth[node]
+            cost += (self.per_m + self.per_m_teu * y) * self.dist[b][bn]
+            y += self.load[node]
+            b = bn
+        return cost
+
+
+@dataclass
+class _Insertion:
+    cost: float
+    vessel: int
+    i: int
+    j: int
+
+
+class _RouteCache:
+    """Forward/backward intervals, loads and cost prefix sums of one route."""
+
+    __slots__ = ("fwd", "bwd", "load_after", "cum_leg")
+
+    def __init__(self, model: RouteModel, v: int, route: list[int]):
+        self.fwd = model.forward(v, route)
+        self.bwd = model.backward(route)
+        la = []
+        y = 0.0
+        for node in route:
+            y += model.load[node]
+            la.append(y)
+        self.load_after = la
+        # cum_leg[k]: sum of distances of legs route[0]->route[1] .. route[k-1]->route[k]
+        cl = [0.0]
+        for a, b in zip(route[:-1], route[1:]):
+            cl.append(cl[-1] + model.dist[model.berth[a]][model.berth[b]])
+        self.cum_leg = cl
+
+
+def _best_insertions(
+    model: RouteModel, v: int, route: list[int], cache: _RouteCache, r: int, keep: int = 1
+) -> list[_Insertion]:
+    """The cheapest feasible positions (proxy cost delta) of request r in vessel v's route.
+
+    Pickup goes before route[i], delivery before route[j] (j >= i, in the original
+    indexing); 0 <= i <= j <= len(route).
+    """
+    p, d = model.K + r, model.K + model.n + r
+    q = model.load[p]
+    if q > model.Q + 1e-9 or cache.fwd is None:
+        return []
+    m = len(route)
+    berth = model.berth
+    dist = model.dist
+    per_m, per_teu = model.per_m, model.per_m_teu
+    bp, bd = berth[p], berth[d]
+    bv = berth[v]
+    fwd, bwd, la, cl = cache.fwd, cache.bwd, cache.load_after, cache.cum_leg
+    Q = model.Q
+    found: list[_Insertion] = []
+    worst_kept = INF
+    base_c1 = model.c1 if m == 0 else 0.0
+    for i in range(m + 1):
+        b_prev = bv if i == 0 else berth[route[i - 1]]
+        y_prev = 0.0 if i == 0 else la[i - 1]
+        if y_prev + q > Q + 1e-9:
+            continue
+        lo, hi = fwd[i]
+        st = model.step(lo, hi, b_prev, p)
+        if st is None:
+            continue
+        # cost of detour prev -> p (load y_prev), and p -> ... carrying y_prev + q
+        c_pick = (per_m + per_teu * y_prev) * dist[b_prev][bp]
+        # original leg prev -> route[i] (removed when i < m)
+        seg_lo, seg_hi = st
+        b_last = bp
+        for j in range(i, m + 1):
+            if j > i:
+                # extend the segment by route[j-1]
+                node = route[j - 1]
+                if la[j - 1] + q > Q + 1e-9:
+                    break
+                nxt = model.step(seg_lo, seg_hi, b_last, node)
+                if nxt is None:
+                    break
+                seg_lo, seg_hi = nxt
+                b_last = berth[node]
+            # delivery right after the segment
+            y_before_d = (y_prev if j == i else la[j - 1]) + q
+            stt = model.step(seg_lo, seg_hi, b_last, d)
+            if stt is None:
+                continue
+            d_lo, d_hi = stt
+            if j < m:
+                # the original next node route[j] must stay reachable and its suffix feasible
+                nxt_node = route[j]
+                bn = berth[nxt_node]
+                E_j, L_j = bwd[j]
+                tmin, tmax = model.tmin[bd][bn], model.tmax[bd][bn]
+                sj = model.service[nxt_node]
+                L_d = min(model.latest_start[nxt_node] - tmin, L_j - sj - tmin)
+                E_d = max(model.release[nxt_node] - tmax - model.wmax, E_j - sj - tmax - model.wmax)
+                if d_lo > L_d + _EPS or d_hi < E_d - _EPS:
+                    continue
+            # proxy cost delta
+            if j == i:
+                # prev -> p -> d -> route[i]
+                delta = c_pick + (per_m + per_teu * (y_prev + q)) * dist[bp][bd]
+                if i < m:
+                    bn = berth[route[i]]
+                    delta += (per_m + per_teu * y_prev) * (dist[bd][bn] - dist[b_prev][bn])
+            else:
+                # prev -> p -> route[i] ... route[j-1] -> d -> route[j]
+                bi = berth[route[i]]
+                delta = c_pick + (per_m + per_teu * (y_prev + q)) * dist[bp][bi]
+                delta -= (per_m + per_teu * y_prev) * dist[b_prev][bi]
+                # the original legs inside the p..d segment carry q more
+                delta += per_teu * q * (cl[j - 1] - cl[i])
+                bl = berth[route[j - 1]]
+                delta += (per_m + per_teu * y_before_d) * dist[bl][bd]
+                if j < m:
+                    bn = berth[route[j]]
+                    y_after_d = la[j - 1]
+                    delta += (per_m + per_teu * y_after_d) * (dist[bd][bn] - dist[bl][bn])
+            delta += base_c1
+            if len(found) < keep or delta < worst_kept:
+                found.append(_Insertion(delta, v, i, j))
+                found.sort(key=lambda x: x.cost)
+                if len(found) > keep:
+                    found.pop()
+                worst_kept = found[-1].cost if len(found) == keep else INF
+    return found
+
+
+class LNSState:
+    """Routes of all vessels with their caches and proxy costs."""
+
+    def __init__(self, model: RouteModel, routes: list[list[int]] | None = None):
+        self.model = model
+        K = model.K
+        self.routes = [list(r) for r in routes] if routes is not None else [[] for _ in range(K)]
+        self.cache = [_RouteCache(model, v, self.routes[v]) for v in range(K)]
+        self.cost = [model.route_cost(v, self.routes[v]) for v in range(K)]
+        served = {nd for r in self.routes for nd in r}
+        self.unserved = [r for r in range(model.n) if model.K + r not in served]
+
+    def copy(self) -> "LNSState":
+        new = LNSState.__new__(LNSState)
+        new.model = self.model
+        new.routes = [list(r) for r in self.routes]
+        new.cache = list(self.cache)
+        new.cost = list(self.cost)
+        new.unserved = list(self.unserved)
+        return new
+
+    def total(self) -> float:
+        return float(sum(self.cost)) + UNSERVED_PENALTY * len(self.unserved)
+
+    def key(self) -> tuple:
+        return tuple(tuple(r) for r in self.routes)
+
+    def _refresh(self, v: int) -> None:
+        self.cache[v] = _RouteCache(self.model, v, self.routes[v])
+        self.cost[v] = self.model.route_cost(v, self.routes[v])
+
+    def remove(self, requests: Sequence[int]) -> None:
+        m = self.model
+        drop = set()
+        for r in requests:
+            drop.add(m.K + r)
+            drop.add(m.K + m.n + r)
+        touched = set()
+        for v, route in enumerate(self.routes):
+            if any(nd in drop for nd in route):
+                self.routes[v] = [nd for nd in route if nd not in drop]
+                touched.add(v)
+        removed = list(requests)
+        for v in touched:
+            # removing a visit can leave a gap longer than slow steaming plus w_max can
+            # fill (no idle time in (7.9)): drop requests at the first failing node until
+            # the route is feasible again
+            while self.routes[v]:
+                bad = self._first_failure(v)
+                if bad is None:
+                    break
+                r = (bad - m.K) % m.n
+                p, d = m.K + r, m.K + m.n + r
+                self.routes[v] = [nd for nd in self.routes[v] if nd != p and nd != d]
+                removed.append(r)
+            self._refresh(v)
+        for r in removed:
+            if r not in self.unserved:
+                self.unserved.append(r)
+
+    def _first_failure(self, v: int) -> int | None:
+        """First node of vessel v's route whose timing cannot be met, None if feasible."""
+        m = self.model
+        lo, hi = m.t0, INF
+        b = m.berth[v]
+        for node in self.routes[v]:
+            nxt = m.step(lo, hi, b, node)
+            if nxt is None:
+                return node
+            lo, hi = nxt
+            b = m.berth[node]
+        return None
+
+    def insert(self, ins: _Insertion, r: int) -> None:
+        m = self.model
+        p, d = m.K + r, m.K + m.n + r
+        route = self.routes[ins.vessel]
+        new = route[: ins.i] + [p] + route[ins.i : ins.j] + [d] + route[ins.j :]
+        self.routes[ins.vessel] = new
+        self._refresh(ins.vessel)
+        self.unserved.remove(r)
+
+    def request_of_route(self, v: int) -> list[int]:
+        m = self.model
+        return [nd - m.K for nd in self.routes[v] if m.K <= nd < m.K + m.n]
+
+
+def _recreate(state: LNSState, rng: np.random.Generator, regret: bool, deadline: float, noise: float = 0.0) -> None:
+    """Insert the unserved requests: greedy (random order) or regret-2, with cost noise."""
+    m = state.model
+    K = m.K
+    order = list(state.unserved)
+    rng.shuffle(order)
+    # candidate table: best insertion per (request, vessel)
+    table: dict[int, list[_Insertion | None]] = {}
+
+    def cand(r: int, v: int) -> _Insertion | None:
+        res = _best_insertions(m, v, state.routes[v], state.cache[v], r, keep=1)
+        if not res:
+            return None
+        ins = res[0]
+        if noise > 0.0:
+            ins = _Insertion(ins.cost * (1.0 + noise * rng.uniform(-1, 1)), ins.vessel, ins.i, ins.j)
+        return ins
+
+    # vessels that start at the same berth and are empty are interchangeable: try one
+    def vessels_to_try() -> list[int]:
+        out, seen_empty = [], set()
+        for v in range(K):
+            if not state.routes[v]:
+                b = m.berth[v]
+                if b in seen_empty:
+                    continue
+                seen_empty.add(b)
+            out.append(v)
+        return out
+
+    if not regret:
+        for r in order:
+            if time.perf_counter() > deadline:
+                break
+            best = None
+            for v in vessels_to_try():
+                c = cand(r, v)
+                if c is not None and (best is None or c.cost < best.cost):
+                    best = c
+            if best is not None:
+                state.insert(best, r)
+        return
+    pending = list(order)
+    for r in pending:
+        table[r] = [None] * K
+        for v in vessels_to_try():
+            table[r][v] = cand(r, v)
+    while pending and time.perf_counter() <= deadline:
+        best_r, best_ins, best_score = None, None, -INF
+        for r in pending:
+            opts = sorted((c for c in table[r] if c is not None), key=lambda c: c.cost)
+            if not opts:
+                continue
+            second = opts[1].cost if len(opts) > 1 else opts[0].cost + 1e12
+            score = second - opts[0].cost
+            if score > best_score:
+                best_r, best_ins, best_score = r, opts[0], score
+        if best_r is None:
+            break
+        state.insert(best_ins, best_r)
+        pending.remove(best_r)
+        v = best_ins.vessel
+        empties_changed = len(state.routes[v]) == 2  # was empty: another empty vessel may now be tried
+        for r in pending:
+            table[r][v] = cand(r, v)
+            if empties_changed:
+                for u in range(K):
+                    if not state.routes[u] and table[r][u] is None and m.berth[u] == m.berth[v]:
+                        table[r][u] = cand(r, u)
+                        break
+
+
+def _ruin(state: LNSState, rng: np.random.Generator, k: int) -> None:
+    """Remove k requests: random, related (berth and time) or a whole route."""
+    m = state.model
+    served = [r for r in range(m.n) if r not in set(state.unserved)]
+    if not served:
+        return
+    k = min(k, len(served))
+    op = rng.random()
+    if op < 0.35:
+        pick = list(rng.choice(served, size=k, replace=False))
+    elif op < 0.8:
+        seed = int(rng.choice(served))
+        inst = m.inst
+        o, d = inst.origin, inst.destination
+        D = inst.distance_m
+        scale_d = float(np.max(D)) or 1.0
+        scale_t = float(np.ptp(inst.release_s)) or 1.0
+        rel = [
+            (D[o[seed], o[r]] + D[d[seed], d[r]]) / scale_d
+            + abs(inst.release_s[seed] - inst.release_s[r]) / scale_t
+            + 0.3 * rng.random()
+            for r in served
+        ]
+        idx = np.argsort(rel)[:k]
+        pick = [served[i] for i in idx]
+    else:
+        used = [v for v in range(m.K) if state.routes[v]]
+        v = int(rng.choice(used))
+        pick = state.request_of_route(v)
+        extra = k - len(pick)
+        if extra > 0:
+            rest = [r for r in served if r not in set(pick)]
+            if rest:
+                pick += list(rng.choice(rest, size=min(extra, len(rest)), replace=False))
+    state.remove([int(r) for r in pick])
+
+
+def lns_routes(
+    model: RouteModel,
+    time_limit_s: float,
+    rng: np.random.Generator,
+    *,
+    pool_size: int = 8,
+    on_improve: Callable[[LNSState], None] | None = None,
+    max_iter: int | None = None,
+) -> tuple[LNSState, list[LNSState]]:
+    """Ruin-and-recreate search over the routes by proxy cost, simulated-annealing acceptance.
+
+    Returns the best state and a pool of the best distinct states (best first).
+    """
+    t_start = time.perf_counter()
+    deadline = t_start + time_limit_s
+    cur = LNSState(model)
+    _recreate(cur, rng, regret=True, deadline=deadline)
+    best = cur.copy()
+    pool: dict[tuple, LNSState] = {best.key(): best}
+    if on_improve is not None and not best.unserved:
+        on_improve(best)
+    n = model.n
+    temp0 = 0.002 * max(cur.total(), 1.0) if not cur.unserved else 0.0
+    it = 0
+    while time.perf_counter() < deadline and (max_iter is None or it < max_iter):
+        it += 1
+        frac = (time.perf_counter() - t_start) / max(time_limit_s, 1e-9)
+        temp = temp0 * max(1e-3, 1.0 - frac)
+        cand = cur.copy()
+        k = int(rng.integers(1, max(2, min(n, max(4, int(0.3 * n)))) + 1))
+        _ruin(cand, rng, k)
+        _recreate(cand, rng, regret=bool(rng.random() < 0.5), deadline=deadline, noise=0.05 * rng.random())
+        if cand.unserved and not cur.unserved:
+            continue
+        delta = cand.total() - cur.total()
+        if delta < 0 or (temp > 0 and rng.random() < math.exp(-delta / temp)):
+            cur = cand
+            key = cur.key()
+            if key not in pool and not cur.unserved:
+                pool[key] = cur.copy()
+                if len(pool) > pool_size:
+                    worst = max(pool, key=lambda k_: pool[k_].total())
+                    del pool[worst]
+            if cur.total() < best.total() - 1e-9:
+                best = cur.copy()
+                if temp0 == 0.0 and not best.unserved:
+                    temp0 = 0.002 * best.total()
+                if on_improve is not None and not best.unserved:
+                    on_improve(best)
+    ranked = sorted(pool.values(), key=lambda s: s.total())
+    log.info("LNS %s: %d iterations, best proxy %.6g, %d unserved", model.inst.name, it, best.total(), len(best.unserved))
+    return best, ranked
+
+
+# ---------------------------------------------------------------------- exact layer
+def _exact_schedule(inst: ITTInstance, routes: list[list[int]]) -> tuple[ScheduleResult | None, str]:
+    """Times, speeds and berth order for fixed routes by the speed assignment (7.34)-(7.42).
+
+    Returns (result, "") when a schedule came back that passes the validator, else
+    (None, reason). Solver failures are logged and reported, never raised.
+    """
+    from waterborne.schedule.speed_assignment import assign_speeds
+    from waterborne.schedule.validator import validate_schedule
+
+    try:
+        res = assign_speeds(inst, [list(r) for r in routes])
+    except WaterborneError as exc:
+        return None, f"speed assignment rejected the routes: {exc}"
+    except Exception as exc:  # solver failure at run time: log, go on with other routes
+        log.error("speed assignment failed on %s: %s", inst.name, exc)
+        return None, f"speed assignment failed: {exc}"
+    if res is None or not res.ok or res.schedule is None:
+        status = getattr(res, "status", "none")
+        return None, f"speed assignment returned {status}: {getattr(res, 'message', '')}"
+    problems = validate_schedule(inst, res.schedule)
+    if problems:
+        log.warning("speed assignment schedule for %s fails validation: %s", inst.name, problems[:3])
+        return None, "schedule fails validation: " + "; ".join(problems[:3])
+    return res, ""
+
+
+def solve_heuristic(
+    inst: ITTInstance,
+    time_limit_s: float,
+    *,
+    seed: int = 0,
+    search_fraction: float = 0.6,
+    exact_during_search: bool | None = None,
+) -> ScheduleResult:
+    """Schedule ``inst`` by LNS over routes plus the exact timing/speed/berth repair.
+
+    Objective: (7.1), evaluated on the finished schedule (``cost_terms``, ``objective``).
+    Steps: (1) LNS on routes for ``search_fraction`` of the time limit, with due times as
+    hard limits, falling back to the soft limit due + d_max if some request cannot be
+    placed; (2) :func:`waterborne.schedule.assign_speeds` on the best distinct route sets
+    (best proxy first) until the time limit, keeping the cheapest schedule that passes
+    :func:`waterborne.schedule.validate_schedule`. On small instances (<= 12 requests by
+    default) every improvement found during the search is also evaluated exactly.
+
+    Infeasible input (a request no vessel can serve) raises :class:`WaterborneError`
+    naming the requests. Status ``"feasible"`` with a schedule, or ``"no_solution"``
+    with the reason in ``message``.
+    """
+    from waterborne.schedule.diagnose import diagnose_instance
+
+    if not (time_limit_s > 0):
+        raise WaterborneError(f"time_limit_s: expected a positive number of seconds, got {time_limit_s}")
+    problems = diagnose_instance(inst)
+    if problems:
+        raise WaterborneError(f"ITT instance {inst.name!r} cannot be scheduled: " + "; ".join(problems))
+    t0 = time.perf_counter()
+    deadline = t0 + time_limit_s
+    rng = np.random.default_rng(seed)
+    if exact_during_search is None:
+        exact_during_search = inst.n_requests <= 12
+    evaluated: dict[tuple, tuple[float, ScheduleResult | None, str]] = {}
+    best_exact: list = [None, INF]  # result, cost
+
+    def evaluate(state: LNSState) -> None:
+        key = state.key()
+        if key in evaluated:
+            return
+        res, why = _exact_schedule(inst, state.routes)
+        cost = INF if res is None else schedule_cost(inst, res.schedule)["total"]
+        evaluated[key] = (cost, res, why)
+        if cost < best_exact[1]:
+            best_exact[0], best_exact[1] = res, cost
+
+    on_improve = evaluate if exact_during_search else None
+    model = RouteModel(inst, allow_delay=False)
+    best, pool = lns_routes(model, search_fraction * time_limit_s, rng, on_improve=on_improve)
+    mode = "due times hard"
+    if best.unserved:
+        log.info("%s: %d requests cannot meet their due times; allowing delays up to d_max", inst.name, len(best.unserved))
+        model = RouteModel(inst, allow_delay=True)
+        rest = max(0.05, search_fraction * (deadline - time.perf_counter()))
+        best, pool = lns_routes(model, rest, rng, on_improve=on_improve)
+        mode = "delays allowed"
+    if best.unserved:
+        names = [inst.request_ids[r] for r in sorted(best.unserved)]
+        return ScheduleResult(
+            status="no_solution",
+            schedule=None,
+            solve_time_s=time.perf_counter() - t0,
+            solver="heuristic",
+            message=(
+                f"no route set serves requests {names} with the {inst.n_vessels} vessels "
+                f"(waits <= w_max, capacity, {mode})"
+            ),
+        )
+    candidates = [best] + [s for s in pool if s.key() != best.key()]
+    for k, state in enumerate(candidates):
+        if k > 0 and time.perf_counter() > deadline:
+            break
+        evaluate(state)
+    res = best_exact[0]
+    elapsed = time.perf_counter() - t0
+    if res is None:
+        reasons = sorted({why for _, r, why in evaluated.values() if r is None})
+        return ScheduleResult(
+            status="no_solution",
+            schedule=None,
+            solve_time_s=elapsed,
+            solver="heuristic",
+            message="routes found, but no timing met every rule: " + " | ".join(reasons[:3]),
+        )
+    terms = schedule_cost(inst, res.schedule)
+    return ScheduleResult(
+        status="feasible",
+        schedule=res.schedule,
+        objective=terms["total"],
+        solve_time_s=elapsed,
+        solver="heuristic (LNS routes + speed assignment)",
+        cost_terms=terms,
+        message=(
+            f"{len(evaluated)} route sets timed exactly; best proxy {best.total():.6g}; {mode}"
+        ),
+    )
+
+
+__all__ = ["RouteModel", "LNSState", "lns_routes", "solve_heuristic"]
