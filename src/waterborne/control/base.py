@@ -42,3 +42,39 @@ class Controller(Protocol):
 
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
         """Decide the forces for the period [t_s, t_s + Ts) from the measured states."""
+
+
+@dataclass
+class Leg:
+    """One route to follow: what a :class:`LegFollower` tracks for one vessel.
+
+    ``speed_mps`` is an external speed reference (the upper level of ch. 7, (7.43)); when
+    it is None the controller paces itself to ``preferred_arrival_s`` (ch. 4), or sails
+    at its maximum speed when that is None too.
+    """
+
+    route: object  # waterborne.port.Route
+    departure_s: float = 0.0
+    preferred_arrival_s: float | None = None
+    speed_mps: float | None = None
+    final_heading_rad: float | None = None
+
+    @classmethod
+    def from_task(cls, task) -> "Leg":
+        return cls(
+            route=task.route,
+            departure_s=float(task.departure_s),
+            preferred_arrival_s=task.preferred_arrival_s,
+            final_heading_rad=getattr(task, "final_heading_rad", None),
+        )
+
+
+@runtime_checkable
+class LegFollower(Controller, Protocol):
+    """A controller whose routes and speed references can change during a run (ch. 7)."""
+
+    def assign_leg(self, vessel: str, leg: Leg | None) -> None:
+        """Follow ``leg`` from now on; ``None`` holds the vessel (moored: no thrust)."""
+
+    def set_speed(self, vessel: str, speed_mps: float | None) -> None:
+        """Change the speed reference of the vessel's current leg."""

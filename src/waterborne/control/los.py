@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from waterborne.control.base import ControlOutput
+from waterborne.control.base import ControlOutput, Leg
 from waterborne.vessel.model import PSI, R, TAU_R, TAU_U, TAU_V, U, V, X, Y
 
 
@@ -94,13 +94,28 @@ class LOSController:
         vt = scenario.vessel_type
         self.params, self.limits, self.ts = vt.params, vt.limits, float(scenario.sampling_time_s)
         self.gains = self._gains_override or default_gains(vt.params, vt.limits, self.ts, vt.length_m)
-        self.tasks = {t.vessel: t for t in scenario.tasks if t.vessel in vessel_ids}
-        self.segment = {vid: 0 for vid in self.tasks}
-        self.int_r = {vid: 0.0 for vid in self.tasks}
-        self.int_u = {vid: 0.0 for vid in self.tasks}
-        self.done = {vid: False for vid in vessel_ids}
+        self.legs: dict[str, Leg | None] = {vid: None for vid in vessel_ids}
+        self.segment = {vid: 0 for vid in vessel_ids}
+        self.int_r = {vid: 0.0 for vid in vessel_ids}
+        self.int_u = {vid: 0.0 for vid in vessel_ids}
+        self.done = {vid: True for vid in vessel_ids}
+        for task in scenario.tasks:
+            if task.vessel in vessel_ids:
+                self.assign_leg(task.vessel, Leg.from_task(task))
         # cruise a little below the box so that transients and current stay inside it
         self.u_max = 0.98 * float(vt.limits.nu_max[0])
+
+    def assign_leg(self, vessel: str, leg: Leg | None) -> None:
+        """Follow ``leg`` from its first segment (``None``: hold, no thrust)."""
+        self.legs[vessel] = leg
+        self.segment[vessel] = 0
+        self.int_r[vessel] = self.int_u[vessel] = 0.0
+        self.done[vessel] = leg is None
+
+    def set_speed(self, vessel: str, speed_mps: float | None) -> None:
+        leg = self.legs.get(vessel)
+        if leg is not None:
+            leg.speed_mps = speed_mps
 
     def _yaw_resistance(self, r: float) -> float:
         p = self.params
@@ -114,10 +129,10 @@ class LOSController:
         g = self.gains
         out = ControlOutput(tau={}, log={}, events=[], done={})
         for vid, x in states.items():
-            task = self.tasks.get(vid)
+            task = self.legs.get(vid)
             if task is None or t_s < task.departure_s - 1e-9 or self.done[vid]:
                 out.tau[vid] = np.zeros(3)
-                out.done[vid] = self.done.get(vid, True) if task is not None else True
+                out.done[vid] = task is None or self.done[vid]
                 continue
             route = task.route
             p = np.array([x[X], x[Y]])
@@ -144,7 +159,9 @@ class LOSController:
             # remaining path length along the route from the projection on segment j
             s_here = route.cumulative[j] + min(max(along, 0.0), route.segment_lengths[j])
             remaining = route.length - s_here
-            if task.preferred_arrival_s is not None:
+            if task.speed_mps is not None:
+                u_d = min(self.u_max, max(task.speed_mps, 0.0))
+            elif task.preferred_arrival_s is not None:
                 t_left = max(task.preferred_arrival_s - t_s, self.ts)
                 u_d = min(self.u_max, remaining / t_left)
             else:
