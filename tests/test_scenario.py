@@ -280,3 +280,15 @@ def test_speed_levels_are_interval_midpoints(tmp_path):
     text = BASE.replace("speed_levels_mps = [3.0, 5.0]", "speed_min_mps = 2.0\nspeed_max_mps = 6.0\nspeed_levels = 4")
     st = load_scenario(write(tmp_path, text)).scheduling
     assert st.speed_levels_mps == pytest.approx((2.5, 3.5, 4.5, 5.5))
+
+
+def test_route_between_falls_back_to_straight_line(tmp_path):
+    """Without a lane between two berths route_between is the straight line, and distance_matrix uses lane lengths."""
+    text = BASE.replace('[[lanes]]\nfrom = "A"\nto = "B"\nvia = [[400.0, 300.0]]\n', "")
+    scn = load_scenario(write(tmp_path, text))
+    r = scn.route_between("A", "B")
+    assert r.n_segments == 1 and r.length == pytest.approx(float(np.hypot(*scn.berths["B"].position)))
+    with_lane = load_scenario(write(tmp_path, BASE, "lane.toml"))
+    d = with_lane.distance_matrix(["A", "B"])
+    assert d[0, 0] == 0.0 and d[0, 1] == d[1, 0] == pytest.approx(with_lane.lanes[("A", "B")].length)
+    assert d[0, 1] > r.length

@@ -123,7 +123,9 @@ class Route:
         psi = self.headings[j]
         rel = p - w0[j]
         signed = float(-np.sin(psi) * rel[0] + np.cos(psi) * rel[1])
-        cross = float(np.copysign(dist[j], signed)) if signed != 0.0 else 0.0
+        # magnitude: distance to the closest point (beyond an end that is the distance to
+        # the end waypoint); sign: side of the segment's line, + (left) when on the line
+        cross = float(dist[j]) if signed >= 0.0 else -float(dist[j])
         return s, cross, j
 
     # ------------------------------------------------------------------ transforms
