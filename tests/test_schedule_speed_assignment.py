@@ -1,0 +1,94 @@
+"""Real-time speed assignment (7.34)-(7.42): routes fixed, speeds/times/berth order decided."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from schedule_helpers import three_berth_instance
+
+from waterborne.schedule import random_instance, schedule_cost
+from waterborne.schedule.milp import solve_milp
+from waterborne.schedule.speed_assignment import VesselState, assign_speeds, build_speed_assignment
+from waterborne.schedule.validator import validate_schedule
+
+
+@pytest.fixture(scope="module")
+def solved():
+    inst = random_instance(np.random.default_rng(7), 5, 3, 5)
+    return inst, solve_milp(inst, time_limit_s=60)
+
+
+def test_discrete_speeds_reproduce_the_milp_optimum(solved):
+    """With the MILP's optimal routes, discrete speed assignment finds the same total cost."""
+    inst, res = solved
+    assert res.status == "optimal"
+    out = assign_speeds(inst, res.schedule.routes(), speeds="discrete")
+    assert out.status == "optimal"
+    assert validate_schedule(inst, out.schedule, discrete_speeds=True) == []
+    assert out.cost_terms["total"] == pytest.approx(res.objective, rel=1e-7)
+
+
+def test_continuous_speeds_cost_no_more_than_levels(solved):
+    """Continuous speeds (7.41) can only help: true cost <= the discrete optimum (+0.1 %)."""
+    inst, res = solved
+    cont = assign_speeds(inst, res.schedule.routes())
+    assert validate_schedule(inst, cont.schedule) == []
+    assert cont.cost_terms["total"] <= res.objective * 1.001
+
+
+def test_only_berth_order_binaries_in_continuous_mode(solved):
+    """In continuous mode the only integer columns are the berth-order binaries I_ij (7.42)."""
+    inst, res = solved
+    model = build_speed_assignment(inst, res.schedule.routes())
+    names = [n for n, b in zip(model.col_names, model.integrality) if b]
+    assert names and all(n.startswith("I[") for n in names)
+
+
+def test_sailing_state_bounds_the_arrival():
+    """A vessel 1500 m from its next berth at t = 1000 s arrives no earlier than 1000 + 1500/u_max."""
+    inst = three_berth_instance()
+    d1 = inst.delivery(0)
+    st = [VesselState(time_s=1000.0, remaining_distance_m=1500.0, load_teu=2.0), None]
+    out = assign_speeds(inst, [[d1], []], st)
+    assert out.status == "optimal"
+    vis = out.schedule.vessels[0].visits[1]
+    u_lo, u_hi = inst.speed_range_mps
+    assert vis.arrival_s >= 1000.0 + 1500.0 / u_hi - 1e-6
+    assert vis.arrival_s == pytest.approx(1000.0 + 1500.0 / vis.speed_in_mps, abs=1e-6)
+    assert vis.load_on_arrival_teu == 2.0
+
+
+def test_late_vessel_slows_down_when_it_can():
+    """With slack before the due time the vessel sails slower than the top speed (slow steaming)."""
+    inst = three_berth_instance()
+    d1 = inst.delivery(0)
+    out = assign_speeds(inst, [[d1], []], [VesselState(time_s=500.0, remaining_distance_m=1000.0, load_teu=2), None])
+    assert out.schedule.vessels[0].visits[1].speed_in_mps < inst.speed_range_mps[1] - 1e-6
+
+
+def test_at_berth_service_in_progress_keeps_its_end():
+    """A service that started 30 s ago ends at now - 30 + s_i."""
+    inst = three_berth_instance()
+    p1, d1 = inst.pickup(0), inst.delivery(0)
+    st = [VesselState(time_s=150.0, at_berth=True, arrival_s=90.0, service_elapsed_s=30.0), None]
+    out = assign_speeds(inst, [[p1, d1], []], st)
+    vis = out.schedule.vessels[0].visits[1]
+    assert vis.departure_s == pytest.approx(150.0 - 30.0 + 100.0)
+
+
+def test_berth_order_keeps_interval_between_vessels():
+    """Two vessels both picking up at berth A are kept T apart by the order binaries."""
+    inst = three_berth_instance()
+    p1, d1, p2, d2 = inst.pickup(0), inst.delivery(0), inst.pickup(1), inst.delivery(1)
+    out = assign_speeds(inst, [[p1, d1], [p2, d2]])
+    assert out.status == "optimal"
+    assert validate_schedule(inst, out.schedule) == []
+
+
+def test_too_late_vessel_is_relaxed_not_failed():
+    """A vessel that cannot make due + d_max any more still gets a schedule, flagged in the message."""
+    inst = three_berth_instance()
+    d1 = inst.delivery(0)
+    out = assign_speeds(inst, [[d1], []], [VesselState(time_s=2500.0, remaining_distance_m=1000.0, load_teu=2), None])
+    assert out.schedule is not None
+    assert "relaxed" in out.message
