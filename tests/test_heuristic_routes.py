@@ -41,12 +41,13 @@ def _line_instance(**kw) -> ITTInstance:
 
 
 def test_step_interval_by_hand():
-    """A 1000 m leg at 2..4 m/s from departure [0, 10] gives service [250, 510] (+50 s wait) and departure +100 s."""
+    """A 1000 m leg at 2..4 m/s from departures [0, 10] gives service starts [250, 560], the last 50 s waited."""
     inst = _line_instance()
     m = RouteModel(inst)
     p1 = inst.pickup(0)  # at B, release 0, latest start 2000 - 100
-    lo, hi = m.step(0.0, 10.0, 0, p1)
-    assert (lo, hi) == pytest.approx((250.0 + 100.0, 10.0 + 500.0 + 50.0 + 100.0))
+    lo, knee, hi, wait = m.step((0.0, 10.0, 10.0, 0.0), 0, p1)
+    # departure = service start + 100 s; no wait up to 10 + 500 s (slowest), then waiting
+    assert (lo, knee, hi, wait) == pytest.approx((350.0, 610.0, 660.0, 0.0))
 
 
 def test_step_rejects_release_beyond_slow_steaming_and_wait():
@@ -57,9 +58,14 @@ def test_step_rejects_release_beyond_slow_steaming_and_wait():
     m = RouteModel(inst)
     p = inst.pickup(0)
     # departing A exactly at 0 (a mid-route situation): arrival at the latest 500 s, wait <= 50
-    assert m.step(0.0, 0.0, 0, p) is None
-    # from the start node the vessel may leave later: feasible
-    assert m.forward(0, [p, inst.delivery(0)]) is not None
+    assert m.step((0.0, 0.0, 0.0, 0.0), 0, p) is None
+    # departing at 0 but a release 520 s: arrive at 500 at the slowest, wait 20 s
+    inst2 = _line_instance(
+        requests=[{"id": "1", "origin": "B", "destination": "C", "volume_teu": 1, "release_s": 520.0, "due_s": 3000.0}],
+    )
+    assert RouteModel(inst2).step((0.0, 0.0, 0.0, 0.0), 0, p)[3] == pytest.approx(20.0)
+    # from the start node the vessel may leave later: feasible without waiting
+    assert m.route_wait(0, [p, inst.delivery(0)]) == pytest.approx(0.0)
 
 
 def test_capacity_blocks_third_request():
@@ -157,3 +163,56 @@ def test_lns_serves_all_and_beats_plan():
     plan_cost = sum(m.route_cost(v, r) for v, r in enumerate(plan.routes()))
     assert best.total() <= plan_cost
     assert pool and pool[0].total() == pytest.approx(best.total())
+
+
+def _lp_least_wait(inst, v, route):
+    """Least total wait of one route by an LP in (departure, gap) variables (scipy, independent)."""
+    from scipy.optimize import linprog
+
+    u_lo, u_hi = inst.speed_range_mps
+    L = inst.node_berth
+    rel, due, srv = inst.node_release, inst.node_due, inst.node_service
+    m = len(route)
+    # variables: S_0 (start departure), then per node k: S_k (service start), w_k (wait)
+    nv = 1 + 2 * m
+    c = np.zeros(nv)
+    A, b = [], []
+    bounds = [(inst.start_time_s, None)]
+    prev_b, prev_S, prev_s = L[v], 0, 0.0
+    for k, node in enumerate(route):
+        S, w = 1 + 2 * k, 2 + 2 * k
+        c[w] = 1.0
+        bounds += [(rel[node], due[node] - srv[node]), (0.0, inst.max_wait_s)]
+        d = inst.distance_m[prev_b, L[node]]
+        tmin, tmax = d / u_hi, d / u_lo
+        # S_k - w_k - (S_prev + s_prev) in [tmin, tmax]
+        row = np.zeros(nv); row[S] = 1; row[w] = -1; row[prev_S] = -1
+        A.append(row.copy()); b.append(tmax + prev_s)
+        A.append(-row); b.append(-(tmin + prev_s))
+        prev_b, prev_S, prev_s = L[node], S, srv[node]
+    res = linprog(c, A_ub=np.array(A), b_ub=np.array(b), bounds=bounds, method="highs")
+    return res.fun if res.status == 0 else None
+
+
+def test_least_wait_matches_lp():
+    """The O(n) two-slope recursion gives the LP's least total wait of a route (or both infeasible)."""
+    checked = infeasible = 0
+    for seed, trial in itertools.product(range(4), range(10)):
+        base, plan = planted_port_instance(np.random.default_rng(seed), 16, 2, n_berths=5, slack_s=(0.0, 800.0),
+                                           max_wait_s=400.0)
+        rng = np.random.default_rng(100 * seed + trial)
+        # later releases (kept inside the windows) force waiting, or make the plan's order infeasible
+        shift = rng.uniform(0.0, 600.0, size=base.n_requests)
+        rel = np.minimum(base.release_s + shift, base.due_s - 2 * base.service_s - 1.0)
+        inst = base.with_settings(release_s=np.maximum(rel, base.release_s))
+        m = RouteModel(inst)
+        for v, route in enumerate(plan.routes()):
+            mine = m.route_wait(v, route)
+            lp = _lp_least_wait(inst, v, route)
+            assert (mine is None) == (lp is None)
+            if lp is None:
+                infeasible += 1
+            else:
+                assert mine == pytest.approx(lp, abs=1e-5)
+                checked += 1 if lp > 1.0 else 0
+    assert checked >= 3 and infeasible >= 3

@@ -88,59 +88,121 @@ class RouteModel:
         self.per_m = float(w.c2 * inst.empty_mass_kg + w.c3 * self.u_lo**2)
         self.per_m_teu = float(w.c2 * inst.container_mass_kg)
         self.c1 = float(w.c1)
+        self.c5 = float(w.c5)
 
     # ------------------------------------------------------------------ single routes
-    def step(self, lo: float, hi: float, b_from: int, node: int) -> tuple[float, float] | None:
-        """Departure interval at ``node`` given the departure interval at berth ``b_from``."""
-        b = self.berth[node]
-        tmin = self.tmin[b_from][b]
-        if tmin == 0.0 and self.dist[b_from][b] == 0.0:
-            a_lo, a_hi = lo, hi
-        else:
-            a_lo, a_hi = lo + tmin, hi + self.tmax[b_from][b]
-        s_lo = a_lo if a_lo > self.release[node] else self.release[node]
-        s_hi = a_hi + self.wmax
-        if s_hi > self.latest_start[node]:
-            s_hi = self.latest_start[node]
-        if s_lo > s_hi + _EPS:
-            return None
-        sv = self.service[node]
-        return s_lo + sv, s_hi + sv
+    # A forward state F = (lo, knee, hi, v) describes the least total wait of a route prefix
+    # as a function of the departure time D from its last node: D in [lo, hi], value v on
+    # [lo, knee] and v + (D - knee) on [knee, hi] (waiting longer is the only way to leave
+    # later, since (7.9) leaves no idle time). A backward state G = (lo, knee, hi, v) gives
+    # the least wait of a route suffix as a function of the departure D from the node before
+    # it: v + (knee - D) on [lo, knee], v on [knee, hi]. Both stay two-slope functions under
+    # the leg/window recursion, so one step is O(1) and the pair (F, G) at a junction gives
+    # the exact least wait of the whole route.
+    def leg_times(self, b_from: int, b_to: int) -> tuple[float, float]:
+        """(tau_min, tau_max) of a leg; (0, 0) between nodes at one berth (7.23)."""
+        return self.tmin[b_from][b_to], self.tmax[b_from][b_to]
 
-    def forward(self, v: int, route: Sequence[int]) -> list[tuple[float, float]] | None:
-        """Departure intervals after the start and after each node; None if infeasible."""
-        out = [(self.t0, INF)]
-        lo, hi = self.t0, INF
+    def step(self, F: tuple[float, float, float, float], b_from: int, node: int):
+        """Forward state after ``node`` reached from berth ``b_from``; None if infeasible.
+
+        Convolution with the leg/wait cost (0 on [tau_min, tau_max], slope 1 on
+        [tau_max, tau_max + w_max]) then restriction of the service start to
+        [t_min, t_max (+ d_max) - s] (7.10)-(7.12) and the shift by the service time.
+        """
+        lo, knee, hi, v = F
+        a, b = self.leg_times(b_from, self.berth[node])
+        lo, knee, hi = lo + a, knee + b, hi + b + self.wmax
+        r, ls = self.release[node], self.latest_start[node]
+        if r > lo:
+            lo = r
+        if ls < hi:
+            hi = ls
+        if lo > hi + _EPS:
+            return None
+        if lo > knee:
+            v += lo - knee
+            knee = lo
+        if knee > hi:
+            knee = hi
+        sv = self.service[node]
+        return (lo + sv, knee + sv, hi + sv, v)
+
+    def back_step(self, G: tuple[float, float, float, float], b_from: int, node: int):
+        """Backward state for a departure from berth ``b_from`` towards ``node``, whose own
+        backward state (departure from ``node``) is ``G``; None if infeasible."""
+        lo, knee, hi, v = G
+        sv = self.service[node]
+        lo, knee, hi = lo - sv, knee - sv, hi - sv
+        r, ls = self.release[node], self.latest_start[node]
+        if r > lo:
+            lo = r
+        if ls < hi:
+            hi = ls
+        if lo > hi + _EPS:
+            return None
+        if knee > hi:
+            v += knee - hi
+            knee = hi
+        if knee < lo:
+            knee = lo
+        a, b = self.leg_times(b_from, self.berth[node])
+        return (lo - b - self.wmax, knee - b, hi - a, v)
+
+    @staticmethod
+    def join(F, G) -> float | None:
+        """Least total wait over departures D common to a prefix F and a suffix G; None if none."""
+        lo = F[0] if F[0] > G[0] else G[0]
+        hi = F[2] if F[2] < G[2] else G[2]
+        if lo > hi + _EPS:
+            return None
+        best = INF
+        for D in (lo, hi, F[1], G[1]):
+            if D != D or D in (INF, -INF):
+                continue
+            D = lo if D < lo else (hi if D > hi else D)
+            val = F[3] + max(0.0, D - F[1]) + G[3] + max(0.0, G[1] - D)
+            if val < best:
+                best = val
+        if best == INF:  # no finite point: the suffix is empty (G = 0) and F is minimal at lo
+            best = F[3] + G[3]
+        return best
+
+    def start_state(self) -> tuple[float, float, float, float]:
+        """Forward state at a vessel's start: any departure >= start time, no wait."""
+        return (self.t0, INF, INF, 0.0)
+
+    def forward(self, v: int, route: Sequence[int]) -> list[tuple[float, float, float, float]] | None:
+        """Forward states after the start and after each node; None if infeasible."""
+        F = self.start_state()
+        out = [F]
         b = self.berth[v]
         for node in route:
-            nxt = self.step(lo, hi, b, node)
-            if nxt is None:
+            F = self.step(F, b, node)
+            if F is None:
                 return None
-            lo, hi = nxt
             b = self.berth[node]
-            out.append(nxt)
+            out.append(F)
         return out
 
-    def backward(self, route: Sequence[int]) -> list[tuple[float, float]]:
-        """[E_k, L_k]: departures from route[k] after which the rest of the route is feasible.
-
-        For the leg k -> k+1 (times tau_min, tau_max, next node j):
-        L_k = min(lst_j - tau_min, L_{k+1} - s_j - tau_min),
-        E_k = max(t_j,min - tau_max - w_max, E_{k+1} - s_j - tau_max - w_max);
-        the last node has (-inf, inf).
-        """
+    def backward(self, route: Sequence[int]) -> list[tuple[float, float, float, float] | None]:
+        """Backward state of the departure from each route[k] (the last node: zero, unbounded)."""
         m = len(route)
-        out = [(-INF, INF)] * m
-        E, L = -INF, INF
+        out: list = [None] * m
+        G = (-INF, -INF, INF, 0.0)
+        if m:
+            out[m - 1] = G
         for k in range(m - 2, -1, -1):
-            i, j = route[k], route[k + 1]
-            bi, bj = self.berth[i], self.berth[j]
-            tmin, tmax = self.tmin[bi][bj], self.tmax[bi][bj]
-            sj = self.service[j]
-            L = min(self.latest_start[j] - tmin, L - sj - tmin)
-            E = max(self.release[j] - tmax - self.wmax, E - sj - tmax - self.wmax)
-            out[k] = (E, L)
+            if G is None:
+                break
+            G = self.back_step(G, self.berth[route[k]], route[k + 1])
+            out[k] = G
         return out
+
+    def route_wait(self, v: int, route: Sequence[int]) -> float | None:
+        """Least total waiting (7.11) of a route with continuous speeds; None if infeasible."""
+        fw = self.forward(v, route)
+        return None if fw is None else fw[-1][3]
 
     def route_feasible(self, v: int, route: Sequence[int]) -> bool:
         """Timing, capacity and precedence feasibility of one vessel's route."""
@@ -159,7 +221,7 @@ class RouteModel:
         return abs(y) < 1e-9
 
     def route_cost(self, v: int, route: Sequence[int]) -> float:
-        """Proxy cost of a route: c1 + sum over legs (c2 (m + m_c y) + c3 u_min^2) d."""
+        """Proxy cost of a route: c1 + sum over legs (c2 (m + m_c y) + c3 u_min^2) d + c5 least wait."""
         if not route:
             return 0.0
         cost = self.c1
@@ -170,7 +232,8 @@ class RouteModel:
             cost += (self.per_m + self.per_m_teu * y) * self.dist[b][bn]
             y += self.load[node]
             b = bn
-        return cost
+        wait = self.route_wait(v, route)
+        return cost + self.c5 * (wait if wait is not None else 1e9)
 
 
 @dataclass
@@ -182,13 +245,14 @@ class _Insertion:
 
 
 class _RouteCache:
-    """Forward/backward intervals, loads and cost prefix sums of one route."""
+    """Forward/backward wait states, loads, least wait and distance prefix sums of one route."""
 
-    __slots__ = ("fwd", "bwd", "load_after", "cum_leg")
+    __slots__ = ("fwd", "bwd", "load_after", "cum_leg", "wait")
 
     def __init__(self, model: RouteModel, v: int, route: list[int]):
         self.fwd = model.forward(v, route)
         self.bwd = model.backward(route)
+        self.wait = None if self.fwd is None else self.fwd[-1][3]
         la = []
         y = 0.0
         for node in route:
@@ -208,7 +272,9 @@ def _best_insertions(
     """The cheapest feasible positions (proxy cost delta) of request r in vessel v's route.
 
     Pickup goes before route[i], delivery before route[j] (j >= i, in the original
-    indexing); 0 <= i <= j <= len(route).
+    indexing); 0 <= i <= j <= len(route). The delta includes the change of the route's
+    least total wait (times c5), computed exactly from the forward state after the
+    delivery and the backward state of the rest of the route.
     """
     p, d = model.K + r, model.K + model.n + r
     q = model.load[p]
@@ -218,10 +284,13 @@ def _best_insertions(
     berth = model.berth
     dist = model.dist
     per_m, per_teu = model.per_m, model.per_m_teu
+    c5 = model.c5
     bp, bd = berth[p], berth[d]
     bv = berth[v]
     fwd, bwd, la, cl = cache.fwd, cache.bwd, cache.load_after, cache.cum_leg
+    old_wait = cache.wait
     Q = model.Q
+    step, back_step, join = model.step, model.back_step, model.join
     found: list[_Insertion] = []
     worst_kept = INF
     base_c1 = model.c1 if m == 0 else 0.0
@@ -230,43 +299,34 @@ def _best_insertions(
         y_prev = 0.0 if i == 0 else la[i - 1]
         if y_prev + q > Q + 1e-9:
             continue
-        lo, hi = fwd[i]
-        st = model.step(lo, hi, b_prev, p)
-        if st is None:
+        F = step(fwd[i], b_prev, p)
+        if F is None:
             continue
-        # cost of detour prev -> p (load y_prev), and p -> ... carrying y_prev + q
+        # cost of the detour prev -> p (load y_prev)
         c_pick = (per_m + per_teu * y_prev) * dist[b_prev][bp]
-        # original leg prev -> route[i] (removed when i < m)
-        seg_lo, seg_hi = st
         b_last = bp
         for j in range(i, m + 1):
             if j > i:
-                # extend the segment by route[j-1]
+                # extend the p..d segment by route[j-1]
                 node = route[j - 1]
                 if la[j - 1] + q > Q + 1e-9:
                     break
-                nxt = model.step(seg_lo, seg_hi, b_last, node)
-                if nxt is None:
+                F = step(F, b_last, node)
+                if F is None:
                     break
-                seg_lo, seg_hi = nxt
                 b_last = berth[node]
-            # delivery right after the segment
-            y_before_d = (y_prev if j == i else la[j - 1]) + q
-            stt = model.step(seg_lo, seg_hi, b_last, d)
-            if stt is None:
+            Fd = step(F, b_last, d)
+            if Fd is None:
                 continue
-            d_lo, d_hi = stt
             if j < m:
-                # the original next node route[j] must stay reachable and its suffix feasible
-                nxt_node = route[j]
-                bn = berth[nxt_node]
-                E_j, L_j = bwd[j]
-                tmin, tmax = model.tmin[bd][bn], model.tmax[bd][bn]
-                sj = model.service[nxt_node]
-                L_d = min(model.latest_start[nxt_node] - tmin, L_j - sj - tmin)
-                E_d = max(model.release[nxt_node] - tmax - model.wmax, E_j - sj - tmax - model.wmax)
-                if d_lo > L_d + _EPS or d_hi < E_d - _EPS:
+                Gd = back_step(bwd[j], bd, route[j])
+                if Gd is None:
                     continue
+                wait = join(Fd, Gd)
+                if wait is None:
+                    continue
+            else:
+                wait = Fd[3]
             # proxy cost delta
             if j == i:
                 # prev -> p -> d -> route[i]
@@ -282,12 +342,11 @@ def _best_insertions(
                 # the original legs inside the p..d segment carry q more
                 delta += per_teu * q * (cl[j - 1] - cl[i])
                 bl = berth[route[j - 1]]
-                delta += (per_m + per_teu * y_before_d) * dist[bl][bd]
+                delta += (per_m + per_teu * (la[j - 1] + q)) * dist[bl][bd]
                 if j < m:
                     bn = berth[route[j]]
-                    y_after_d = la[j - 1]
-                    delta += (per_m + per_teu * y_after_d) * (dist[bd][bn] - dist[bl][bn])
-            delta += base_c1
+                    delta += (per_m + per_teu * la[j - 1]) * (dist[bd][bn] - dist[bl][bn])
+            delta += base_c1 + c5 * (wait - old_wait)
             if len(found) < keep or delta < worst_kept:
                 found.append(_Insertion(delta, v, i, j))
                 found.sort(key=lambda x: x.cost)
@@ -360,13 +419,12 @@ class LNSState:
     def _first_failure(self, v: int) -> int | None:
         """First node of vessel v's route whose timing cannot be met, None if feasible."""
         m = self.model
-        lo, hi = m.t0, INF
+        F = m.start_state()
         b = m.berth[v]
         for node in self.routes[v]:
-            nxt = m.step(lo, hi, b, node)
-            if nxt is None:
+            F = m.step(F, b, node)
+            if F is None:
                 return node
-            lo, hi = nxt
             b = m.berth[node]
         return None
 
@@ -548,7 +606,9 @@ def lns_routes(
 
 
 # ---------------------------------------------------------------------- exact layer
-def _exact_schedule(inst: ITTInstance, routes: list[list[int]]) -> tuple[ScheduleResult | None, str]:
+def _exact_schedule(
+    inst: ITTInstance, routes: list[list[int]], speeds: str = "discrete", time_limit_s: float | None = None
+) -> tuple[ScheduleResult | None, str]:
     """Times, speeds and berth order for fixed routes by the speed assignment (7.34)-(7.42).
 
     Returns (result, "") when a schedule came back that passes the validator, else
@@ -558,7 +618,7 @@ def _exact_schedule(inst: ITTInstance, routes: list[list[int]]) -> tuple[Schedul
     from waterborne.schedule.validator import validate_schedule
 
     try:
-        res = assign_speeds(inst, [list(r) for r in routes])
+        res = assign_speeds(inst, [list(r) for r in routes], speeds=speeds, time_limit_s=time_limit_s)
     except WaterborneError as exc:
         return None, f"speed assignment rejected the routes: {exc}"
     except Exception as exc:  # solver failure at run time: log, go on with other routes
@@ -567,7 +627,7 @@ def _exact_schedule(inst: ITTInstance, routes: list[list[int]]) -> tuple[Schedul
     if res is None or not res.ok or res.schedule is None:
         status = getattr(res, "status", "none")
         return None, f"speed assignment returned {status}: {getattr(res, 'message', '')}"
-    problems = validate_schedule(inst, res.schedule)
+    problems = validate_schedule(inst, res.schedule, discrete_speeds=(speeds == "discrete"))
     if problems:
         log.warning("speed assignment schedule for %s fails validation: %s", inst.name, problems[:3])
         return None, "schedule fails validation: " + "; ".join(problems[:3])
@@ -581,6 +641,7 @@ def solve_heuristic(
     seed: int = 0,
     search_fraction: float = 0.6,
     exact_during_search: bool | None = None,
+    speeds: str = "discrete",
 ) -> ScheduleResult:
     """Schedule ``inst`` by LNS over routes plus the exact timing/speed/berth repair.
 
@@ -591,6 +652,8 @@ def solve_heuristic(
     (best proxy first) until the time limit, keeping the cheapest schedule that passes
     :func:`waterborne.schedule.validate_schedule`. On small instances (<= 12 requests by
     default) every improvement found during the search is also evaluated exactly.
+    ``speeds="discrete"`` (default) sails at the levels (7.21) like the MILP;
+    ``"continuous"`` allows any speed in [u_min, u_max] (7.19).
 
     Infeasible input (a request no vessel can serve) raises :class:`WaterborneError`
     naming the requests. Status ``"feasible"`` with a schedule, or ``"no_solution"``
@@ -615,7 +678,8 @@ def solve_heuristic(
         key = state.key()
         if key in evaluated:
             return
-        res, why = _exact_schedule(inst, state.routes)
+        left = max(1.0, deadline - time.perf_counter())
+        res, why = _exact_schedule(inst, state.routes, speeds, left)
         cost = INF if res is None else schedule_cost(inst, res.schedule)["total"]
         evaluated[key] = (cost, res, why)
         if cost < best_exact[1]:
