@@ -292,3 +292,61 @@ def test_route_between_falls_back_to_straight_line(tmp_path):
     d = with_lane.distance_matrix(["A", "B"])
     assert d[0, 0] == 0.0 and d[0, 1] == d[1, 0] == pytest.approx(with_lane.lanes[("A", "B")].length)
     assert d[0, 1] > r.length
+
+
+# ---------------------------------------------------------------------- robustness (hypothesis)
+import copy  # noqa: E402
+import tomllib  # noqa: E402
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from waterborne.scenario import Scenario, scenario_from_dict  # noqa: E402
+
+_leaf = st.one_of(
+    st.integers(-10**6, 10**6),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=5),
+    st.booleans(),
+)
+_value = st.recursive(_leaf, lambda kids: st.lists(kids, max_size=3) | st.dictionaries(st.text(max_size=4), kids, max_size=3), max_leaves=6)
+
+
+def _paths(obj, prefix=()):
+    yield prefix
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _paths(v, prefix + (i,))
+
+
+BASE_DICT = tomllib.loads(BASE)
+BASE_PATHS = [p for p in _paths(BASE_DICT) if p]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    edits=st.lists(st.tuples(st.sampled_from(BASE_PATHS), st.one_of(st.none(), _value)), min_size=1, max_size=3)
+)
+def test_any_mutation_gives_a_scenario_or_a_scenario_error(edits):
+    """Replacing or deleting any entries of a valid scenario yields a Scenario or a ScenarioError naming the source, never a crash."""
+    data = copy.deepcopy(BASE_DICT)
+    for path, value in edits:
+        node = data
+        try:
+            for k in path[:-1]:
+                node = node[k]
+            if value is None:
+                del node[path[-1]]
+            else:
+                node[path[-1]] = value
+        except (KeyError, IndexError, TypeError):
+            continue  # an earlier edit removed or retyped this path
+    try:
+        scn = scenario_from_dict(data, "fuzz.toml")
+    except ScenarioError as exc:
+        assert exc.problems and all(p.startswith("fuzz.toml: ") for p in exc.problems)
+    else:
+        assert isinstance(scn, Scenario)

@@ -15,7 +15,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from .loader import load_scenario, validate_file, validate_main
+from .loader import load_scenario, scenario_from_dict, validate_file, validate_main
 from .model import (
     THESIS_WEIGHTS,
     FleetSettings,
@@ -67,6 +67,7 @@ __all__ = [
     "load_scenario",
     "packaged_scenario",
     "packaged_scenarios",
+    "scenario_from_dict",
     "validate_file",
     "validate_main",
 ]

@@ -287,6 +287,17 @@ def load_scenario(path: str | Path) -> Scenario:
     return _build(data, path)
 
 
+def scenario_from_dict(data: dict, source: str | Path = "<dict>") -> Scenario:
+    """Validate and build a scenario from the dict a TOML file would parse to (for notebooks and tests).
+
+    ``source`` names the input in messages; relative paths (``replay.csv``) are resolved
+    against its folder.
+    """
+    if not isinstance(data, dict):
+        raise ScenarioError(str(source), [f"{source}: expected a table of sections, got {_describe(data)}"])
+    return _build(data, Path(source))
+
+
 def validate_file(path: str | Path) -> list[str]:
     """Every problem of the scenario file ``path`` (file, key path, what was expected); [] when it is valid."""
     try:
