@@ -7,7 +7,7 @@ import pytest
 from schedule_helpers import three_berth_instance
 
 from waterborne.errors import WaterborneError
-from waterborne.schedule import random_instance, schedule_cost
+from waterborne.schedule import Weights, random_instance, schedule_cost
 from waterborne.schedule.examples import table_7_1_instance
 from waterborne.schedule.milp import build_milp, encode, solve_milp
 from waterborne.schedule.validator import validate_schedule
@@ -142,3 +142,15 @@ def test_table_7_1_stand_in_is_solved_to_optimality():
         for v in vs.visits:
             assert v.load_on_arrival_teu + inst.node_load[v.node] <= inst.capacity_teu + 1e-9
     assert res.cost_terms["c5"] == 0.0 and res.cost_terms["c6"] == 0.0
+
+
+@pytest.mark.parametrize("seed, c56", [(8, 1e8), (9, 1e8), (8, 1e3)])
+def test_window_tightening_is_exact(seed, c56):
+    """Bound tightening of w_max/d_max (stages A, B) gives the optimum of the untightened model."""
+    inst = random_instance(np.random.default_rng(seed), 4, 2, 4, max_wait_s=900, max_delay_s=900,
+                           window_slack=(1.0, 1.6))
+    inst = inst.with_settings(weights=Weights(c5=c56, c6=c56))
+    a = solve_milp(inst, time_limit_s=120)
+    b = solve_milp(inst, time_limit_s=120, tighten=False)
+    assert a.status == b.status == "optimal"
+    assert a.objective == pytest.approx(b.objective, rel=1e-6)

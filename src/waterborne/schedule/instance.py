@@ -359,6 +359,11 @@ class ITTInstance:
             max_wait_s=float(st.max_wait_s),
             max_delay_s=float(st.max_delay_s),
             weights=Weights.from_mapping(st.weights),
+            speed_range_mps=(
+                None
+                if getattr(st, "speed_min_mps", None) is None or getattr(st, "speed_max_mps", None) is None
+                else (float(st.speed_min_mps), float(st.speed_max_mps))
+            ),
         )
 
     # ------------------------------------------------------------------ sizes and nodes

@@ -614,6 +614,27 @@ def encode(inst: ITTInstance, model: MilpModel, schedule: Schedule) -> np.ndarra
 
 
 # --------------------------------------------------------------------------- solve
+def rest_lower_bound(inst: ITTInstance, backend: str | MilpBackend = "highs") -> float | None:
+    """A lower bound on (7.1) without the wait and delay terms: LP relaxation with c5 = c6 = 0."""
+    from dataclasses import replace
+
+    model = build_milp(inst.with_settings(weights=replace(inst.weights, c5=0.0, c6=0.0)), "strong")
+    model.integrality = np.zeros_like(model.integrality)
+    sol = get_backend(backend).solve(model)
+    return sol.objective if sol.status == "optimal" else None
+
+
+def _solve_once(inst, time_limit_s, mip_gap, backend, formulation, warm_start):
+    t0 = time.perf_counter()
+    model = build_milp(inst, formulation)
+    be = get_backend(backend)
+    x0 = None
+    if warm_start is not None and formulation == "strong":
+        x0 = encode(inst, model, warm_start)
+    sol = be.solve(model, time_limit_s, 1e-6 if mip_gap is None else mip_gap, x0)
+    return model, sol, time.perf_counter() - t0
+
+
 def solve_milp(
     inst: ITTInstance,
     time_limit_s: float | None = None,
@@ -622,6 +643,7 @@ def solve_milp(
     *,
     formulation: str = "strong",
     warm_start: Schedule | None = None,
+    tighten: bool = True,
 ) -> ScheduleResult:
     """Solve the scheduling MILP; a schedule comes back whenever the solver found one.
 
@@ -629,22 +651,49 @@ def solve_milp(
     before the solve (:func:`waterborne.schedule.diagnose.diagnose_instance`) and raises
     :class:`WaterborneError` naming the requests; solver failures are reported in the
     result's ``status``/``message``, never raised.
+
+    ``tighten`` (strong formulation only) applies exact optimality-based bound tightening
+    of the soft windows: (A) solve with no waiting and no delay allowed; its optimum UB is
+    an upper bound. Any schedule cheaper than UB has, for every node,
+    c5 w_i <= UB - LB and c6 d_i <= UB - LB, where LB is the LP relaxation of the model
+    with c5 = c6 = 0 (a lower bound on the other terms). (B) If those bounds exceed what
+    (A) allowed, solve again with w_max, d_max cut to them, warm-started from (A). The
+    optimum of (B) is the optimum of the original problem.
     """
     from waterborne.schedule.diagnose import diagnose_instance
 
     problems = diagnose_instance(inst)
     if problems:
         raise WaterborneError(f"ITT instance {inst.name!r} cannot be scheduled: " + "; ".join(problems))
-    t0 = time.perf_counter()
-    model = build_milp(inst, formulation)
-    build_s = time.perf_counter() - t0
-    be = get_backend(backend)
-    x0 = None
-    if warm_start is not None and formulation == "strong":
-        x0 = encode(inst, model, warm_start)
-    sol = be.solve(model, time_limit_s, 1e-6 if mip_gap is None else mip_gap, x0)
+    t_start = time.perf_counter()
+    notes = []
+    target = inst
+    warm = warm_start
+    if tighten and formulation == "strong" and (inst.max_wait_s > 0 or inst.max_delay_s > 0):
+        stage_a = inst.with_settings(max_wait_s=0.0, max_delay_s=0.0)
+        if not diagnose_instance(stage_a):
+            model_a, sol_a, ta = _solve_once(stage_a, time_limit_s, mip_gap, backend, formulation, None)
+            notes.append(f"stage A (no wait, no delay): {sol_a.status} in {ta:.2f} s")
+            lb = rest_lower_bound(inst, backend) if sol_a.status == "optimal" else None
+            if sol_a.status == "optimal" and lb is not None:
+                ub = float(sol_a.objective)
+                w = inst.weights
+                wcap = inst.max_wait_s if w.c5 <= 0 else min(inst.max_wait_s, max(ub - lb, 0.0) / w.c5)
+                dcap = inst.max_delay_s if w.c6 <= 0 else min(inst.max_delay_s, max(ub - lb, 0.0) / w.c6)
+                notes.append(f"UB {ub:.10g}, LB without c5/c6 {lb:.10g}: w_max -> {wcap:.3f} s, d_max -> {dcap:.3f} s")
+                warm = decode(stage_a, model_a, sol_a.x)
+                if wcap <= 1e-9 and dcap <= 1e-9:
+                    target = None  # (A) is already proven optimal for the original problem
+                    final = (model_a, sol_a, stage_a)
+                else:
+                    target = inst.with_settings(max_wait_s=wcap, max_delay_s=dcap)
+    if target is not None:
+        remaining = None if time_limit_s is None else max(time_limit_s - (time.perf_counter() - t_start), 1.0)
+        model, sol, _ = _solve_once(target, remaining, mip_gap, backend, formulation, warm)
+        final = (model, sol, target)
+    model, sol, solved_inst = final
+    total = time.perf_counter() - t_start
     size = {"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer}
-    total = time.perf_counter() - t0
     if sol.x is None:
         msg = sol.message
         if sol.status == "infeasible":
@@ -654,10 +703,10 @@ def solve_milp(
                 f"capacity or fleet size)"
             )
         log.warning("MILP for %s: %s", inst.name, msg)
-        return ScheduleResult(sol.status, None, None, sol.bound, None, total, sol.solver, {}, msg, size)
-    sched = decode(inst, model, sol.x)
+        return ScheduleResult(sol.status, None, None, sol.bound, None, total, sol.solver, {}, "; ".join(notes + [msg]), size)
+    sched = decode(solved_inst, model, sol.x)
     terms = schedule_cost(inst, sched)
-    res = ScheduleResult(
+    return ScheduleResult(
         status=sol.status,
         schedule=sched,
         objective=sol.objective,
@@ -666,7 +715,6 @@ def solve_milp(
         solve_time_s=total,
         solver=f"{sol.solver}/{formulation}",
         cost_terms=terms,
-        message=f"{sol.message}; build {build_s:.3f} s",
+        message="; ".join(notes + [sol.message]),
         model_size=size,
     )
-    return res
