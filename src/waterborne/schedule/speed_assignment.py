@@ -70,12 +70,16 @@ def build_speed_assignment(
     n_tangents: int = 12,
     relax_windows: bool = False,
     vessels: Sequence[int] | None = None,
+    leg_overhead_s: float = 0.0,
 ):
     """Builder of (7.34)-(7.42): returns the MilpModel (``meta`` holds the decoding maps).
 
     ``routes[k]`` lists the remaining request nodes of vessel ``vessels[k]`` (default: k);
     ``state[k]`` is its :class:`VesselState`, or None for a vessel at its start berth with a
     free departure time (the initial schedule). ``relax_windows`` drops w_max and d_max.
+    ``leg_overhead_s`` is a time margin added to every leg's travel time, d/u + overhead
+    (the closed loop's allowance for accelerating and braking, which (7.35) leaves out;
+    half of it on a leg already under way). 0 gives the thesis's model.
     """
     if speeds not in ("continuous", "discrete"):
         raise WaterborneError(f"speeds={speeds!r}: expected 'continuous' or 'discrete'")
@@ -155,10 +159,11 @@ def build_speed_assignment(
                     legs.append(None)
                 else:
                     dist = float(fs.remaining_distance_m)
-                    legs.append(_leg(mb, inst, v, -1, node, dist, None, a, fs.time_s, 0.0, speeds, lev, ug, u_lo, u_hi))
+                    legs.append(_leg(mb, inst, v, -1, node, dist, None, a, fs.time_s + 0.5 * leg_overhead_s, 0.0, speeds, lev, ug, u_lo, u_hi))
             else:
                 dist = float(inst.distance_m[prev_berth, L[node]])
-                legs.append(_leg(mb, inst, v, prev_node if pos else v, node, dist, prev_sig, a, None, prev_s, speeds, lev, ug, u_lo, u_hi))
+                oh = leg_overhead_s if dist > 0.0 else 0.0
+                legs.append(_leg(mb, inst, v, prev_node if pos else v, node, dist, prev_sig, a, None, prev_s + oh, speeds, lev, ug, u_lo, u_hi))
             entries.append(("node", node, a, sg, float(s_node[node])))
             stays.setdefault(int(L[node]), []).append((k, a, sg, float(s_node[node]), node))
             prev_sig, prev_s, prev_berth, prev_node = sg, float(s_node[node]), int(L[node]), node
@@ -282,6 +287,7 @@ def assign_speeds(
     vessels: Sequence[int] | None = None,
     time_limit_s: float | None = 5.0,
     n_tangents: int = 12,
+    leg_overhead_s: float = 0.0,
 ) -> ScheduleResult:
     """Solve (7.34)-(7.42) for fixed routes; see :func:`build_speed_assignment` for arguments.
 
@@ -292,12 +298,13 @@ def assign_speeds(
     w_max/d_max and the result says so in ``message`` (status stays "optimal"/"feasible").
     """
     t0 = time.perf_counter()
-    model = build_speed_assignment(inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels)
+    model = build_speed_assignment(inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels, leg_overhead_s=leg_overhead_s)
     sol = _BACKEND.solve(model, time_limit_s, 1e-6)
     msg = ""
     if sol.x is None and sol.status in ("infeasible", "no_solution"):
         model = build_speed_assignment(
-            inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels, relax_windows=True
+            inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels, relax_windows=True,
+            leg_overhead_s=leg_overhead_s,
         )
         sol = _BACKEND.solve(model, time_limit_s, 1e-6)
         msg = "windows relaxed: the maximum wait or delay cannot be kept"
