@@ -167,3 +167,28 @@ def test_ch7_top_speed_reachable():
     u_top = brentq(surge_balance, 0.0, 50.0)
     assert u_top > 6.68
     assert scn.vessel_type.limits.nu_max[0] >= 6.68
+
+
+@pytest.mark.parametrize("name", ["ch4_exp1", "ch7_itt"])
+def test_transformed_scenario_moves_everything(name):
+    """Scenario.transformed rotates and shifts positions, routes, berths, lanes and obstacles, and turns every direction."""
+    scn = load_scenario(SCENARIOS / f"{name}.toml")
+    a, off = 0.7, np.array([100.0, -50.0])
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    t = scn.transformed(a, off)
+    for v0, v1 in zip(scn.vessels, t.vessels):
+        np.testing.assert_allclose(v1.initial_state[:2], rot @ v0.initial_state[:2] + off)
+        assert v1.initial_state[2] == pytest.approx(v0.initial_state[2] + a)
+        np.testing.assert_allclose(v1.initial_state[3:], v0.initial_state[3:])
+    for t0, t1 in zip(scn.tasks, t.tasks):
+        np.testing.assert_allclose(t1.route.waypoints, t0.route.waypoints @ rot.T + off)
+        assert t1.route.length == pytest.approx(t0.route.length)
+    for o0, o1 in zip(scn.obstacles, t.obstacles):
+        np.testing.assert_allclose(o1.corners(), o0.corners() @ rot.T + off, atol=1e-9)
+    for k in scn.berths:
+        np.testing.assert_allclose(t.berths[k].position, rot @ scn.berths[k].position + off)
+    ids = sorted(scn.berths)
+    if ids:
+        np.testing.assert_allclose(t.distance_matrix(ids), scn.distance_matrix(ids))
+    assert t.environment.current_direction_rad == pytest.approx(scn.environment.current_direction_rad + a)
+    assert t.origin is None

@@ -7,7 +7,7 @@ radians (degrees only in the file). See docs/scenario_format.md for the file for
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -164,6 +164,52 @@ class Scenario:
                 if i != j:
                     d[i, j] = self.route_between(a, b).length
         return d
+
+    def transformed(self, angle_rad: float, offset=(0.0, 0.0)) -> "Scenario":
+        """The same scenario rotated by ``angle_rad`` (CCW about the frame origin), then shifted by ``offset``.
+
+        Positions, waypoints, berths, lanes, obstacles and initial states move; headings,
+        final headings, obstacle headings and the current and force directions turn by
+        the angle; body-frame velocities are unchanged. The rotated port is no longer on
+        the globe, so ``origin`` and the berths' lat/lon become None. A physical run of
+        the result is the rotated run of the original (a test of frame consistency).
+        """
+        c, s = np.cos(angle_rad), np.sin(angle_rad)
+        rot = np.array([[c, -s], [s, c]])
+        off = np.asarray(offset, dtype=float).reshape(2)
+
+        def move(p: np.ndarray) -> np.ndarray:
+            return rot @ np.asarray(p, dtype=float) + off
+
+        vessels = []
+        for v in self.vessels:
+            x0 = np.array(v.initial_state, dtype=float)
+            x0[:2] = move(x0[:2])
+            x0[2] = x0[2] + angle_rad
+            x0.setflags(write=False)
+            vessels.append(VesselSpec(v.id, x0, v.start_berth))
+        tasks = tuple(
+            replace(
+                t,
+                route=t.route.transformed(angle_rad, off),
+                final_heading_rad=None if t.final_heading_rad is None else t.final_heading_rad + angle_rad,
+            )
+            for t in self.tasks
+        )
+        obstacles = tuple(
+            RectObstacle(move(o.center), o.length_m, o.width_m, o.heading_rad + angle_rad, o.name) for o in self.obstacles
+        )
+        berths = {k: Berth(b.id, b.name, move(b.position), None, None) for k, b in self.berths.items()}
+        lanes = {k: r.transformed(angle_rad, off) for k, r in self.lanes.items()}
+        env = replace(
+            self.environment,
+            current_direction_rad=self.environment.current_direction_rad + angle_rad,
+            force_direction_rad=self.environment.force_direction_rad + angle_rad,
+        )
+        return replace(
+            self, origin=None, vessels=tuple(vessels), tasks=tasks, obstacles=obstacles, berths=berths, lanes=lanes,
+            environment=env,
+        )  # fmt: skip
 
     def communication_range(self, horizon: int) -> float:
         """D_c = 2 u_max T_s N_p + l + alpha (ch. 3.1.2) with u_max the surge limit of the vessel type."""
