@@ -192,3 +192,23 @@ def test_transformed_scenario_moves_everything(name):
         np.testing.assert_allclose(t.distance_matrix(ids), scn.distance_matrix(ids))
     assert t.environment.current_direction_rad == pytest.approx(scn.environment.current_direction_rad + a)
     assert t.origin is None
+
+
+def test_los_run_of_rotated_scenario_is_the_rotated_run():
+    """Whole stack frame check: the LOS run of ch4_route rotated by 1.1 rad and shifted is the rotated, shifted run."""
+    from waterborne.sim.api import run_simulation
+
+    scn = load_scenario(SCENARIOS / "ch4_route.toml")
+    a, off = 1.1, np.array([500.0, -200.0])
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    r0, _ = run_simulation(scn, "los", duration_s=600.0)
+    r1, _ = run_simulation(scn.transformed(a, off), "los", duration_s=600.0)
+    v0, v1 = r0.vessel("V1"), r1.vessel("V1")
+    p0 = np.column_stack([v0["x_m"], v0["y_m"]])
+    p1 = np.column_stack([v1["x_m"], v1["y_m"]])
+    assert len(p0) > 50
+    assert np.max(np.hypot(*(p1 - (p0 @ rot.T + off)).T)) < 1e-6
+    np.testing.assert_allclose(np.angle(np.exp(1j * (v1["psi_rad"] - v0["psi_rad"] - a))), 0.0, atol=1e-9)
+    np.testing.assert_allclose(v1["u_mps"], v0["u_mps"], atol=1e-9)
+    # and the vessel did move: the check is not trivially met at rest
+    assert np.hypot(*(p0[-1] - p0[0])) > 300.0
