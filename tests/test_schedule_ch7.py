@@ -1,0 +1,74 @@
+"""Ch. 7.5 scenario (scenarios/ch7_itt.toml, Table 7.1) scheduled through the CLI entry point."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from waterborne.errors import WaterborneError
+from waterborne.schedule import ITTInstance
+from waterborne.schedule.cli import schedule_cli
+from waterborne.schedule.validator import validate_schedule
+from waterborne.schedule.result import Schedule
+
+ROOT = Path(__file__).resolve().parents[1]
+CH7 = ROOT / "scenarios" / "ch7_itt.toml"
+CHECK = Path("/work/shared/acceptance/check_outputs.py")
+
+
+@pytest.fixture(scope="module")
+def ch7_out(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ch7")
+    rc = schedule_cli(CH7, out, "milp", 120.0)
+    return rc, out
+
+
+def test_ch7_is_solved_to_proven_optimality(ch7_out):
+    """Table 7.1 with three vessels: status optimal, gap 0, validator passes (rc 0)."""
+    rc, out = ch7_out
+    m = json.loads((out / "metrics.json").read_text())
+    assert rc == 0
+    assert m["status"] == "optimal" and m["mip_gap"] <= 1e-6
+    assert m["validator_ok"] is True and m["violations"] == []
+
+
+def test_ch7_schedule_meets_the_thesis_requirements(ch7_out):
+    """Every window met, berth intervals >= 60 s between vessels, at most Q = 4 TEU on board."""
+    rc, out = ch7_out
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["time_windows_met"] is True
+    assert all(r["window_met"] for r in m["requests"]) and len(m["requests"]) == 7
+    assert m["min_berth_interval_s"] >= 60.0 - 1e-6
+    assert m["max_load_teu"] <= 4.0 + 1e-9
+    from waterborne.scenario import load_scenario
+
+    inst = ITTInstance.from_scenario(load_scenario(CH7))
+    sched = Schedule.from_dict(inst, json.loads((out / "schedule.json").read_text()))
+    assert validate_schedule(inst, sched, hard_windows=True, discrete_speeds=True) == []
+
+
+def test_ch7_outputs_pass_the_acceptance_check(ch7_out):
+    """metrics.json/schedule.json have the contract shape; the four figures exist."""
+    rc, out = ch7_out
+    for name in ("timeline.png", "berth_gantt.png", "cargo_on_board.png", "request_windows.png"):
+        assert (out / name).stat().st_size > 10_000
+    if CHECK.is_file():
+        res = subprocess.run([sys.executable, str(CHECK), str(out), "--kind", "schedule"], capture_output=True, text=True)
+        assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_unservable_request_is_named_by_the_cli(tmp_path):
+    """A request that cannot be delivered even at d_max makes schedule_cli raise, naming it."""
+    text = CH7.read_text()
+    block = 'id = "2"\norigin = "1"\ndestination = "3"\nrelease_s = 690.0\ndue_s = 1155.0'
+    assert block in text
+    text = text.replace(block, block.replace("due_s = 1155.0", "due_s = 1000.0"))
+    text = text.replace("max_delay_s = 2100.0", "max_delay_s = 0.0")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    with pytest.raises(WaterborneError, match=r"request 2 \(1 -> 3\): cannot be delivered in time"):
+        schedule_cli(bad, tmp_path / "out", "milp", 30.0)
