@@ -15,6 +15,9 @@ The textbook scheme (Fossen, *Handbook of Marine Craft Hydrodynamics and Motion 
 * the desired speed is arrival-time aware (a fair comparison with PPF-ATA):
   u_d = remaining path length / remaining time to the preferred arrival, clipped to
   [0, u_max], and limited by a braking profile √(2 a_b d) near the final waypoint;
+* corners: the speed demand brakes (profile √(u_c² + 2 a_b d)) to the corner speed
+  u_c = r_c·R at the next acceptance circle, R the radius of the circle tangent to both
+  segments there and r_c = 0.6 r_max;
 * the speed demand shrinks with cos ψ̃ while the heading is far off (turn, then go);
 * the hull is fully actuated (as in the thesis), so a sway loop holds v_d = 0:
   τ_v = −K_v v (without it, the strong sway–yaw coupling of the CSII model, Y_r, lets the
@@ -43,6 +46,7 @@ def wrap(a: float) -> float:
 @dataclass
 class LOSGains:
     lookahead_m: float
+    lookahead_time_s: float
     acceptance_m: float
     heading_time_s: float
     turn_radius_m: float
@@ -50,6 +54,7 @@ class LOSGains:
     ki_r: float
     kp_v: float
     min_turn_rate_radps: float
+    corner_rate_radps: float
     kp_u: float
     ki_u: float
     brake_mps2: float
@@ -61,23 +66,26 @@ def default_gains(params, limits, ts: float, length_m: float) -> LOSGains:
 
     Rate and surge loops get bandwidth 0.3/Ts (the sampling rate bounds a discrete PI);
     the heading loop is slower, T_ψ = 4 Ts. Lookahead 3 hull lengths, acceptance circle
-    2 hull lengths, tightest turn radius 3 hull lengths: the usual textbook ranges.
+    2 hull lengths, tightest turn radius 5 hull lengths; the sway loop is three times
+    faster than the rate loops (sway–yaw coupling of CSII is strong at speed).
     """
     m_r = params.I_z - params.N_rdot
     m_u = params.m - params.X_udot
     w = 0.3 / ts
     return LOSGains(
         lookahead_m=3.0 * length_m,
+        lookahead_time_s=90.0,
         acceptance_m=2.0 * length_m,
         heading_time_s=4.0 * ts,
-        turn_radius_m=3.0 * length_m,
+        turn_radius_m=5.0 * length_m,
         kp_r=m_r * w,
         ki_r=m_r * w * w / 4.0,
-        kp_v=(params.m - params.Y_vdot) * w,
-        min_turn_rate_radps=1.5 * float(limits.nu_max[0]) / (3.0 * length_m),
+        kp_v=3.0 * (params.m - params.Y_vdot) * w,
+        min_turn_rate_radps=0.3 * float(limits.nu_max[2]),
+        corner_rate_radps=0.6 * float(limits.nu_max[2]),
         kp_u=m_u * w,
         ki_u=m_u * w * w / 4.0,
-        brake_mps2=0.3 * float(limits.tau_max[TAU_U]) / m_u,
+        brake_mps2=0.5 * float(limits.tau_max[TAU_U]) / m_u,
         arrival_tol_m=0.5 * length_m,
     )
 
@@ -99,6 +107,7 @@ class LOSController:
         self.int_r = {vid: 0.0 for vid in vessel_ids}
         self.int_u = {vid: 0.0 for vid in vessel_ids}
         self.done = {vid: True for vid in vessel_ids}
+        self.hold_at: dict[str, np.ndarray] = {}
         for task in scenario.tasks:
             if task.vessel in vessel_ids:
                 self.assign_leg(task.vessel, Leg.from_task(task))
@@ -106,11 +115,42 @@ class LOSController:
         self.u_max = 0.98 * float(vt.limits.nu_max[0])
 
     def assign_leg(self, vessel: str, leg: Leg | None) -> None:
-        """Follow ``leg`` from its first segment (``None``: hold, no thrust)."""
+        """Follow ``leg`` from its first segment (``None``: no leg, no thrust)."""
         self.legs[vessel] = leg
+        self.hold_at.pop(vessel, None)
         self.segment[vessel] = 0
         self.int_r[vessel] = self.int_u[vessel] = 0.0
         self.done[vessel] = leg is None
+
+    def hold(self, vessel: str, position, heading_rad: float | None = None) -> None:
+        """Keep the vessel at ``position`` (moored or waiting at a berth): a PD position loop.
+
+        With ``heading_rad`` the vessel is also turned to that heading (at a berth: warped
+        round to face its next departure while it is served).
+        """
+        self.legs[vessel] = None
+        self.done[vessel] = True
+        self.hold_at[vessel] = (np.asarray(position, dtype=float).reshape(2), heading_rad)
+
+    def _hold_force(self, x: np.ndarray, target) -> np.ndarray:
+        """Station keeping: body-frame PD on the position error; heading turned at a bounded rate."""
+        g = self.gains
+        pos, heading = target
+        c, s = math.cos(x[PSI]), math.sin(x[PSI])
+        ex, ey = pos[0] - x[X], pos[1] - x[Y]
+        eu, ev = c * ex + s * ey, -s * ex + c * ey
+        w = g.kp_u / (self.params.m - self.params.X_udot)
+        u_min = float(self.limits.nu_min[0])
+        tau = np.array([
+            max(g.kp_u * (w / 2.0 * eu - x[U]), g.kp_u * (u_min - x[U])),
+            g.kp_v * (w / 2.0 * ev - x[V]),
+            0.0,
+        ])
+        r_d = 0.0
+        if heading is not None:
+            r_d = float(np.clip(wrap(heading - x[PSI]) / g.heading_time_s, -g.min_turn_rate_radps, g.min_turn_rate_radps))
+        tau[2] = self._yaw_resistance(r_d) + g.kp_r * (r_d - x[R])
+        return np.clip(tau, self.limits.tau_min, self.limits.tau_max)
 
     def set_speed(self, vessel: str, speed_mps: float | None) -> None:
         leg = self.legs.get(vessel)
@@ -130,6 +170,10 @@ class LOSController:
         out = ControlOutput(tau={}, log={}, events=[], done={})
         for vid, x in states.items():
             task = self.legs.get(vid)
+            if vid in self.hold_at:
+                out.tau[vid] = self._hold_force(x, self.hold_at[vid])
+                out.done[vid] = True
+                continue
             if task is None or t_s < task.departure_s - 1e-9 or self.done[vid]:
                 out.tau[vid] = np.zeros(3)
                 out.done[vid] = task is None or self.done[vid]
@@ -154,7 +198,9 @@ class LOSController:
                 out.done[vid] = True
                 out.log[vid] = {"segment": j, "cross_track_m": e, "u_ref_mps": 0.0}
                 continue
-            psi_d = chi + math.atan2(-e, g.lookahead_m)
+            # speed-dependent lookahead: a fixed look-ahead time at speed, at least Δ at low speed
+            delta = max(g.lookahead_m, g.lookahead_time_s * x[U])
+            psi_d = chi + math.atan2(-e, delta)
             psi_err = wrap(psi_d - x[PSI])
             # remaining path length along the route from the projection on segment j
             s_here = route.cumulative[j] + min(max(along, 0.0), route.segment_lengths[j])
@@ -166,12 +212,21 @@ class LOSController:
                 u_d = min(self.u_max, remaining / t_left)
             else:
                 u_d = self.u_max
-            u_d = min(u_d, math.sqrt(2.0 * g.brake_mps2 * max(d_end, 0.0)))
+            u_d = min(u_d, math.sqrt(2.0 * g.brake_mps2 * max(min(d_end, remaining), 0.0)))
+            # corner speed: reach the next waypoint's acceptance circle slow enough to make the
+            # turn of Δχ on the circle tangent to both segments there, at the turn-rate bound
+            if j + 1 < route.n_segments:
+                dchi = abs(wrap(float(route.headings[j + 1]) - chi))
+                if dchi > 1e-3:
+                    radius = g.acceptance_m / math.tan(min(dchi, 3.0) / 2.0)
+                    u_corner = max(g.corner_rate_radps * radius, 0.2 * self.u_max)
+                    d_c = max(float(np.hypot(*(p - route.waypoints[j + 1]))) - g.acceptance_m, 0.0)
+                    u_d = min(u_d, math.sqrt(u_corner**2 + 2.0 * g.brake_mps2 * d_c))
             # slow down while the heading is far off (turn first, then go)
             # (keeping steerage way: a little headway while turning on the spot)
             u_d = min(max(u_d * math.cos(psi_err), 0.1 * self.u_max), u_d)
             # heading -> yaw-rate demand (turn radius bound) -> yaw-rate PI with clamped integrator
-            r_turn = max(x[U] / g.turn_radius_m, g.min_turn_rate_radps)
+            r_turn = min(max(x[U] / g.turn_radius_m, g.min_turn_rate_radps), 0.8 * float(self.limits.nu_max[2]))
             r_d = float(np.clip(psi_err / g.heading_time_s, -r_turn, r_turn))
             r_err = r_d - x[R]
             tau_r_unsat = self._yaw_resistance(r_d) + g.kp_r * r_err + g.ki_r * self.int_r[vid]

@@ -1,0 +1,431 @@
+"""Closed-loop scheduling and control of an ITT fleet (ch. 7.4–7.5), and its open-loop twin.
+
+The decision hierarchy of Figure 7.3, run on the nonlinear plant:
+
+1. **Scheduling, once** (7.1)–(7.29): the MILP assigns requests to vessels and fixes the
+   node order, the speeds and the times.
+2. **Real-time speed assignment, every control step** (7.34)–(7.42), closed loop only:
+   from the measured states — remaining node lists N_v(k), the projected position on the
+   current leg (distance left, (7.33)), the load on board y_v⁰(k), elapsed service — the
+   speeds, arrival times and the berth order (I_ij) are re-decided; the current leg's
+   speed u_{i(i+1)}(k) is the upper-level reference of (7.43). Open loop keeps the initial
+   schedule's speeds (and departure times from the start berth).
+3. **Control**: a :class:`~waterborne.control.base.LegFollower` sails each leg at the
+   reference speed. Its hull mass follows the cargo on board, m + m_c y (7.47).
+4. **Berth service**: a vessel that arrives waits until the berth is free (no other
+   vessel berthed, and the last other vessel left at least T ago, (7.13)–(7.15)) and until
+   the release time, then is served for s_i per node (quay cranes); it departs as soon as
+   its last service at that berth ends.
+
+A request is *non-performing* when its delivery service ends after its due time; the
+non-performance rate is delayed TEU / total TEU (7.5.2).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from waterborne.control.base import ControlOutput, Leg
+from waterborne.errors import WaterborneError
+from waterborne.vessel.model import X, Y
+
+#: Phases of a vessel's mission.
+AT_START, SAILING, AT_BERTH, FINISHED = "at_start", "sailing", "at_berth", "finished"
+
+
+@dataclass
+class NodeRecord:
+    """What actually happened at one request node."""
+
+    node: int
+    arrival_s: float | None = None  # reached the berth
+    berthing_s: float | None = None  # service start (berth free and request released)
+    departure_s: float | None = None  # service end
+
+
+@dataclass
+class Mission:
+    """A vessel's execution state: remaining node list, phase, load, the current leg."""
+
+    vessel: str
+    index: int
+    nodes: list[int]
+    berth: str  # current (or last) berth id
+    phase: str = AT_START
+    load_teu: float = 0.0
+    leg_route: object | None = None
+    leg_to: int | None = None
+    arrived_s: float | None = None
+    service_start_s: float | None = None
+    records: dict[int, NodeRecord] = field(default_factory=dict)
+    start_departure_s: float | None = None
+    stay_start_s: float | None = None  # berthing time of the current stay
+
+
+@dataclass
+class ITTOutcome:
+    """Everything an ITT run produced: the plant run, the execution records, schedules."""
+
+    mode: str
+    sim: object  # SimResult
+    instance: object
+    initial: object  # ScheduleResult of the MILP
+    missions: dict[str, Mission]
+    schedules: list[tuple[float, object]]  # (t, Schedule) real-time updates
+    berth_log: list[tuple[str, str, float, float]]  # (berth, vessel, start, end)
+    speed_times_ms: list[float]
+    recoveries: int
+    phases: dict[str, list[str]]  # per vessel, per step
+
+
+class ITTController:
+    """The schedule executor of ch. 7.4 wrapped around a leg-following controller."""
+
+    name = "itt"
+
+    def __init__(self, scenario, instance, initial, inner, mode: str = "closed", snapshot_times=(750.0,),
+                 leg_overhead_s: float | None = None):
+        if mode not in ("closed", "open"):
+            raise WaterborneError(f"ITT mode {mode!r}: expected 'closed' or 'open'")
+        self.scn, self.inst, self.initial, self.inner, self.mode = scenario, instance, initial, inner, mode
+        self.snapshot_times = sorted(snapshot_times)
+        self.schedules: list[tuple[float, object]] = []
+        self.berth_log: list[tuple[str, str, float, float]] = []
+        self.speed_times_ms: list[float] = []
+        self.recoveries = 0
+        self.phases: dict[str, list[str]] = {}
+        self.current = initial.schedule
+        self.leg_overhead_s = leg_overhead_estimate(scenario, instance) if leg_overhead_s is None else float(leg_overhead_s)
+        self._speed_of = self._speeds_by_node(initial.schedule)
+
+    # ---------------------------------------------------------------- set-up
+    def _speeds_by_node(self, schedule) -> dict[int, float]:
+        return {v.node: v.speed_in_mps for vs in schedule.vessels for v in vs.visits[1:] if v.speed_in_mps}
+
+    def reset(self, scenario, vessel_ids: list[str]) -> None:
+        inst = self.inst
+        self.missions: dict[str, Mission] = {}
+        for k, vid in enumerate(inst.vessel_ids):
+            vs = self.initial.schedule.vessels[k]
+            m = Mission(vessel=vid, index=k, nodes=list(vs.route), berth=inst.berths[int(inst.start_berth[k])])
+            m.start_departure_s = vs.visits[0].departure_s
+            m.records = {n: NodeRecord(n) for n in m.nodes}
+            if not m.nodes:
+                m.phase = FINISHED
+            self.missions[vid] = m
+            self.phases[vid] = []
+        self.inner.reset(scenario, vessel_ids)
+        for vid, m in self.missions.items():
+            self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
+        self._last_departure: dict[str, tuple[str, float]] = {}  # berth -> (vessel, time)
+        self._inner_done: dict[str, bool] = {}
+        self._occupant: dict[str, str] = {}
+
+    def _next_heading(self, m: Mission) -> float | None:
+        """Initial heading of the vessel's next leg (None when it stays or has finished)."""
+        nxt = next((n for n in m.nodes if self.inst.berths[self.inst.node_berth[n]] != m.berth), None)
+        if nxt is None:
+            return None
+        return float(self.scn.route_between(m.berth, self.inst.berths[self.inst.node_berth[nxt]]).headings[0])
+
+    def _berth_xy(self, berth: str) -> np.ndarray:
+        return np.asarray(self.scn.berths[berth].position, dtype=float)
+
+    def mass(self, t: float, vid: str) -> float:
+        m = self.missions[vid]
+        return self.scn.vessel_type.params.m + self.scn.vessel_type.container_mass_kg * m.load_teu
+
+    # ---------------------------------------------------------------- berth logic
+    def _berth_free_for(self, berth: str, vid: str, t: float) -> bool:
+        occ = self._occupant.get(berth)
+        if occ is not None and occ != vid:
+            return False
+        last = self._last_departure.get(berth)
+        return last is None or last[0] == vid or t >= last[1] + self.inst.berth_interval_s - 1e-9
+
+    def _advance(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
+        inst = self.inst
+        release, service, load = inst.node_release, inst.node_service, inst.node_load
+        for vid, m in self.missions.items():
+            if m.phase == AT_START:
+                dep = self._planned_start_departure(m)
+                if t + 1e-9 >= dep:
+                    m.phase = AT_BERTH if inst.berths[inst.node_berth[m.nodes[0]]] == m.berth else SAILING
+                    if m.phase == SAILING:
+                        self._start_leg(m, t, events)
+                    else:
+                        m.arrived_s = t
+                        m.records[m.nodes[0]].arrival_s = t
+            if m.phase == SAILING and self._inner_done.get(vid, False) and m.leg_route is not None:
+                m.phase = AT_BERTH
+                m.berth = inst.berths[inst.node_berth[m.leg_to]]
+                m.arrived_s = t
+                m.records[m.leg_to].arrival_s = t
+                m.leg_route = None
+                self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
+                events.append(f"arrival: vessel {vid} at berth {m.berth}")
+            while m.phase == AT_BERTH:
+                node = m.nodes[0]
+                if m.service_start_s is None:
+                    if t + 1e-9 >= release[node] and self._berth_free_for(m.berth, vid, t):
+                        m.service_start_s = t
+                        m.records[node].berthing_s = t
+                        if m.stay_start_s is None:
+                            m.stay_start_s = t
+                        self._occupant[m.berth] = vid
+                    break
+                if t + 1e-9 < m.service_start_s + service[node]:
+                    break
+                # service of this node done
+                end = m.service_start_s + service[node]
+                m.records[node].departure_s = end
+                m.load_teu += float(load[node])
+                m.nodes.pop(0)
+                m.service_start_s = None
+                nxt_same = bool(m.nodes) and inst.berths[inst.node_berth[m.nodes[0]]] == m.berth
+                if nxt_same:
+                    m.records[m.nodes[0]].arrival_s = end
+                    continue
+                # leave the berth
+                self._occupant.pop(m.berth, None)
+                self._last_departure[m.berth] = (vid, end)
+                self.berth_log.append((m.berth, vid, m.stay_start_s, end))
+                m.stay_start_s = None
+                if m.nodes:
+                    m.phase = SAILING
+                    self._start_leg(m, t, events)
+                else:
+                    m.phase = FINISHED
+                    events.append(f"finished: vessel {vid} at berth {m.berth}")
+
+    def _planned_start_departure(self, m: Mission) -> float:
+        if self.mode == "open":
+            return m.start_departure_s
+        vs = self.current.vessels[m.index]
+        return vs.visits[0].departure_s if vs.visits else m.start_departure_s
+
+    def _start_leg(self, m: Mission, t: float, events: list[str]) -> None:
+        inst = self.inst
+        to_node = m.nodes[0]
+        dest = inst.berths[inst.node_berth[to_node]]
+        route = self.scn.route_between(m.berth, dest)
+        m.leg_route, m.leg_to = route, to_node
+        speed = self._speed_of.get(to_node)
+        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=speed))
+        events.append(f"departure: vessel {m.vessel} {m.berth} -> {dest} at {speed or 0:.2f} m/s")
+
+    # ---------------------------------------------------------------- real-time speed assignment
+    def _vessel_states(self, t: float, states: dict[str, np.ndarray]):
+        from waterborne.schedule.speed_assignment import VesselState
+
+        routes, vstates = [], []
+        for vid in self.inst.vessel_ids:
+            m = self.missions[vid]
+            if m.phase == FINISHED or not m.nodes:
+                routes.append([])
+                vstates.append(VesselState(time_s=t))
+                continue
+            routes.append(list(m.nodes))
+            if m.phase == AT_START:
+                vstates.append(None)
+            elif m.phase == SAILING:
+                x = states[vid]
+                s, _, _ = m.leg_route.project((x[X], x[Y]))
+                vstates.append(VesselState(time_s=t, remaining_distance_m=max(m.leg_route.length - s, 0.0), load_teu=m.load_teu))
+            else:
+                elapsed = 0.0 if m.service_start_s is None else t - m.service_start_s
+                # elapsed 0 (service starting now) reads as "waiting", service start >= now: the same
+                vstates.append(VesselState(time_s=t, at_berth=True, arrival_s=m.arrived_s, service_elapsed_s=elapsed, load_teu=m.load_teu))
+        return routes, vstates
+
+    def _reassign(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
+        from waterborne.schedule.speed_assignment import assign_speeds
+
+        routes, vstates = self._vessel_states(t, states)
+        if not any(routes):
+            return
+        inst_now = self.inst.with_settings(start_time_s=max(t, self.inst.start_time_s))
+        c0 = time.perf_counter()
+        try:
+            res = assign_speeds(inst_now, routes, vstates, leg_overhead_s=self.leg_overhead_s)
+        except Exception as exc:  # a solver crash must not stop the run (recovery rule)
+            res = None
+            events.append(f"recovery: speed assignment failed at t={t:.0f}s ({exc}); previous speeds kept")
+            self.recoveries += 1
+        self.speed_times_ms.append((time.perf_counter() - c0) * 1e3)
+        if res is None:
+            return
+        if not res.ok:
+            events.append(f"recovery: speed assignment {res.status} at t={t:.0f}s; previous speeds kept")
+            self.recoveries += 1
+            return
+        self.current = res.schedule
+        self._speed_of.update(self._speeds_by_node(res.schedule))
+        for vid, m in self.missions.items():
+            if m.phase == SAILING and m.leg_to in self._speed_of:
+                self.inner.set_speed(vid, self._speed_of[m.leg_to])
+        if self.snapshot_times and t + 1e-9 >= self.snapshot_times[0]:
+            self.snapshot_times.pop(0)
+            self.schedules.append((t, res.schedule))
+
+    # ---------------------------------------------------------------- the step
+    def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
+        events: list[str] = []
+        self._advance(t_s, states, events)
+        if self.mode == "closed":
+            self._reassign(t_s, states, events)
+        out = self.inner.step(t_s, states)
+        self._inner_done = {vid: bool(out.done.get(vid)) and self.missions[vid].phase == SAILING for vid in self.missions}
+        out.events = events + out.events
+        for vid, m in self.missions.items():
+            self.phases[vid].append(m.phase)
+            row = out.log.setdefault(vid, {})
+            row["load_teu"] = m.load_teu
+            row["mass_kg"] = self.mass(t_s, vid)
+            row["sailing"] = 1.0 if m.phase == SAILING else 0.0
+            row["u_ref_mps"] = float(self._speed_of.get(m.leg_to, math.nan)) if m.phase == SAILING else 0.0
+        out.done = {vid: m.phase == FINISHED for vid, m in self.missions.items()}
+        return out
+
+
+def leg_overhead_estimate(scn, inst) -> float:
+    """Time a leg takes beyond d/u: accelerating from rest and braking to rest at the berth.
+
+    With the mean speed level ū and half the surge force limit available for speed changes
+    (the rest goes into resistance), a = τ_u,max / (2 m_u): each of the two transients
+    costs ū/(2a) against sailing the whole leg at ū, so t_oh = ū / a.
+    """
+    vt = scn.vessel_type
+    m_u = vt.params.m - vt.params.X_udot
+    a = 0.5 * float(vt.limits.tau_max[0]) / m_u
+    u_bar = float(np.mean(inst.speed_levels_mps))
+    return u_bar / a
+
+
+def _leg_follower(scn, name: str):
+    if name == "los":
+        from waterborne.control.los import LOSController
+
+        return LOSController()
+    from waterborne.sim.api import make_controller
+
+    ctrl = make_controller(scn, name)
+    for attr in ("assign_leg", "set_speed", "hold"):
+        if not hasattr(ctrl, attr):
+            raise WaterborneError(f"controller {name!r} cannot follow changing legs (needs {attr}); use los")
+    return ctrl
+
+
+def run_itt(
+    scenario,
+    mode: str = "closed",
+    initial=None,
+    controller: str = "los",
+    progress: bool = False,
+    duration_s: float | None = None,
+    time_limit_s: float | None = None,
+) -> ITTOutcome:
+    """Schedule (unless ``initial`` is given) and execute ``scenario`` in ``mode`` ('closed'/'open')."""
+    from waterborne.schedule import ITTInstance, solve_milp
+    from waterborne.sim.harness import simulate
+
+    inst = ITTInstance.from_scenario(scenario)
+    if initial is None:
+        initial = solve_milp(inst, time_limit_s=time_limit_s)
+    if not initial.ok:
+        raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")
+    ctrl = ITTController(scenario, inst, initial, _leg_follower(scenario, controller), mode=mode)
+    res = simulate(scenario, ctrl, progress=progress, duration_s=duration_s, mass_fn=ctrl.mass)
+    res.controller = f"itt-{mode}-{controller}"
+    return ITTOutcome(
+        mode=mode, sim=res, instance=inst, initial=initial, missions=ctrl.missions, schedules=ctrl.schedules,
+        berth_log=ctrl.berth_log, speed_times_ms=ctrl.speed_times_ms, recoveries=ctrl.recoveries, phases=ctrl.phases,
+    )
+
+
+def request_table(out: ITTOutcome) -> list[dict]:
+    """Per request: window, scheduled and actual service intervals, delay (Figures 7.10–7.11)."""
+    inst = out.instance
+    sched_times = {}
+    for vs in out.initial.schedule.vessels:
+        for v in vs.visits[1:]:
+            sched_times[v.node] = (v.arrival_s, v.departure_s, inst.vessel_ids[vs.vessel])
+    records = {n: (vid, r) for vid, m in out.missions.items() for n, r in m.records.items()}
+    rows = []
+    for r, rid in enumerate(inst.request_ids):
+        p, d = inst.pickup(r), inst.delivery(r)
+        vid, rp = records.get(p, (None, NodeRecord(p)))
+        _, rd = records.get(d, (None, NodeRecord(d)))
+        done = rd.departure_s
+        rows.append({
+            "request": rid,
+            "vessel": vid,
+            "volume_teu": float(inst.volume_teu[r]),
+            "release_s": float(inst.release_s[r]),
+            "due_s": float(inst.due_s[r]),
+            "scheduled_start_s": sched_times.get(p, (None,))[0],
+            "scheduled_end_s": sched_times.get(d, (None, None))[1],
+            "actual_start_s": rp.arrival_s,
+            "actual_pickup_service_s": rp.berthing_s,
+            "actual_end_s": done,
+            "delivered": done is not None,
+            "delay_s": None if done is None else max(0.0, done - float(inst.due_s[r])),
+        })
+    return rows
+
+
+def itt_metrics(out: ITTOutcome) -> dict:
+    """The closed-loop metrics: non-performance, berth intervals, capacity, separation."""
+    from waterborne.sim.metrics import run_metrics
+
+    rows = request_table(out)
+    total = sum(r["volume_teu"] for r in rows)
+    late = sum(r["volume_teu"] for r in rows if (not r["delivered"]) or r["delay_s"] > 1e-6)
+    gaps = []
+    by_berth: dict[str, list[tuple[float, float, str]]] = {}
+    for b, vid, s, e in out.berth_log:
+        by_berth.setdefault(b, []).append((s, e, vid))
+    for b, slots in by_berth.items():
+        slots.sort()
+        for (s0, e0, v0), (s1, e1, v1) in zip(slots, slots[1:]):
+            if v0 != v1:
+                gaps.append(s1 - e0)
+    base = run_metrics(out.sim)
+    # separation only between sailing vessels (moored vessels are not in the working set (3.7))
+    sail = {vid: np.asarray(out.sim.columns["sailing"], float)[np.asarray(out.sim.columns["vessel"]) == vid] for vid in out.missions}
+    tracks = {vid: out.sim.vessel(vid) for vid in out.missions}
+    dmin = math.inf
+    ids = list(out.missions)
+    for i, a in enumerate(ids):
+        for b in ids[i + 1:]:
+            n = min(len(sail[a]), len(sail[b]))
+            both = (sail[a][:n] > 0) & (sail[b][:n] > 0)
+            if np.any(both):
+                d = np.hypot(tracks[a]["x_m"][:n] - tracks[b]["x_m"][:n], tracks[a]["y_m"][:n] - tracks[b]["y_m"][:n])[both]
+                dmin = min(dmin, float(d.min()))
+    loads = np.asarray(out.sim.columns["load_teu"], float)
+    base.update({
+        "mode": out.mode,
+        "non_performance_rate": late / total if total else 0.0,
+        "delayed_teu": late,
+        "total_teu": total,
+        "requests_delivered": sum(r["delivered"] for r in rows),
+        "min_berth_interval_s": min(gaps) if gaps else None,
+        "max_load_teu": float(loads.max()) if loads.size else 0.0,
+        "capacity_teu": float(out.instance.capacity_teu),
+        "min_pairwise_distance_m": dmin if math.isfinite(dmin) else None,
+        "speed_assignment_ms": {
+            "median": float(np.median(out.speed_times_ms)) if out.speed_times_ms else None,
+            "p99": float(np.percentile(out.speed_times_ms, 99)) if out.speed_times_ms else None,
+            "calls": len(out.speed_times_ms),
+        },
+        "recoveries": int(base["recoveries"]),
+        "requests": rows,
+    })
+    return base
