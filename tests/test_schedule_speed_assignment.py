@@ -92,3 +92,20 @@ def test_too_late_vessel_is_relaxed_not_failed():
     out = assign_speeds(inst, [[d1], []], [VesselState(time_s=2500.0, remaining_distance_m=1000.0, load_teu=2), None])
     assert out.schedule is not None
     assert "relaxed" in out.message
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_own_branching_matches_highs_mip(seed):
+    """The LP branch-and-bound over I_ij reaches the HiGHS MIP optimum (continuous and discrete)."""
+    from waterborne.schedule.backends import HighsBackend
+    from waterborne.schedule.speed_assignment import solve_by_branching
+
+    inst = random_instance(np.random.default_rng(seed), 6, 3, 4)
+    res = solve_milp(inst, time_limit_s=60)
+    for speeds in ("continuous", "discrete"):
+        model = build_speed_assignment(inst, res.schedule.routes(), speeds=speeds)
+        status, x, obj, nodes = solve_by_branching(model)
+        ref = HighsBackend().solve(model, 30, 1e-9)
+        assert status == ref.status == "optimal"
+        assert obj == pytest.approx(ref.objective, rel=1e-7)
+        assert model.violations(x, tol=1e-6) == []

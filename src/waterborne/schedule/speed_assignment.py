@@ -278,6 +278,89 @@ def _decode(inst: ITTInstance, model, x: np.ndarray, routes, state) -> Schedule:
 _BACKEND = HighsBackend()
 
 
+def solve_by_branching(model, node_limit: int = 4000) -> tuple[str, np.ndarray | None, float | None, int]:
+    """Depth-first branch-and-bound over the model's binaries with one warm HiGHS LP.
+
+    The speed assignment has few binaries (the berth orders I_ij) and its LP relaxation is
+    often integral already, so re-solving one LP with changed column bounds (dual simplex
+    hot start) is much cheaper than a general MIP solve. Returns
+    (status, x, objective, nodes); status "optimal", "infeasible" or "node_limit".
+    """
+    import highspy
+
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    lp = highspy.HighsLp()
+    inf = highspy.kHighsInf
+    lp.num_col_ = model.n_cols
+    lp.num_row_ = model.n_rows
+    lp.col_cost_ = model.c
+    lp.col_lower_ = np.where(np.isfinite(model.col_lo), model.col_lo, -inf)
+    lp.col_upper_ = np.where(np.isfinite(model.col_hi), model.col_hi, inf)
+    lp.row_lower_ = np.where(np.isfinite(model.row_lo), model.row_lo, -inf)
+    lp.row_upper_ = np.where(np.isfinite(model.row_hi), model.row_hi, inf)
+    lp.offset_ = float(model.offset)
+    Ac = model.A.tocsc()
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = Ac.indptr.astype(np.int32)
+    lp.a_matrix_.index_ = Ac.indices.astype(np.int32)
+    lp.a_matrix_.value_ = Ac.data.astype(float)
+    h.passModel(lp)
+    ints = np.flatnonzero(model.integrality).astype(np.int32)
+    lo0, hi0 = model.col_lo[ints].copy(), model.col_hi[ints].copy()
+    S = highspy.HighsModelStatus
+    best, best_x = math.inf, None
+    stack = [(lo0, hi0)]
+    nodes = 0
+    while stack:
+        if nodes >= node_limit:
+            return "node_limit", best_x, (best if best_x is not None else None), nodes
+        lo, hi = stack.pop()
+        nodes += 1
+        if ints.size:
+            h.changeColsBounds(int(ints.size), ints, lo, hi)
+        h.run()
+        if h.getModelStatus() != S.kOptimal:
+            continue
+        obj = float(h.getInfo().objective_function_value)
+        if obj >= best - 1e-9 * max(1.0, abs(best)):
+            continue
+        x = np.asarray(h.getSolution().col_value, float)
+        if not ints.size:
+            return "optimal", x, obj, nodes
+        xi = x[ints]
+        frac = np.abs(xi - np.round(xi))
+        k = int(np.argmax(frac))
+        if frac[k] <= 1e-6:
+            best, best_x = obj, x
+            continue
+        down_hi = hi.copy()
+        down_hi[k] = 0.0
+        up_lo = lo.copy()
+        up_lo[k] = 1.0
+        if xi[k] >= 0.5:  # explore the nearer side first (pushed last)
+            stack.append((lo, down_hi))
+            stack.append((up_lo, hi))
+        else:
+            stack.append((up_lo, hi))
+            stack.append((lo, down_hi))
+    if best_x is None:
+        return "infeasible", None, None, nodes
+    return "optimal", best_x, best, nodes
+
+
+def _solve(model, time_limit_s):
+    """Own branching first; HiGHS MIP if the node limit is hit."""
+    from waterborne.schedule.backends import MilpSolution
+
+    t0 = time.perf_counter()
+    status, x, obj, nodes = solve_by_branching(model)
+    if status in ("optimal", "infeasible"):
+        return MilpSolution(status, x, obj, obj, 0.0 if x is not None else None, time.perf_counter() - t0,
+                            "highs-lp-bnb", f"{status}, {nodes} LP nodes")
+    return _BACKEND.solve(model, time_limit_s, 1e-6)
+
+
 def assign_speeds(
     inst: ITTInstance,
     routes: Sequence[Sequence[int]],
@@ -299,14 +382,14 @@ def assign_speeds(
     """
     t0 = time.perf_counter()
     model = build_speed_assignment(inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels, leg_overhead_s=leg_overhead_s)
-    sol = _BACKEND.solve(model, time_limit_s, 1e-6)
+    sol = _solve(model, time_limit_s)
     msg = ""
     if sol.x is None and sol.status in ("infeasible", "no_solution"):
         model = build_speed_assignment(
             inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels, relax_windows=True,
             leg_overhead_s=leg_overhead_s,
         )
-        sol = _BACKEND.solve(model, time_limit_s, 1e-6)
+        sol = _solve(model, time_limit_s)
         msg = "windows relaxed: the maximum wait or delay cannot be kept"
         log.info("speed assignment: %s", msg)
     size = {"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer}
@@ -326,3 +409,50 @@ def assign_speeds(
         message=msg or sol.message,
         model_size=size,
     )
+
+
+def planned_state(
+    inst: ITTInstance, schedule: Schedule, t_s: float
+) -> tuple[ITTInstance, list[list[int]], list[VesselState | None], list[int]]:
+    """Where each vessel would be at ``t_s`` if ``schedule`` ran exactly as planned.
+
+    Returns ``(inst_t, routes, states, vessels)`` ready for :func:`assign_speeds`: vessels
+    that have not left their start yet get state None and ``inst_t.start_time_s = t_s``
+    (free departure from then on); vessels on a leg get the remaining distance pro rata of
+    the leg's time; vessels at a berth get their arrival and elapsed service. Vessels that
+    have finished are left out. The closed loop replaces the "as planned" position by the
+    measured projection onto the route (7.33).
+    """
+    L = inst.node_berth
+    routes: list[list[int]] = []
+    states: list[VesselState | None] = []
+    vessels: list[int] = []
+    for vs in schedule.vessels:
+        if not vs.used or vs.visits[-1].departure_s <= t_s:
+            continue
+        visits = vs.visits
+        if t_s < visits[0].departure_s:
+            routes.append([v.node for v in visits[1:]])
+            states.append(None)
+            vessels.append(vs.vessel)
+            continue
+        load = 0.0
+        for k in range(1, len(visits)):
+            prev, cur = visits[k - 1], visits[k]
+            if t_s < cur.arrival_s:  # on the leg prev -> cur
+                d = float(inst.distance_m[L[prev.node], L[cur.node]])
+                frac = (cur.arrival_s - t_s) / max(cur.arrival_s - prev.departure_s, 1e-9)
+                states.append(VesselState(time_s=t_s, remaining_distance_m=d * frac, load_teu=load))
+                routes.append([v.node for v in visits[k:]])
+                vessels.append(vs.vessel)
+                break
+            if t_s < cur.departure_s:  # at the berth of cur
+                elapsed = max(0.0, t_s - cur.service_start_s)
+                states.append(
+                    VesselState(time_s=t_s, at_berth=True, arrival_s=cur.arrival_s, service_elapsed_s=elapsed, load_teu=load)
+                )
+                routes.append([v.node for v in visits[k:]])
+                vessels.append(vs.vessel)
+                break
+            load += float(inst.node_load[cur.node])
+    return inst.with_settings(start_time_s=float(t_s)), routes, states, vessels
