@@ -33,6 +33,7 @@ import numpy as np
 
 from waterborne.control.base import ControlOutput, Leg
 from waterborne.errors import WaterborneError
+from waterborne.sim.metrics import OVERSHOOT_WINDOW_M
 from waterborne.vessel.model import X, Y
 
 #: Phases of a vessel's mission.
@@ -290,6 +291,12 @@ class ITTController:
             row["mass_kg"] = self.mass(t_s, vid)
             row["sailing"] = 1.0 if m.phase == SAILING else 0.0
             row["u_ref_mps"] = float(self._speed_of.get(m.leg_to, math.nan)) if m.phase == SAILING else 0.0
+            if m.phase == SAILING and m.leg_route is not None:
+                x = states[vid]
+                s_leg, e_leg, _ = m.leg_route.project((x[X], x[Y]))
+                after = np.any((s_leg >= m.leg_route.cumulative[1:-1]) & (s_leg <= m.leg_route.cumulative[1:-1] + OVERSHOOT_WINDOW_M))
+                row["leg_cross_track_m"] = e_leg
+                row["after_waypoint"] = 1.0 if after else 0.0
         out.done = {vid: m.phase == FINISHED for vid, m in self.missions.items()}
         return out
 
@@ -397,6 +404,15 @@ def itt_metrics(out: ITTOutcome) -> dict:
             if v0 != v1:
                 gaps.append(s1 - e0)
     base = run_metrics(out.sim)
+    # cross-track errors against the leg being sailed (the scenario has no fixed tasks)
+    for vid, vm in base["vessels"].items():
+        track = out.sim.vessel(vid)
+        e = np.abs(track.get("leg_cross_track_m", np.array([])))
+        ok = np.isfinite(e)
+        vm["mean_cross_track_m"] = float(e[ok].mean()) if np.any(ok) else 0.0
+        vm["max_cross_track_m"] = float(e[ok].max()) if np.any(ok) else 0.0
+        aw = ok & (track.get("after_waypoint", np.zeros_like(e)) > 0)
+        vm["max_overshoot_m"] = float(e[aw].max()) if np.any(aw) else 0.0
     # separation only between sailing vessels (moored vessels are not in the working set (3.7))
     sail = {vid: np.asarray(out.sim.columns["sailing"], float)[np.asarray(out.sim.columns["vessel"]) == vid] for vid in out.missions}
     tracks = {vid: out.sim.vessel(vid) for vid in out.missions}
@@ -429,3 +445,127 @@ def itt_metrics(out: ITTOutcome) -> dict:
         "requests": rows,
     })
     return base
+
+
+def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: str = "los",
+            time_limit_s: float | None = None, log: Callable[[str], None] = print) -> dict:
+    """The main job: schedule once, run the closed and the open loop, write the report folder.
+
+    Folder layout: ``results.csv`` (closed loop), ``open_loop/results.csv``,
+    ``metrics.json`` (closed loop, with the open loop's figures under ``open_loop``),
+    ``schedule.json`` (initial schedule), ``requests.json``, PNG figures, ``replay.gif``
+    and ``report.html``. Returns the metrics.
+    """
+    from waterborne.io import write_json
+    from waterborne.report import itt as rep
+    from waterborne.schedule import ITTInstance, solve_milp, validate_schedule
+    from waterborne.schedule.figures import plot_berth_gantt, plot_cargo_on_board, plot_vessel_timeline
+    from waterborne.sim.results import table_csv
+    from waterborne.io import atomic_write_text
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_job = time.perf_counter()
+    inst = ITTInstance.from_scenario(scenario)
+    limit = time_limit_s if time_limit_s is not None else getattr(scenario.scheduling, "time_limit_s", None)
+    log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (MILP, HiGHS) ...")
+    t0 = time.perf_counter()
+    initial = solve_milp(inst, time_limit_s=limit)
+    t_sched = time.perf_counter() - t0
+    if not initial.ok:
+        raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")
+    violations = validate_schedule(inst, initial.schedule)
+    log(f"  {initial.status}, objective {initial.objective:.6g}, {t_sched:.1f} s, validator: {'ok' if not violations else violations}")
+    outcomes, timings = {}, {}
+    for mode in ("closed", "open"):
+        log(f"{mode}-loop simulation ...")
+        t0 = time.perf_counter()
+        outcomes[mode] = run_itt(scenario, mode, initial=initial, controller=controller, progress=progress)
+        timings[mode] = time.perf_counter() - t0
+    closed, opened = outcomes["closed"], outcomes["open"]
+    m_closed, m_open = itt_metrics(closed), itt_metrics(opened)
+    sim_s = closed.sim.steps * closed.sim.sampling_time_s
+    speed_s = sum(closed.speed_times_ms) / 1e3
+    ctrl_s = sum(closed.sim.step_times_ms) / 1e3 - speed_s
+    metrics = dict(m_closed)
+    metrics.update({
+        "scheduling": {"status": initial.status, "objective": initial.objective, "solve_time_s": t_sched,
+                       "mip_gap": initial.mip_gap, "vessels_used": initial.schedule.vessels_used,
+                       "validator_ok": not violations, "violations": violations},
+        "open_loop": {k: m_open[k] for k in ("non_performance_rate", "delayed_teu", "min_berth_interval_s",
+                                              "max_load_teu", "min_pairwise_distance_m", "recoveries", "requests")},
+        "timing_s": {"total": time.perf_counter() - t_job, "scheduling": t_sched, "closed_loop": timings["closed"],
+                     "open_loop": timings["open"], "closed_speed_assignment": speed_s,
+                     "closed_control": ctrl_s, "closed_plant_and_logging": timings["closed"] - speed_s - ctrl_s},
+        "real_time_factor_closed": sim_s / max(timings["closed"], 1e-9),
+    })
+    atomic_write_text(out / "results.csv", table_csv(closed.sim))
+    atomic_write_text(out / "open_loop" / "results.csv", table_csv(opened.sim))
+    write_json(out / "schedule.json", {"status": initial.status, "objective": initial.objective,
+                                       **initial.schedule.to_dict(inst)})
+    write_json(out / "requests.json", {"closed": m_closed["requests"], "open": m_open["requests"]})
+    write_json(out / "events.json", [{"t_s": t, "event": e} for t, e in closed.sim.events])
+    figs = [
+        ("Fleet tracks (closed loop)", rep.plot_fleet_map(closed, out / "fleet_map.png")),
+        ("Request execution: closed vs open loop (Figures 7.10–7.11)", rep.plot_request_execution(outcomes, out / "requests.png")),
+        ("Initial schedule (Figure 7.4)", plot_vessel_timeline(inst, initial.schedule, out / "schedule_timeline.png")),
+        ("Berth occupation, initial schedule (Figure 7.12)", plot_berth_gantt(inst, initial.schedule, out / "berths_initial.png")),
+    ]
+    if closed.schedules:
+        t_snap, snap = closed.schedules[0]
+        figs.append((f"Berth occupation, schedule at t = {t_snap:.0f} s (Figure 7.13)", plot_berth_gantt(inst, snap, out / "berths_realtime.png")))
+    figs += [
+        ("Actual berth occupation, closed loop (Figure 7.14)", rep.plot_actual_berths(closed, out / "berths_actual.png")),
+        ("Actual berth occupation, open loop", rep.plot_actual_berths(opened, out / "berths_actual_open.png")),
+        ("Cargo on board, initial schedule (Figure 7.6)", plot_cargo_on_board(inst, initial.schedule, out / "cargo_scheduled.png")),
+        ("Cargo on board, actual (closed loop)", rep.plot_cargo(closed, out / "cargo_actual.png")),
+        ("Velocities and forces (Figures 7.7–7.8)", rep.plot_fleet_states(closed, out / "states.png")),
+        ("Replay of the fleet (closed loop)", rep.write_replay_gif(closed, out / "replay.gif")),
+    ]
+    write_json(out / "metrics.json", metrics)
+    summary = [
+        {"figure": "non-performance rate", "closed loop": f"{100 * m_closed['non_performance_rate']:.2f} %",
+         "open loop": f"{100 * m_open['non_performance_rate']:.2f} %", "thesis": "0 % / 41.67 %"},
+        {"figure": "MILP solve time", "closed loop": f"{t_sched:.1f} s ({initial.status})", "open loop": "same schedule",
+         "thesis": "127 s (CPLEX)"},
+        {"figure": "min berth interval (different vessels)", "closed loop": _fmt_s(m_closed["min_berth_interval_s"]),
+         "open loop": _fmt_s(m_open["min_berth_interval_s"]), "thesis": "60 s ≥ T"},
+        {"figure": "max load", "closed loop": f"{m_closed['max_load_teu']:.0f} TEU", "open loop": f"{m_open['max_load_teu']:.0f} TEU",
+         "thesis": "≤ 4 TEU"},
+        {"figure": "min distance between sailing vessels", "closed loop": _fmt_m(m_closed["min_pairwise_distance_m"]),
+         "open loop": _fmt_m(m_open["min_pairwise_distance_m"]), "thesis": f"≥ D_s"},
+        {"figure": "wall time / real-time factor", "closed loop": f"{timings['closed']:.1f} s / {metrics['real_time_factor_closed']:.0f}",
+         "open loop": f"{timings['open']:.1f} s", "thesis": "–"},
+    ]
+    sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
+    rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
+                     {"closed": m_closed["requests"], "open": m_open["requests"]})
+    return metrics
+
+
+def _fmt_s(v):
+    return "–" if v is None else f"{v:.0f} s"
+
+
+def _fmt_m(v):
+    return "–" if v is None else f"{v:.0f} m"
+
+
+def run_cli(args) -> int:
+    """``waterborne run [SCENARIO] [--out DIR]``: the main job (default: the embedded ch. 7 scenario)."""
+    from waterborne.scenario import default_scenario_path, load_scenario
+
+    path = args.scenario or default_scenario_path()
+    scn = load_scenario(path)
+    if not scn.requests:
+        from waterborne.sim.api import run_simulation
+
+        print(f"{scn.name}: no transport requests, running the LOS baseline on its tasks")
+        _, metrics = run_simulation(scn, "los", out_dir=args.out, progress=not args.quiet)
+        print(f"outputs in {Path(args.out).resolve()}")
+        return 0
+    metrics = run_job(scn, args.out, progress=not args.quiet)
+    print(f"non-performance: closed loop {100 * metrics['non_performance_rate']:.2f} %, "
+          f"open loop {100 * metrics['open_loop']['non_performance_rate']:.2f} % (thesis: 0 % vs 41.67 %)")
+    print(f"total {metrics['timing_s']['total']:.1f} s wall; report: {(Path(args.out) / 'report.html').resolve()}")
+    return 0

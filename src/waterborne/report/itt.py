@@ -1,0 +1,231 @@
+"""Figures and the self-contained HTML report of an ITT run (ch. 7.5).
+
+Figures: the fleet's tracks over the port (lanes, berths), velocities and forces against
+their limits (Figures 7.7–7.8), cargo on board (7.6), request execution — window,
+scheduled and actual service spans, closed loop and open loop (7.10–7.11) — actual berth
+occupation (7.14), and an animated replay of the fleet. ``write_report`` puts them, a
+metrics table and the schedules into one ``report.html`` that opens offline.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Polygon  # noqa: E402
+
+from waterborne.io import atomic_write_text  # noqa: E402
+from waterborne.report.trajectory import hull_outline  # noqa: E402
+
+
+def _colour(k: int):
+    return plt.get_cmap("tab10")(k % 10)
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def _draw_port(ax, scn) -> None:
+    for (a, b), route in scn.lanes.items():
+        w = route.waypoints
+        ax.plot(w[:, 0], w[:, 1], "-", color="0.85", lw=4, solid_capstyle="round", zorder=0)
+    for bid, berth in scn.berths.items():
+        ax.plot(*berth.position, "ks", ms=6, zorder=3)
+        ax.annotate(f" {bid}", berth.position, fontsize=9, zorder=3)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (east) [m]")
+    ax.set_ylabel("y (north) [m]")
+    ax.grid(True, alpha=0.3)
+
+
+def plot_fleet_map(out, path) -> Path:
+    """Tracks of every vessel on the lanes, berths marked."""
+    scn = out.sim.scenario
+    fig, ax = plt.subplots(figsize=(7, 8))
+    _draw_port(ax, scn)
+    for k, vid in enumerate(out.missions):
+        rows = out.sim.vessel(vid)
+        ax.plot(rows["x_m"], rows["y_m"], "-", color=_colour(k), lw=1.2, label=f"vessel {vid}")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{scn.name}: fleet tracks ({out.mode} loop)")
+    return _save(fig, path)
+
+
+def plot_fleet_states(out, path) -> Path:
+    """Surge, sway, yaw rate and the three forces of every vessel against the limits (Figures 7.7–7.8)."""
+    scn = out.sim.scenario
+    lim = scn.vessel_type.limits
+    keys = [("u_mps", "u [m/s]", 0), ("v_mps", "v [m/s]", 1), ("r_radps", "r [rad/s]", 2),
+            ("tau_u_N", "τ_u [N]", 0), ("tau_v_N", "τ_v [N]", 1), ("tau_r_Nm", "τ_r [N·m]", 2)]
+    fig, axes = plt.subplots(6, 1, figsize=(9, 12), sharex=True)
+    for ax, (key, label, i) in zip(axes, keys):
+        lo, hi = (lim.nu_min[i], lim.nu_max[i]) if key.endswith(("mps", "radps")) else (lim.tau_min[i], lim.tau_max[i])
+        for k, vid in enumerate(out.missions):
+            rows = out.sim.vessel(vid)
+            ax.plot(rows["t_s"], rows[key], color=_colour(k), lw=0.9, label=vid)
+        for b in (lo, hi):
+            if np.isfinite(b):
+                ax.axhline(b, color="r", lw=0.8, ls="--")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"velocities and forces against their limits ({out.mode} loop)")
+    return _save(fig, path)
+
+
+def plot_cargo(out, path) -> Path:
+    """Containers on board over time, actual, with the capacity Q (Figure 7.6)."""
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for k, vid in enumerate(out.missions):
+        rows = out.sim.vessel(vid)
+        ax.step(rows["t_s"], rows["load_teu"], where="post", color=_colour(k), label=vid)
+    ax.axhline(out.instance.capacity_teu, color="r", ls="--", lw=0.8, label="capacity Q")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("TEU on board")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"cargo on board ({out.mode} loop)")
+    return _save(fig, path)
+
+
+def plot_actual_berths(out, path, title: str | None = None) -> Path:
+    """Actual berth occupation: one bar per stay, one colour per vessel (Figure 7.14)."""
+    inst = out.instance
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    rows = {b: i for i, b in enumerate(inst.berths)}
+    vids = list(out.missions)
+    for berth, vid, start, end in out.berth_log:
+        k = vids.index(vid)
+        ax.barh(rows[berth], end - start, left=start, height=0.5, color=_colour(k), edgecolor="k", lw=0.4)
+    for k, vid in enumerate(vids):
+        ax.barh(0, 0, color=_colour(k), label=vid)
+    ax.set_yticks(range(len(inst.berths)), [f"berth {b}" for b in inst.berths])
+    ax.set_xlabel("t [s]")
+    ax.grid(True, axis="x", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(title or f"actual berth occupation ({out.mode} loop)")
+    return _save(fig, path)
+
+
+def plot_request_execution(outcomes: dict, path) -> Path:
+    """Per request: time window (red), initially scheduled span (yellow), actual span (green),
+    one panel per loop mode (Figures 7.10 and 7.11)."""
+    from waterborne.sim.itt import request_table
+
+    fig, axes = plt.subplots(1, len(outcomes), figsize=(6 * len(outcomes), 4), sharey=True, squeeze=False)
+    for ax, (mode, out) in zip(axes[0], outcomes.items()):
+        rows = request_table(out)
+        for i, r in enumerate(rows):
+            ax.barh(i + 0.25, r["due_s"] - r["release_s"], left=r["release_s"], height=0.22, color="tab:red", label="time window" if i == 0 else None)
+            if r["scheduled_start_s"] is not None and r["scheduled_end_s"] is not None:
+                ax.barh(i, r["scheduled_end_s"] - r["scheduled_start_s"], left=r["scheduled_start_s"], height=0.22, color="gold", label="scheduled" if i == 0 else None)
+            if r["actual_start_s"] is not None and r["actual_end_s"] is not None:
+                late = r["delay_s"] and r["delay_s"] > 0
+                ax.barh(i - 0.25, r["actual_end_s"] - r["actual_start_s"], left=r["actual_start_s"], height=0.22,
+                        color="tab:green", edgecolor="k" if late else None, hatch="//" if late else None, label="actual" if i == 0 else None)
+        ax.set_yticks(range(len(rows)), [f"request {r['request']}" for r in rows])
+        ax.set_xlabel("t [s]")
+        ax.grid(True, axis="x", alpha=0.3)
+        m = sum(r["volume_teu"] for r in rows if not r["delivered"] or (r["delay_s"] or 0) > 1e-6)
+        tot = sum(r["volume_teu"] for r in rows)
+        ax.set_title(f"{mode} loop: non-performance {100 * m / tot:.2f} %")
+        ax.legend(fontsize=7, loc="lower right")
+    return _save(fig, path)
+
+
+def write_replay_gif(out, path, frames: int = 80) -> Path | None:
+    """An animated replay of the fleet over the port (GIF, Pillow); None if Pillow is missing."""
+    try:
+        from matplotlib.animation import FuncAnimation, PillowWriter
+    except ImportError:  # pragma: no cover
+        return None
+    scn = out.sim.scenario
+    tracks = {vid: out.sim.vessel(vid) for vid in out.missions}
+    t_all = next(iter(tracks.values()))["t_s"]
+    idx = np.unique(np.linspace(0, len(t_all) - 1, frames).astype(int))
+    fig, ax = plt.subplots(figsize=(5.5, 6.5))
+    _draw_port(ax, scn)
+    length = scn.vessel_type.length_m
+    patches, trails = {}, {}
+    for k, vid in enumerate(tracks):
+        trails[vid], = ax.plot([], [], "-", color=_colour(k), lw=1.0)
+        patches[vid] = ax.add_patch(Polygon(np.zeros((5, 2)), closed=True, fc=_colour(k), ec="k", lw=0.5, label=vid))
+    title = ax.set_title("")
+    ax.legend(loc="upper right", fontsize=7)
+
+    def draw(i):
+        for vid, rows in tracks.items():
+            n = min(i, len(rows["t_s"]) - 1)
+            patches[vid].set_xy(hull_outline(rows["x_m"][n], rows["y_m"][n], rows["psi_rad"][n], length))
+            trails[vid].set_data(rows["x_m"][: n + 1], rows["y_m"][: n + 1])
+        title.set_text(f"t = {t_all[min(i, len(t_all) - 1)]:.0f} s ({out.mode} loop)")
+        return list(patches.values()) + list(trails.values()) + [title]
+
+    anim = FuncAnimation(fig, draw, frames=idx, blit=False)
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp.gif")
+    anim.save(tmp, writer=PillowWriter(fps=8), dpi=70)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def _img(path: Path) -> str:
+    mime = "image/gif" if path.suffix == ".gif" else "image/png"
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    return f'<img alt="{html.escape(path.name)}" src="data:{mime};base64,{data}">'
+
+
+def _table(rows: list[dict], keys: list[str]) -> str:
+    def fmt(v):
+        if v is None:
+            return "–"
+        if isinstance(v, float):
+            return f"{v:.1f}" if abs(v) >= 1 or v == 0 else f"{v:.3g}"
+        return html.escape(str(v))
+
+    head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
+    body = "".join("<tr>" + "".join(f"<td>{fmt(r.get(k))}</td>" for k in keys) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def write_report(out_dir, title: str, summary: list[dict], metrics: dict, figures: list[tuple[str, Path]],
+                 schedule_rows: list[dict], request_rows: dict[str, list[dict]]) -> Path:
+    """One self-contained ``report.html`` (figures embedded as data URIs)."""
+    out_dir = Path(out_dir)
+    css = ("body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}"
+           "table{border-collapse:collapse;margin:1em 0;font-size:0.9em}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}"
+           "th{background:#eee}img{max-width:100%;border:1px solid #ddd;margin:0.5em 0}h2{border-bottom:1px solid #ccc}"
+           "pre{background:#f6f6f6;padding:1em;overflow:auto;font-size:0.8em;max-height:30em}")
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>{css}</style></head><body>",
+             f"<h1>{html.escape(title)}</h1>", "<h2>Summary</h2>",
+             _table(summary, list(summary[0].keys()) if summary else [])]
+    for name, p in figures:
+        if p is not None and Path(p).exists():
+            parts.append(f"<h2>{html.escape(name)}</h2>{_img(Path(p))}")
+    parts.append("<h2>Requests</h2>")
+    for mode, rows in request_rows.items():
+        parts.append(f"<h3>{html.escape(mode)} loop</h3>")
+        parts.append(_table(rows, ["request", "vessel", "volume_teu", "release_s", "due_s", "scheduled_start_s",
+                                   "scheduled_end_s", "actual_start_s", "actual_end_s", "delay_s"]))
+    parts.append("<h2>Initial schedule</h2>")
+    parts.append(_table(schedule_rows, ["vessel", "kind", "request", "berth", "arrival_s", "service_start_s",
+                                        "departure_s", "load_on_arrival_teu", "speed_in_mps"]))
+    parts.append("<h2>metrics.json</h2><pre>" + html.escape(json.dumps(metrics, indent=1, default=str)) + "</pre>")
+    parts.append("</body></html>")
+    return atomic_write_text(out_dir / "report.html", "\n".join(parts))
