@@ -62,7 +62,13 @@ class RouteModel:
     otherwise the route must meet every due time.
     """
 
-    def __init__(self, inst: ITTInstance, allow_delay: bool = False, speed_range: tuple[float, float] | None = None):
+    def __init__(
+        self,
+        inst: ITTInstance,
+        allow_delay: bool = False,
+        speed_range: tuple[float, float] | None = None,
+        margin_s: float = 0.0,
+    ):
         self.inst = inst
         self.K, self.n = inst.n_vessels, inst.n_requests
         self.berth = [int(b) for b in inst.node_berth]
@@ -72,7 +78,14 @@ class RouteModel:
         due = inst.node_due
         extra = inst.max_delay_s if allow_delay else 0.0
         # latest service start so that service ends by due (+ d_max)
-        self.latest_start = [float(d + extra - s) for d, s in zip(due, inst.node_service)]
+        # ``margin_s`` keeps routes that long ahead of their due times, room for the exact
+        # layer to shift services apart at shared berths (7.13)-(7.15) without delays
+        # (at most half of each node's window, so that no request is shut out by the margin)
+        self.latest_start = [
+            float(d + extra - s - min(margin_s, 0.5 * max(0.0, d + extra - s - rl)))
+            for d, s, rl in zip(due, inst.node_service, inst.node_release)
+        ]
+        self.margin_s = float(margin_s)
         self.allow_delay = allow_delay
         u_lo, u_hi = speed_range if speed_range is not None else inst.speed_range_mps
         self.u_lo, self.u_hi = float(u_lo), float(u_hi)
@@ -89,6 +102,15 @@ class RouteModel:
         self.per_m_teu = float(w.c2 * inst.container_mass_kg)
         self.c1 = float(w.c1)
         self.c5 = float(w.c5)
+        self.c6 = float(w.c6)
+
+    def drop_margin(self, requests: Sequence[int]) -> None:
+        """Give the nodes of these requests their full windows back (no margin)."""
+        inst = self.inst
+        extra = inst.max_delay_s if self.allow_delay else 0.0
+        for r in requests:
+            for node in (self.K + r, self.K + self.n + r):
+                self.latest_start[node] = float(inst.node_due[node] + extra - self.service[node])
 
     # ------------------------------------------------------------------ single routes
     # A forward state F = (lo, knee, hi, v) describes the least total wait of a route prefix
@@ -232,8 +254,16 @@ class RouteModel:
             cost += (self.per_m + self.per_m_teu * y) * self.dist[b][bn]
             y += self.load[node]
             b = bn
-        wait = self.route_wait(v, route)
-        return cost + self.c5 * (wait if wait is not None else 1e9)
+        fw = self.forward(v, route)
+        if fw is None:
+            return cost + self.c5 * 1e9
+        cost += self.c5 * fw[-1][3]
+        if self.allow_delay:
+            # delay lower bound: the earliest possible service end past the due time (7.12)
+            due = self.inst.node_due
+            late = sum(max(0.0, F[0] - due[node]) for F, node in zip(fw[1:], route))
+            cost += self.c6 * late
+        return cost
 
 
 @dataclass
@@ -289,6 +319,7 @@ def _best_insertions(
     bv = berth[v]
     fwd, bwd, la, cl = cache.fwd, cache.bwd, cache.load_after, cache.cum_leg
     old_wait = cache.wait
+    old_cost = model.route_cost(v, route) if model.allow_delay else 0.0
     Q = model.Q
     step, back_step, join = model.step, model.back_step, model.join
     found: list[_Insertion] = []
@@ -347,6 +378,9 @@ def _best_insertions(
                     bn = berth[route[j]]
                     delta += (per_m + per_teu * la[j - 1]) * (dist[bd][bn] - dist[bl][bn])
             delta += base_c1 + c5 * (wait - old_wait)
+            if model.allow_delay:
+                new = route[:i] + [p] + route[i:j] + [d] + route[j:]
+                delta = model.route_cost(v, new) - old_cost
             if len(found) < keep or delta < worst_kept:
                 found.append(_Insertion(delta, v, i, j))
                 found.sort(key=lambda x: x.cost)
@@ -442,8 +476,18 @@ class LNSState:
         return [nd - m.K for nd in self.routes[v] if m.K <= nd < m.K + m.n]
 
 
-def _recreate(state: LNSState, rng: np.random.Generator, regret: bool, deadline: float, noise: float = 0.0) -> None:
-    """Insert the unserved requests: greedy (random order) or regret-2, with cost noise."""
+def _recreate(
+    state: LNSState,
+    rng: np.random.Generator,
+    regret: bool,
+    deadline: float,
+    noise: float = 0.0,
+    forbid: dict[int, int] | None = None,
+) -> None:
+    """Insert the unserved requests: greedy (random order) or regret-2, with cost noise.
+
+    ``forbid`` maps a request to a vessel it must not go to (greedy mode only).
+    """
     m = state.model
     K = m.K
     order = list(state.unserved)
@@ -478,6 +522,8 @@ def _recreate(state: LNSState, rng: np.random.Generator, regret: bool, deadline:
                 break
             best = None
             for v in vessels_to_try():
+                if forbid is not None and forbid.get(r) == v:
+                    continue
                 c = cand(r, v)
                 if c is not None and (best is None or c.cost < best.cost):
                     best = c
@@ -559,6 +605,7 @@ def lns_routes(
     pool_size: int = 8,
     on_improve: Callable[[LNSState], None] | None = None,
     max_iter: int | None = None,
+    initial: list[list[int]] | None = None,
 ) -> tuple[LNSState, list[LNSState]]:
     """Ruin-and-recreate search over the routes by proxy cost, simulated-annealing acceptance.
 
@@ -566,7 +613,7 @@ def lns_routes(
     """
     t_start = time.perf_counter()
     deadline = t_start + time_limit_s
-    cur = LNSState(model)
+    cur = LNSState(model, initial)
     _recreate(cur, rng, regret=True, deadline=deadline)
     best = cur.copy()
     pool: dict[tuple, LNSState] = {best.key(): best}
@@ -634,6 +681,17 @@ def _exact_schedule(
     return res, ""
 
 
+def _troubled_requests(inst: ITTInstance, schedule: Schedule, tol_s: float = 0.5) -> list[int]:
+    """Requests with a node that waits or ends after its due time in the schedule."""
+    due = inst.node_due
+    out = set()
+    for vs in schedule.vessels:
+        for v in vs.visits[1:]:
+            if v.service_start_s - v.arrival_s > tol_s or v.departure_s - due[v.node] > tol_s:
+                out.add(inst.node_request(v.node))
+    return sorted(out)
+
+
 def solve_heuristic(
     inst: ITTInstance,
     time_limit_s: float,
@@ -641,7 +699,8 @@ def solve_heuristic(
     seed: int = 0,
     search_fraction: float = 0.6,
     exact_during_search: bool | None = None,
-    speeds: str = "discrete",
+    speeds: str | None = None,
+    margin_s: float | None = None,
 ) -> ScheduleResult:
     """Schedule ``inst`` by LNS over routes plus the exact timing/speed/berth repair.
 
@@ -652,8 +711,12 @@ def solve_heuristic(
     (best proxy first) until the time limit, keeping the cheapest schedule that passes
     :func:`waterborne.schedule.validate_schedule`. On small instances (<= 12 requests by
     default) every improvement found during the search is also evaluated exactly.
-    ``speeds="discrete"`` (default) sails at the levels (7.21) like the MILP;
-    ``"continuous"`` allows any speed in [u_min, u_max] (7.19).
+    ``speeds="discrete"`` sails at the levels (7.21) like the MILP (default up to 20
+    requests); ``"continuous"`` allows any speed in [u_min, u_max] (7.19) (default above,
+    where the discrete repair is too slow). ``margin_s`` (default 2 T) is kept between a
+    route's service ends and the due times during the route search, so that the exact
+    layer can separate stays at shared berths without delays; requests that cannot keep
+    it get their full window.
 
     Infeasible input (a request no vessel can serve) raises :class:`WaterborneError`
     naming the requests. Status ``"feasible"`` with a schedule, or ``"no_solution"``
@@ -669,6 +732,8 @@ def solve_heuristic(
     t0 = time.perf_counter()
     deadline = t0 + time_limit_s
     rng = np.random.default_rng(seed)
+    if speeds is None:
+        speeds = "discrete" if inst.n_requests <= 20 else "continuous"
     if exact_during_search is None:
         exact_during_search = inst.n_requests <= 12
     evaluated: dict[tuple, tuple[float, ScheduleResult | None, str]] = {}
@@ -679,16 +744,28 @@ def solve_heuristic(
         if key in evaluated:
             return
         left = max(1.0, deadline - time.perf_counter())
+        te = time.perf_counter()
         res, why = _exact_schedule(inst, state.routes, speeds, left)
         cost = INF if res is None else schedule_cost(inst, res.schedule)["total"]
         evaluated[key] = (cost, res, why)
+        log.debug("exact timing of a route set: %.2f s, cost %.6g (proxy %.6g) %s",
+                  time.perf_counter() - te, cost, state.total(), why)
         if cost < best_exact[1]:
             best_exact[0], best_exact[1] = res, cost
 
     on_improve = evaluate if exact_during_search else None
-    model = RouteModel(inst, allow_delay=False)
-    best, pool = lns_routes(model, search_fraction * time_limit_s, rng, on_improve=on_improve)
-    mode = "due times hard"
+    margin = margin_s if margin_s is not None else 2.0 * inst.berth_interval_s
+    model = RouteModel(inst, allow_delay=False, margin_s=margin)
+    best, pool = lns_routes(model, 0.7 * search_fraction * time_limit_s, rng, on_improve=on_improve)
+    mode = f"due times hard, margin {margin:g} s"
+    if best.unserved and margin > 0:
+        # requests that cannot keep the margin get their full windows, the search goes on
+        n_relaxed = len(best.unserved)
+        model.drop_margin(best.unserved)
+        rest = max(0.05, search_fraction * time_limit_s - (time.perf_counter() - t0))
+        best, pool2 = lns_routes(model, rest, rng, on_improve=on_improve, initial=best.routes)
+        pool = sorted({s_.key(): s_ for s_ in pool + pool2}.values(), key=lambda s_: s_.total())
+        mode = f"due times hard, margin {margin:g} s ({n_relaxed} requests without margin)"
     if best.unserved:
         log.info("%s: %d requests cannot meet their due times; allowing delays up to d_max", inst.name, len(best.unserved))
         model = RouteModel(inst, allow_delay=True)
@@ -707,11 +784,45 @@ def solve_heuristic(
                 f"(waits <= w_max, capacity, {mode})"
             ),
         )
+    if exact_during_search and mode != "delays allowed":
+        # small instances: the optimum may trade a delay for distance; search that side too
+        dmodel = RouteModel(inst, allow_delay=True)
+        rest = max(0.05, search_fraction * time_limit_s - (time.perf_counter() - t0))
+        _, dpool = lns_routes(dmodel, rest, rng, on_improve=on_improve)
+        pool = pool + dpool
     candidates = [best] + [s for s in pool if s.key() != best.key()]
     for k, state in enumerate(candidates):
         if k > 0 and time.perf_counter() > deadline:
             break
         evaluate(state)
+    # phase 2: the berth intervals and the sojourn/speed terms are only seen by the exact
+    # layer; search around the best exact schedule, moving requests that wait or are late
+    n_exact_moves = 0
+    xmodel = RouteModel(inst, allow_delay=True)
+    while best_exact[0] is not None and time.perf_counter() < deadline - 0.05:
+        cur_res = best_exact[0]
+        cur_routes = cur_res.schedule.routes()
+        trial = LNSState(xmodel, cur_routes)
+        if trial.unserved or any(not xmodel.route_feasible(v, r) for v, r in enumerate(trial.routes)):
+            break  # the exact schedule is outside the proxy's model: stop here
+        bad = _troubled_requests(inst, cur_res.schedule)
+        k = int(rng.integers(1, 4))
+        if bad and rng.random() < 0.7:
+            pick = [int(x) for x in rng.choice(bad, size=min(k, len(bad)), replace=False)]
+        else:
+            pick = [int(x) for x in rng.choice(inst.n_requests, size=min(k + 1, inst.n_requests), replace=False)]
+        owner = {}
+        for v, route in enumerate(trial.routes):
+            for nd in route:
+                if nd < inst.n_vessels + inst.n_requests:
+                    owner[nd - inst.n_vessels] = v
+        trial.remove(pick)
+        forbid = {r: owner[r] for r in pick if rng.random() < 0.5 and r in owner}
+        _recreate(trial, rng, regret=False, deadline=deadline, noise=0.2 * rng.random(), forbid=forbid)
+        if trial.unserved:
+            continue
+        n_exact_moves += 1
+        evaluate(trial)
     res = best_exact[0]
     elapsed = time.perf_counter() - t0
     if res is None:
@@ -732,7 +843,8 @@ def solve_heuristic(
         solver="heuristic (LNS routes + speed assignment)",
         cost_terms=terms,
         message=(
-            f"{len(evaluated)} route sets timed exactly; best proxy {best.total():.6g}; {mode}"
+            f"{len(evaluated)} route sets timed exactly ({n_exact_moves} in the exact phase); "
+            f"best proxy {best.total():.6g}; {mode}"
         ),
     )
 

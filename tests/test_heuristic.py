@@ -1,0 +1,77 @@
+"""solve_heuristic: schedules that pass the validator, same objective as the MILP."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from waterborne.errors import WaterborneError
+from waterborne.schedule.heuristic import solve_heuristic
+from waterborne.schedule.heuristic_instances import planted_port_instance
+from waterborne.schedule.instance import random_instance
+from waterborne.schedule.result import schedule_cost
+from waterborne.schedule.validator import validate_schedule
+
+
+def test_small_random_instance_valid_and_costed():
+    """On a 5-request random port the schedule passes the validator (discrete speeds) and its cost is (7.1)."""
+    inst = random_instance(np.random.default_rng(4), n_requests=5, n_vessels=2, n_berths=4)
+    res = solve_heuristic(inst, 3.0)
+    assert res.ok and res.status == "feasible"
+    assert validate_schedule(inst, res.schedule, discrete_speeds=True) == []
+    assert res.objective == pytest.approx(schedule_cost(inst, res.schedule)["total"])
+    assert res.solve_time_s < 3.0 + 2.0
+
+
+def test_heuristic_matches_milp_on_tiny_instance():
+    """On a 4-request instance the heuristic reaches the MILP optimum of (7.1) within 0.5 %."""
+    from waterborne.schedule.milp import solve_milp
+
+    inst = random_instance(np.random.default_rng(0), n_requests=4, n_vessels=2, n_berths=4)
+    exact = solve_milp(inst, time_limit_s=60)
+    assert exact.status == "optimal"
+    res = solve_heuristic(inst, 3.0)
+    assert res.ok
+    opt = exact.cost_terms["total"]
+    assert res.objective >= opt * (1 - 1e-6)  # cannot beat a proven optimum of the same model
+    assert res.objective <= opt * 1.005
+
+
+def test_planted_instance_berth_intervals_kept():
+    """A 40-request, 5-vessel planted port: the schedule is valid, berth intervals included, and no dearer than the plan."""
+    inst, plan = planted_port_instance(np.random.default_rng(4), 40, 5)
+    res = solve_heuristic(inst, 12.0)
+    assert res.ok, res.message
+    assert validate_schedule(inst, res.schedule) == []
+    assert res.objective <= schedule_cost(inst, plan)["total"] * 1.001
+
+
+def test_unservable_request_is_diagnosed():
+    """A request larger than the capacity raises WaterborneError naming it."""
+    inst = random_instance(np.random.default_rng(1), n_requests=3, n_vessels=2, n_berths=4)
+    vol = inst.volume_teu.copy()
+    vol[1] = inst.capacity_teu + 1
+    bad = inst.with_settings(volume_teu=vol)
+    with pytest.raises(WaterborneError, match=f"request {inst.request_ids[1]}"):
+        solve_heuristic(bad, 1.0)
+
+
+def test_fleet_too_small_reports_no_solution():
+    """Two requests at the same time far apart with one vessel: no_solution naming the request, no crash."""
+    from waterborne.schedule.instance import ITTInstance
+
+    d = np.array([[0, 6000, 6000], [6000, 0, 8000], [6000, 8000, 0]], dtype=float)
+    inst = ITTInstance.from_arrays(
+        berths=("A", "B", "C"),
+        distance_m=d,
+        requests=[
+            {"id": "r1", "origin": "A", "destination": "B", "volume_teu": 1, "release_s": 0.0, "due_s": 2400.0},
+            {"id": "r2", "origin": "A", "destination": "C", "volume_teu": 1, "release_s": 0.0, "due_s": 2400.0},
+        ],
+        start_berth=["A"],
+        max_wait_s=60.0,
+        max_delay_s=60.0,
+    )
+    res = solve_heuristic(inst, 1.0)
+    assert res.status == "no_solution" and res.schedule is None
+    assert "r1" in res.message or "r2" in res.message
