@@ -1,0 +1,125 @@
+"""Centralized fleet MPC of one coupled subgraph, (5.1)–(5.5): the reference for ADMM.
+
+For a subgraph G_s(k) = (V_s, E_s) the problem is
+
+    min Σ_{p∈V_s} J_p(z_p)                                                    (5.2)
+    s.t. every vessel's own constraints (5.3)–(5.4)    l_p ≤ A_p z_p ≤ u_p
+         C_pq(i)·(r_p(i) − r_q(i)) ≥ D_s,  i = 1..Np,  (p, q) ∈ E_s             (5.5), (3.19)
+
+with r_p = pos_sel_p z_p + pos_off_p and C_pq(i) the unit direction between the seed
+positions (see :mod:`waterborne.control.fleet_qp`). One QP over the stacked z = (z_p)_p:
+block-diagonal P and A plus one coupling row per edge and prediction step.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .admm_types import LocalQP
+from .fleet_qp import QPResult, WarmQP, coupling_rows, edge_directions
+
+
+@dataclass
+class CentralQP:
+    """Matrices of (5.1)–(5.5) for one subgraph, and where each vessel's z sits in z."""
+
+    P: sp.csc_matrix
+    q: np.ndarray
+    A: sp.csc_matrix
+    l: np.ndarray
+    u: np.ndarray
+    members: list[str]
+    slices: dict[str, slice]
+    n_local_rows: int
+    const: float
+
+
+def build_central_qp(
+    qps: dict[str, LocalQP], edges: list[tuple[str, str]], safety_distance_m: float, pass_bias_rad: float = 0.0
+) -> CentralQP:
+    """Stack the local QPs of a subgraph and add the linearised coupling rows (3.19)."""
+    members = list(qps)
+    slices: dict[str, slice] = {}
+    off = 0
+    for p in members:
+        slices[p] = slice(off, off + qps[p].n)
+        off += qps[p].n
+    n = off
+    P = sp.block_diag([qps[p].P for p in members], format="csc")
+    A_loc = sp.block_diag([qps[p].A for p in members], format="csr")
+    rows = [A_loc]
+    lo = [np.concatenate([qps[p].l for p in members])]
+    hi = [np.concatenate([qps[p].u for p in members])]
+    for p, q in edges:
+        Qp, Qq = qps[p], qps[q]
+        _, C = edge_directions(Qp.seed_positions, Qq.seed_positions, safety_distance_m, pass_bias_rad)
+        block = coupling_rows(C, Qp.pos_sel, Qq.pos_sel).tocsc()
+        Np = C.shape[0]
+        # scatter the (Np, n_p + n_q) block into the stacked columns
+        full = _place(block[:, : Qp.n], block[:, Qp.n :], slices[p], slices[q], n)
+        rows.append(full)
+        rhs = safety_distance_m - np.einsum("ij,ij->i", C, Qp.seed_positions - Qq.seed_positions)
+        lo.append(rhs)
+        hi.append(np.full(Np, np.inf))
+    A = sp.vstack(rows, format="csc")
+    return CentralQP(
+        P=P,
+        q=np.concatenate([qps[p].q for p in members]),
+        A=A,
+        l=np.concatenate(lo),
+        u=np.concatenate(hi),
+        members=members,
+        slices=slices,
+        n_local_rows=A_loc.shape[0],
+        const=float(sum(qps[p].const for p in members)),
+    )
+
+
+def _place(left: sp.spmatrix, right: sp.spmatrix, sp_: slice, sq: slice, n: int) -> sp.csr_matrix:
+    """Rows with ``left`` in the columns ``sp_`` and ``right`` in ``sq`` (explicit zeros kept)."""
+    left = sp.coo_matrix(left)
+    right = sp.coo_matrix(right)
+    r = np.concatenate([left.row, right.row])
+    c = np.concatenate([left.col + sp_.start, right.col + sq.start])
+    v = np.concatenate([left.data, right.data])
+    order = np.lexsort((c, r))
+    m = left.shape[0]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=m))])
+    return sp.csr_matrix((v[order], c[order], indptr), shape=(m, n))
+
+
+@dataclass
+class CentralResult:
+    """Per-vessel solutions, the subgraph cost J_Gs of (5.2), status and solve time."""
+
+    z: dict[str, np.ndarray]
+    cost: float
+    ok: bool
+    status: str
+    solve_time_s: float
+    qp: QPResult
+
+
+class CentralSolver:
+    """Solves (5.1)–(5.5) per subgraph; one warm OSQP workspace per membership/edge set."""
+
+    def __init__(self, safety_distance_m: float, pass_bias_rad: float = 0.0) -> None:
+        self.safety_distance_m = float(safety_distance_m)
+        self.pass_bias_rad = float(pass_bias_rad)
+        self._cache: dict[tuple, WarmQP] = {}
+
+    def solve(self, qps: dict[str, LocalQP], edges: list[tuple[str, str]]) -> CentralResult:
+        """Build and solve the subgraph QP; the cost is Σ_p J_p(z_p) (5.2)."""
+        t0 = time.perf_counter()
+        cq = build_central_qp(qps, edges, self.safety_distance_m, self.pass_bias_rad)
+        key = (tuple(cq.members), tuple(edges))
+        wq = self._cache.setdefault(key, WarmQP())
+        wq.load(cq.P, cq.q, cq.A, cq.l, cq.u)
+        res = wq.solve()
+        z = {p: res.x[cq.slices[p]] for p in cq.members}
+        cost = float(sum(qps[p].cost(z[p]) for p in cq.members)) if res.ok else float("nan")
+        return CentralResult(z=z, cost=cost, ok=res.ok, status=res.status, solve_time_s=time.perf_counter() - t0, qp=res)

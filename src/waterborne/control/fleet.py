@@ -1,0 +1,392 @@
+"""Fleet MPC controllers of ch. 5: ``central``, ``dppf-ata-admm`` and ``dppf-ata-fast``.
+
+Every control step k, (ch. 3.1.2 and 5.3):
+
+1. the working set V_w(k) (3.7), the communication range D_c = 2 u_max Ts Np + l + α, the
+   coupling edges E(k) (d_pq ≤ D_c) and the connected subgraphs G_s(k) are rebuilt from
+   the measured positions (:mod:`waterborne.fleet`);
+2. every vessel builds its own local QP around its shifted seed (ch. 3.2);
+3. a singleton subgraph solves its local problem directly (ch. 4); a coupled subgraph is
+   solved by the centralized QP (5.1)–(5.5), by ADMM (5.6)–(5.17) or by fast ADMM
+   (5.18)–(5.19) with the vessel that has the smallest index as the coordinator;
+4. safety net: when ADMM stops at j_max without consensus, the subgraph is solved by the
+   centralized QP (``recovery = "central"``) and, should that fail too, every vessel keeps
+   its previous plan; each such step is logged as a ``recovery:`` event.
+
+The collision constraints are planned at D_s + ``safety_margin_m``: the ADMM tolerance
+lets the local trajectories differ from the coordinated (collision-free) copies by up to
+ε_pri, and the margin keeps the applied plan clear of D_s by that much.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+from waterborne.errors import WaterborneError
+from waterborne.fleet import communication_range, coupling_edges, subgraphs, working_set
+from waterborne.vessel import NU, Environment, Limits, VesselParams
+
+from .admm import Coordinator, VesselAgent, run_admm
+from .admm_types import ADMMSettings, ADMMTrace, LocalQP
+from .base import ControlOutput
+from .central import CentralSolver
+from .fleet_local import LocalPlanner, TrackingPlanner, TrackingWeights
+
+VARIANTS = {"central": "central", "admm": "dppf-ata-admm", "fast": "dppf-ata-fast"}
+
+
+@dataclass(frozen=True)
+class FleetVessel:
+    """One vessel's task: start state, route, departure and preferred arrival."""
+
+    id: str
+    initial_state: np.ndarray
+    waypoints: np.ndarray
+    departure_s: float = 0.0
+    arrival_s: float | None = None
+    delay_tolerance_s: float | None = None
+
+
+@dataclass(frozen=True)
+class FleetProblem:
+    """Everything the fleet controllers need, as plain data (built from a Scenario or by hand)."""
+
+    vessels: tuple[FleetVessel, ...]
+    params: VesselParams
+    limits: Limits
+    environment: Environment
+    sampling_time_s: float
+    horizon: int = 20
+    hull_length_m: float = 87.85
+    safety_distance_m: float = 100.0
+    comm_margin_m: float = 50.0
+    arrival_tolerance_m: float = 10.0
+    safety_margin_m: float = 3.0
+    admm: ADMMSettings = ADMMSettings()
+    weights: TrackingWeights = TrackingWeights()
+    compare_central: bool = False
+    name: str = "fleet"
+
+    @property
+    def communication_range_m(self) -> float:
+        """D_c = 2 u_max Ts Np + l + α (ch. 3.1.2)."""
+        return communication_range(
+            float(self.limits.nu_max[0]), self.sampling_time_s, self.horizon, self.hull_length_m, self.comm_margin_m
+        )
+
+
+_ADMM_KEYS = {
+    "horizon": "horizon",
+    "max_iterations": "j_max",
+    "eps_abs": None,  # model-scale metres as in ch. 5.5, converted below
+    "eps_abs_m": "eps_abs_m",
+    "eps_rel": "eps_rel",
+    "rho0": "rho0",
+    "adaptive_rho": "adaptive_rho",
+    "parallel": "parallel",
+    "recovery": "recovery",
+    "safety_margin_m": None,
+    "fast_relax_m": "fast_relax_m",
+    "pass_bias_rad": "pass_bias_rad",
+}
+
+
+def problem_from_scenario(scn, variant: str) -> FleetProblem:
+    """A :class:`FleetProblem` from a loaded scenario; controller keys checked by name.
+
+    Reads ``[controller.admm]`` (ADMM), ``[controller.fast_admm]`` (fast ADMM) or
+    ``[controller.central]``: ``horizon``, ``max_iterations`` (j_max), ``eps_abs`` (the
+    thesis's model-scale metres, converted with the scenario's Froude scale) or
+    ``eps_abs_m`` (full scale), ``eps_rel``, ``rho0``, ``adaptive_rho``, ``parallel``,
+    ``recovery``, ``safety_margin_m``; and ``[controller.fleet_local]`` weights
+    (fields of :class:`~waterborne.control.fleet_local.TrackingWeights`).
+    """
+    src = getattr(scn, "source", None) or scn.name
+    section = {"admm": "admm", "fast": "fast_admm", "central": "central"}[variant]
+    cfg = dict(scn.controller.get(section, {}) or {})
+    unknown = sorted(set(cfg) - set(_ADMM_KEYS))
+    if unknown:
+        raise WaterborneError(
+            f"{src}: [controller.{section}] unknown key(s) {', '.join(unknown)}; expected some of {', '.join(sorted(_ADMM_KEYS))}"
+        )
+    kw = {}
+    for key, val in cfg.items():
+        attr = _ADMM_KEYS[key]
+        if attr and attr != "horizon":
+            kw[attr] = val
+    if "eps_abs" in cfg and "eps_abs_m" not in cfg:
+        kw["eps_abs_m"] = float(scn.scale.to_full(float(cfg["eps_abs"]), "length"))
+    try:
+        settings = ADMMSettings(**kw)
+    except (TypeError, ValueError) as exc:
+        raise WaterborneError(f"{src}: [controller.{section}]: {exc}") from None
+    horizon = int(cfg.get("horizon", 20))
+    if horizon < 2:
+        raise WaterborneError(f"{src}: [controller.{section}] horizon: expected an integer >= 2, got {horizon}")
+    wcfg = dict(scn.controller.get("fleet_local", {}) or {})
+    wnames = {f.name for f in fields(TrackingWeights)}
+    bad = sorted(set(wcfg) - wnames)
+    if bad:
+        raise WaterborneError(f"{src}: [controller.fleet_local] unknown key(s) {', '.join(bad)}; expected some of {', '.join(sorted(wnames))}")
+    weights = replace(TrackingWeights(), **{k: float(v) for k, v in wcfg.items()})
+    tasks = {t.vessel: t for t in scn.tasks}
+    vessels = []
+    for v in scn.vessels:
+        if v.id not in tasks:
+            raise WaterborneError(f"{src}: vessel {v.id} has no [[tasks]] entry; the fleet controllers need one route per vessel")
+        t = tasks[v.id]
+        vessels.append(
+            FleetVessel(
+                id=v.id,
+                initial_state=np.asarray(v.initial_state, float),
+                waypoints=np.asarray(t.route.waypoints, float),
+                departure_s=float(t.departure_s),
+                arrival_s=None if t.preferred_arrival_s is None else float(t.preferred_arrival_s),
+                delay_tolerance_s=None if t.delay_tolerance_s is None else float(t.delay_tolerance_s),
+            )
+        )
+    fl = scn.fleet
+    return FleetProblem(
+        vessels=tuple(vessels),
+        params=scn.vessel_type.params,
+        limits=scn.vessel_type.limits,
+        environment=scn.environment,
+        sampling_time_s=float(scn.sampling_time_s),
+        horizon=horizon,
+        hull_length_m=float(scn.vessel_type.length_m),
+        safety_distance_m=float(fl.safety_distance_m),
+        comm_margin_m=float(fl.comm_margin_m),
+        arrival_tolerance_m=float(fl.arrival_tolerance_m),
+        safety_margin_m=float(cfg.get("safety_margin_m", 3.0)),
+        admm=settings,
+        weights=weights,
+        name=scn.name,
+    )
+
+
+@dataclass
+class SubgraphRecord:
+    """One coupled subgraph at one step: members, edges, trace, costs (for figures/benches)."""
+
+    t_s: float
+    members: list[str]
+    edges: list[tuple[str, str]]
+    trace: ADMMTrace | None
+    cost: float
+    central_cost: float | None
+    solve_time_s: float
+    recovery: str | None = None
+
+
+class FleetController:
+    """Centralized, ADMM or fast-ADMM fleet MPC implementing the controller protocol."""
+
+    def __init__(self, problem: FleetProblem | None, variant: str, scenario_variant_source=None) -> None:
+        if variant not in VARIANTS:
+            raise WaterborneError(f"unknown fleet MPC variant {variant!r}; expected one of {', '.join(VARIANTS)}")
+        self.variant = variant
+        self.name = VARIANTS[variant]
+        self.problem = problem
+        self.records: list[SubgraphRecord] = []
+        #: also solve the centralized QP at every coupled ADMM step (cost comparison, figures)
+        self.compare_central = False
+        self._pool: ThreadPoolExecutor | None = None
+        if problem is not None:
+            self._setup(problem)
+
+    def _setup(self, problem: FleetProblem) -> None:
+        self.problem = problem
+        Ds = problem.safety_distance_m + problem.safety_margin_m
+        self.planners: dict[str, LocalPlanner] = {
+            v.id: TrackingPlanner(
+                v.id,
+                problem.params,
+                problem.limits,
+                problem.environment,
+                problem.sampling_time_s,
+                problem.horizon,
+                v.waypoints,
+                v.departure_s,
+                v.arrival_s,
+                problem.arrival_tolerance_m,
+                problem.weights,
+            )
+            for v in problem.vessels
+        }
+        self.ids = [v.id for v in problem.vessels]
+        self.departures = np.array([v.departure_s for v in problem.vessels])
+        self.destinations = np.array([v.waypoints[-1] for v in problem.vessels])
+        self.agents = {vid: VesselAgent(vid, Ds, problem.admm.fast_relax_m) for vid in self.ids}
+        self.coordinators: dict[str, Coordinator] = {
+            vid: Coordinator(problem.admm, Ds, problem.safety_distance_m) for vid in self.ids
+        }
+        self.central = CentralSolver(Ds, problem.admm.pass_bias_rad)
+        self.done = {vid: False for vid in self.ids}
+        self.records = []
+        self._duals: dict[str, np.ndarray] = {}
+        if self._pool is None and problem.admm.parallel:
+            self._pool = ThreadPoolExecutor(max_workers=max(2, min(8, len(self.ids))))
+
+    # ----- controller protocol -----
+    def reset(self, scenario, vessel_ids: list[str]) -> None:
+        """Prepare for a run; a scenario given here replaces the problem."""
+        if scenario is not None:
+            self._setup(problem_from_scenario(scenario, self.variant))
+        elif self.problem is not None:
+            self._setup(self.problem)
+        missing = [v for v in vessel_ids if v not in self.planners]
+        if missing:
+            raise WaterborneError(f"fleet controller has no task for vessel(s) {', '.join(missing)}")
+
+    def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
+        """One control step (module docstring)."""
+        pb = self.problem
+        ids = self.ids
+        X = {vid: np.asarray(states[vid], float) for vid in ids}
+        pos = np.array([X[v][:2] for v in ids])
+        for vid in ids:
+            if not self.done[vid] and t_s >= self.departures[ids.index(vid)] and self.planners[vid].arrived(X[vid]):
+                self.done[vid] = True
+        work = [
+            i
+            for i in working_set(t_s, pos, self.departures, self.destinations, pb.arrival_tolerance_m)
+            if not self.done[ids[i]]
+        ]
+        edges_i = coupling_edges(pos, work, pb.communication_range_m)
+        comps = subgraphs(work, edges_i)
+        tau: dict[str, np.ndarray] = {}
+        self._next_duals: dict[str, np.ndarray] = {}
+        log: dict[str, dict[str, float]] = {vid: {} for vid in ids}
+        events: list[str] = []
+        # vessels not working: before departure hold still; after arrival keep station locally
+        for i, vid in enumerate(ids):
+            if i in work:
+                continue
+            if t_s < self.departures[i]:
+                tau[vid] = np.zeros(NU)
+                log[vid].update(subgraph=0.0, subgraph_size=0.0, admm_iterations=0.0)
+            else:
+                comps.append([i])
+        qps: dict[str, LocalQP] = {}
+        for comp in comps:
+            for i in comp:
+                vid = ids[i]
+                qps[vid] = self.planners[vid].prepare(t_s, X[vid])
+        for comp in comps:
+            members = [ids[i] for i in comp]
+            edges = [(ids[a], ids[b]) for a, b in edges_i if a in comp and b in comp]
+            label = float(comp[0] + 1)
+            t0 = time.perf_counter()
+            if len(members) == 1:
+                vid = members[0]
+                z, res = self.agents[vid].solve_alone(qps[vid])
+                if z is None:
+                    tau[vid] = self.planners[vid].fallback()
+                    events.append(f"recovery: {vid} local QP {res.status} at t={t_s:.1f}s, previous plan kept")
+                else:
+                    tau[vid] = self.planners[vid].commit(z)
+                cost = qps[vid].cost(z) if z is not None else math.nan
+                log[vid].update(
+                    subgraph=label, subgraph_size=1.0, admm_iterations=0.0,
+                    solve_ms=(time.perf_counter() - t0) * 1e3, cost=cost,
+                )  # fmt: skip
+                continue
+            sub_q = {p: qps[p] for p in members}
+            rec = self._solve_coupled(t_s, members, edges, sub_q, events)
+            for p in members:
+                log[p].update(
+                    subgraph=label,
+                    subgraph_size=float(len(members)),
+                    admm_iterations=float(rec.trace.iterations) if rec.trace else 1.0,
+                    admm_time_ms=(rec.trace.thesis_time_s if rec.trace else rec.solve_time_s) * 1e3,
+                    admm_wall_ms=(rec.trace.wall_time_s if rec.trace else rec.solve_time_s) * 1e3,
+                    solve_ms=(time.perf_counter() - t0) * 1e3,
+                    cost=rec.cost,
+                    recovery=1.0 if rec.recovery else 0.0,
+                )
+            for p, tp in self._last_tau.items():
+                tau[p] = tp
+        self._duals = self._next_duals
+        done = {vid: bool(self.done[vid]) for vid in ids}
+        return ControlOutput(tau=tau, log=log, events=events, done=done)
+
+    def _solve_coupled(
+        self, t_s: float, members: list[str], edges: list[tuple[str, str]], qps: dict[str, LocalQP], events: list[str]
+    ) -> SubgraphRecord:
+        """Central / ADMM / fast ADMM on one coupled subgraph, with the safety net."""
+        self._last_tau = {}
+        t0 = time.perf_counter()
+        trace = None
+        recovery = None
+        central_cost = None
+        z: dict[str, np.ndarray] | None = None
+        if self.variant == "central":
+            cr = self.central.solve(qps, edges)
+            if cr.ok:
+                z = cr.z
+                central_cost = cr.cost
+            else:
+                recovery = f"central QP {cr.status}"
+        else:
+            warm = None
+            if self.problem.admm.warm_start_dual:
+                warm = {p: self._duals[p] for p in members if p in self._duals}
+            out = run_admm(
+                self.agents, self.coordinators[members[0]], qps, edges, fast=self.variant == "fast",
+                pool=self._pool, warm_duals=warm,
+            )  # fmt: skip
+            self._next_duals.update({p: self.agents[p].shifted_dual() for p in members})
+            trace = out.trace
+            z = out.z
+            if self.compare_central or self.problem.compare_central or not trace.converged:
+                cr = self.central.solve(qps, edges)
+                central_cost = cr.cost if cr.ok else None
+                if not trace.converged:
+                    if self.problem.admm.recovery == "central" and cr.ok:
+                        z = cr.z
+                        recovery = f"ADMM stopped at j_max={trace.iterations} without consensus; centralized solution applied"
+                    else:
+                        recovery = f"ADMM stopped at j_max={trace.iterations}; centralized {cr.status}; last local solutions applied"
+            trace.recovery = recovery
+        if z is None:
+            for p in members:
+                self._last_tau[p] = self.planners[p].fallback()
+            events.append(f"recovery: subgraph {members} at t={t_s:.1f}s: {recovery}; previous plans kept")
+            cost = math.nan
+        else:
+            for p in members:
+                self._last_tau[p] = self.planners[p].commit(z[p])
+            cost = float(sum(qps[p].cost(z[p]) for p in members))
+            if recovery:
+                events.append(f"recovery: subgraph {members} at t={t_s:.1f}s: {recovery}")
+        rec = SubgraphRecord(
+            t_s=t_s, members=members, edges=edges, trace=trace, cost=cost, central_cost=central_cost,
+            solve_time_s=time.perf_counter() - t0, recovery=recovery,
+        )  # fmt: skip
+        self.records.append(rec)
+        return rec
+
+    def close(self) -> None:
+        """Stop the worker threads."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False)
+            self._pool = None
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def make_controller(scenario, variant: str) -> FleetController:
+    """Factory for ``waterborne simulate --controller central|dppf-ata-admm|dppf-ata-fast``."""
+    ctrl = FleetController(None, variant)
+    if scenario is not None:
+        ctrl._setup(problem_from_scenario(scenario, variant))
+    return ctrl

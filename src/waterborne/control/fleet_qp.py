@@ -1,0 +1,192 @@
+"""One warm-started OSQP instance per recurring QP, and the rows of the coupling constraint.
+
+Every fleet-MPC QP (a vessel's local problem, the coordinator's projection, a subgraph's
+centralized problem) recurs at every iteration and every control step with the same
+sparsity and new values. :class:`WarmQP` keeps one OSQP workspace, updates vectors and
+matrix values in place when the pattern is unchanged, warm-starts from the last primal
+and dual solution, and only sets up anew when the pattern changes.
+
+The pairwise collision constraint (3.8), ‖r_p(i) − r_q(i)‖ ≥ D_s, linearised at the seed
+positions as (3.19), d⁰ + C Δr_p + D Δr_q ≥ D_s with C = (r_p⁰ − r_q⁰)ᵀ/d⁰ = −D, reads in
+absolute positions  C(i)·(r_p(i) − r_q(i)) ≥ D_s  (because C r_p⁰ + D r_q⁰ = d⁰). Since
+C(i) is a unit vector, C·(r_p − r_q) ≤ ‖r_p − r_q‖: the linearised constraint is a
+conservative inner approximation of (3.8), so a trajectory that meets it keeps the true
+distance ≥ D_s at every prediction step.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+#: OSQP settings for the fleet QPs. The variables are scaled to O(1) by the local problem,
+#: so 1e-3 gives costs within ~1e-4 relative of a 1e-6 solve (measured on the coupled
+#: three-vessel step of ch. 5.5), far below the 1 % level the ADMM comparison needs.
+OSQP_SETTINGS: dict = dict(
+    verbose=False,
+    eps_abs=1e-3,
+    eps_rel=1e-3,
+    max_iter=20000,
+    polish=False,
+    warm_starting=True,
+    adaptive_rho=True,
+    check_termination=10,
+)
+
+_OK = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
+
+
+@dataclass
+class QPResult:
+    """Primal/dual solution and status of one solve; ``ok`` when solved (maybe inaccurate)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    status: str
+    ok: bool
+    solve_time_s: float
+    obj: float
+
+
+def _same_pattern(a: sp.csc_matrix, b: sp.csc_matrix) -> bool:
+    return (
+        a.shape == b.shape
+        and a.nnz == b.nnz
+        and np.array_equal(a.indptr, b.indptr)
+        and np.array_equal(a.indices, b.indices)
+    )
+
+
+class WarmQP:
+    """A recurring QP min ½xᵀPx + qᵀx s.t. l ≤ Ax ≤ u with one persistent OSQP workspace."""
+
+    def __init__(self, settings: dict | None = None) -> None:
+        self.settings = dict(OSQP_SETTINGS if settings is None else settings)
+        self._solver: osqp.OSQP | None = None
+        self._P: sp.csc_matrix | None = None
+        self._A: sp.csc_matrix | None = None
+        self._x: np.ndarray | None = None
+        self._y: np.ndarray | None = None
+        self.setups = 0
+
+    def load(self, P: sp.spmatrix, q: np.ndarray, A: sp.spmatrix, l: np.ndarray, u: np.ndarray) -> None:
+        """Set the problem data; reuses the workspace when P's and A's patterns are unchanged."""
+        P = sp.csc_matrix(sp.triu(P, format="csc"))
+        P.sort_indices()
+        A = sp.csc_matrix(A)
+        A.sort_indices()
+        l = np.maximum(np.asarray(l, float), -osqp.constant("OSQP_INFTY"))
+        u = np.minimum(np.asarray(u, float), osqp.constant("OSQP_INFTY"))
+        if self._solver is not None and _same_pattern(P, self._P) and _same_pattern(A, self._A):
+            self._solver.update(q=np.asarray(q, float), l=l, u=u, Px=P.data, Ax=A.data)
+        else:
+            self._solver = osqp.OSQP()
+            self._solver.setup(P, np.asarray(q, float), A, l, u, **self.settings)
+            self.setups += 1
+            self._x = self._y = None
+        self._P, self._A = P, A
+
+    def update_vectors(self, q: np.ndarray | None = None, l: np.ndarray | None = None, u: np.ndarray | None = None) -> None:
+        """Change only q, l or u (ADMM iterations change q, fast ADMM also l)."""
+        kw = {}
+        if q is not None:
+            kw["q"] = np.asarray(q, float)
+        if l is not None:
+            kw["l"] = np.maximum(np.asarray(l, float), -osqp.constant("OSQP_INFTY"))
+        if u is not None:
+            kw["u"] = np.minimum(np.asarray(u, float), osqp.constant("OSQP_INFTY"))
+        self._solver.update(**kw)
+
+    def warm(self, x: np.ndarray | None, y: np.ndarray | None = None) -> None:
+        """Warm-start from a primal (and dual) guess, e.g. the shifted previous solution."""
+        if x is not None and (y is None or len(y) == self._A.shape[0]):
+            if y is None:
+                self._solver.warm_start(x=np.asarray(x, float))
+            else:
+                self._solver.warm_start(x=np.asarray(x, float), y=np.asarray(y, float))
+
+    def solve(self) -> QPResult:
+        """One OSQP solve, warm-started from the previous solution of this workspace."""
+        if self._solver is None:
+            raise RuntimeError("WarmQP.solve before load")
+        t0 = time.perf_counter()
+        res = self._solver.solve(raise_error=False)
+        dt = time.perf_counter() - t0
+        ok = res.info.status_val in {int(s) for s in _OK} and res.x is not None and np.all(np.isfinite(res.x))
+        if ok:
+            self._x, self._y = res.x.copy(), res.y.copy()
+        x = res.x.copy() if ok else np.full(self._P.shape[0], np.nan)
+        y = res.y.copy() if ok else np.full(self._A.shape[0], np.nan)
+        return QPResult(x=x, y=y, status=str(res.info.status), ok=bool(ok), solve_time_s=dt, obj=float(res.info.obj_val))
+
+
+def coupling_rows(
+    C: np.ndarray, sel_p: sp.spmatrix, sel_q: sp.spmatrix | None
+) -> sp.csr_matrix:
+    """Rows C(i)·(r_p(i) − r_q(i)) for i = 1..Np with r_p = sel_p z_p (+ off), r_q = sel_q z_q.
+
+    ``sel_p`` (2Np, n_p), ``sel_q`` (2Np, n_q) or None for a fixed neighbour (5.18).
+    Returns (Np, n_p [+ n_q]); explicit zeros are kept so the pattern does not depend on C.
+    """
+    Np = C.shape[0]
+    blocks = []
+    for sel, sign in ((sel_p, 1.0), (sel_q, -1.0)):
+        if sel is None:
+            continue
+        sel = sp.csr_matrix(sel)
+        Sx = sel[0::2]
+        Sy = sel[1::2]
+        # pattern = union of the x and y rows; values C_x Sx + C_y Sy, zeros kept
+        pat = (abs(Sx) + abs(Sy)).tocsr()
+        pat.sort_indices()
+        rows = np.repeat(np.arange(Np), np.diff(pat.indptr))
+        cols = pat.indices
+        Sxd = np.asarray(Sx[rows, cols]).ravel()
+        Syd = np.asarray(Sy[rows, cols]).ravel()
+        vals = sign * (C[rows, 0] * Sxd + C[rows, 1] * Syd)
+        blocks.append(sp.csr_matrix((vals, cols, pat.indptr), shape=(Np, sel.shape[1])))
+    return sp.hstack(blocks, format="csr") if len(blocks) > 1 else blocks[0]
+
+
+def edge_directions(
+    rp0: np.ndarray,
+    rq0: np.ndarray,
+    safety_distance_m: float | None = None,
+    pass_bias_rad: float = 0.0,
+    reach_m: float = 0.3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(d⁰(i), C(i)) of (3.19) along two seed position sequences (Np, 2) each.
+
+    C(i) = (r_p⁰(i) − r_q⁰(i))/d⁰(i), optionally turned counter-clockwise by up to
+    ``pass_bias_rad`` while the pair approaches (relative seed velocity against C). Any
+    unit vector keeps C·(r_p − r_q) ≥ D_s a conservative inner approximation of (3.8),
+    so the turn costs no safety; it breaks the symmetric stand-off of head-on and
+    crossing encounters (the convex QP cannot see that sliding sideways turns its own
+    half-plane) in the sense of a port-to-port passing, COLREG rule 14, for every pair
+    alike. The turn is capped at arccos(D_s/d⁰(i)) so that the seed keeps meeting the
+    turned constraint wherever it met the plain one, widened at step i by ``reach_m``·i²
+(what the pair can move apart by then).
+    """
+    rp0 = np.asarray(rp0, float)
+    rq0 = np.asarray(rq0, float)
+    diff = rp0 - rq0
+    d0 = np.hypot(diff[:, 0], diff[:, 1])
+    C = np.where(d0[:, None] > 1e-9, diff / np.maximum(d0, 1e-9)[:, None], np.array([1.0, 0.0]))
+    if pass_bias_rad and len(rp0) > 1 and safety_distance_m is not None:
+        vrel = np.gradient(diff, axis=0)  # relative seed velocity per prediction step
+        speed = np.hypot(vrel[:, 0], vrel[:, 1])
+        # closing: 1 head-on, 0 abeam or receding; a pair at a stand-off (no relative
+        # seed motion) counts as closing
+        closing = np.where(speed > 0.5, -np.einsum("ij,ij->i", vrel, C) / np.maximum(speed, 1e-9), 1.0)
+        # room: the turn the seed separation allows at step i, widened by what the pair
+        # can move apart by then (reach_m·i², well within the CSII's acceleration)
+        i = np.arange(1, len(d0) + 1)
+        room = np.arccos(np.clip(safety_distance_m / np.maximum(d0 + reach_m * i * i, 1e-9), 0.0, 1.0))
+        theta = np.minimum(pass_bias_rad * np.clip(closing, 0.0, 1.0), 0.9 * room)
+        c, s = np.cos(theta), np.sin(theta)
+        C = np.column_stack([c * C[:, 0] - s * C[:, 1], s * C[:, 0] + c * C[:, 1]])
+    return d0, C

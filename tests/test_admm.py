@@ -1,0 +1,198 @@
+"""Centralized (5.1)–(5.5), ADMM (5.6)–(5.17) and fast ADMM (5.18)–(5.19) on coupled steps."""
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from fleet_fixtures import LIMITS, PARAMS, TS, head_on, problem, run, vessel
+from waterborne.control.admm import Coordinator, VesselAgent, run_admm
+from waterborne.control.admm_types import ADMMSettings, LocalUpdate, SeedMessage
+from waterborne.control.central import CentralSolver, build_central_qp
+from waterborne.control.fleet import FleetController
+from waterborne.control.fleet_local import TrackingPlanner
+from waterborne.control.fleet_qp import edge_directions
+from waterborne.vessel import Environment
+
+DS = 100.0
+PLAN = DS + 3.0  # planned distance: D_s plus the controller's default safety margin
+
+
+def _coupled_step(n=2):
+    """Local QPs of a head-on pair (and a crossing third vessel) already on collision course."""
+    states = {
+        "A": np.array([0.0, 0.0, 0.0, 1.4, 0.0, 0.0]),
+        "B": np.array([300.0, 0.0, np.pi, 1.4, 0.0, 0.0]),
+        "C": np.array([150.0, -110.0, np.pi / 2, 1.3, 0.0, 0.0]),
+    }
+    ends = {"A": (900.0, 0.0), "B": (-600.0, 0.0), "C": (150.0, 700.0)}
+    qps = {}
+    for vid in list(states)[:n]:
+        x = states[vid]
+        pl = TrackingPlanner(vid, PARAMS, LIMITS, Environment(), TS, 20, np.vstack([x[:2], ends[vid]]), 0.0, None, 10.0)
+        pl.u_plan = np.tile([1.2e5, 0.0, 0.0], (20, 1))  # a cruising seed
+        qps[vid] = pl.prepare(0.0, x)
+    ids = list(qps)
+    edges = [(ids[i], ids[j]) for i in range(n) for j in range(i + 1, n)]
+    return qps, edges
+
+
+def _admm(qps, edges, fast, **kw):
+    settings = ADMMSettings(parallel=False, **kw)
+    agents = {p: VesselAgent(p, PLAN, settings.fast_relax_m) for p in qps}
+    return run_admm(agents, Coordinator(settings, PLAN, DS), qps, edges, fast=fast)
+
+
+def test_seeds_of_the_test_step_violate_the_safety_distance():
+    """Precondition: the uncoordinated seeds collide, so the coupling is active."""
+    qps, _ = _coupled_step()
+    d = np.hypot(*(qps["A"].seed_positions - qps["B"].seed_positions).T)
+    assert d.min() < DS
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_central_plan_keeps_the_true_distance(n):
+    """The centralized optimum meets (3.19), hence ‖r_p − r_q‖ ≥ D_s at every prediction step."""
+    qps, edges = _coupled_step(n)
+    res = CentralSolver(PLAN, 0.7).solve(qps, edges)
+    assert res.ok
+    for p, q in edges:
+        d = np.hypot(*(qps[p].positions(res.z[p]) - qps[q].positions(res.z[q])).T)
+        assert d.min() >= DS - 1e-2
+
+
+def test_central_objective_matches_an_interior_point_oracle():
+    """OSQP's centralized optimum equals Clarabel's on the same matrices (to 1e-3 relative)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    qps, edges = _coupled_step(3)
+    cq = build_central_qp(qps, edges, PLAN, 0.7)
+    osqp_cost = CentralSolver(PLAN, 0.7).solve(qps, edges).cost
+    eq = cq.l == cq.u
+    up = ~eq & np.isfinite(cq.u)
+    lo = ~eq & np.isfinite(cq.l)
+    A = sp.vstack([cq.A[eq], cq.A[up], -cq.A[lo]], format="csc")
+    b = np.concatenate([cq.l[eq], cq.u[up], -cq.l[lo]])
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    cones = [clarabel.ZeroConeT(int(eq.sum())), clarabel.NonnegativeConeT(int(up.sum() + lo.sum()))]
+    sol = clarabel.DefaultSolver(sp.triu(cq.P, format="csc"), cq.q, A, b, cones, st).solve()
+    assert str(sol.status) == "Solved"
+    assert osqp_cost == pytest.approx(sol.obj_val + cq.const, rel=1e-3)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+@pytest.mark.parametrize("n", [2, 3])
+def test_admm_reaches_the_centralized_cost(fast, n):
+    """Proposition 5.1: with tight tolerances the ADMM cost converges to the centralized optimum."""
+    qps, edges = _coupled_step(n)
+    central = CentralSolver(PLAN, 0.7).solve(qps, edges).cost
+    out = _admm(qps, edges, fast, eps_abs_m=0.01, eps_rel=0.0, j_max=400)
+    assert out.trace.converged
+    assert out.trace.cost[-1] == pytest.approx(central, rel=5e-3)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_admm_stops_only_with_collision_free_local_plans(fast):
+    """At the stop with the thesis tolerances the vessels' own plans keep D_s (3.19)."""
+    qps, edges = _coupled_step(3)
+    out = _admm(qps, edges, fast)
+    assert out.trace.converged
+    for p, q in edges:
+        d = np.hypot(*(qps[p].positions(out.z[p]) - qps[q].positions(out.z[q])).T)
+        assert d.min() >= DS - 1e-2
+    for p, q in edges:
+        d = np.hypot(*(out.coordinated[p] - out.coordinated[q]).T)
+        assert d.min() >= DS - 1e-3  # the coordinator's copies lie in the coupling set
+
+
+def test_thesis_fast_admm_needs_fewer_iterations_than_admm_from_a_cold_start():
+    """Ch. 5.4: the local copies of the coupling (5.18) at the full D_s cut ADMM's iterations."""
+    qps, edges = _coupled_step(3)
+    slow = _admm(qps, edges, False, eps_abs_m=0.05, eps_rel=0.0)
+    quick = _admm(qps, edges, True, eps_abs_m=0.05, eps_rel=0.0, fast_relax_m=0.0)
+    assert quick.trace.converged and slow.trace.converged
+    assert quick.trace.iterations * 3 < slow.trace.iterations
+
+
+def test_thesis_fast_admm_fixed_point_is_not_the_centralized_optimum():
+    """With (5.18) at the full D_s both vessels of a pair enforce the whole separation: the
+    limit is feasible but costlier than (5.1)–(5.5); relaxing the copies by β removes the gap."""
+    qps, edges = _coupled_step(3)
+    central = CentralSolver(PLAN, 0.7).solve(qps, edges).cost
+    literal = _admm(qps, edges, True, eps_abs_m=0.01, eps_rel=0.0, fast_relax_m=0.0, j_max=400)
+    relaxed = _admm(qps, edges, True, eps_abs_m=0.01, eps_rel=0.0, fast_relax_m=10.0, j_max=400)
+    assert literal.trace.cost[-1] > 1.03 * central
+    assert relaxed.trace.cost[-1] == pytest.approx(central, rel=5e-3)
+
+
+def test_parallel_and_sequential_exchanges_agree():
+    """The thread pool changes the timing only: same iterations and the same solutions."""
+    qps, edges = _coupled_step(3)
+    seq = _admm(qps, edges, True)
+    settings = ADMMSettings(parallel=True)
+    agents = {p: VesselAgent(p, PLAN, settings.fast_relax_m) for p in qps}
+    with ThreadPoolExecutor(3) as pool:
+        par = run_admm(agents, Coordinator(settings, PLAN, DS), qps, edges, fast=True, pool=pool)
+    assert par.trace.iterations == seq.trace.iterations
+    for p in qps:
+        assert par.z[p] == pytest.approx(seq.z[p], abs=1e-6)
+
+
+def test_projection_is_the_closed_form_for_one_edge():
+    """(5.11) for one pair: each copy moves half the violation along C, feasible points stay."""
+    Np = 5
+    rp = np.column_stack([np.linspace(0, 40, Np), np.zeros(Np)])
+    rq = np.column_stack([np.linspace(150, 90, Np), np.zeros(Np)])
+    co = Coordinator(ADMMSettings(pass_bias_rad=0.0), DS)
+    co.begin(["p", "q"], [("p", "q")], {"p": SeedMessage("p", rp), "q": SeedMessage("q", rq)}, fast=False)
+    upd = {
+        v: LocalUpdate(v, 0, r, np.zeros((Np, 2)), 0.0, "solved") for v, r in (("p", rp), ("q", rq))
+    }
+    msg, _ = co.coordinate(upd)
+    _, C = edge_directions(rp, rq)
+    viol = np.maximum(DS - np.einsum("ij,ij->i", C, rp - rq), 0.0)
+    assert msg.coordinated["p"] == pytest.approx(rp + 0.5 * viol[:, None] * C, abs=1e-3)
+    assert msg.coordinated["q"] == pytest.approx(rq - 0.5 * viol[:, None] * C, abs=1e-3)
+
+
+def _two_point_coordinator(rho0):
+    Np = 4
+    rp = np.column_stack([np.zeros(Np), np.zeros(Np)])
+    rq = np.column_stack([np.full(Np, 300.0), np.zeros(Np)])
+    co = Coordinator(ADMMSettings(rho0=rho0, pass_bias_rad=0.0), DS)
+    co.begin(["p", "q"], [("p", "q")], {"p": SeedMessage("p", rp), "q": SeedMessage("q", rq)}, fast=False)
+    return co, rp, rq
+
+
+def test_rho_doubles_when_the_primal_residual_dominates():
+    """(5.17): r > 10 s doubles ρ (local plans off their copies, copies unchanged)."""
+    co, rp, rq = _two_point_coordinator(0.1)
+    delta = np.array([0.0, 40.0])
+    # v = r + λ/ρ equals the (feasible) copies, so they stay: s = 0 while r = ‖δ‖
+    upd = {v: LocalUpdate(v, 0, r + delta, np.tile(-0.1 * delta, (4, 1)), 0.0, "") for v, r in (("p", rp), ("q", rq))}
+    msg, info = co.coordinate(upd)
+    assert info["r"] > 10 * info["s"] and msg.rho == pytest.approx(0.2)
+
+
+def test_rho_halves_when_the_dual_residual_dominates():
+    """(5.17): s > 10 r halves ρ (copies follow feasible local plans that moved)."""
+    co, rp, rq = _two_point_coordinator(0.1)
+    delta = np.array([0.0, 40.0])
+    upd = {v: LocalUpdate(v, 0, r + delta, np.zeros((4, 2)), 0.0, "") for v, r in (("p", rp), ("q", rq))}
+    msg, info = co.coordinate(upd)
+    assert info["s"] > 10 * info["r"] and msg.rho == pytest.approx(0.05)
+
+
+def test_safety_net_applies_the_centralized_plan_at_j_max():
+    """No consensus by j_max: the step is logged as a recovery and the applied plan stays safe."""
+    vs = head_on(L=420.0, arrival_s=300.0)
+    pb = problem(vs, admm=ADMMSettings(parallel=False, j_max=1, eps_abs_m=1e-6, eps_rel=0.0))
+    ctrl = FleetController(pb, "admm")
+    ctrl.reset(None, ["A", "B"])
+    hist, outs = run(ctrl, vs, 45)
+    recs = [e for o in outs for e in o.events if e.startswith("recovery")]
+    assert recs, "j_max = 1 with a tiny tolerance must trigger the safety net"
+    d = [np.hypot(*(h["A"][:2] - h["B"][:2])) for h in hist]
+    assert min(d) >= pb.safety_distance_m
