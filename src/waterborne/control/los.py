@@ -20,7 +20,7 @@ The textbook scheme (Fossen, *Handbook of Marine Craft Hydrodynamics and Motion 
   segments there and r_c = 0.6 r_max;
 * the speed demand shrinks with cos ψ̃ while the heading is far off (turn, then go);
 * the hull is fully actuated (as in the thesis), so a sway loop holds v_d = 0:
-  τ_v = −K_v v (without it, the strong sway–yaw coupling of the CSII model, Y_r, lets the
+  τ_v = (m − X_u̇) u r − (Y_r + Y_|r|r |r|) r − K_v v (feedforward of the turn's coupling) (without it, the strong sway–yaw coupling of the CSII model, Y_r, lets the
   hull crab at drift angles beyond the sway limit of (3.3) in every turn).
 
 Every output saturates at the τ limits (3.3). Gains are chosen by pole placement on the
@@ -80,7 +80,7 @@ def default_gains(params, limits, ts: float, length_m: float) -> LOSGains:
         turn_radius_m=5.0 * length_m,
         kp_r=m_r * w,
         ki_r=m_r * w * w / 4.0,
-        kp_v=3.0 * (params.m - params.Y_vdot) * w,
+        kp_v=(params.m - params.Y_vdot) * w,
         min_turn_rate_radps=0.3 * float(limits.nu_max[2]),
         corner_rate_radps=0.6 * float(limits.nu_max[2]),
         kp_u=m_u * w,
@@ -156,6 +156,12 @@ class LOSController:
         leg = self.legs.get(vessel)
         if leg is not None:
             leg.speed_mps = speed_mps
+
+    def _sway_feedforward(self, u: float, r: float) -> float:
+        """Sway force that holds v = 0 in a turn: the centripetal and damping coupling of (3.5),
+        (m − X_u̇) u r − (Y_r + Y_|r|r |r|) r."""
+        p = self.params
+        return (p.m - p.X_udot) * u * r - (p.Y_r + p.Y_absr_r * abs(r)) * r
 
     def _yaw_resistance(self, r: float) -> float:
         p = self.params
@@ -243,7 +249,8 @@ class LOSController:
             tau_u = max(tau_u, self._surge_resistance(u_min) + g.kp_u * (u_min - x[U]))
             if tau_u == tau_u_unsat:
                 self.int_u[vid] += u_err * self.ts
-            tau_v = float(np.clip(-g.kp_v * x[V], self.limits.tau_min[TAU_V], self.limits.tau_max[TAU_V]))
+            tau_v = float(np.clip(self._sway_feedforward(x[U], x[R]) - g.kp_v * x[V],
+                                  self.limits.tau_min[TAU_V], self.limits.tau_max[TAU_V]))
             tau = np.array([tau_u, tau_v, tau_r])
             out.tau[vid] = tau
             out.done[vid] = False
