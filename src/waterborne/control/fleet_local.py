@@ -130,6 +130,7 @@ class TrackingPlanner:
         weights: TrackingWeights = TrackingWeights(),
         speed_cap_mps: float | None = None,
         brake_mps2: float = 0.02,
+        speed_box_fraction: float = 0.98,
     ) -> None:
         self.vessel_id = vessel_id
         self.params = params
@@ -145,6 +146,7 @@ class TrackingPlanner:
         self.u_max = float(limits.nu_max[0])
         self.speed_cap = 0.97 * self.u_max if speed_cap_mps is None else float(speed_cap_mps)
         self.brake = float(brake_mps2)
+        self.speed_box_fraction = float(speed_box_fraction)
         self.tau_scale = np.maximum(np.abs(limits.tau_max), np.abs(limits.tau_min))
         self.lin = Linearizer(params, env, self.Ts, self.Np)
         self.u_plan = np.zeros((self.Np, NU))
@@ -337,9 +339,17 @@ class TrackingPlanner:
         r0 = NX * Np
         lo[r0 : r0 + NU * Np] = ((self.limits.tau_min - u_seed) / S).ravel()
         hi[r0 : r0 + NU * Np] = ((self.limits.tau_max - u_seed) / S).ravel()
+        # speed box (3.3), planned at ``speed_box_fraction`` of the limits to absorb the
+        # linearisation error; at i = 1 a seed already outside may stay where it is
         nu0 = X0[:, U:]
-        lo[r0 + NU * Np :] = np.minimum(self.limits.nu_min - nu0, 0.0).ravel()
-        hi[r0 + NU * Np :] = np.maximum(self.limits.nu_max - nu0, 0.0).ravel()
+        mid = 0.5 * (self.limits.nu_max + self.limits.nu_min)
+        half = 0.5 * (self.limits.nu_max - self.limits.nu_min) * self.speed_box_fraction
+        nlo = np.tile(mid - half, (Np, 1)) - nu0
+        nhi = np.tile(mid + half, (Np, 1)) - nu0
+        nlo[0] = np.minimum(nlo[0], 0.0)
+        nhi[0] = np.maximum(nhi[0], 0.0)
+        lo[r0 + NU * Np :] = nlo.ravel()
+        hi[r0 + NU * Np :] = nhi.ravel()
         # variable scaling z = D⁻¹ (Δx, Δw) and row scaling of the state rows
         dsc = self._dscale
         H = H * dsc[:, None] * dsc[None, :]
