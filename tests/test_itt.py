@@ -99,3 +99,15 @@ def test_run_job_writes_the_report(tmp_path, runs):
     if CHECK.exists():
         proc = subprocess.run([sys.executable, str(CHECK), str(tmp_path), "--kind", "run"], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stdout
+
+
+def test_disturbed_scenario_closed_loop_absorbs_the_force():
+    """With b ~ N(b̄, Σ) drawn each step (3.6) the plant sees a varying force; closed loop is no worse than open."""
+    scn = load_scenario(ROOT / "scenarios" / "ch7_itt_disturbed.toml")
+    inst = ITTInstance.from_scenario(scn)
+    initial = solve_milp(inst)
+    m = {mode: itt_metrics(run_itt(scn, mode, initial=initial)) for mode in ("closed", "open")}
+    out = run_itt(scn, "closed", initial=initial, duration_s=200.0)
+    b = np.asarray(out.sim.columns["env_force_N"], float)
+    assert b.std() > 0.5 * scn.environment.force_std_N and abs(b.mean() - scn.environment.force_N) < scn.environment.force_std_N
+    assert m["closed"]["non_performance_rate"] <= m["open"]["non_performance_rate"] + 1e-12

@@ -24,7 +24,7 @@ from waterborne.control.base import Controller, ControlOutput
 from waterborne.vessel.integrate import Integrator
 from waterborne.vessel.model import INPUT_NAMES, NU, STATE_NAMES
 
-BASE_COLUMNS = ("t_s", "vessel") + STATE_NAMES + INPUT_NAMES
+BASE_COLUMNS = ("t_s", "vessel") + STATE_NAMES + INPUT_NAMES + ("env_force_N",)
 
 
 @dataclass
@@ -119,6 +119,7 @@ def simulate(
                     cols[name].append(float(x[i]))
                 for i, name in enumerate(INPUT_NAMES):
                     cols[name].append(float(tau[i]))
+                cols["env_force_N"].append(float(b))
                 row_log = out.log.get(vid, {})
                 for key in row_log:
                     if key not in cols:
