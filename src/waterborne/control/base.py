@@ -74,7 +74,11 @@ class LegFollower(Controller, Protocol):
     """A controller whose routes and speed references can change during a run (ch. 7)."""
 
     def assign_leg(self, vessel: str, leg: Leg | None) -> None:
-        """Follow ``leg`` from now on; ``None`` holds the vessel (moored: no thrust)."""
+        """Follow ``leg`` from now on; ``None``: no leg (no thrust)."""
 
-    def set_speed(self, vessel: str, speed_mps: float | None) -> None:
-        """Change the speed reference of the vessel's current leg."""
+    def set_reference(self, vessel: str, speed_mps: float | None = None, arrival_s: float | None = None) -> None:
+        """Re-time the current leg: a speed reference and/or a planned arrival time (7.43);
+        each controller uses what it tracks (LOS the speed, the fleet MPC the arrival)."""
+
+    def hold(self, vessel: str, position, heading_rad: float | None = None) -> None:
+        """Keep the vessel at ``position`` (moored at a berth), optionally turning it to ``heading_rad``."""

@@ -152,10 +152,14 @@ class LOSController:
         tau[2] = self._yaw_resistance(r_d) + g.kp_r * (r_d - x[R])
         return np.clip(tau, self.limits.tau_min, self.limits.tau_max)
 
-    def set_speed(self, vessel: str, speed_mps: float | None) -> None:
+    def set_reference(self, vessel: str, speed_mps: float | None = None, arrival_s: float | None = None) -> None:
+        """Re-time the current leg (LOS tracks the speed; the arrival is kept for pacing without one)."""
         leg = self.legs.get(vessel)
         if leg is not None:
-            leg.speed_mps = speed_mps
+            if speed_mps is not None:
+                leg.speed_mps = speed_mps
+            if arrival_s is not None:
+                leg.preferred_arrival_s = arrival_s
 
     def _sway_feedforward(self, u: float, r: float) -> float:
         """Sway force that holds v = 0 in a turn: the centripetal and damping coupling of (3.5),

@@ -104,10 +104,14 @@ class ITTController:
         self.current = initial.schedule
         self.leg_overhead_s = leg_overhead_estimate(scenario, instance) if leg_overhead_s is None else float(leg_overhead_s)
         self._speed_of = self._speeds_by_node(initial.schedule)
+        self._arrival_of = self._arrivals_by_node(initial.schedule)
 
     # ---------------------------------------------------------------- set-up
     def _speeds_by_node(self, schedule) -> dict[int, float]:
         return {v.node: v.speed_in_mps for vs in schedule.vessels for v in vs.visits[1:] if v.speed_in_mps}
+
+    def _arrivals_by_node(self, schedule) -> dict[int, float]:
+        return {v.node: v.arrival_s for vs in schedule.vessels for v in vs.visits[1:]}
 
     def reset(self, scenario, vessel_ids: list[str]) -> None:
         inst = self.inst
@@ -218,7 +222,8 @@ class ITTController:
         route = self.scn.route_between(m.berth, dest)
         m.leg_route, m.leg_to = route, to_node
         speed = self._speed_of.get(to_node)
-        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=speed))
+        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=speed,
+                                            preferred_arrival_s=self._arrival_of.get(to_node)))
         events.append(f"departure: vessel {m.vessel} {m.berth} -> {dest} at {speed or 0:.2f} m/s")
 
     # ---------------------------------------------------------------- real-time speed assignment
@@ -268,9 +273,10 @@ class ITTController:
             return
         self.current = res.schedule
         self._speed_of.update(self._speeds_by_node(res.schedule))
+        self._arrival_of.update(self._arrivals_by_node(res.schedule))
         for vid, m in self.missions.items():
             if m.phase == SAILING and m.leg_to in self._speed_of:
-                self.inner.set_speed(vid, self._speed_of[m.leg_to])
+                self.inner.set_reference(vid, self._speed_of[m.leg_to], self._arrival_of.get(m.leg_to))
         if self.snapshot_times and t + 1e-9 >= self.snapshot_times[0]:
             self.snapshot_times.pop(0)
             self.schedules.append((t, res.schedule))
@@ -320,13 +326,12 @@ def _leg_follower(scn, name: str):
         from waterborne.control.los import LOSController
 
         return LOSController()
-    from waterborne.sim.api import make_controller
+    variants = {"central": "central", "dppf-ata-admm": "admm", "dppf-ata-fast": "fast"}
+    if name not in variants:
+        raise WaterborneError(f"ITT leg follower {name!r}: expected los, {', '.join(variants)}")
+    from waterborne.control.fleet_legs import FleetLegFollower
 
-    ctrl = make_controller(scn, name)
-    for attr in ("assign_leg", "set_speed", "hold"):
-        if not hasattr(ctrl, attr):
-            raise WaterborneError(f"controller {name!r} cannot follow changing legs (needs {attr}); use los")
-    return ctrl
+    return FleetLegFollower(scn, variants[name])
 
 
 def run_itt(
