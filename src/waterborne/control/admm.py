@@ -51,17 +51,48 @@ from .fleet_qp import OSQP_SETTINGS, QPResult, WarmQP, coupling_rows, edge_direc
 PROJECTION_SETTINGS = {**OSQP_SETTINGS, "eps_abs": 1e-7, "eps_rel": 1e-7}
 
 
-def _union_pattern(mats: list[sp.spmatrix]) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int]]:
-    """CSC pattern (upper triangle) of the union of the matrices' structural non-zeros."""
-    acc = None
-    for M in mats:
-        B = sp.csc_matrix(sp.triu(M, format="csc"), copy=True)
-        B.data = np.ones_like(B.data)
-        acc = B if acc is None else acc + B
-    acc = sp.csc_matrix(acc)
-    acc.sort_indices()
-    cols = np.repeat(np.arange(acc.shape[1]), np.diff(acc.indptr))
-    return acc.indices.copy(), cols, acc.indptr.copy(), acc.shape
+_PATTERN_CACHE: dict[tuple, tuple] = {}
+
+
+def _union_pattern(P: sp.spmatrix, M: sp.csc_matrix) -> tuple:
+    """CSC pattern (upper triangle) of the union of P's and M's structural non-zeros,
+    cached on P's pattern (fixed per vessel from step to step)."""
+    Pu = sp.csc_matrix(sp.triu(P, format="csc"))
+    Pu.sort_indices()
+    key = (Pu.shape, hash(Pu.indptr.tobytes()), hash(Pu.indices.tobytes()), hash(M.indices.tobytes()))
+    hit = _PATTERN_CACHE.get(key)
+    if hit is None:
+        P1 = Pu.copy()
+        P1.data = np.ones_like(P1.data)
+        M1 = sp.csc_matrix(sp.triu(M, format="csc"), copy=True)
+        M1.data = np.ones_like(M1.data)
+        acc = sp.csc_matrix(P1 + M1)  # all entries ≥ 1: no structural entry is lost
+        acc.sort_indices()
+        cols = np.repeat(np.arange(acc.shape[1]), np.diff(acc.indptr))
+        hit = (acc.indices.copy(), cols, acc.indptr.copy(), acc.shape)
+        if len(_PATTERN_CACHE) > 256:
+            _PATTERN_CACHE.clear()
+        _PATTERN_CACHE[key] = hit
+    return hit
+
+
+def _stack_rows(A: sp.spmatrix, *Bs: sp.spmatrix) -> sp.csc_matrix:
+    """[A; B₁; …] as CSC with sorted indices, explicit zeros kept (a fixed pattern for OSQP)."""
+    rows, cols, vals = [], [], []
+    off = 0
+    for M in (A,) + Bs:
+        M = sp.coo_matrix(M)
+        rows.append(M.row + off)
+        cols.append(M.col)
+        vals.append(M.data)
+        off += M.shape[0]
+    r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    order = np.lexsort((r, c))
+    n = A.shape[1]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=n))])
+    out = sp.csc_matrix((v[order], r[order], indptr), shape=(off, n))
+    out.has_sorted_indices = True
+    return out
 
 
 def _values_on(pattern, M: sp.spmatrix) -> np.ndarray:
@@ -100,11 +131,14 @@ class VesselAgent:
     ) -> SeedMessage:
         """Take the step's local QP; r̂⁰ = r⁰ (the seed), λ⁰ = ``warm_dual`` or 0."""
         self.qp = qp
-        S = sp.csc_matrix(qp.pos_sel)
-        self._S = S
-        self._ST = sp.csr_matrix(S.T)
-        self._StS = (S.T @ S).tocsc()
-        self._pattern = _union_pattern([qp.P, self._StS])
+        if getattr(self, "_S_src", None) is not qp.pos_sel:  # the map is fixed per vessel
+            S = sp.csc_matrix(qp.pos_sel)
+            self._S_src = qp.pos_sel
+            self._S = S
+            self._ST = sp.csr_matrix(S.T)
+            self._StS = sp.csc_matrix(S.T @ S)
+        S = self._S
+        self._pattern = _union_pattern(qp.P, self._StS)
         self._Pv = _values_on(self._pattern, qp.P)
         self._Mv = _values_on(self._pattern, self._StS)
         self.lam = np.zeros(S.shape[0])
@@ -116,13 +150,13 @@ class VesselAgent:
         self._C_rows = None
         if self.neighbours:
             rows = [coupling_rows(nb.C, S, None) for nb in self.neighbours]
-            self._C_rows = sp.vstack(rows, format="csc")
-        key = (qp.n, qp.A.shape[0], 0 if self._C_rows is None else self._C_rows.shape[0])
+            self._C_rows = rows
+        key = (qp.n, qp.A.shape[0], 0 if self._C_rows is None else sum(r.shape[0] for r in self._C_rows))
         self._qp_solver = self._solvers.setdefault(key, WarmQP())
-        A = qp.A if self._C_rows is None else sp.vstack([qp.A, self._C_rows], format="csc")
+        A = qp.A if self._C_rows is None else _stack_rows(qp.A, *self._C_rows)
         self._A_full = A
         l, u = self._bounds()
-        self._qp_solver.load(self._P_aug(), self._q_aug(), A, l, u)
+        self._qp_solver.load(self._P_aug(), self._q_aug(), A, l, u, upper=True)
         self._qp_solver.warm(np.zeros(qp.n))
         self.z = np.zeros(qp.n)
         return SeedMessage(self.vessel_id, qp.seed_positions.copy())
@@ -192,7 +226,7 @@ class VesselAgent:
                 self.neighbours = nbs
             l, u = self._bounds()
             if rho_changed:  # new P values on the same pattern: an in-place update
-                self._qp_solver.load(self._P_aug(), self._q_aug(), self._A_full, l, u)
+                self._qp_solver.load(self._P_aug(), self._q_aug(), self._A_full, l, u, upper=True)
             elif self._C_rows is not None:
                 self._qp_solver.update_vectors(q=self._q_aug(), l=l)
             else:
@@ -234,12 +268,20 @@ class Coordinator:
             _, C = edge_directions(self.seed[p], self.seed[q], self.safety_distance_m, self.settings.pass_bias_rad)
             self.C[(p, q)] = C
         n = 2 * self.Np * len(members)
-        rows = []
-        for p, q in edges:
-            Sp = self._sel(p)
-            Sq = self._sel(q)
-            rows.append(coupling_rows(self.C[(p, q)], Sp, None) + coupling_rows(-self.C[(p, q)], Sq, None))
-        A = sp.vstack(rows, format="csc")
+        # one row per edge and step: +C(i) on r̂_p(i), −C(i) on r̂_q(i)
+        Np = self.Np
+        ri, ci, vi = [], [], []
+        for e, (p, q) in enumerate(edges):
+            C = self.C[(p, q)]
+            row = e * Np + np.arange(Np)
+            for v, sign in ((p, 1.0), (q, -1.0)):
+                base = 2 * Np * self.idx[v] + 2 * np.arange(Np)
+                ri += [row, row]
+                ci += [base, base + 1]
+                vi += [sign * C[:, 0], sign * C[:, 1]]
+        A = sp.csc_matrix(
+            (np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))), shape=(len(edges) * Np, n)
+        )
         l = np.full(A.shape[0], self.safety_distance_m)
         u = np.full(A.shape[0], np.inf)
         key = (tuple(members), tuple(edges))
@@ -255,14 +297,6 @@ class Coordinator:
             rho_used=self.rho,
             stop=False,
             neighbours=self._neighbour_info() if fast else {},
-        )
-
-    def _sel(self, p: str) -> sp.csr_matrix:
-        n = 2 * self.Np * len(self.members)
-        k = self.idx[p]
-        return sp.csr_matrix(
-            (np.ones(2 * self.Np), (np.arange(2 * self.Np), 2 * self.Np * k + np.arange(2 * self.Np))),
-            shape=(2 * self.Np, n),
         )
 
     def neighbours_of(self, p: str) -> list[tuple[str, np.ndarray]]:

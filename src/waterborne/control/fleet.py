@@ -195,6 +195,9 @@ class FleetController:
         self.records: list[SubgraphRecord] = []
         #: also solve the centralized QP at every coupled ADMM step (cost comparison, figures)
         self.compare_central = False
+        #: times (s) at which the coupled subgraphs' QPs are kept in ``captured`` (benches)
+        self.capture_times: list[float] = []
+        self.captured: list[dict] = []
         self._pool: ThreadPoolExecutor | None = None
         if problem is not None:
             self._setup(problem)
@@ -297,6 +300,10 @@ class FleetController:
                 )  # fmt: skip
                 continue
             sub_q = {p: qps[p] for p in members}
+            if any(abs(t_s - tc) <= 0.5 * pb.sampling_time_s for tc in self.capture_times):
+                self.captured.append(
+                    dict(t_s=t_s, members=members, edges=edges, qps=sub_q, duals={p: self._duals.get(p) for p in members})
+                )
             rec = self._solve_coupled(t_s, members, edges, sub_q, events)
             for p in members:
                 log[p].update(

@@ -73,12 +73,19 @@ class WarmQP:
         self._y: np.ndarray | None = None
         self.setups = 0
 
-    def load(self, P: sp.spmatrix, q: np.ndarray, A: sp.spmatrix, l: np.ndarray, u: np.ndarray) -> None:
-        """Set the problem data; reuses the workspace when P's and A's patterns are unchanged."""
-        P = sp.csc_matrix(sp.triu(P, format="csc"))
-        P.sort_indices()
-        A = sp.csc_matrix(A)
-        A.sort_indices()
+    def load(
+        self, P: sp.spmatrix, q: np.ndarray, A: sp.spmatrix, l: np.ndarray, u: np.ndarray, upper: bool = False
+    ) -> None:
+        """Set the problem data; reuses the workspace when P's and A's patterns are unchanged.
+
+        ``upper``: P is already an upper-triangular CSC matrix with sorted indices.
+        """
+        if not upper:
+            P = sp.csc_matrix(sp.triu(P, format="csc"))
+            P.sort_indices()
+        if not (sp.issparse(A) and A.format == "csc" and A.has_sorted_indices):
+            A = sp.csc_matrix(A)
+            A.sort_indices()
         l = np.maximum(np.asarray(l, float), -osqp.constant("OSQP_INFTY"))
         u = np.minimum(np.asarray(u, float), osqp.constant("OSQP_INFTY"))
         if self._solver is not None and _same_pattern(P, self._P) and _same_pattern(A, self._A):
@@ -124,6 +131,28 @@ class WarmQP:
         return QPResult(x=x, y=y, status=str(res.info.status), ok=bool(ok), solve_time_s=dt, obj=float(res.info.obj_val))
 
 
+_SEL_CACHE: dict[int, tuple] = {}
+
+
+def _selection_layout(sel: sp.spmatrix) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pattern (indptr, cols) of the union of the x and y rows of a position map, and the
+    x / y coefficients on it; cached per map object (the maps are fixed per vessel)."""
+    key = id(sel)
+    hit = _SEL_CACHE.get(key)
+    if hit is not None and hit[0] is sel:
+        return hit[1]
+    D = sp.csr_matrix(sel).toarray()
+    Sx, Sy = D[0::2], D[1::2]
+    mask = (Sx != 0) | (Sy != 0)
+    rows, cols = np.nonzero(mask)
+    indptr = np.concatenate([[0], np.cumsum(mask.sum(axis=1))])
+    layout = (indptr, cols, rows, Sx[rows, cols], Sy[rows, cols])
+    if len(_SEL_CACHE) > 4096:
+        _SEL_CACHE.clear()
+    _SEL_CACHE[key] = (sel, layout)
+    return layout
+
+
 def coupling_rows(
     C: np.ndarray, sel_p: sp.spmatrix, sel_q: sp.spmatrix | None
 ) -> sp.csr_matrix:
@@ -137,19 +166,27 @@ def coupling_rows(
     for sel, sign in ((sel_p, 1.0), (sel_q, -1.0)):
         if sel is None:
             continue
-        sel = sp.csr_matrix(sel)
-        Sx = sel[0::2]
-        Sy = sel[1::2]
-        # pattern = union of the x and y rows; values C_x Sx + C_y Sy, zeros kept
-        pat = (abs(Sx) + abs(Sy)).tocsr()
-        pat.sort_indices()
-        rows = np.repeat(np.arange(Np), np.diff(pat.indptr))
-        cols = pat.indices
-        Sxd = np.asarray(Sx[rows, cols]).ravel()
-        Syd = np.asarray(Sy[rows, cols]).ravel()
-        vals = sign * (C[rows, 0] * Sxd + C[rows, 1] * Syd)
-        blocks.append(sp.csr_matrix((vals, cols, pat.indptr), shape=(Np, sel.shape[1])))
-    return sp.hstack(blocks, format="csr") if len(blocks) > 1 else blocks[0]
+        indptr, cols, rows, cx, cy = _selection_layout(sel)
+        vals = sign * (C[rows, 0] * cx + C[rows, 1] * cy)
+        blocks.append((vals, cols, indptr, sel.shape[1]))
+    if len(blocks) == 1:
+        vals, cols, indptr, n = blocks[0]
+        return sp.csr_matrix((vals, cols.copy(), indptr.copy()), shape=(Np, n))
+    (v1, c1, p1, n1), (v2, c2, p2, n2) = blocks
+    # row-wise concatenation of the two blocks, the second shifted by n1 columns
+    cnt = np.diff(p1) + np.diff(p2)
+    indptr = np.concatenate([[0], np.cumsum(cnt)])
+    vals = np.empty(indptr[-1])
+    cols = np.empty(indptr[-1], dtype=np.int64)
+    for i in range(Np):
+        a, b = p1[i], p1[i + 1]
+        c, d = p2[i], p2[i + 1]
+        o = indptr[i]
+        vals[o : o + b - a] = v1[a:b]
+        cols[o : o + b - a] = c1[a:b]
+        vals[o + b - a : indptr[i + 1]] = v2[c:d]
+        cols[o + b - a : indptr[i + 1]] = c2[c:d] + n1
+    return sp.csr_matrix((vals, cols, indptr), shape=(Np, n1 + n2))
 
 
 def edge_directions(
