@@ -6,10 +6,12 @@ Usage::
                                     [--milp-limit 120] [--scale 100x10:60,300x30:180] [--no-append]
 
 Part 1: random small ports (:func:`waterborne.schedule.random_instance`, 3 vessels, 5
-berths, requests cycling through ``--small-requests``), seeds 0, 1, ... ; instances the
-MILP proves infeasible are skipped (and counted) until ``--small`` instances are solved.
-Gap = (heuristic (7.1) - MILP (7.1)) / MILP, both evaluated by ``schedule_cost`` on the
-validated schedules; the heuristic uses discrete speed levels like the MILP.
+berths, requests cycling through ``--small-requests``), seeds 0, 1, ... ; instances with
+no schedule from either method (proven infeasible) are skipped and counted. The
+heuristic runs first (discrete speed levels, like the MILP); the MILP then runs
+warm-started with the heuristic's schedule, so it can only improve on it. Gap =
+(heuristic - MILP) / MILP on (7.1) by ``schedule_cost``; exact where the MILP proved
+optimality, otherwise the gap to the MILP's bound is the honest upper limit.
 
 Part 2: planted port instances (:func:`planted_port_instance`) of N requests and K
 vessels with the given heuristic time limits; prints time, validator result and the
@@ -40,9 +42,12 @@ from waterborne.schedule.validator import validate_schedule  # noqa: E402
 
 def part_small(args) -> tuple[list[str], list[str]]:
     sizes = [int(x) for x in args.small_requests.split(",")]
-    header = "| seed | requests | MILP status | MILP (7.1) | MILP s | heuristic (7.1) | heur. s | gap % | valid |"
-    sep = "| ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | --- |"
-    rows, gaps, skipped = [], [], 0
+    header = (
+        "| seed | requests | heuristic (7.1) | heur. s | valid | MILP status | MILP (7.1) | MILP bound | MILP s "
+        "| gap to MILP % | gap to bound % |"
+    )
+    sep = "| ---: | ---: | ---: | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: |"
+    rows, gaps, gaps_opt, bound_gaps, skipped = [], [], [], [], 0
     print(header)
     print(sep)
     seed = 0
@@ -50,39 +55,54 @@ def part_small(args) -> tuple[list[str], list[str]]:
         n = sizes[seed % len(sizes)]
         inst = random_instance(np.random.default_rng(seed), n_requests=n, n_vessels=3, n_berths=5)
         t = time.perf_counter()
+        hr = solve_heuristic(inst, args.heur_small, seed=seed, speeds="discrete")
+        th = time.perf_counter() - t
+        t = time.perf_counter()
         try:
-            mr = solve_milp(inst, time_limit_s=args.milp_limit)
+            mr = solve_milp(inst, time_limit_s=args.milp_limit, warm_start=hr.schedule)
         except Exception as exc:  # diagnosed infeasible input
-            mr = None
             print(f"seed {seed}: MILP input rejected: {exc}")
+            mr = None
         tm = time.perf_counter() - t
-        if mr is None or mr.schedule is None:
+        if hr.schedule is None and (mr is None or mr.schedule is None):
+            print(f"seed {seed}: skipped, no schedule from either ({hr.status}; {mr.status if mr else 'rejected'})")
             skipped += 1
             seed += 1
             continue
-        t = time.perf_counter()
-        hr = solve_heuristic(inst, args.heur_small, seed=seed, speeds="discrete")
-        th = time.perf_counter() - t
-        mo = schedule_cost(inst, mr.schedule)["total"]
-        if hr.schedule is not None:
+        if hr.schedule is None:
+            line = f"| {seed} | {n} | none ({hr.status}) | {th:.1f} | - | {mr.status} | - | - | {tm:.1f} | - | - |"
+            gaps.append(float("nan"))
+        else:
             ho = schedule_cost(inst, hr.schedule)["total"]
             ok = validate_schedule(inst, hr.schedule, discrete_speeds=True) == []
-            gap = 100.0 * (ho - mo) / mo
-            gaps.append(gap)
-            hs, gs = f"{ho:.6g}", f"{gap:+.3f}"
-        else:
-            ok, hs, gs = False, f"none ({hr.status})", "-"
-            gaps.append(float("nan"))
-        line = f"| {seed} | {n} | {mr.status} | {mo:.6g} | {tm:.1f} | {hs} | {th:.1f} | {gs} | {'yes' if ok else 'NO'} |"
+            mo = schedule_cost(inst, mr.schedule)["total"] if mr is not None and mr.schedule is not None else None
+            bd = mr.bound if mr is not None else None
+            gap = None if mo is None else 100.0 * (ho - mo) / mo
+            bgap = None if not bd or bd <= 0 else 100.0 * (ho - bd) / ho
+            gaps.append(gap if gap is not None else float("nan"))
+            if gap is not None and mr.status == "optimal":
+                gaps_opt.append(gap)
+            if bgap is not None:
+                bound_gaps.append(bgap)
+            line = (
+                f"| {seed} | {n} | {ho:.6g} | {th:.1f} | {'yes' if ok else 'NO'} | {mr.status if mr else '-'} | "
+                f"{'-' if mo is None else f'{mo:.6g}'} | {'-' if bd is None else f'{bd:.6g}'} | {tm:.1f} | "
+                f"{'-' if gap is None else f'{gap:+.3f}'} | {'-' if bgap is None else f'{bgap:.2f}'} |"
+            )
         print(line, flush=True)
         rows.append(line)
         seed += 1
     finite = [g for g in gaps if g == g]
     summary = [
-        f"instances: {len(gaps)} (skipped {skipped} that the MILP proved infeasible or left without a schedule)",
-        f"mean gap: {statistics.fmean(finite):+.3f} %, max {max(finite):+.3f} %" if finite else "no gaps",
+        f"instances: {len(gaps)} (skipped {skipped} without any schedule: proven infeasible or none found)",
+        f"MILP warm-started with the heuristic schedule; proven optimal on {len(gaps_opt)}/{len(gaps)}",
+        f"mean gap to the MILP: {statistics.fmean(finite):+.3f} %, max {max(finite):+.3f} %" if finite else "no gaps",
+        f"mean gap where the MILP proved optimality: {statistics.fmean(gaps_opt):+.3f} %" if gaps_opt else "",
+        f"mean gap to the MILP's lower bound (upper bound on the true gap): {statistics.fmean(bound_gaps):.2f} %"
+        if bound_gaps else "",
         f"heuristic schedules found: {len(finite)}/{len(gaps)}",
     ]
+    summary = [s for s in summary if s]
     for s in summary:
         print(s)
     return [header, sep, *rows], summary

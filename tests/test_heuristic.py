@@ -75,3 +75,44 @@ def test_fleet_too_small_reports_no_solution():
     res = solve_heuristic(inst, 1.0)
     assert res.status == "no_solution" and res.schedule is None
     assert "r1" in res.message or "r2" in res.message
+
+
+def test_service_intervals_contain_a_valid_schedule():
+    """Every stay of the planted schedule lies inside the [earliest arrival, latest departure] bounds."""
+    from waterborne.schedule.heuristic import RouteModel, service_intervals
+
+    inst, plan = planted_port_instance(np.random.default_rng(8), 30, 4)
+    rm = RouteModel(inst, allow_delay=True)
+    for vs in plan.vessels:
+        ints = service_intervals(rm, vs.vessel, vs.route)
+        assert ints is not None and len(ints) == len(vs.visits)
+        for (lo, hi), visit in zip(ints, vs.visits):
+            assert lo - 1e-6 <= visit.arrival_s and visit.departure_s <= hi + 1e-6
+
+
+def test_fixed_order_speed_assignment_same_optimum():
+    """Fixing the implied berth orders leaves the optimum of (7.34)-(7.42) unchanged and removes binaries."""
+    from waterborne.schedule.heuristic import _fixed_order_speed_assignment
+    from waterborne.schedule.speed_assignment import assign_speeds
+
+    inst, plan = planted_port_instance(np.random.default_rng(9), 24, 3, n_berths=5)
+    routes = plan.routes()
+    full = assign_speeds(inst, routes, speeds="continuous", time_limit_s=60)
+    fast = _fixed_order_speed_assignment(inst, routes, "continuous", 60)
+    assert full.status == "optimal" and fast is not None and fast.status == "optimal"
+    assert fast.objective == pytest.approx(full.objective, rel=1e-6)
+    assert fast.model_size["integers"] < full.model_size["integers"]
+    assert validate_schedule(inst, fast.schedule) == []
+
+
+def test_schedule_warm_starts_the_milp():
+    """The heuristic's schedule (identical vessels in canonical order) encodes into the MILP without violations."""
+    from waterborne.schedule.milp import build_milp, encode
+
+    inst = random_instance(np.random.default_rng(1), n_requests=7, n_vessels=3, n_berths=5)
+    res = solve_heuristic(inst, 2.0, speeds="discrete")
+    assert res.ok
+    model = build_milp(inst)
+    x = encode(inst, model, res.schedule)
+    assert x is not None and model.violations(x) == []
+    assert model.objective(x) == pytest.approx(res.objective, rel=1e-6)

@@ -3,33 +3,37 @@
 Same problem and objective as the MILP (7.1)-(7.29), solved in two layers:
 
 1. **Routes** (which vessel serves which request, in which order) by a ruin-and-recreate
-   large-neighbourhood search of our own. A candidate route is judged by an exact
-   feasibility test of the timing rules of one vessel and a proxy cost:
+   large-neighbourhood search of our own. A candidate route is judged by an exact test
+   of one vessel's timing rules and a proxy cost:
 
    - timing: with speeds u in [u_min, u_max] (7.19), a leg of length d takes
      tau in [d/u_max, d/u_min] (zero for a zero-length leg, (7.23)); service starts
      S_j in [max(a_j, t_j,min), a_j + w_max] (7.10)-(7.11) and must end by
-     t_j,max (+ d_max when delays are allowed) (7.12); departure S_j + s_j (7.9).
-     Departure times reachable after a prefix of the route form an interval, so
-     feasibility is an O(length) interval propagation; the departures from which a
-     suffix stays feasible form an interval too, which makes a pickup/delivery insertion
-     test O(1) per position pair on top of an O(length) scan;
+     t_j,max (+ d_max when delays are allowed) (7.12); departure S_j + s_j (7.9): no
+     idle time except the wait. The least total wait of a route prefix as a function of
+     the departure time is a two-slope convex function (see :class:`RouteModel`), and so
+     is that of a suffix, so feasibility and the exact least wait cost O(length), and a
+     pickup/delivery insertion is tested and costed in O(1) per position pair;
    - capacity 0 <= y <= Q at every node (7.16)-(7.18), pickup before delivery on the same
      vessel (7.3), (7.8);
    - proxy cost: c1 per vessel used + c2 sum (m + m_c y_j) d_ij (exact for the route)
-     + c3 sum u_min^2 d_ij (a lower bound of the speed term (7.21)); the sojourn, waiting
-     and delay terms and the berth intervals are left to layer 2.
+     + c3 sum u_min^2 d_ij (a lower bound of the speed term (7.21)) + c5 x least wait
+     (+ c6 x a delay lower bound when delays are allowed). Due times are kept with a
+     margin (default 2 T) so that layer 2 can separate stays at shared berths.
 
 2. **Times, speeds and berth order** with the routes fixed: the real-time speed
-   assignment :func:`waterborne.schedule.assign_speeds` ((7.34)-(7.42), an exact small
-   MILP over the berth-order binaries I_ij only), which also enforces the berth safety
-   interval T between different vessels (7.13)-(7.15). The objective of a finished
-   schedule is (7.1) evaluated by :func:`waterborne.schedule.result.schedule_cost`.
+   assignment (7.34)-(7.42) of :mod:`waterborne.schedule.speed_assignment` (an exact MILP
+   over the berth-order binaries I_ij only, built by its builder), which enforces the
+   berth safety interval T between different vessels (7.13)-(7.15). Orders implied by
+   the single-vessel time bounds are fixed before the solve (same optimum, fewer
+   binaries). The objective of a finished schedule is (7.1) evaluated by
+   :func:`waterborne.schedule.result.schedule_cost`.
 
 The LNS keeps a pool of the best distinct route sets by proxy cost; the exact layer
-evaluates them (best first, and during the search on small instances) and the schedule
-with the lowest (7.1) cost that passes :func:`waterborne.schedule.validate_schedule` is
-returned.
+times them (best first, and every improvement on small instances), then a second phase
+moves requests that wait or are late in the best exact schedule and keeps moves that
+lower the exact (7.1) cost. Only schedules that pass
+:func:`waterborne.schedule.validator.validate_schedule` are returned.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ import numpy as np
 
 from waterborne.errors import WaterborneError
 from waterborne.schedule.instance import ITTInstance
-from waterborne.schedule.result import Schedule, ScheduleResult, empty_schedule, schedule_cost
+from waterborne.schedule.result import Schedule, ScheduleResult, schedule_cost
 
 log = logging.getLogger(__name__)
 
@@ -653,32 +657,153 @@ def lns_routes(
 
 
 # ---------------------------------------------------------------------- exact layer
+def service_intervals(model: RouteModel, v: int, route: Sequence[int]) -> list[tuple[float, float]] | None:
+    """For the start and each node of a route: [earliest arrival, latest departure] over all
+    feasible timings of this vessel alone (joined forward and backward states); None if the
+    route is infeasible. With ``model.allow_delay`` these bound every schedule the speed
+    assignment (7.34)-(7.42) can return for the route."""
+    fw = model.forward(v, route)
+    if fw is None:
+        return None
+    if not route:
+        return [(model.t0, INF)]
+    bw = model.backward(route)
+    G0 = model.back_step(bw[0], model.berth[v], route[0])
+    if G0 is None:
+        return None
+    out = [(max(model.t0, G0[0]), G0[2])]
+    for k, node in enumerate(route):
+        F, G = fw[k + 1], bw[k]
+        lo, hi = max(F[0], G[0]), min(F[2], G[2])
+        s_lo = lo - model.service[node]
+        out.append((s_lo - model.wmax, hi))
+    return out
+
+
+def _fixed_order_speed_assignment(
+    inst: ITTInstance, routes: list[list[int]], speeds: str, time_limit_s: float | None
+) -> ScheduleResult | None:
+    """The speed assignment (7.34)-(7.42) with the berth order fixed where it is implied.
+
+    For two stays of different vessels at one berth, if the latest departure of one plus T
+    is before the earliest possible arrival of the other (bounds from
+    :func:`service_intervals`, valid for every timing the model allows), the binary I_ij
+    of (7.39)-(7.40) can only take one value and is fixed before the solve. Same model and
+    optimum as :func:`assign_speeds` (built by its builder), fewer binaries.
+    """
+    from waterborne.schedule import speed_assignment as sa
+
+    model = sa.build_speed_assignment(inst, routes, speeds=speeds)
+    rm = RouteModel(inst, allow_delay=True, speed_range=(
+        (float(inst.speed_levels_mps[0]), float(inst.speed_levels_mps[-1])) if speeds == "discrete" else None))
+    iv = {}
+    for v, route in enumerate(routes):
+        ints = service_intervals(rm, v, route)
+        if ints is None:
+            return None
+        iv[(v, v)] = ints[0]
+        for node, x in zip(route, ints[1:]):
+            iv[(v, node)] = x
+    T = inst.berth_interval_s
+    fixed = 0
+    for I, ki, ni, kj, nj in model.meta["pairs"]:
+        a_i, d_i = iv[(ki, ni)]
+        a_j, d_j = iv[(kj, nj)]
+        if d_i + T <= a_j - 1e-6:
+            model.col_lo[I] = model.col_hi[I] = 1.0
+            fixed += 1
+        elif d_j + T <= a_i - 1e-6:
+            model.col_lo[I] = model.col_hi[I] = 0.0
+            fixed += 1
+    t0 = time.perf_counter()
+    sol = sa._BACKEND.solve(model, time_limit_s, 1e-6)
+    if sol.x is None:
+        return None
+    sched = sa._decode(inst, model, sol.x, routes, None)
+    return ScheduleResult(
+        status=sol.status,
+        schedule=sched,
+        objective=sol.objective,
+        bound=sol.bound,
+        mip_gap=sol.mip_gap,
+        solve_time_s=time.perf_counter() - t0,
+        solver=f"highs/speed-{speeds} (berth order fixed for {fixed}/{len(model.meta['pairs'])} pairs)",
+        cost_terms=schedule_cost(inst, sched),
+        message=sol.message,
+        model_size={"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer - fixed},
+    )
+
+
 def _exact_schedule(
     inst: ITTInstance, routes: list[list[int]], speeds: str = "discrete", time_limit_s: float | None = None
 ) -> tuple[ScheduleResult | None, str]:
     """Times, speeds and berth order for fixed routes by the speed assignment (7.34)-(7.42).
 
-    Returns (result, "") when a schedule came back that passes the validator, else
-    (None, reason). Solver failures are logged and reported, never raised.
+    Uses the fixed-order variant (same model, implied berth orders fixed); if that fails
+    at run time, the plain :func:`assign_speeds`. Returns (result, "") when a schedule
+    came back that passes the validator, else (None, reason). Solver failures are logged
+    and reported, never raised.
     """
     from waterborne.schedule.speed_assignment import assign_speeds
     from waterborne.schedule.validator import validate_schedule
 
+    routes = [list(r) for r in routes]
     try:
-        res = assign_speeds(inst, [list(r) for r in routes], speeds=speeds, time_limit_s=time_limit_s)
+        res = _fixed_order_speed_assignment(inst, routes, speeds, time_limit_s)
+        if res is None:
+            return None, "no timing keeps w_max, d_max and the berth intervals for these routes"
     except WaterborneError as exc:
         return None, f"speed assignment rejected the routes: {exc}"
-    except Exception as exc:  # solver failure at run time: log, go on with other routes
-        log.error("speed assignment failed on %s: %s", inst.name, exc)
-        return None, f"speed assignment failed: {exc}"
+    except Exception as exc:  # solver failure at run time: log, retry with the plain model
+        log.error("fixed-order speed assignment failed on %s: %s; trying assign_speeds", inst.name, exc)
+        try:
+            res = assign_speeds(inst, routes, speeds=speeds, time_limit_s=time_limit_s)
+        except Exception as exc2:  # noqa: BLE001 - logged, the search goes on with other routes
+            log.error("speed assignment failed on %s: %s", inst.name, exc2)
+            return None, f"speed assignment failed: {exc2}"
     if res is None or not res.ok or res.schedule is None:
         status = getattr(res, "status", "none")
         return None, f"speed assignment returned {status}: {getattr(res, 'message', '')}"
     problems = validate_schedule(inst, res.schedule, discrete_speeds=(speeds == "discrete"))
     if problems:
-        log.warning("speed assignment schedule for %s fails validation: %s", inst.name, problems[:3])
+        log.info("speed assignment schedule for %s fails validation: %s", inst.name, problems[:3])
         return None, "schedule fails validation: " + "; ".join(problems[:3])
     return res, ""
+
+
+def canonical_vessel_order(inst: ITTInstance, schedule: Schedule) -> Schedule:
+    """The same schedule with routes re-assigned among identical vessels (same start berth)
+    in order of their lowest request index, used vessels first.
+
+    Vessels at one start berth are interchangeable in (7.1)-(7.29), so the cost and the
+    validity do not change; the order matches the MILP's symmetry breaking ("request r
+    rides a vessel of rank <= r"), so the schedule can warm-start the MILP.
+    """
+    from dataclasses import replace
+
+    K = inst.n_vessels
+    groups: dict[int, list[int]] = {}
+    for v in range(K):
+        groups.setdefault(int(inst.start_berth[v]), []).append(v)
+    by_vessel = {vs.vessel: vs for vs in schedule.vessels}
+    new_of: dict[int, int] = {}
+    for members in groups.values():
+        def key(v: int) -> tuple[int, int]:
+            route = by_vessel[v].route if v in by_vessel else []
+            reqs = [inst.node_request(nd) for nd in route]
+            return (0, min(reqs)) if reqs else (1, v)
+
+        for target, v in zip(members, sorted(members, key=key)):
+            new_of[v] = target
+    out = []
+    for vs in schedule.vessels:
+        t = new_of.get(vs.vessel, vs.vessel)
+        visits = list(vs.visits)
+        if visits and visits[0].node == vs.vessel:
+            visits[0] = replace(visits[0], node=t)
+        out.append(replace(vs, vessel=t, visits=tuple(visits)))
+    out.sort(key=lambda vs: vs.vessel)
+    return Schedule(vessels=tuple(out))
 
 
 def _troubled_requests(inst: ITTInstance, schedule: Schedule, tol_s: float = 0.5) -> list[int]:
@@ -834,10 +959,11 @@ def solve_heuristic(
             solver="heuristic",
             message="routes found, but no timing met every rule: " + " | ".join(reasons[:3]),
         )
-    terms = schedule_cost(inst, res.schedule)
+    sched = canonical_vessel_order(inst, res.schedule)
+    terms = schedule_cost(inst, sched)
     return ScheduleResult(
         status="feasible",
-        schedule=res.schedule,
+        schedule=sched,
         objective=terms["total"],
         solve_time_s=elapsed,
         solver="heuristic (LNS routes + speed assignment)",
