@@ -76,21 +76,42 @@ def _union_pattern(P: sp.spmatrix, M: sp.csc_matrix) -> tuple:
     return hit
 
 
+_STACK_CACHE: dict[tuple, tuple] = {}
+
+
 def _stack_rows(A: sp.spmatrix, *Bs: sp.spmatrix) -> sp.csc_matrix:
-    """[A; B₁; …] as CSC with sorted indices, explicit zeros kept (a fixed pattern for OSQP)."""
-    rows, cols, vals = [], [], []
-    off = 0
-    for M in (A,) + Bs:
-        M = sp.coo_matrix(M)
-        rows.append(M.row + off)
-        cols.append(M.col)
-        vals.append(M.data)
-        off += M.shape[0]
-    r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-    order = np.lexsort((r, c))
-    n = A.shape[1]
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=n))])
-    out = sp.csc_matrix((v[order], r[order], indptr), shape=(off, n))
+    """[A; B₁; …] as CSC with sorted indices, explicit zeros kept (a fixed pattern for OSQP).
+
+    The permutation from the blocks' CSR/CSC data to the stacked CSC data is cached on the
+    blocks' patterns, so a recurring stack costs one gather.
+    """
+    mats = [A] + [sp.csr_matrix(B) for B in Bs]
+    key = tuple(
+        (M.format, M.shape, hash(M.indptr.tobytes()), hash(M.indices.tobytes())) for M in mats
+    )
+    hit = _STACK_CACHE.get(key)
+    if hit is None:
+        rows, cols, src = [], [], []
+        off = 0
+        base = 0
+        for M in mats:
+            C = sp.coo_matrix(M)  # same entry order as M.data for csr / csc
+            rows.append(C.row + off)
+            cols.append(C.col)
+            src.append(base + np.arange(C.nnz))
+            off += M.shape[0]
+            base += C.nnz
+        r, c, sidx = np.concatenate(rows), np.concatenate(cols), np.concatenate(src)
+        order = np.lexsort((r, c))
+        n = A.shape[1]
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=n))])
+        hit = (sidx[order], r[order], indptr, (off, n))
+        if len(_STACK_CACHE) > 256:
+            _STACK_CACHE.clear()
+        _STACK_CACHE[key] = hit
+    perm, indices, indptr, shape = hit
+    data = np.concatenate([M.data for M in mats])[perm]
+    out = sp.csc_matrix((data, indices, indptr), shape=shape)
     out.has_sorted_indices = True
     return out
 
