@@ -90,3 +90,24 @@ def test_distance_linearization_matches_gradient():
     assert C == pytest.approx([0.6, 0.8]) and D == pytest.approx([-0.6, -0.8])
     dp = np.array([0.01, -0.02])
     assert np.hypot(*(rp + dp - rq)) == pytest.approx(d0 + C @ dp, abs=1e-4)
+
+
+@pytest.mark.slow
+def test_compiled_seed_function_equals_interpreted(tmp_path, monkeypatch):
+    """The gcc-compiled seed/Jacobian function gives the interpreted one's numbers."""
+    import shutil
+
+    from waterborne.vessel import linearize as L
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("WATERBORNE_CACHE", str(tmp_path))
+    fn = L._build_seed_function(FULL, TS, 1, 4)
+    cfn = L.compile_function(fn, flags=("-O0",))
+    assert cfn is not fn and any(tmp_path.rglob("*.so"))
+    rng = np.random.default_rng(5)
+    x0 = _random_state(rng)
+    U = (rng.uniform(-1, 1, (4, 3)) * TAU_SCALE).T
+    W = np.tile(np.array([ENV.force_N, ENV.force_direction_rad, FULL.m, *ENV.current_xy])[:, None], (1, 4))
+    for a, b in zip(fn(x0, U, W), cfn(x0, U, W)):
+        assert np.asarray(a) == pytest.approx(np.asarray(b), rel=1e-12, abs=1e-12)

@@ -20,8 +20,15 @@ the shifted tail, so the index is i+1 (the first element was already applied).
 
 from __future__ import annotations
 
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -67,8 +74,64 @@ def shift_inputs(u_prev: np.ndarray) -> np.ndarray:
     return np.vstack([u_prev[1:], u_prev[-1:]])
 
 
+log = logging.getLogger(__name__)
+
+#: The seed/Jacobian functions are compiled to C with CasADi's code generator and gcc once
+#: per (hull, Ts, Np) and cached under ~/.cache/waterborne (or $WATERBORNE_CACHE): 5-20x
+#: faster than CasADi's virtual machine (bench/bench_vessel.py), at a one-off compile of a
+#: few seconds. WATERBORNE_COMPILE=0 keeps them interpreted; without gcc they stay so.
+COMPILE_ENV = "WATERBORNE_COMPILE"
+
+
+def _cache_dir() -> Path:
+    return Path(os.environ.get("WATERBORNE_CACHE", Path.home() / ".cache" / "waterborne")) / "casadi"
+
+
+def compile_function(fn: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> ca.Function:
+    """``fn`` compiled to a shared library with gcc and loaded back (cached by content hash).
+
+    Falls back to ``fn`` itself (with a log line) when no C compiler is available or the
+    build fails, so callers never depend on a toolchain.
+    """
+    cc = shutil.which(os.environ.get("CC", "gcc"))
+    if cc is None:
+        log.info("no C compiler found; CasADi functions stay interpreted")
+        return fn
+    key = hashlib.sha1((fn.serialize() + ca.__version__ + " ".join(flags)).encode()).hexdigest()[:20]
+    lib = _cache_dir() / f"{fn.name()}_{key}.so"
+    try:
+        if not lib.exists():
+            _build_library(fn, cc, flags, lib)
+        return ca.external(fn.name(), str(lib))
+    except (OSError, RuntimeError) as exc:
+        log.warning("compiling %s failed, staying interpreted: %s", fn.name(), exc)
+        return fn
+
+
+def _build_library(fn: ca.Function, cc: str, flags: tuple[str, ...], lib: Path) -> None:
+    """Generate C for ``fn``, compile it with ``cc`` and move the library into place atomically."""
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        src = Path(tmp) / f"{fn.name()}.c"
+        cg = ca.CodeGenerator(src.name, {"with_header": False})
+        cg.add(fn)
+        cg.generate(str(Path(tmp)) + os.sep)
+        out = Path(tmp) / "lib.so"
+        proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(src), "-o", str(out)], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(proc.stderr[-500:])
+        os.replace(out, lib)  # atomic: concurrent builders race harmlessly
+
+
 @lru_cache(maxsize=64)
 def _seed_function(params: VesselParams, dt: float, substeps: int, horizon: int) -> ca.Function:
+    fn = _build_seed_function(params, dt, substeps, horizon)
+    if os.environ.get(COMPILE_ENV, "1") != "0":
+        return compile_function(fn)
+    return fn
+
+
+def _build_seed_function(params: VesselParams, dt: float, substeps: int, horizon: int) -> ca.Function:
     F = build_step_function(params, dt, substeps)
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
