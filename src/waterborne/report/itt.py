@@ -3,8 +3,9 @@
 Figures: the fleet's tracks over the port (lanes, berths), velocities and forces against
 their limits (Figures 7.7–7.8), cargo on board (7.6), request execution — window,
 scheduled and actual service spans, closed loop and open loop (7.10–7.11) — actual berth
-occupation (7.14), and an animated replay of the fleet. ``write_report`` puts them, a
-metrics table and the schedules into one ``report.html`` that opens offline.
+occupation (7.14), and an interactive replay of the fleet (canvas and slider, data inline) or an animated GIF.
+``write_report`` puts them, a metrics table and the schedules into one ``report.html``
+that opens offline.
 """
 
 from __future__ import annotations
@@ -185,6 +186,70 @@ def write_replay_gif(out, path, frames: int = 80) -> Path | None:
     return path
 
 
+_REPLAY_JS = """
+(function(){
+const D = REPLAY_DATA, cv = document.getElementById('replay'), ctx = cv.getContext('2d');
+const sl = document.getElementById('replay_t'), lab = document.getElementById('replay_label'), btn = document.getElementById('replay_play');
+let xs = [], ys = [];
+D.lanes.forEach(l => l.forEach(p => {xs.push(p[0]); ys.push(p[1]);}));
+Object.values(D.tracks).forEach(t => {xs = xs.concat(t.x); ys = ys.concat(t.y);});
+const x0 = Math.min(...xs) - 60, x1 = Math.max(...xs) + 60, y0 = Math.min(...ys) - 60, y1 = Math.max(...ys) + 60;
+const sc = Math.min(cv.width / (x1 - x0), cv.height / (y1 - y0));
+const X = x => (x - x0) * sc, Y = y => cv.height - (y - y0) * sc;
+const cols = ['#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b', '#e377c2', '#7f7f7f', '#bcbd22', '#17becf'];
+function hull(x, y, psi, L) {
+  const p = [[L/2, 0], [0.3*L, L/10], [-L/2, L/10], [-L/2, -L/10], [0.3*L, -L/10]];
+  const c = Math.cos(psi), s = Math.sin(psi);
+  return p.map(q => [X(x + c*q[0] - s*q[1]), Y(y + s*q[0] + c*q[1])]);
+}
+function draw(k) {
+  ctx.clearRect(0, 0, cv.width, cv.height);
+  ctx.lineWidth = 6; ctx.strokeStyle = '#ddd'; ctx.lineCap = 'round';
+  D.lanes.forEach(l => {ctx.beginPath(); l.forEach((p, i) => i ? ctx.lineTo(X(p[0]), Y(p[1])) : ctx.moveTo(X(p[0]), Y(p[1]))); ctx.stroke();});
+  ctx.fillStyle = '#000'; ctx.font = '12px sans-serif';
+  Object.entries(D.berths).forEach(([b, p]) => {ctx.fillRect(X(p[0]) - 4, Y(p[1]) - 4, 8, 8); ctx.fillText(' ' + b, X(p[0]) + 5, Y(p[1]) - 5);});
+  Object.entries(D.tracks).forEach(([v, t], i) => {
+    const n = Math.min(k, t.x.length - 1);
+    ctx.strokeStyle = cols[i % 10]; ctx.lineWidth = 1.5; ctx.beginPath();
+    for (let j = 0; j <= n; j++) { j ? ctx.lineTo(X(t.x[j]), Y(t.y[j])) : ctx.moveTo(X(t.x[j]), Y(t.y[j])); }
+    ctx.stroke();
+    const h = hull(t.x[n], t.y[n], t.psi[n], D.length); ctx.fillStyle = cols[i % 10]; ctx.beginPath();
+    h.forEach((p, j) => j ? ctx.lineTo(p[0], p[1]) : ctx.moveTo(p[0], p[1])); ctx.closePath(); ctx.fill(); ctx.stroke();
+    ctx.fillStyle = '#000'; ctx.fillText(v + ' ' + t.load[n] + ' TEU', h[0][0] + 6, h[0][1]);
+  });
+  lab.textContent = 't = ' + D.t[Math.min(k, D.t.length - 1)].toFixed(0) + ' s';
+}
+sl.max = D.t.length - 1; sl.oninput = () => draw(+sl.value);
+let timer = null;
+btn.onclick = () => { if (timer) { clearInterval(timer); timer = null; btn.textContent = 'play'; return; }
+  btn.textContent = 'pause'; timer = setInterval(() => { sl.value = (+sl.value + 1) % D.t.length; draw(+sl.value); }, 60); };
+draw(0);
+})();
+"""
+
+
+def replay_html(out) -> str:
+    """An interactive replay of the fleet over the port (canvas + slider, data inline, no network)."""
+    scn = out.sim.scenario
+    tracks = {}
+    t = None
+    for vid in out.missions:
+        rows = out.sim.vessel(vid)
+        t = rows["t_s"]
+        tracks[vid] = {k: [round(float(v), 2) for v in rows[c]] for k, c in (("x", "x_m"), ("y", "y_m"), ("psi", "psi_rad"))}
+        tracks[vid]["load"] = [int(round(float(v))) for v in rows.get("load_teu", np.zeros(len(t)))]
+    data = {
+        "t": [round(float(v), 1) for v in t],
+        "tracks": tracks,
+        "lanes": [[[round(float(a), 1), round(float(b), 1)] for a, b in r.waypoints] for r in scn.lanes.values()],
+        "berths": {b: [round(float(v), 1) for v in berth.position] for b, berth in scn.berths.items()},
+        "length": float(scn.vessel_type.length_m),
+    }
+    return ("<div><button id='replay_play'>play</button> <input id='replay_t' type='range' min='0' value='0' style='width:70%'> "
+            "<span id='replay_label'></span></div><canvas id='replay' width='800' height='900' style='border:1px solid #ddd'></canvas>"
+            f"<script>const REPLAY_DATA = {json.dumps(data)};{_REPLAY_JS}</script>")
+
+
 def _img(path: Path) -> str:
     mime = "image/gif" if path.suffix == ".gif" else "image/png"
     data = base64.b64encode(path.read_bytes()).decode("ascii")
@@ -205,7 +270,7 @@ def _table(rows: list[dict], keys: list[str]) -> str:
 
 
 def write_report(out_dir, title: str, summary: list[dict], metrics: dict, figures: list[tuple[str, Path]],
-                 schedule_rows: list[dict], request_rows: dict[str, list[dict]]) -> Path:
+                 schedule_rows: list[dict], request_rows: dict[str, list[dict]], replay: str = "") -> Path:
     """One self-contained ``report.html`` (figures embedded as data URIs)."""
     out_dir = Path(out_dir)
     css = ("body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}"
@@ -215,6 +280,8 @@ def write_report(out_dir, title: str, summary: list[dict], metrics: dict, figure
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>{css}</style></head><body>",
              f"<h1>{html.escape(title)}</h1>", "<h2>Summary</h2>",
              _table(summary, list(summary[0].keys()) if summary else [])]
+    if replay:
+        parts.append("<h2>Replay of the fleet (closed loop)</h2>" + replay)
     for name, p in figures:
         if p is not None and Path(p).exists():
             parts.append(f"<h2>{html.escape(name)}</h2>{_img(Path(p))}")

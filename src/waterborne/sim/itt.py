@@ -458,8 +458,8 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
 
     Folder layout: ``results.csv`` (closed loop), ``open_loop/results.csv``,
     ``metrics.json`` (closed loop, with the open loop's figures under ``open_loop``),
-    ``schedule.json`` (initial schedule), ``requests.json``, PNG figures, ``replay.gif``
-    and ``report.html``. Returns the metrics.
+    ``schedule.json`` (initial schedule), ``requests.json``, PNG figures and
+    ``report.html`` (with an interactive replay). Returns the metrics.
     """
     from waterborne.io import write_json
     from waterborne.report import itt as rep
@@ -525,7 +525,6 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         ("Cargo on board, initial schedule (Figure 7.6)", plot_cargo_on_board(inst, initial.schedule, out / "cargo_scheduled.png")),
         ("Cargo on board, actual (closed loop)", rep.plot_cargo(closed, out / "cargo_actual.png")),
         ("Velocities and forces (Figures 7.7–7.8)", rep.plot_fleet_states(closed, out / "states.png")),
-        ("Replay of the fleet (closed loop)", rep.write_replay_gif(closed, out / "replay.gif")),
     ]
     write_json(out / "metrics.json", metrics)
     summary = [
@@ -544,7 +543,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     ]
     sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
     rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
-                     {"closed": m_closed["requests"], "open": m_open["requests"]})
+                     {"closed": m_closed["requests"], "open": m_open["requests"]}, replay=rep.replay_html(closed))
     return metrics
 
 
