@@ -72,3 +72,19 @@ def test_unservable_request_is_named_by_the_cli(tmp_path):
     bad.write_text(text)
     with pytest.raises(WaterborneError, match=r"request 2 \(1 -> 3\): cannot be delivered in time"):
         schedule_cli(bad, tmp_path / "out", "milp", 30.0)
+
+
+def test_heuristic_solver_path_writes_a_validated_schedule(tmp_path):
+    """--solver heuristic goes through solve_heuristic and the same validator and outputs."""
+    pytest.importorskip("waterborne.schedule.heuristic")
+    rc = schedule_cli(CH7, tmp_path, "heuristic", 3.0)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["solver"].startswith("heuristic")
+    assert (rc == 0) == m["validator_ok"]
+    assert m["status"] in ("optimal", "feasible")
+
+
+def test_unknown_solver_is_rejected(tmp_path):
+    """A solver name other than milp/heuristic raises WaterborneError naming the choices."""
+    with pytest.raises(WaterborneError, match="expected 'milp' or 'heuristic'"):
+        schedule_cli(CH7, tmp_path, "cplex-please", 1.0)

@@ -26,6 +26,7 @@ _LAZY = {
     "validate_schedule": "waterborne.schedule.validator",
     "assign_speeds": "waterborne.schedule.speed_assignment",
     "VesselState": "waterborne.schedule.speed_assignment",
+    "planned_state": "waterborne.schedule.speed_assignment",
     "solve_heuristic": "waterborne.schedule.heuristic",
 }
 

@@ -125,10 +125,12 @@ def build_speed_assignment(
             entries.append(("start", v, t0, t0, 0.0))
             prev_sig, prev_s, prev_berth = t0, 0.0, int(inst.start_berth[v])
             first_leg = None
+            chain = [(t0, t0, 0.0, 0.0, None)]
         else:
             t0 = None
             prev_sig = prev_s = prev_berth = None
             first_leg = st
+            chain = []
         legs = []
         for pos, node in enumerate(route):
             kind = inst.node_kind(node)
@@ -136,7 +138,7 @@ def build_speed_assignment(
                 raise WaterborneError(f"route of vessel {inst.vessel_ids[v]} contains a start node")
             lo_a = -math.inf if relax_windows else rel[node] - wmax
             a = mb.var(f"a[{v},{node}]", lo_a, H)
-            sg = mb.var(f"sigma[{v},{node}]", rel[node], H)
+            sg = mb.var(f"sigma[{v},{node}]", rel[node], min(H, due[node] + dmax - s_node[node]))
             dl = mb.var(f"delay[{v},{node}]", 0.0, dmax, cost=w.c6)
             mb.row([(sg, 1.0), (a, -1.0)], 0.0, wmax, f"wait[{v},{node}]")
             mb.cost[sg] += w.c5
@@ -156,14 +158,19 @@ def build_speed_assignment(
                     # already at the berth: windows on the past are not re-decided
                     mb.lo[sg] = min(mb.lo[sg], mb.hi[sg])
                     mb.r_hi[-2] = math.inf  # wait row: the wait already happened
+                    mb.hi[sg] = max(mb.hi[sg], mb.lo[sg])
                     legs.append(None)
+                    chain.append((a, sg, float(s_node[node]), 0.0, mb.lo[a]))
                 else:
                     dist = float(fs.remaining_distance_m)
-                    legs.append(_leg(mb, inst, v, -1, node, dist, None, a, fs.time_s + 0.5 * leg_overhead_s, 0.0, speeds, lev, ug, u_lo, u_hi))
+                    dep = fs.time_s + 0.5 * leg_overhead_s
+                    legs.append(_leg(mb, inst, v, -1, node, dist, None, a, dep, 0.0, speeds, lev, ug, u_lo, u_hi))
+                    chain.append((a, sg, float(s_node[node]), 0.0, dep + (dist / u_hi if dist > 0 else 0.0)))
             else:
                 dist = float(inst.distance_m[prev_berth, L[node]])
                 oh = leg_overhead_s if dist > 0.0 else 0.0
                 legs.append(_leg(mb, inst, v, prev_node if pos else v, node, dist, prev_sig, a, None, prev_s + oh, speeds, lev, ug, u_lo, u_hi))
+                chain.append((a, sg, float(s_node[node]), (dist / u_hi if dist > 0 else 0.0) + oh, None))
             entries.append(("node", node, a, sg, float(s_node[node])))
             stays.setdefault(int(L[node]), []).append((k, a, sg, float(s_node[node]), node))
             prev_sig, prev_s, prev_berth, prev_node = sg, float(s_node[node]), int(L[node]), node
@@ -179,6 +186,7 @@ def build_speed_assignment(
                 mb.offset -= w.c4 * now
         elif t0 is not None:
             mb.hi[t0] = inst.start_time_s
+        _tighten_chain(mb, chain, wmax)
         plan.append({"vessel": v, "entries": entries, "legs": legs, "state": st})
     # berth order between different vessels (7.39)-(7.40)
     pairs = []
@@ -190,13 +198,45 @@ def build_speed_assignment(
                 if ki == kj:
                     continue
                 I = mb.binary(f"I[{ni}@{vessels[ki]},{nj}@{vessels[kj]}]")
-                M = 2 * H
+                # per-pair big-M from the propagated time bounds
+                M1 = max(mb.hi[si] + svi + T - mb.lo[aj], 0.0)
+                M2 = max(mb.hi[sj] + svj + T - mb.lo[ai], 0.0)
+                if mb.lo[si] + svi + T > mb.hi[aj] + 1e-9:
+                    mb.hi[I] = 0.0  # i cannot come first
+                if mb.lo[sj] + svj + T > mb.hi[ai] + 1e-9:
+                    mb.lo[I] = 1.0  # j cannot come first
                 # I = 1: sigma_i + s_i + T <= a_j ; I = 0: sigma_j + s_j + T <= a_i
-                mb.row([(si, 1.0), (aj, -1.0), (I, M)], -math.inf, M - svi - T)
-                mb.row([(sj, 1.0), (ai, -1.0), (I, -M)], -math.inf, -svj - T)
+                mb.row([(si, 1.0), (aj, -1.0), (I, M1)], -math.inf, M1 - svi - T)
+                mb.row([(sj, 1.0), (ai, -1.0), (I, -M2)], -math.inf, -svj - T)
                 pairs.append((I, ki, ni, kj, nj))
     model = mb.build({"plan": plan, "pairs": pairs, "speeds": speeds})
     return model
+
+
+def _tighten_chain(mb: ModelBuilder, chain: list, wmax: float) -> None:
+    """Propagate time bounds along one route: forward earliest, backward latest (valid bounds).
+
+    ``chain`` entries: (a col, sigma col, service s, min travel into the node from the
+    previous departure, fixed lower bound on the arrival or None). The start node has
+    a col == sigma col.
+    """
+    prev = None
+    for a, sg, s, mt, fixed in chain:
+        lb = fixed if fixed is not None else (mb.lo[prev[1]] + prev[2] + mt if prev is not None else -math.inf)
+        if a != sg:
+            mb.lo[a] = max(mb.lo[a], lb)
+            mb.lo[sg] = max(mb.lo[sg], mb.lo[a])
+            mb.lo[a] = max(mb.lo[a], mb.lo[sg] - wmax)
+            mb.hi[a] = min(mb.hi[a], mb.hi[sg])
+        prev = (a, sg, s)
+    for k in range(len(chain) - 2, -1, -1):
+        a1, sg1, s1, mt1, fixed1 = chain[k + 1]
+        if fixed1 is not None:
+            continue
+        a0, sg0, s0, _, _ = chain[k]
+        mb.hi[sg0] = min(mb.hi[sg0], mb.hi[a1] - s0 - mt1)
+        if a0 != sg0:
+            mb.hi[a0] = min(mb.hi[a0], mb.hi[sg0])
 
 
 def _leg(mb, inst, v, i, j, dist, prev_sig, a_col, fixed_dep, prev_s, speeds, lev, ug, u_lo, u_hi):
@@ -278,7 +318,9 @@ def _decode(inst: ITTInstance, model, x: np.ndarray, routes, state) -> Schedule:
 _BACKEND = HighsBackend()
 
 
-def solve_by_branching(model, node_limit: int = 4000) -> tuple[str, np.ndarray | None, float | None, int]:
+def solve_by_branching(
+    model, node_limit: int = 4000, incumbent: tuple[float, np.ndarray] | None = None
+) -> tuple[str, np.ndarray | None, float | None, int]:
     """Depth-first branch-and-bound over the model's binaries with one warm HiGHS LP.
 
     The speed assignment has few binaries (the berth orders I_ij) and its LP relaxation is
@@ -309,7 +351,7 @@ def solve_by_branching(model, node_limit: int = 4000) -> tuple[str, np.ndarray |
     ints = np.flatnonzero(model.integrality).astype(np.int32)
     lo0, hi0 = model.col_lo[ints].copy(), model.col_hi[ints].copy()
     S = highspy.HighsModelStatus
-    best, best_x = math.inf, None
+    best, best_x = (math.inf, None) if incumbent is None else (float(incumbent[0]), incumbent[1])
     stack = [(lo0, hi0)]
     nodes = 0
     while stack:
@@ -349,12 +391,14 @@ def solve_by_branching(model, node_limit: int = 4000) -> tuple[str, np.ndarray |
     return "optimal", best_x, best, nodes
 
 
-def _solve(model, time_limit_s):
-    """Own branching first; HiGHS MIP if the node limit is hit."""
+def _solve(model, time_limit_s, incumbent=None):
+    """Own branching for few binaries (the I_ij); HiGHS MIP for many or past the node limit."""
     from waterborne.schedule.backends import MilpSolution
 
     t0 = time.perf_counter()
-    status, x, obj, nodes = solve_by_branching(model)
+    if model.n_integer > 24:
+        return _BACKEND.solve(model, time_limit_s, 1e-6, None if incumbent is None else incumbent[1])
+    status, x, obj, nodes = solve_by_branching(model, incumbent=incumbent)
     if status in ("optimal", "infeasible"):
         return MilpSolution(status, x, obj, obj, 0.0 if x is not None else None, time.perf_counter() - t0,
                             "highs-lp-bnb", f"{status}, {nodes} LP nodes")
@@ -371,6 +415,7 @@ def assign_speeds(
     time_limit_s: float | None = 5.0,
     n_tangents: int = 12,
     leg_overhead_s: float = 0.0,
+    tighten: bool = True,
 ) -> ScheduleResult:
     """Solve (7.34)-(7.42) for fixed routes; see :func:`build_speed_assignment` for arguments.
 
@@ -381,8 +426,33 @@ def assign_speeds(
     w_max/d_max and the result says so in ``message`` (status stays "optimal"/"feasible").
     """
     t0 = time.perf_counter()
-    model = build_speed_assignment(inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels, leg_overhead_s=leg_overhead_s)
-    sol = _solve(model, time_limit_s)
+    kw = dict(speeds=speeds, n_tangents=n_tangents, vessels=vessels, leg_overhead_s=leg_overhead_s)
+    model = sol = None
+    if tighten and (inst.max_wait_s > 0 or inst.max_delay_s > 0):
+        # exact window tightening as in solve_milp: (A) no wait / no delay gives UB; every
+        # better schedule has c5 w_i, c6 d_i <= UB - LB (LB: LP with c5 = c6 = 0); (B) re-solve
+        # with w_max, d_max cut to that, starting from (A)'s solution (same columns).
+        from dataclasses import replace
+
+        model_a = build_speed_assignment(inst.with_settings(max_wait_s=0.0, max_delay_s=0.0), routes, state, **kw)
+        sol_a = _solve(model_a, time_limit_s)
+        if sol_a.status == "optimal":
+            w = inst.weights
+            lp = build_speed_assignment(inst.with_settings(weights=replace(w, c5=0.0, c6=0.0)), routes, state, **kw)
+            lp.integrality = np.zeros_like(lp.integrality)
+            lb_sol = _BACKEND.solve(lp)
+            if lb_sol.status == "optimal":
+                gap = max(float(sol_a.objective) - float(lb_sol.objective), 0.0)
+                wcap = inst.max_wait_s if w.c5 <= 0 else min(inst.max_wait_s, gap / w.c5)
+                dcap = inst.max_delay_s if w.c6 <= 0 else min(inst.max_delay_s, gap / w.c6)
+                if wcap <= 1e-9 and dcap <= 1e-9:
+                    model, sol = model_a, sol_a
+                else:
+                    model = build_speed_assignment(inst.with_settings(max_wait_s=wcap, max_delay_s=dcap), routes, state, **kw)
+                    sol = _solve(model, time_limit_s, incumbent=(float(sol_a.objective), sol_a.x))
+    if sol is None:
+        model = build_speed_assignment(inst, routes, state, **kw)
+        sol = _solve(model, time_limit_s)
     msg = ""
     if sol.x is None and sol.status in ("infeasible", "no_solution"):
         model = build_speed_assignment(
