@@ -10,7 +10,8 @@ what a controller believes about itself:
 * ``max_overshoot_m``: worst cross-track error within 100 m (along track) after each
   intermediate waypoint;
 * ``min_obstacle_clearance_m``: least signed distance from the hull centre to an obstacle;
-* ``constraint_violations``: steps where the commanded τ or the state ν left the box (3.3).
+* ``constraint_violations``: steps where the commanded τ or the state ν left the box (3.3)
+  by more than :data:`VIOLATION_RTOL` of its width.
 """
 
 from __future__ import annotations
@@ -24,6 +25,10 @@ import numpy as np
 from waterborne.vessel.model import INPUT_NAMES, kinetic_energy
 
 OVERSHOOT_WINDOW_M = 100.0
+#: A step violates (3.3) when ν or the commanded τ leaves its box by more than this
+#: fraction of the box's width (7 mm/s on a 0–7 m/s surge box): numerical noise and a
+#: moored hull drifting with the current at a few mm/s are not violations.
+VIOLATION_RTOL = 1e-3
 
 
 def _task_for(scenario, vid):
@@ -69,7 +74,7 @@ def vessel_metrics(result, vid: str) -> dict:
         "max_overshoot_m": math.nan,
         "min_obstacle_clearance_m": None,
         "constraint_violations": int(
-            sum(vt.limits.violations(nu[k], tau_cmd[k]) for k in range(len(t)) if working[k])
+            sum(vt.limits.violations(nu[k], tau_cmd[k], rtol=VIOLATION_RTOL) for k in range(len(t)) if working[k])
         ),
     }
     if task is not None and np.any(working):
