@@ -25,7 +25,9 @@ Constraint rows (in this order):
     τ box      τ_min ≤ u⁰ + Δu ≤ τ_max                                (4.29e)
     ν box      ν_min ≤ ν⁰ + Δν ≤ ν_max                                (4.29f)
     v_l box    0 ≤ v_l ≤ u_max
-    switch     x_pj(i) ≤ l_j (stages in frame j) or ≥ l_j (in j+1)   (4.21)
+    switch     x_pj(i) ≤ l_j (stages in frame j) or ≥ l_j (in j+1)   (4.21), and, when a
+               switch is planned inside the horizon (m < Np), the along-track trust region
+               |t_j·Δr(i)| ≤ R_tr of the linearisation (same row)
     obstacles  4 rows per obstacle slot per stage, a_f·r(i) ≥ b_f + d_s for the chosen face (4.29g–k)
 
 A binary choice only moves bounds: the "errors a/b" rows of a stage are equalities for the
@@ -84,7 +86,7 @@ class StepProblem:
     s_ref: np.ndarray  # (Np,)
     frame_a: tuple[np.ndarray, np.ndarray]
     frame_b: tuple[np.ndarray, np.ndarray] | None
-    switch_row: tuple[np.ndarray, float] | None
+    switch_row: tuple[np.ndarray, float]
     obstacles: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
 
@@ -131,8 +133,10 @@ class QPLayout:
         u_max: float,
         weights: MPCWeights = MPCWeights(),
         n_obstacle_slots: int = 0,
+        trust_radius_m: float = INF,
     ) -> None:
         Np = self.Np = int(horizon)
+        self.trust_radius = float(trust_radius_m) / scale.factor("length")
         self.n_slots = int(n_obstacle_slots)
         self.scale = scale
         self.sx = np.array([scale.factor(q) for q in STATE_QUANTITIES])
@@ -232,6 +236,7 @@ class QPLayout:
                 base = self.r_obs + (4 * s + f) * Np
                 rows.append(np.repeat(base + ar(Np), 2))
                 cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
+
         r = np.concatenate(rows)
         c = np.concatenate(cols)
         order = np.lexsort((r, c))
@@ -277,8 +282,11 @@ class QPLayout:
         pos += Np
         self._k_sw = pos
         pos += 2 * Np
-        self._k_obs = pos
-        pos += 2 * Np * 4 * self.n_slots
+        self._k_obs = []
+        for _s in range(self.n_slots):
+            for _f in range(4):
+                self._k_obs.append(pos)
+                pos += 2 * Np
         assert pos == n
         self._vals0 = vals
 
@@ -328,12 +336,11 @@ class QPLayout:
             vals[ks + 2] = -G[0, 1]
             vals[ks + 5] = -G[1, 0]
             vals[ks + 6] = -G[1, 1]
-        if prob.switch_row is not None:
-            t = prob.switch_row[0]
-            vals[self._k_sw : self._k_sw + 2 * Np] = np.tile(t, Np)
+        t = prob.switch_row[0]
+        vals[self._k_sw : self._k_sw + 2 * Np] = np.tile(t, Np)
         for s, (Ah, _bh) in enumerate(prob.obstacles[: self.n_slots]):
             for f in range(4):
-                k0 = self._k_obs + (4 * s + f) * 2 * Np
+                k0 = self._k_obs[4 * s + f]
                 # outside through face f ⇔ A_f r ≥ b_f (the row reversed): row −A_f r ≤ −b_f
                 vals[k0 : k0 + 2 * Np] = np.tile(Ah[f], Np)
         data = vals[self._order]
@@ -376,11 +383,9 @@ class QPLayout:
             G, h = fr
             hm = np.array([h[0] / L, h[1] / L, h[2]])
             self._err_rhs.append((pose0 @ G.T + hm).ravel())
-        if prob.switch_row is not None:
-            t, bound = prob.switch_row
-            self._sw_rhs = bound / L - xs[:, [X, Y]] @ t  # t·Δr(i) ≤ / ≥ this
-        else:
-            self._sw_rhs = None
+        t, bound = prob.switch_row
+        self._sw_rhs = bound / L - xs[:, [X, Y]] @ t  # t·Δr(i) ≤ / ≥ this
+        self._has_switch = prob.frame_b is not None
         self._obs_rhs = []
         for Ah, bh in prob.obstacles[: self.n_slots]:
             # face f active: A_f (r⁰ + Δr) ≥ b_f  ⇔  A_f Δr ≥ b_f − A_f r⁰ (outside through face f)
@@ -409,8 +414,16 @@ class QPLayout:
             u[kb] = rb[3 * m :]
         if self._sw_rhs is not None:
             sw = self._sw_rhs
-            u[self.r_sw : self.r_sw + m] = sw[:m]
-            l[self.r_sw + m : self.r_sw + Np] = sw[m:]
+            lo = np.full(Np, -INF)
+            hi = np.full(Np, INF)
+            if self._has_switch:
+                hi[:m] = sw[:m]
+                lo[m:] = sw[m:]
+                if m < Np:  # a switch planned inside the horizon: trust region of the linearisation
+                    lo = np.maximum(lo, -self.trust_radius)
+                    hi = np.minimum(hi, self.trust_radius)
+            l[self.r_sw : self.r_sw + Np] = lo
+            u[self.r_sw : self.r_sw + Np] = hi
         for (s, i), f in faces.items():
             r = self.r_obs + (4 * s + f) * Np + i
             l[r] = self._obs_rhs[s][i, f]

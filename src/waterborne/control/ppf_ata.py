@@ -1,0 +1,596 @@
+"""PPF-ATA: predictive path following with arrival-time awareness, Algorithm 4.1 (ch. 4.5).
+
+Per control step k and vessel:
+
+1. locate the path frame {p_j} of Definition 4.1 (advance j while x_pj > l_j);
+2. higher level: exact arrival-step selection (4.16) from the lower level's state
+   x_s,l(k) → along-track reference s^r(i|k), i = 1..Np, padded (4.17)
+   (:class:`waterborne.guidance.arrival.ArrivalPlanner`);
+3. successive linearisation (ch. 3.2, Figure 4.4) along the shifted previous inputs;
+4. the MPC (4.27)–(4.29) with its binaries solved exactly by structure:
+
+   * switching (4.21)–(4.22): a predicted along-track state that has passed l_j stays
+     past it (b_p(i+1) ≤ b_p(i), the switch is one event per horizon), so b_p is fixed by
+     one index m ∈ {0..Np}; every m the τ-box reach bound cannot exclude is solved;
+   * obstacles (4.29g)–(4.29k): best-first branch and bound over the face each stage lies
+     beyond, rooted at the problem without obstacle rows; a node whose predicted positions
+     are all outside the enlarged rectangles is feasible for the MIQP, a violated stage
+     branches into its four faces. Dropping constraints only lowers a QP's optimum, so
+     node costs are valid bounds and the search is exact. With no obstacle in reach the
+     root is already feasible and nothing is branched;
+
+   each QP has the same matrices for every binary choice of a step (only bounds move,
+   :mod:`waterborne.control.ppf_ata_qp`), solved by one warm-started OSQP instance;
+5. apply τ(0|k), keep the plan as the next seed; the lower level moves to x_s,l(1|k).
+
+Recovery (ch. 8.2.1 "decision recovery"): when no candidate QP is solved, the shifted tail
+of the last plan is applied, the lower level advances along its last plan, and the step is
+logged as an event starting with "recovery:".
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import osqp
+
+from waterborne.control.base import ControlOutput
+from waterborne.control.ppf_ata_qp import MPCWeights, QPLayout, StepProblem
+from waterborne.errors import WaterborneError
+from waterborne.guidance.arrival import ArrivalPlanner, UpperLevelWeights
+from waterborne.guidance.path import PathFrames
+from waterborne.vessel.linearize import Linearizer, shift_inputs
+from waterborne.vessel.model import NU, PSI, U, V, X, Y
+
+_REL_TOL = 1e-7
+
+
+@dataclass(frozen=True)
+class PPFATASettings:
+    """Controller settings (``[controller.ppf_ata]`` of a scenario); defaults of ch. 4.6.
+
+    ``corner_margin`` applies d_s = u_max T_s / (2√2) around every obstacle (4.29g–j);
+    ``arrival_tolerance_m`` (None: the scenario's ``fleet.arrival_tolerance_m``) and
+    ``arrival_speed_mps`` define arrival: x(k) ≈ x(t_f) of (4.30), within the distance of
+    the final waypoint and slower than the speed.
+    """
+
+    horizon: int = 20
+    upper: UpperLevelWeights = UpperLevelWeights()
+    mpc: MPCWeights = MPCWeights()
+    corner_margin: bool = True
+    arrival_tolerance_m: float | None = None
+    arrival_speed_mps: float = 0.2
+    osqp_eps: float = 1e-5
+    osqp_max_iter: int = 4000
+    polish: bool = False
+    max_nodes: int = 24
+    max_obstacle_slots: int = 4
+    trust_radius_m: float | None = None
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any] | None, source: str = "scenario") -> "PPFATASettings":
+        """Read ``[controller.ppf_ata]``; unknown keys or bad values raise WaterborneError."""
+        raw = dict(raw or {})
+        where = f"{source}: [controller.ppf_ata]"
+        known = {"horizon", "w1", "w2", "w3", "w4", "w5", "w6", "w7", "corner_margin", "arrival_tolerance_m",
+                 "arrival_speed_mps", "osqp_eps", "max_nodes", "trust_radius_m"}
+        bad = sorted(set(raw) - known)
+        if bad:
+            raise WaterborneError(f"{where}: unknown key(s) {bad}; expected some of {sorted(known)}")
+
+        def num(key: str, default: float, positive: bool = False) -> float:
+            v = raw.get(key, default)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (positive and v == 0):
+                raise WaterborneError(f"{where}.{key}: expected a {'positive' if positive else 'non-negative'} number, got {v!r}")
+            return float(v)
+
+        def vec(key: str, default: tuple, n: int) -> tuple:
+            v = raw.get(key, default)
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                v = [v] * n
+            if not isinstance(v, (list, tuple)) or len(v) != n or not all(
+                isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a) and a >= 0 for a in v
+            ):
+                raise WaterborneError(f"{where}.{key}: expected {n} non-negative numbers (a diagonal), got {v!r}")
+            return tuple(float(a) for a in v)
+
+        horizon = raw.get("horizon", 20)
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 2:
+            raise WaterborneError(f"{where}.horizon: expected an integer >= 2, got {horizon!r}")
+        w2 = vec("w2", (0.0, 1.0), 2)
+        if w2[0] != 0.0:
+            raise WaterborneError(f"{where}.w2: the position weight (first entry) must be 0 as in (4.31); got {w2[0]}")
+        upper = UpperLevelWeights(w1=num("w1", 1.0), w2_v=w2[1], w3=num("w3", 1000.0))
+        mpc = MPCWeights(w4=vec("w4", (1000.0, 1000.0, 100.0), 3), w5=vec("w5", (1.0, 1.0, 1.0), 3),
+                         w6=vec("w6", (1.0, 1.0, 1.0), 3), w7=num("w7", 100.0))
+        cm = raw.get("corner_margin", True)
+        if not isinstance(cm, bool):
+            raise WaterborneError(f"{where}.corner_margin: expected true or false, got {cm!r}")
+        tol = raw.get("arrival_tolerance_m")
+        tol = None if tol is None else num("arrival_tolerance_m", 0.0, positive=True)
+        max_nodes = raw.get("max_nodes", 24)
+        if isinstance(max_nodes, bool) or not isinstance(max_nodes, int) or max_nodes < 1:
+            raise WaterborneError(f"{where}.max_nodes: expected a positive integer, got {max_nodes!r}")
+        return cls(horizon=horizon, upper=upper, mpc=mpc, corner_margin=cm, arrival_tolerance_m=tol,
+                   arrival_speed_mps=num("arrival_speed_mps", 0.2, positive=True),
+                   osqp_eps=num("osqp_eps", 1e-5, positive=True), max_nodes=max_nodes,
+                   trust_radius_m=None if raw.get("trust_radius_m") is None else num("trust_radius_m", 1.0, positive=True))
+
+
+def corner_margin(u_max: float, ts: float) -> float:
+    """d_s = u_max T_s / (2√2): the corner-cutting margin of (4.29g)–(4.29j)."""
+    return u_max * ts / (2.0 * math.sqrt(2.0))
+
+
+@dataclass
+class StepSolution:
+    """The solved MPC of one step (what the tests and the bench inspect)."""
+
+    cost: float  # J(k) of (4.28) at the optimum, model-scale units
+    z: np.ndarray
+    switch_index: int
+    faces: dict[tuple[int, int], int]
+    qps: int
+    nodes: int
+    node_limit_hit: bool = False
+
+
+@dataclass
+class _Plan:
+    u: np.ndarray  # (Np, 3) τ(i|k)
+    x: np.ndarray  # (Np, 6) x(i|k), i = 1..Np
+    s_l: np.ndarray  # (Np,)
+    v_l: np.ndarray
+    faces: dict = field(default_factory=dict)
+
+
+class QPSolver:
+    """One OSQP instance with the fixed sparsity of a :class:`QPLayout`; values/bounds updated per solve."""
+
+    def __init__(self, layout: QPLayout, eps: float, max_iter: int, polish: bool) -> None:
+        self.layout = layout
+        self.eps, self.max_iter, self.polish = eps, max_iter, polish
+        self._solver: osqp.OSQP | None = None
+        self.data: np.ndarray | None = None
+        self.q: np.ndarray | None = None
+        self.l0 = self.u0 = None
+        self.const = 0.0
+
+    def load(self, prob: StepProblem) -> None:
+        """New step: assemble values, push them into OSQP (one refactorisation)."""
+        lay = self.layout
+        data, q, l, u, _pose0, const = lay.assemble(prob)
+        self.data, self.q, self.l0, self.u0, self.const = data, q, l, u, const
+        if self._solver is None:
+            s = osqp.OSQP()
+            s.setup(lay.P, q, lay.a_matrix(data), l, u, verbose=False, eps_abs=self.eps, eps_rel=self.eps,
+                    max_iter=self.max_iter, polishing=self.polish, warm_starting=True, check_termination=10,
+                    eps_prim_inf=1e-4, eps_dual_inf=1e-4)
+            self._solver = s
+        else:
+            self._solver.update(q=q, Ax=data, l=l, u=u)
+
+    def solve(
+        self, switch_index: int, faces: dict[tuple[int, int], int], warm: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[float, np.ndarray] | None:
+        """(cost (4.28), z) for one binary choice, or None when infeasible / unsolved.
+
+        ``warm``: (x, y) start; rho is reset each solve so that one candidate's adaptation
+        (an infeasible one drives it far) does not carry over to the next.
+        """
+        lay = self.layout
+        l, u = lay.bounds(self.l0, self.u0, switch_index, faces)
+        s = self._solver
+        s.update(l=l, u=u)
+        s.update_settings(rho=0.1)
+        if warm is not None:
+            s.warm_start(x=warm[0], y=warm[1])
+        res = s.solve()
+        self.last_iter = res.info.iter
+        self.last_y = res.y
+        if res.info.status_val not in (1, 2):
+            return None
+        z = res.x
+        if res.info.status_val == 2:
+            Az = lay.a_matrix(self.data) @ z
+            if np.any(Az < l - 1e-3) or np.any(Az > u + 1e-3):
+                return None
+        return float(res.info.obj_val + self.const), z
+
+
+class PPFATAVessel:
+    """The PPF-ATA controller of one vessel (Algorithm 4.1)."""
+
+    def __init__(self, scenario, vessel_id: str, settings: PPFATASettings) -> None:
+        tasks = scenario.tasks_for(vessel_id)
+        if not tasks:
+            raise WaterborneError(f"{scenario.source or scenario.name}: vessel {vessel_id!r} has no task (ppf-ata needs a route)")
+        task = tasks[0]
+        self.id = vessel_id
+        self.settings = st = settings
+        vt = scenario.vessel_type
+        self.params = vt.params
+        self.limits = vt.limits
+        self.ts = float(scenario.sampling_time_s)
+        self.u_max = float(vt.limits.nu_max[0])  # surge bound of ν = (u, v, r)
+        self.frames = PathFrames.from_route(task.route)
+        self.s_tf = self.frames.total_length
+        self.Np = st.horizon
+        t_r = task.preferred_arrival_s
+        dt = task.delay_tolerance_s or 0.0
+        dep = task.departure_s
+        if t_r is None:
+            # no preferred time: earliest arrival the speed limit allows
+            N = 0
+            N_max = 0
+        else:
+            N = int(round((t_r - dep) / self.ts))
+            N_max = int(round((t_r + dt - dep) / self.ts))
+        self.N, self.N_max = N, N_max
+        self.departure_step = int(round(dep / self.ts))
+        self.planner = ArrivalPlanner(self.ts, self.u_max, self.s_tf, N, max(N, N_max), self.Np, scenario.scale, st.upper)
+        self.linearizer = Linearizer(vt.params, scenario.environment, self.ts, self.Np)
+        self.d_s = corner_margin(self.u_max, self.ts) if st.corner_margin else 0.0
+        self.obstacles = [o.inflated(self.d_s) if self.d_s > 0 else o for o in scenario.obstacles]
+        self.n_slots = min(len(self.obstacles), st.max_obstacle_slots)
+        self.trust_radius = st.trust_radius_m if st.trust_radius_m is not None else self.u_max * self.ts
+
+        def layout(slots: int) -> QPLayout:
+            return QPLayout(self.Np, self.ts, scenario.scale, vt.params.mass_matrix, vt.limits.nu_min,
+                            vt.limits.nu_max, vt.limits.tau_min, vt.limits.tau_max, self.u_max, st.mpc, slots,
+                            self.trust_radius)
+
+        # the obstacle-free layout solves every root; the one with obstacle rows only the B&B nodes
+        self.layout = layout(0)
+        self.solver = QPSolver(self.layout, st.osqp_eps, st.osqp_max_iter, st.polish)
+        self.layout_obs = layout(self.n_slots) if self.n_slots else None
+        self.solver_obs = QPSolver(self.layout_obs, st.osqp_eps, st.osqp_max_iter, st.polish) if self.n_slots else None
+        self.tol_m = st.arrival_tolerance_m if st.arrival_tolerance_m is not None else scenario.fleet.arrival_tolerance_m
+        self.reach_per_stage = None
+        self.reset_state()
+
+    def reset_state(self) -> None:
+        self.j = 0
+        self.psi_ref: float | None = None
+        self.plan: _Plan | None = None
+        self.s_l: float | None = None
+        self.v_l = 0.0
+        self.k = 0
+        self.done = False
+        self.last: StepSolution | None = None
+        self.arrival_step: int | None = None
+        self._warm = None
+        self.last_iters = 0
+
+    # ------------------------------------------------------------------ problem data
+    def _obstacle_slots(self, x: np.ndarray) -> list[int]:
+        """Obstacles nearest to the vessel, at most the layout's slot count."""
+        if not self.obstacles:
+            return []
+        d = [o.signed_distance(x[:2]) for o in self.obstacles]
+        return list(np.argsort(d)[: self.n_slots])
+
+    def step_problem(self, x: np.ndarray, s_ref: np.ndarray, u_seed: np.ndarray) -> tuple[StepProblem, Any]:
+        """Linearise along the seed and gather the step's QP data (items 3–4 of Algorithm 4.1)."""
+        fr, j = self.frames, self.j
+        seed = self.linearizer.seed(x, u_seed)
+        frame_a = fr.error_map(j, self.psi_ref)
+        t = np.array([math.cos(fr.headings[j]), math.sin(fr.headings[j])])
+        switch_row = (t, float(fr.lengths[j] + t @ fr.waypoints[j]))
+        if j + 1 < fr.n_segments:
+            psi_b = fr.next_heading_reference(self.psi_ref, j)
+            frame_b = fr.error_map(j + 1, psi_b)
+        else:
+            frame_b = None
+        slots = self._obstacle_slots(x)
+        obstacles = [self.obstacles[i].halfplanes() for i in slots]
+        # pad unused slots with the first obstacle (their rows stay free)
+        while obstacles and len(obstacles) < self.n_slots:
+            obstacles.append(obstacles[0])
+        prob = StepProblem(seed.x, seed.u, seed.A, seed.B, float(self.s_l), float(self.v_l), np.asarray(s_ref),
+                           frame_a, frame_b, switch_row, obstacles)
+        self._slots = slots
+        return prob, seed
+
+    def switch_candidates(self, prob: StepProblem) -> list[int]:
+        """Every switch index m the problem admits, the seed's first, then by distance from it.
+
+        m = Np (no switch inside the horizon) is always a candidate. A planned switch
+        (m < Np) carries the trust region |t_j·Δr(i)| ≤ R_tr, so stage i can lie past l_j
+        only if its seed is within R_tr of it, and before it only if its seed is at most
+        R_tr past it; every other m is infeasible for the MIQP, so the list is exhaustive.
+        """
+        Np = self.Np
+        if prob.frame_b is None:
+            return [Np]
+        t, bound = prob.switch_row
+        xs = prob.seed_x[1:, :2] @ t - bound  # x_pj(i) − l_j of the seed, i = 1..Np
+        R = self.trust_radius
+        can_a = xs - R <= 0.0
+        can_b = xs + R >= 0.0
+        cands = [m for m in range(Np) if np.all(can_a[:m]) and np.all(can_b[m:])] + [Np]
+        m_seed = int(np.argmax(xs > 0)) if np.any(xs > 0) else Np
+        cands.sort(key=lambda m: (abs(m - m_seed), m))
+        return cands
+
+    def _face_reachable(self, prob: StepProblem, s: int, i: int, f: int, m: int) -> bool:
+        """Can stage i+1 lie beyond face f of slot s? Only the trust region (m < Np) can exclude it.
+
+        The trust region bounds t_j·Δr only; a face whose normal has a component across
+        the path is always reachable, one parallel to t_j only within R_tr of the seed.
+        """
+        if m >= self.Np:
+            return True
+        Ah, bh = prob.obstacles[s]
+        t = prob.switch_row[0]
+        nrm = np.array([-t[1], t[0]])
+        if abs(Ah[f] @ nrm) > 1e-6:
+            return True
+        r0 = prob.seed_x[i + 1, :2]
+        return bool(Ah[f] @ r0 + self.trust_radius * abs(Ah[f] @ t) >= bh[f] - 1e-9)
+
+    def _side_faces(self, prob: StepProblem, z: np.ndarray, faces: dict, side: int, m: int) -> dict:
+        """Faces for every stage inside an enlarged obstacle for one way of meeting it.
+
+        ``side`` 2 / 3: pass on the left / right — a stage within the obstacle's length goes
+        beyond that side, one nearer an end beyond the front or back face. ``side`` 1: stop
+        in front — every such stage stays before the front face. These give incumbents
+        quickly; the branch and bound then proves or improves them.
+        """
+        lay = self.layout
+        r = z[lay.o_dx : lay.o_sl].reshape(self.Np, 6)[:, [X, Y]] * lay.L + prob.seed_x[1:, :2]
+        out = dict(faces)
+        for s, (Ah, bh) in enumerate(prob.obstacles[: self.n_slots]):
+            gap = Ah @ r.T - bh[:, None]  # (4, Np): ≥ 0 beyond face f
+            inside = np.all(gap < 0, axis=0)
+            for i in np.flatnonzero(inside):
+                if (s, int(i)) in out:
+                    continue
+                if side in (0, 1):
+                    out[(s, int(i))] = side
+                    continue
+                # along-axis faces 0 (after) and 1 (before): the nearer one if the stage is near an end
+                f_along = 0 if gap[0, i] > gap[1, i] else 1
+                depth_along = -gap[f_along, i]
+                depth_side = -gap[side, i]
+                reach = self._face_reachable(prob, s, int(i), f_along, m)
+                out[(s, int(i))] = f_along if (depth_along < depth_side and reach) else side
+        return out
+
+    def _first_violation(self, prob: StepProblem, z: np.ndarray, faces: dict) -> tuple[int, int] | None:
+        """(slot, stage) of the deepest predicted position inside an enlarged obstacle, not yet branched."""
+        lay = self.layout
+        r = z[lay.o_dx : lay.o_sl].reshape(self.Np, 6)[:, [X, Y]] * lay.L + prob.seed_x[1:, :2]
+        worst, viol = 1e-6, None
+        for s, (Ah, bh) in enumerate(prob.obstacles[: self.n_slots]):
+            depth = np.min(bh[None, :] - r @ Ah.T, axis=1)  # > 0 strictly inside
+            for i in np.flatnonzero(depth > worst):
+                if (s, int(i)) not in faces:
+                    worst, viol = float(depth[i]), (s, int(i))
+        return viol
+
+    def solve_step(self, prob: StepProblem, candidates: list[int] | None = None, max_nodes: int | None = None) -> StepSolution | None:
+        """Minimisation of (4.27) over the binaries by the structured search (module docstring).
+
+        Switching: exhaustive over the trust-region-admissible indices. Obstacles: an
+        incumbent from passing each obstacle on either side, then best-first branch and
+        bound over single-stage faces; exact unless the node limit stops it (reported in
+        ``node_limit_hit``).
+        """
+        st = self.settings
+        node_cap = st.max_nodes if max_nodes is None else max_nodes
+        self.solver.load(prob)
+        obs_loaded = False
+        cands = self.switch_candidates(prob) if candidates is None else candidates
+        best: StepSolution | None = None
+        qps = nodes = iters = 0
+        limit_hit = False
+        has_obs = bool(prob.obstacles) and self.n_slots > 0
+        warm = self._warm
+
+        def better(c: float) -> bool:
+            return best is None or c < best.cost * (1 - _REL_TOL) - 1e-12
+
+        for m in cands:
+            # root: no obstacle rows (a relaxation of every node below it)
+            sol = self.solver.solve(m, {}, warm)
+            iters += self.solver.last_iter
+            qps += 1
+            if sol is None or not better(sol[0]):
+                continue
+            cost, z = sol
+            viol = self._first_violation(prob, z, {}) if has_obs else None
+            if viol is None:
+                best = StepSolution(cost, z.copy(), m, {}, 0, 0)
+                warm = (best.z, self.solver.last_y.copy())
+                continue
+            if not obs_loaded:
+                self.solver_obs.load(prob)
+                obs_loaded = True
+            root_cost, root_z = cost, z
+            sob = self.solver_obs
+            # incumbents: pass on each side (faces refined until no stage is inside)
+            for side in (2, 3, 1):
+                faces: dict = {}
+                zz = root_z
+                for _ in range(4):
+                    faces = self._side_faces(prob, zz, faces, side, m)
+                    sol = sob.solve(m, faces, (zz, None) if False else None)
+                    iters += sob.last_iter
+                    qps += 1
+                    if sol is None:
+                        break
+                    if self._first_violation(prob, sol[1], faces) is None:
+                        if better(sol[0]):
+                            best = StepSolution(sol[0], sol[1].copy(), m, dict(faces), 0, 0)
+                        break
+                    zz = sol[1]
+            # exact search: best-first over the faces of violated stages
+            heap: list[tuple[float, int, dict]] = [(root_cost, 0, {})]
+            counter = 1
+            first = True
+            while heap:
+                bound, _, faces = heapq.heappop(heap)
+                if not better(bound):
+                    continue
+                if first:
+                    cost, z = root_cost, root_z
+                    first = False
+                else:
+                    if nodes >= node_cap:
+                        limit_hit = True
+                        break
+                    sol = sob.solve(m, faces)
+                    iters += sob.last_iter
+                    qps += 1
+                    nodes += 1
+                    if sol is None or not better(sol[0]):
+                        continue
+                    cost, z = sol
+                viol = self._first_violation(prob, z, faces)
+                if viol is None:
+                    best = StepSolution(cost, z.copy(), m, dict(faces), 0, 0)
+                    continue
+                for f in range(4):
+                    if not self._face_reachable(prob, viol[0], viol[1], f, m):
+                        continue
+                    child = dict(faces)
+                    child[viol] = f
+                    heapq.heappush(heap, (cost, counter, child))
+                    counter += 1
+        self.last_iters = iters
+        if best is None:
+            return None
+        if not best.faces:
+            self._warm = warm
+        best.qps, best.nodes, best.node_limit_hit = qps, nodes, limit_hit
+        return best
+
+    # ------------------------------------------------------------------ control step
+    def step(self, k: int, x: np.ndarray) -> tuple[np.ndarray, dict[str, float], list[str]]:
+        events: list[str] = []
+        t0 = time.perf_counter()
+        fr = self.frames
+        x = np.asarray(x, float)
+        if k < self.departure_step:
+            return np.zeros(NU), {"recovery": 0.0}, events
+        # 1. path frame (Definition 4.1) and heading representative (4.4)
+        j_new = fr.locate(x[:2], self.j)
+        if self.psi_ref is None:
+            self.psi_ref = fr.heading_reference(x[PSI], j_new)
+        else:
+            while self.j < j_new:
+                self.psi_ref = fr.next_heading_reference(self.psi_ref, self.j)
+                self.j += 1
+                events.append(f"switch: vessel {self.id} step {k} to segment {self.j}")
+        self.j = j_new
+        # lower level initial state (first step: the vessel's own along-track position)
+        if self.s_l is None:
+            xp = fr.to_frame(x[:2], self.j)
+            self.s_l = float(np.clip(fr.along_track(xp[0], self.j), 0.0, self.s_tf))
+            self.v_l = 0.0
+        # 2. higher level
+        kk = k - self.departure_step
+        plan_up = self.planner.plan(kk, self.s_l, self.v_l)
+        if plan_up.window_extended:
+            events.append(f"arrival window: vessel {self.id} step {k} cannot arrive by N_max, earliest step {plan_up.arrival_step} taken")
+        # 3. seed
+        u_seed = np.zeros((self.Np, NU)) if self.plan is None else shift_inputs(self.plan.u)
+        u_seed = np.clip(u_seed, self.limits.tau_min, self.limits.tau_max)
+        prob, _seed = self.step_problem(x, plan_up.s_ref, u_seed)
+        # 4. MPC
+        sol = self.solve_step(prob)
+        recovery = 0.0
+        lay = self.layout
+        if sol is not None:
+            u_plan = lay.inputs(sol.z, prob.seed_u)
+            x_plan = lay.states(sol.z, prob.seed_x)
+            s_pl, v_pl = lay.lower_level(sol.z)
+            self.plan = _Plan(np.clip(u_plan, self.limits.tau_min, self.limits.tau_max), x_plan, s_pl, v_pl, sol.faces)
+            self.last = sol
+            if sol.node_limit_hit:
+                events.append(f"obstacle search: vessel {self.id} step {k} node limit {self.settings.max_nodes} reached, best found applied")
+        else:
+            recovery = 1.0
+            if self.plan is None:
+                self.plan = _Plan(u_seed, prob.seed_x[1:], np.full(self.Np, self.s_l), np.zeros(self.Np))
+            else:
+                p = self.plan
+                self.plan = _Plan(shift_inputs(p.u), np.vstack([p.x[1:], p.x[-1:]]), np.append(p.s_l[1:], p.s_l[-1]),
+                                  np.append(p.v_l[1:], p.v_l[-1]), {})
+            events.append(f"recovery: vessel {self.id} step {k} infeasible, shifted tail applied")
+        tau = self.plan.u[0].copy()
+        # 5. lower level moves along its plan
+        s_l_k = float(self.s_l)
+        self.s_l, self.v_l = float(self.plan.s_l[0]), float(max(0.0, self.plan.v_l[0]))
+        # errors of the measured state (4.20) and arrival
+        e = fr.tracking_errors(x, self.j, 0.0, self.psi_ref)
+        s_vessel = e[0]
+        dist_end = float(np.hypot(*(x[:2] - fr.end)))
+        speed = float(np.hypot(x[U], x[V]))
+        if not self.done and dist_end <= self.tol_m and speed <= self.settings.arrival_speed_mps:
+            self.done = True
+            self.arrival_step = k
+        log = {
+            "segment": float(self.j),
+            "cross_track_m": float(e[1]),
+            "heading_err_rad": float(e[2]),
+            "along_track_m": float(s_vessel),
+            "along_track_err_m": float(s_vessel - s_l_k),
+            "s_lower_m": s_l_k,
+            "s_upper_next_m": float(plan_up.s_ref[0]),
+            "lower_upper_err_m": float(self.s_l - plan_up.s_ref[0]),
+            "arrival_step_planned": float(plan_up.arrival_step + self.departure_step),
+            "arrival_time_planned_s": float((plan_up.arrival_step + self.departure_step) * self.ts),
+            "solve_ms": (time.perf_counter() - t0) * 1e3,
+            "qps": float(sol.qps if sol else 0),
+            "osqp_iter": float(self.last_iters),
+            "switch_index": float(sol.switch_index if sol else -1),
+            "recovery": recovery,
+        }
+        self.k = k
+        return tau, log, events
+
+
+class PPFATAController:
+    """PPF-ATA for every vessel of a scenario, each with its own task (ch. 4: one vessel)."""
+
+    name = "ppf-ata"
+
+    def __init__(self, settings: PPFATASettings | None = None) -> None:
+        self._settings = settings
+        self.vessels: dict[str, PPFATAVessel] = {}
+        self.ts = 1.0
+
+    def reset(self, scenario, vessel_ids: list[str]) -> None:
+        where = str(scenario.source or scenario.name)
+        st = self._settings or PPFATASettings.from_dict(scenario.controller.get("ppf_ata"), where)
+        self.ts = float(scenario.sampling_time_s)
+        self.vessels = {vid: PPFATAVessel(scenario, vid, st) for vid in vessel_ids}
+
+    def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
+        k = int(round(t_s / self.ts))
+        out = ControlOutput(tau={}, log={}, events=[], done={})
+        for vid, ctrl in self.vessels.items():
+            if ctrl.done:
+                out.tau[vid] = np.zeros(NU)
+                out.done[vid] = True
+                continue
+            tau, log, ev = ctrl.step(k, states[vid])
+            out.tau[vid] = tau
+            out.log[vid] = log
+            out.events.extend(ev)
+            out.done[vid] = ctrl.done
+        return out
+
+
+def make_controller(scenario) -> PPFATAController:
+    """Factory used by ``waterborne simulate --controller ppf-ata``; settings from ``[controller.ppf_ata]``."""
+    where = str(scenario.source or scenario.name)
+    return PPFATAController(PPFATASettings.from_dict(scenario.controller.get("ppf_ata"), where))

@@ -1,0 +1,124 @@
+"""Exact MIQP oracle for one PPF-ATA step (SCIP via pyscipopt): a test and benchmark tool.
+
+It states (4.27)–(4.29) with every binary of the thesis as a SCIP variable and big-M
+rows, from the same :class:`~waterborne.control.ppf_ata_qp.QPLayout` values the
+controller's structured search uses:
+
+* switching (4.21)–(4.22): b_p(i) = 1 ⇔ x_pj(i) ≤ l_j, with b_p(i+1) ≤ b_p(i) (a switch is
+  one event per horizon); the error rows of frame j hold where b_p = 1, those of frame
+  j+1 where b_p = 0; when a switch is planned (b_p(Np) = 0) the along-track trust region
+  |t_j·Δr(i)| ≤ R_tr holds;
+* obstacles (4.29g)–(4.29k): per slot and stage four face binaries c_f with Σ_f c_f ≥ 1
+  (the thesis's Σ b_obs ≤ 3 with b_obs = 1 − c) and A_f r ≥ b_f − M(1 − c_f).
+
+Not used in the control loop (DESIGN.md: SCIP is an oracle, about 40 ms and more per QP).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from waterborne.control.ppf_ata_qp import QPLayout, StepProblem
+
+BIG_M = 100.0  # model-scale metres (7 km full scale): far above any error or position in a horizon
+
+
+@dataclass
+class OracleResult:
+    status: str
+    cost: float
+    z: np.ndarray | None
+    switch_index: int | None
+    faces: dict[tuple[int, int], int]
+
+
+def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0) -> OracleResult:
+    """Solve the step's MIQP to optimality with SCIP; the cost includes the constant of (4.28)."""
+    from pyscipopt import Model, quicksum
+
+    lay = layout
+    Np = lay.Np
+    data, q, l, u, _pose0, const = lay.assemble(prob)
+    A = lay.a_matrix(data).tocsr()
+    mdl = Model("ppf_ata_step")
+    mdl.hideOutput()
+    mdl.setParam("limits/time", time_limit_s)
+    # optimality gap 1e-8 (relative): tighter than the 1e-6 the tests compare at
+    mdl.setParam("limits/gap", 1e-8)
+    mdl.setParam("numerics/feastol", 1e-8)
+    z = [mdl.addVar(lb=None, ub=None, name=f"z{k}") for k in range(lay.nz)]
+
+    def row_expr(r: int):
+        lo, hi = A.indptr[r], A.indptr[r + 1]
+        return quicksum(A.data[k] * z[A.indices[k]] for k in range(lo, hi))
+
+    binary_rows = set(range(lay.r_ea, lay.r_tau)) | set(range(lay.r_sw, lay.nrows))
+    for r in range(lay.nrows):
+        if r in binary_rows:
+            continue
+        e = row_expr(r)
+        if np.isfinite(l[r]) and np.isfinite(u[r]) and l[r] == u[r]:
+            mdl.addCons(e == float(l[r]))
+        else:
+            if np.isfinite(l[r]):
+                mdl.addCons(e >= float(l[r]))
+            if np.isfinite(u[r]):
+                mdl.addCons(e <= float(u[r]))
+    # switching binaries
+    has_b = prob.frame_b is not None
+    bp = [mdl.addVar(vtype="B", name=f"bp{i}") for i in range(Np)]
+    for i in range(Np - 1):
+        mdl.addCons(bp[i + 1] <= bp[i])
+    ra, rb = lay._err_rhs
+    sw = lay._sw_rhs
+    for i in range(Np):
+        if not has_b:
+            mdl.addCons(bp[i] == 1)
+        for c in range(3):
+            ea = row_expr(lay.r_ea + 3 * i + c)
+            mdl.addCons(ea - float(ra[3 * i + c]) <= BIG_M * (1 - bp[i]))
+            mdl.addCons(ea - float(ra[3 * i + c]) >= -BIG_M * (1 - bp[i]))
+            if has_b:
+                eb = row_expr(lay.r_eb + 3 * i + c)
+                mdl.addCons(eb - float(rb[3 * i + c]) <= BIG_M * bp[i])
+                mdl.addCons(eb - float(rb[3 * i + c]) >= -BIG_M * bp[i])
+        s_row = row_expr(lay.r_sw + i)
+        if has_b:
+            mdl.addCons(s_row - float(sw[i]) <= BIG_M * (1 - bp[i]))
+            mdl.addCons(s_row - float(sw[i]) >= -BIG_M * bp[i])
+            R = lay.trust_radius
+            mdl.addCons(s_row <= R + BIG_M * bp[Np - 1])
+            mdl.addCons(s_row >= -R - BIG_M * bp[Np - 1])
+    # obstacle binaries
+    cvars: dict[tuple[int, int, int], object] = {}
+    for s in range(lay.n_slots):
+        rhs = lay._obs_rhs[s]
+        for i in range(Np):
+            cs = []
+            for f in range(4):
+                cv = mdl.addVar(vtype="B", name=f"c{s}_{i}_{f}")
+                cvars[(s, i, f)] = cv
+                cs.append(cv)
+                mdl.addCons(row_expr(lay.r_obs + (4 * s + f) * Np + i) >= float(rhs[i, f]) - BIG_M * (1 - cv))
+            mdl.addCons(quicksum(cs) >= 1)
+    # objective ½ zᵀPz + qᵀz as an epigraph variable
+    P = lay.P.tocoo()
+    tobj = mdl.addVar(lb=None, ub=None, name="obj")
+    quad = quicksum((0.5 if i == j else 1.0) * v * z[i] * z[j] for i, j, v in zip(P.row, P.col, P.data))
+    mdl.addCons(quad + quicksum(float(q[k]) * z[k] for k in range(lay.nz) if q[k] != 0.0) <= tobj)
+    mdl.setObjective(tobj, "minimize")
+    mdl.optimize()
+    status = mdl.getStatus()
+    if mdl.getNSols() == 0:
+        return OracleResult(status, float("nan"), None, None, {})
+    sol = mdl.getBestSol()
+    zv = np.array([sol[v] for v in z])
+    bpv = [round(sol[b]) for b in bp]
+    m = int(sum(bpv)) if has_b else Np
+    faces = {}
+    for (s, i, f), cv in cvars.items():
+        if round(sol[cv]) == 1 and (s, i) not in faces:
+            faces[(s, i)] = f
+    return OracleResult(status, float(mdl.getObjVal()) + const, zv, m, faces)
