@@ -88,3 +88,25 @@ def test_unknown_solver_is_rejected(tmp_path):
     """A solver name other than milp/heuristic raises WaterborneError naming the choices."""
     with pytest.raises(WaterborneError, match="expected 'milp' or 'heuristic'"):
         schedule_cli(CH7, tmp_path, "cplex-please", 1.0)
+
+
+@pytest.mark.slow
+def test_thesis_formulation_reaches_the_same_optimum_on_ch7():
+    """The thesis model (7.1)-(7.29) on Table 7.1 proves the strong model's optimum.
+
+    Both are solved on the exactly cut windows: every schedule at most as costly as the
+    optimum has c5 w_i, c6 d_i <= optimum - LB (LB: LP bound without c5, c6), so the cut
+    loses no optimal schedule of either formulation.
+    """
+    from waterborne.scenario import load_scenario
+    from waterborne.schedule.milp import rest_lower_bound, solve_milp
+
+    inst = ITTInstance.from_scenario(load_scenario(CH7))
+    strong = solve_milp(inst)
+    lb = rest_lower_bound(inst)
+    cap = (strong.objective - lb) / min(inst.weights.c5, inst.weights.c6)
+    assert 0 < cap < inst.max_delay_s
+    cut = inst.with_settings(max_wait_s=cap, max_delay_s=cap)
+    thesis = solve_milp(cut, time_limit_s=900, formulation="thesis")
+    assert thesis.status == "optimal"
+    assert thesis.objective == pytest.approx(strong.objective, rel=1e-6)
