@@ -66,6 +66,15 @@ def main() -> None:
     st, obj, gap = _fmt(res)
     lines.append(f"| thesis (7.1)-(7.29), 3-index big-M (cap {a.cap:g} s) | 1 | {time.perf_counter() - t:.2f} | {st} | {obj} | {gap} | - |")
     print(lines[-1], flush=True)
+    from waterborne.schedule.milp import rest_lower_bound
+
+    cap_w = (best.objective - rest_lower_bound(inst)) / min(inst.weights.c5, inst.weights.c6)
+    t = time.perf_counter()
+    res = solve_milp(inst.with_settings(max_wait_s=cap_w, max_delay_s=cap_w), time_limit_s=a.cap, formulation="thesis")
+    st, obj, gap = _fmt(res)
+    lines.append(f"| thesis, on the same exactly cut windows (w, d <= {cap_w:.2f} s; cap {a.cap:g} s) | 1 | "
+                 f"{time.perf_counter() - t:.2f} | {st} | {obj} | {gap} | - |")
+    print(lines[-1], flush=True)
     lines.append("")
     lines.append(f"Model sizes: strong {best.model_size}; cost terms of the optimum: "
                  + ", ".join(f"{k} {v:.6g}" for k, v in best.cost_terms.items()))

@@ -154,3 +154,17 @@ def test_window_tightening_is_exact(seed, c56):
     b = solve_milp(inst, time_limit_s=120, tighten=False)
     assert a.status == b.status == "optimal"
     assert a.objective == pytest.approx(b.objective, rel=1e-6)
+
+
+def test_conflicting_pair_is_named():
+    """One vessel cannot serve two tight requests: the diagnosis names the pair."""
+    from waterborne.schedule.diagnose import diagnose_conflicts
+
+    reqs = [
+        {"id": "r1", "origin": "A", "destination": "B", "volume_teu": 2, "release_s": 100, "due_s": 900},
+        {"id": "r2", "origin": "A", "destination": "C", "volume_teu": 1, "release_s": 100, "due_s": 800},
+    ]
+    inst = three_berth_instance(requests=reqs, capacity_teu=2, vessel_ids=["V1"], start_berth=["A"])
+    assert solve_milp(inst, time_limit_s=30).status == "infeasible"
+    msgs = diagnose_conflicts(inst)
+    assert len(msgs) == 1 and msgs[0].startswith("requests r1 and r2 cannot both be served by the fleet of 1 vessel(s)")

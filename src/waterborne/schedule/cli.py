@@ -172,6 +172,12 @@ def schedule_cli(scenario_path: str | Path, out_dir: str | Path, solver: str = "
     tl = time_limit_s if time_limit_s is not None else getattr(st, "time_limit_s", None)
     t0 = time.perf_counter()
     res = run_solver(inst, solver, tl, getattr(st, "mip_gap", None))
+    if res.status == "infeasible":
+        from waterborne.schedule.diagnose import diagnose_conflicts
+
+        raise WaterborneError(
+            f"{scenario_path}: no schedule serves all requests: " + "; ".join(diagnose_conflicts(inst))
+        )
     log.info("schedule %s with %s: %s in %.2f s", scn.name, solver, res.status, time.perf_counter() - t0)
     metrics = write_outputs(inst, res, out_dir, scn.name, solver)
     print(

@@ -37,3 +37,37 @@ def diagnose_instance(inst: ITTInstance) -> list[str]:
                 f"{inst.due_s[r]:.1f} s + maximum delay {inst.max_delay_s:.1f} s = {latest:.1f} s"
             )
     return out
+
+
+def diagnose_conflicts(inst: ITTInstance, time_limit_s: float = 5.0) -> list[str]:
+    """After the MILP proved the whole set infeasible: name pairs of requests that conflict.
+
+    Solves the two-request sub-problem (whole fleet) for every pair; a pair that is
+    infeasible on its own is named with the reason classes the model covers. When every
+    pair is feasible, says that only the full set conflicts (fleet size, berth intervals).
+    """
+    from itertools import combinations
+
+    from waterborne.schedule.milp import solve_milp
+
+    out: list[str] = []
+    for r1, r2 in combinations(range(inst.n_requests), 2):
+        sub = inst.subset([r1, r2])
+        if diagnose_instance(sub):
+            continue
+        res = solve_milp(sub, time_limit_s=time_limit_s)
+        if res.status == "infeasible":
+            a, b = inst.request_ids[r1], inst.request_ids[r2]
+            out.append(
+                f"requests {a} and {b} cannot both be served by the fleet of {inst.n_vessels} vessel(s) "
+                f"within their windows plus the maximum wait {inst.max_wait_s:g} s / delay "
+                f"{inst.max_delay_s:g} s (capacity Q = {inst.capacity_teu:g} TEU, berth interval "
+                f"T = {inst.berth_interval_s:g} s)"
+            )
+    if not out:
+        ids = ", ".join(inst.request_ids)
+        out.append(
+            f"every request and every pair of requests can be served, but not all of {ids} together "
+            f"with {inst.n_vessels} vessel(s): more vessels, wider windows or a larger maximum delay are needed"
+        )
+    return out

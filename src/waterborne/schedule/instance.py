@@ -448,6 +448,21 @@ class ITTInstance:
         """Latest time any service may end: max due + max delay."""
         return float(np.max(self.due_s) + self.max_delay_s) if self.n_requests else self.start_time_s
 
+    def subset(self, requests: Sequence[int], name: str | None = None) -> "ITTInstance":
+        """The same port and fleet with only the given requests (indices), in that order."""
+        idx = np.asarray(list(requests), dtype=int)
+        return replace(
+            self,
+            name=name or f"{self.name}[{','.join(self.request_ids[i] for i in idx)}]",
+            request_ids=tuple(self.request_ids[i] for i in idx),
+            origin=self.origin[idx],
+            destination=self.destination[idx],
+            volume_teu=self.volume_teu[idx],
+            release_s=self.release_s[idx],
+            due_s=self.due_s[idx],
+            service_s=self.service_s[idx],
+        )
+
     def with_settings(self, **changes: Any) -> "ITTInstance":
         """A copy with some fields replaced (no re-validation of arrays)."""
         return replace(self, **changes)

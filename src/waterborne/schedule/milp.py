@@ -579,8 +579,6 @@ def encode(inst: ITTInstance, model: MilpModel, schedule: Schedule) -> np.ndarra
                     return None
                 col = found[0]
             x[col] = 1.0
-            if i != v and j != SINK:
-                load += 0.0
             if (i, j) in flow:
                 x[flow[(i, j)]] = visits[k].load_on_arrival_teu + q[i]
             if j != SINK:

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from waterborne.schedule.instance import DELIVERY, PICKUP, START, ITTInstance
+from waterborne.schedule.instance import START, ITTInstance
 from waterborne.schedule.result import Schedule
 
 
@@ -255,4 +255,4 @@ def validate_schedule(
     return out
 
 
-__all__ = ["validate_schedule", "PICKUP", "DELIVERY"]
+__all__ = ["validate_schedule"]
