@@ -54,6 +54,7 @@ def main(argv=None) -> int:
     ap.add_argument("--t", type=float, default=142.0, help="the step to study (s)")
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--figure", default=str(ROOT / "docs" / "figures" / "fleet_convergence_t142.png"))
+    ap.add_argument("--tight-eps", type=float, default=0.05, help="eps_abs (m) of the convergence-figure runs")
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args(argv)
 
@@ -109,9 +110,23 @@ def main(argv=None) -> int:
         f"Figure: `{Path(args.figure).relative_to(ROOT) if Path(args.figure).is_relative_to(ROOT) else args.figure}`.",
     ]
     print("\n".join(lines))
+    # Fig. 5.7 over more iterations: the cold starts again with a tight tolerance
+    tight = {}
+    for label, (fast, settings, warm) in variants.items():
+        if "cold" not in label:
+            continue
+        st = replace(settings, eps_abs_m=args.tight_eps, eps_rel=0.0, j_max=400, parallel=False)
+        agents = {p: VesselAgent(p, Dplan, st.fast_relax_m) for p in qps}
+        tr = run_admm(agents, Coordinator(st, Dplan, pb.safety_distance_m), qps, edges, fast=fast).trace
+        tight[label] = tr
+        lines.append(
+            f"- with eps_abs = {args.tight_eps:g} m, eps_rel = 0 (figure): {label}: {tr.iterations} iterations, "
+            f"gap {(tr.cost[-1] - c_cost) / abs(c_cost) * 100:+.2f} %"
+        )
+    print("\n".join(lines[-len(tight):]))
     plot_convergence(
-        {k: v for k, v in traces.items() if "cold" in k}, c_cost, args.figure,
-        title=f"convergence at t = {cap['t_s']:.0f} s, {'/'.join(cap['members'])} (cold start)",
+        tight, c_cost, args.figure,
+        title=f"convergence at t = {cap['t_s']:.0f} s, {'/'.join(cap['members'])}: cold start, eps_abs = {args.tight_eps:g} m",
     )  # fmt: skip
     if not args.no_append:
         cmd = "python bench/bench_admm.py" + "".join(f" {a}" for a in (argv if argv is not None else sys.argv[1:]))

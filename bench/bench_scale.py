@@ -12,6 +12,7 @@ plots ``docs/figures/fleet_scale.png``.
 
     python bench/bench_scale.py --write-scenarios
     python bench/bench_scale.py --sizes 2 4 8 16 32
+    python bench/bench_scale.py --from-json runs/*.json     # table + figure from saved rows
 """
 
 from __future__ import annotations
@@ -215,6 +216,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", nargs="+", default=["central", "admm", "fast"])
     ap.add_argument("--write-scenarios", action="store_true")
     ap.add_argument("--json", default=str(ROOT / "docs" / "figures" / "fleet_scale.json"))
+    ap.add_argument("--from-json", nargs="+", help="build table and figure from rows saved by earlier runs")
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args(argv)
     if args.write_scenarios:
@@ -222,7 +224,16 @@ def main(argv=None) -> int:
             print("wrote", p.relative_to(ROOT))
         return 0
     rows = []
-    for n in args.sizes:
+    if args.from_json:
+        # assemble the table from earlier runs (JSON lists or JSON lines, e.g. the printed rows)
+        for f in args.from_json:
+            text = Path(f).read_text(encoding="utf-8").strip()
+            if text.startswith("["):
+                rows += json.loads(text)
+            else:
+                rows += [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+        rows.sort(key=lambda r: (r["n"], ["central", "admm", "fast"].index(r["variant"])))
+    for n in [] if args.from_json else args.sizes:
         for v in args.variants:
             r = run_one(n, v)
             rows.append(r)

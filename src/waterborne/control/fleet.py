@@ -71,6 +71,10 @@ class FleetProblem:
     weights: TrackingWeights = TrackingWeights()
     compare_central: bool = False
     name: str = "fleet"
+    #: the vessel-local problem: "tracking" (:mod:`.fleet_local`) or "ppf_ata" (:mod:`.fleet_ppf`)
+    local: str = "tracking"
+    #: the scenario (needed by the PPF-ATA local problem)
+    scenario: object = None
 
     @property
     def communication_range_m(self) -> float:
@@ -93,6 +97,7 @@ _ADMM_KEYS = {
     "safety_margin_m": None,
     "fast_relax_m": "fast_relax_m",
     "pass_bias_rad": "pass_bias_rad",
+    "local": None,
 }
 
 
@@ -125,6 +130,9 @@ def problem_from_scenario(scn, variant: str) -> FleetProblem:
         settings = ADMMSettings(**kw)
     except (TypeError, ValueError) as exc:
         raise WaterborneError(f"{src}: [controller.{section}]: {exc}") from None
+    local = str(cfg.get("local", "tracking"))
+    if local not in ("tracking", "ppf_ata"):
+        raise WaterborneError(f"{src}: [controller.{section}] local: expected 'tracking' or 'ppf_ata', got {local!r}")
     horizon = int(cfg.get("horizon", 20))
     if horizon < 2:
         raise WaterborneError(f"{src}: [controller.{section}] horizon: expected an integer >= 2, got {horizon}")
@@ -166,6 +174,8 @@ def problem_from_scenario(scn, variant: str) -> FleetProblem:
         admm=settings,
         weights=weights,
         name=scn.name,
+        local=local,
+        scenario=scn,
     )
 
 
@@ -204,8 +214,18 @@ class FleetController:
 
     def _setup(self, problem: FleetProblem) -> None:
         self.problem = problem
-        Ds = problem.safety_distance_m + problem.safety_margin_m
-        self.planners: dict[str, LocalPlanner] = {
+        if problem.local == "ppf_ata":
+            from .fleet_ppf import PPFATAPlanner
+
+            if problem.scenario is None:
+                raise WaterborneError("fleet MPC: the PPF-ATA local problem needs the scenario")
+            self.planners: dict[str, LocalPlanner] = {v.id: PPFATAPlanner(problem.scenario, v.id) for v in problem.vessels}
+        else:
+            self.planners = self._tracking_planners(problem)
+        self._finish_setup(problem)
+
+    def _tracking_planners(self, problem: FleetProblem) -> dict[str, LocalPlanner]:
+        return {
             v.id: TrackingPlanner(
                 v.id,
                 problem.params,
@@ -221,6 +241,9 @@ class FleetController:
             )
             for v in problem.vessels
         }
+
+    def _finish_setup(self, problem: FleetProblem) -> None:
+        Ds = problem.safety_distance_m + problem.safety_margin_m
         self.ids = [v.id for v in problem.vessels]
         self.departures = np.array([v.departure_s for v in problem.vessels])
         self.destinations = np.array([v.waypoints[-1] for v in problem.vessels])
