@@ -3,7 +3,7 @@
 Figures: the fleet's tracks over the port (lanes, berths), velocities and forces against
 their limits (Figures 7.7–7.8), cargo on board (7.6), request execution — window,
 scheduled and actual service spans, closed loop and open loop (7.10–7.11) — actual berth
-occupation (7.14), and an interactive replay of the fleet (canvas and slider, data inline) or an animated GIF.
+occupation (7.14), and an interactive replay of the fleet (canvas and slider, data inline).
 ``write_report`` puts them, a metrics table and the schedules into one ``report.html``
 that opens offline.
 """
@@ -20,10 +20,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Polygon  # noqa: E402
 
 from waterborne.io import atomic_write_text  # noqa: E402
-from waterborne.report.trajectory import hull_outline  # noqa: E402
 
 
 def _colour(k: int):
@@ -147,43 +145,6 @@ def plot_request_execution(outcomes: dict, path) -> Path:
         ax.set_title(f"{mode} loop: non-performance {100 * m / tot:.2f} %")
         ax.legend(fontsize=7, loc="lower right")
     return _save(fig, path)
-
-
-def write_replay_gif(out, path, frames: int = 80) -> Path | None:
-    """An animated replay of the fleet over the port (GIF, Pillow); None if Pillow is missing."""
-    try:
-        from matplotlib.animation import FuncAnimation, PillowWriter
-    except ImportError:  # pragma: no cover
-        return None
-    scn = out.sim.scenario
-    tracks = {vid: out.sim.vessel(vid) for vid in out.missions}
-    t_all = next(iter(tracks.values()))["t_s"]
-    idx = np.unique(np.linspace(0, len(t_all) - 1, frames).astype(int))
-    fig, ax = plt.subplots(figsize=(5.5, 6.5))
-    _draw_port(ax, scn)
-    length = scn.vessel_type.length_m
-    patches, trails = {}, {}
-    for k, vid in enumerate(tracks):
-        trails[vid], = ax.plot([], [], "-", color=_colour(k), lw=1.0)
-        patches[vid] = ax.add_patch(Polygon(np.zeros((5, 2)), closed=True, fc=_colour(k), ec="k", lw=0.5, label=vid))
-    title = ax.set_title("")
-    ax.legend(loc="upper right", fontsize=7)
-
-    def draw(i):
-        for vid, rows in tracks.items():
-            n = min(i, len(rows["t_s"]) - 1)
-            patches[vid].set_xy(hull_outline(rows["x_m"][n], rows["y_m"][n], rows["psi_rad"][n], length))
-            trails[vid].set_data(rows["x_m"][: n + 1], rows["y_m"][: n + 1])
-        title.set_text(f"t = {t_all[min(i, len(t_all) - 1)]:.0f} s ({out.mode} loop)")
-        return list(patches.values()) + list(trails.values()) + [title]
-
-    anim = FuncAnimation(fig, draw, frames=idx, blit=False)
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp.gif")
-    anim.save(tmp, writer=PillowWriter(fps=8), dpi=70)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
 
 
 _REPLAY_JS = """
