@@ -4,31 +4,400 @@
 (centralized, ADMM or fast ADMM, coupling graph rebuilt every step) whose routes change
 during the run: the schedule executor assigns each vessel the lane of its next leg with
 the arrival time the real-time speed assignment planned, (7.32)–(7.33) and (7.43); the
-local tracking MPC paces itself to that arrival time. A vessel at a berth has no leg: it
-leaves the working set (3.7) and keeps station at the berth with its local MPC.
+local tracking MPC paces itself to that arrival time.
+
+What the ch. 7 legs need beyond the ch. 5 planner (:class:`LegPlanner`):
+
+* **Corners.** The lanes are polylines with corners of up to 116° between short berth spurs
+  and fairway pieces. The reference path rounds every corner with a circular arc tangent
+  to both segments (radius ``corner_radius_m``, shrunk so that the tangent points stay on
+  the segments), and the speed on an arc is bounded by the turn-rate reference,
+  u ≤ r_turn R: the ψ reference then turns continuously at no more than r_turn.
+* **Speed profile.** The admissible reference speed along the path is
+  v_lim(s) = min(u_cap, r_turn/|κ(s)|, √(v_f² + 2 a_b (L − s)), …) propagated backwards with
+  the braking deceleration a_b (every corner and the berth are reached slow enough), and
+  forwards from the measured speed with the acceleration a_a.
+* **Arrival-time pacing (7.43).** The cruise speed v_c is the one whose profile
+  min(v_c, v_lim(s)) covers the remaining path in the time left to the planned arrival
+  (the closed loop re-times it every step), found by bisection; v_c = u_cap when late.
+* **Speed box.** The surge speed is planned in [u_lo, f·u_max] with u_lo > 0: the ch. 5
+  box (3.3) planned at a fraction of the symmetric range would otherwise forbid u < 0.07
+  m/s or, with a seed outside it, allow astern speeds.
+* **Moored vessels** leave the working set (3.7) and keep station with the same PD hold as
+  the LOS baseline (and turn to face their next departure), not with the tracking MPC.
+* **Seed after a leg swap:** the held force, shifted (3.11)–(3.12).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import numpy as np
 
-from waterborne.control.base import Leg
+from waterborne.control.base import ControlOutput, Leg
 from waterborne.control.fleet import FleetController, FleetProblem, problem_from_scenario
-from waterborne.control.fleet_local import TrackingPlanner
+from waterborne.control.fleet_local import TrackingPlanner, TrackingWeights
 from waterborne.errors import WaterborneError
+from waterborne.vessel import NU, U, Integrator, Limits
+from waterborne.vessel.linearize import shift_inputs
+
+#: sample spacing of the rounded reference path (metres)
+PATH_DS_M = 2.0
+
+
+class _SeedOnce:
+    """The planner's :class:`~waterborne.vessel.Linearizer` with a one-entry memo: the seed
+    that :meth:`LegPlanner.prepare` already computed to check is not computed twice."""
+
+    def __init__(self, lin) -> None:
+        self._lin = lin
+        self._memo = None
+
+    def keep(self, x, u, seed) -> None:
+        self._memo = (x.copy(), u.copy(), seed)
+
+    def seed(self, x, u_seed, *args, **kw):
+        m, self._memo = self._memo, None
+        if m is not None and not args and not kw and np.array_equal(m[0], x) and np.array_equal(m[1], u_seed):
+            return m[2]
+        return self._lin.seed(x, u_seed, *args, **kw)
+
+    def __getattr__(self, name):
+        return getattr(self._lin, name)
+
+
+class RoundedPath:
+    """A polyline whose corners are rounded by tangent circular arcs, sampled every ~2 m.
+
+    For a corner of deflection Δχ between segments of lengths l₁, l₂ the tangent length is
+    t = min(R tan(Δχ/2), f₁ l₁, f₂ l₂) (f = 0.5 on segments shared by two corners, 0.9 on
+    the first/last segment) and the arc radius R' = t / tan(Δχ/2); curvature κ = ±1/R' on
+    the arc, 0 on the straights. Arc length s is measured along the rounded path.
+    """
+
+    def __init__(self, waypoints: np.ndarray, radius_m: float) -> None:
+        w = _merge_collinear(np.asarray(waypoints, float).reshape(-1, 2))
+        self.waypoints = w
+        pieces: list[tuple[str, tuple]] = []
+        d = np.diff(w, axis=0)
+        seg = np.hypot(d[:, 0], d[:, 1])
+        dirs = d / seg[:, None]
+        n = len(seg)
+        tan_len = np.zeros(n + 1)  # tangent length at waypoint j (0 at the ends)
+        defl = np.zeros(n + 1)
+        for j in range(1, n):
+            a = math.atan2(dirs[j - 1, 0] * dirs[j, 1] - dirs[j - 1, 1] * dirs[j, 0], float(dirs[j - 1] @ dirs[j]))
+            defl[j] = a
+            f1 = 0.9 if j - 1 == 0 else 0.5
+            f2 = 0.9 if j == n - 1 else 0.5
+            tan_len[j] = min(radius_m * math.tan(min(abs(a), 3.0) / 2.0), f1 * seg[j - 1], f2 * seg[j])
+        pts, kap = [w[0][None, :]], [np.zeros(1)]
+        for j in range(n):
+            p0 = w[j] + tan_len[j] * dirs[j]
+            p1 = w[j + 1] - tan_len[j + 1] * dirs[j]
+            ln = float(np.hypot(*(p1 - p0)))
+            if ln > 1e-6:  # two corners may use up a segment between them
+                k = max(int(math.ceil(ln / PATH_DS_M)), 1)
+                tt = np.linspace(0.0, 1.0, k + 1)[1:]
+                pts.append(p0 + tt[:, None] * (p1 - p0))
+                kap.append(np.zeros(k))
+            if j + 1 < n and tan_len[j + 1] > 1e-6:
+                a = defl[j + 1]
+                R = tan_len[j + 1] / math.tan(abs(a) / 2.0)
+                sign = 1.0 if a > 0 else -1.0
+                h0 = math.atan2(dirs[j, 1], dirs[j, 0])
+                centre = p1 + sign * R * np.array([-math.sin(h0), math.cos(h0)])
+                arc = R * abs(a)
+                k = max(int(math.ceil(arc / PATH_DS_M)), 2)
+                ang = h0 + sign * np.linspace(0.0, abs(a), k + 1)[1:]
+                pts.append(centre + sign * R * np.column_stack([np.sin(ang), -np.cos(ang)]))
+                kap.append(np.full(k, sign / R))
+        self.xy = np.vstack(pts)
+        self.curvature = np.concatenate(kap)
+        dd = np.diff(self.xy, axis=0)
+        step = np.hypot(dd[:, 0], dd[:, 1])
+        self.s = np.concatenate([[0.0], np.cumsum(step)])
+        self.length = float(self.s[-1])
+        hd = np.arctan2(dd[:, 1], dd[:, 0])
+        self.heading = np.concatenate([hd[:1], hd])  # heading of the piece ending at sample j
+        self.heading = np.unwrap(self.heading)
+
+    def project(self, p: np.ndarray, s_lo: float, s_hi: float) -> float:
+        """Arc length of the nearest sample to ``p`` with s in [s_lo, s_hi] (a window keeps the
+        projection on the current part of the lane where spurs and fairway run close)."""
+        i0 = int(np.searchsorted(self.s, max(s_lo, 0.0), side="left"))
+        i1 = int(np.searchsorted(self.s, min(s_hi, self.length), side="right"))
+        i0 = min(i0, len(self.s) - 1)
+        i1 = max(i1, i0 + 1)
+        q = self.xy[i0:i1]
+        j = int(np.argmin((q[:, 0] - p[0]) ** 2 + (q[:, 1] - p[1]) ** 2))
+        return float(self.s[i0 + j])
+
+    def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Points (n, 2) and path headings (n,) at arc lengths ``s`` (linear interpolation)."""
+        s = np.clip(np.asarray(s, float), 0.0, self.length)
+        x = np.interp(s, self.s, self.xy[:, 0])
+        y = np.interp(s, self.s, self.xy[:, 1])
+        return np.column_stack([x, y]), np.interp(s, self.s, self.heading)
+
+
+def _merge_collinear(w: np.ndarray, tol_rad: float = 1e-2) -> np.ndarray:
+    """Drop interior waypoints where the route does not turn (fairway junction feet)."""
+    keep = [w[0]]
+    for j in range(1, len(w) - 1):
+        a, b = w[j] - keep[-1], w[j + 1] - w[j]
+        if np.hypot(*a) < 1e-9:
+            continue
+        ang = abs(math.atan2(a[0] * b[1] - a[1] * b[0], float(a @ b)))
+        if ang > tol_rad:
+            keep.append(w[j])
+    keep.append(w[-1])
+    return np.asarray(keep)
+
+
+class LegPlanner(TrackingPlanner):
+    """The ch. 5 tracking MPC with the ch. 7 reference of the module docstring.
+
+    Only the reference (r_ref, ψ_ref, u_ref over the horizon) and the planned speed box
+    differ from :class:`~waterborne.control.fleet_local.TrackingPlanner`; the QP, its
+    linearisation and the coupling interface are the fleet engineer's.
+    """
+
+    def __init__(self, vessel_id, params, limits: Limits, env, sampling_time_s, horizon, waypoints, departure_s,
+                 arrival_s, arrival_tolerance_m, weights: TrackingWeights, *, speed_cap_mps: float,
+                 brake_mps2: float, accel_mps2: float, turn_rate_radps: float, corner_radius_m: float,
+                 u_low_mps: float = 0.05, speed_box_fraction: float = 0.98, final_speed_mps: float = 0.3) -> None:
+        f = speed_box_fraction
+        lo, hi = float(u_low_mps), f * float(limits.nu_max[0])
+        # (3.3) planned as mid ± f·half of the box: choose the surge range so that the planned
+        # interval is exactly [u_lo, f·u_max] (the true limits stay in ``true_limits``)
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) / f
+        nu_min, nu_max = limits.nu_min.copy(), limits.nu_max.copy()
+        nu_min[0], nu_max[0] = mid - half, mid + half  # surge is ν component 0
+        planned = Limits(nu_min, nu_max, limits.tau_min.copy(), limits.tau_max.copy())
+        super().__init__(vessel_id, params, planned, env, sampling_time_s, horizon, waypoints, departure_s,
+                         arrival_s, arrival_tolerance_m, weights, speed_cap_mps=speed_cap_mps,
+                         brake_mps2=brake_mps2, speed_box_fraction=f)
+        self.true_limits = limits
+        self.u_max = float(limits.nu_max[0])  # weight scaling as in the ch. 5 planner
+        self.accel = float(accel_mps2)
+        self.turn_rate = float(turn_rate_radps)
+        self.path = RoundedPath(waypoints, corner_radius_m)
+        self.v_final = float(final_speed_mps)
+        # admissible speed along the path: curvature bound, then backward braking pass
+        kap = np.abs(self.path.curvature)
+        v = np.minimum(self.speed_cap, np.where(kap > 1e-9, self.turn_rate / np.maximum(kap, 1e-9), np.inf))
+        v[-1] = min(v[-1], self.v_final)
+        ds = np.diff(self.path.s)
+        for j in range(len(v) - 2, -1, -1):
+            v[j] = min(v[j], math.sqrt(v[j + 1] ** 2 + 2.0 * self.brake * ds[j]))
+        self.v_lim = v
+        self._s_prev = 0.0
+        self.last_cruise_mps = math.nan
+        self._box_mid = 0.5 * (planned.nu_max + planned.nu_min)
+        self._box_half = 0.5 * (planned.nu_max - planned.nu_min) * f
+        self._integrator = Integrator(params, env, self.Ts)
+        self.lin = _SeedOnce(self.lin)
+        self.seed_repairs = 0
+        self._last_state: np.ndarray | None = None
+        self._last_t = 0.0
+
+    def _profile(self, s0: float, u0: float, v_c: float) -> tuple[np.ndarray, np.ndarray]:
+        """Speeds on the samples from s0 on: min(v_c, v_lim, √(u0² + 2 a_a (s − s0)))."""
+        j0 = int(np.searchsorted(self.path.s, s0, side="right"))
+        s = np.concatenate([[s0], self.path.s[j0:]])
+        vl = np.concatenate([[np.interp(s0, self.path.s, self.v_lim)], self.v_lim[j0:]])
+        acc = np.sqrt(max(u0, 0.0) ** 2 + 2.0 * self.accel * (s - s0))
+        return s, np.minimum(np.minimum(vl, v_c), acc)
+
+    def time_to_go(self, s0: float, u0: float, v_c: float) -> float:
+        """Time to sail the rest of the path with cruise speed v_c (trapezoidal in 1/v)."""
+        s, v = self._profile(s0, u0, v_c)
+        if len(s) < 2:
+            return 0.0
+        vm = np.maximum(0.5 * (v[1:] + v[:-1]), 0.05)
+        return float(np.sum(np.diff(s) / vm))
+
+    def cruise_speed(self, t_s: float, s0: float, u0: float) -> float:
+        """(7.43): the cruise speed that arrives at the planned time (u_cap when late)."""
+        if self.arrival_s is None:
+            return self.speed_cap
+        t_left = self.arrival_s - t_s
+        hi, lo = self.speed_cap, 1.0
+        if t_left <= 0 or self.time_to_go(s0, u0, hi) >= t_left:
+            return hi
+        if self.time_to_go(s0, u0, lo) <= t_left:
+            return lo
+        for _ in range(20):
+            mid = 0.5 * (lo + hi)
+            if self.time_to_go(s0, u0, mid) > t_left:
+                lo = mid
+            else:
+                hi = mid
+        return hi
+
+    def reference(self, t_s: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """r_ref(i), ψ_ref(i), u_ref(i), i = 1..Np, along the rounded path (module docstring)."""
+        self._last_state, self._last_t = np.asarray(x, float).copy(), float(t_s)
+        u0 = max(float(x[U]), 0.0)
+        reach = max(u0, 1.0) * self.Ts * 3.0 + 30.0
+        s0 = self.path.project(np.asarray(x[:2], float), self._s_prev - 5.0, self._s_prev + reach)
+        s0 = max(s0, self._s_prev - 5.0)
+        self._s_prev = s0
+        if t_s < self.departure_s:
+            v_c = 0.0
+        else:
+            v_c = self.cruise_speed(t_s, s0, u0)
+        self.last_cruise_mps = v_c
+        s = np.empty(self.Np)
+        u_ref = np.empty(self.Np)
+        cur, v_prev = s0, u0
+        for i in range(self.Np):
+            vl = float(np.interp(cur, self.path.s, self.v_lim))
+            vi = min(v_c, vl, v_prev + self.accel * self.Ts)
+            # advance with the mean of the two speeds, then respect the limit ahead
+            nxt = min(self.path.length, cur + 0.5 * (v_prev + vi) * self.Ts)
+            vi = min(vi, float(np.interp(nxt, self.path.s, self.v_lim)))
+            cur = nxt
+            s[i] = cur
+            u_ref[i] = vi
+            v_prev = vi
+        pts, hdg = self.path.at(s)
+        return pts, hdg, u_ref
+
+    # ----- seed safeguard -----
+    def _seed_outside_box(self, xs: np.ndarray) -> bool:
+        """True when the seed trajectory leaves the planned speed box (3.3) at some i ≥ 2."""
+        nu = xs[2:, U:U + 3]
+        lo = self._box_mid - self._box_half
+        hi = self._box_mid + self._box_half
+        return bool(np.any(nu < lo) or np.any(nu > hi))
+
+    def benign_inputs(self, t_s: float, x: np.ndarray) -> np.ndarray:
+        """A tame input sequence (Np, 3): the nonlinear model (RK4, nominal mass) driven by
+        pursuit of the reference (ψ_d towards r_ref(i+2), r_d = wrap(ψ_d − ψ)/(3 T_s) within
+        0.8 r_max), surge to u_ref, sway to 0, each through its own damping plus
+        m (ν_d − ν)/(2 T_s) (the ν-form of the surge/sway/yaw equations of (3.5))."""
+        p, ts = self.params, self.Ts
+        pts, hdg, u_ref = self.reference(t_s, x)
+        m_u, m_v, m_r = p.m - p.X_udot, p.m - p.Y_vdot, p.I_z - p.N_rdot
+        r_lim = 0.8 * float(self.true_limits.nu_max[2])
+        xi = np.asarray(x, float).copy()
+        out = np.empty((self.Np, NU))
+        for i in range(self.Np):
+            tgt = pts[min(i + 2, self.Np - 1)]
+            d = tgt - xi[:2]
+            psi_d = math.atan2(d[1], d[0]) if np.hypot(*d) > 20.0 else float(hdg[i])
+            err = (psi_d - xi[2] + math.pi) % (2 * math.pi) - math.pi
+            r_d = min(max(err / (3.0 * ts), -r_lim), r_lim)
+            u, v, r = float(xi[U]), float(xi[U + 1]), float(xi[U + 2])
+            u_d = float(u_ref[i]) * max(math.cos(err), 0.3)
+            tau = np.array([
+                -(p.X_u + p.X_absu_u * abs(u_d) + p.X_uuu * u_d * u_d) * u_d + m_u * (u_d - u) / (2 * ts),
+                m_u * u * r - (p.Y_r + p.Y_absr_r * abs(r)) * r - m_v * v / (2 * ts),
+                -(p.N_r + p.N_absr_r * abs(r_d)) * r_d + m_r * (r_d - r) / (2 * ts),
+            ])
+            tau = np.clip(tau, self.limits.tau_min, self.limits.tau_max)
+            out[i] = tau
+            xi = self._integrator.step(xi, tau)
+        return out
+
+    def prepare(self, t_s: float, x: np.ndarray):
+        """As the ch. 5 planner, but a shifted seed (3.11)–(3.12) whose trajectory leaves the
+        speed box is first replaced by :meth:`benign_inputs`: the linearisation (3.18) about a
+        wild seed (a turn repeated in the tail) can make the box constraints infeasible."""
+        x = np.asarray(x, float)
+        u_seed = shift_inputs(self.u_plan)
+        seed = self.lin.seed(x, u_seed)
+        if self._seed_outside_box(seed.x):
+            benign = self.benign_inputs(t_s, x)
+            self.u_plan = np.vstack([benign[:1], benign[:-1]])  # its shift is the benign plan
+            self.seed_repairs += 1
+        else:
+            self.lin.keep(x, u_seed, seed)
+        return super().prepare(t_s, x)
+
+    def fallback(self) -> np.ndarray:
+        """No usable solution: apply the first input of the tame plan (and seed from it)."""
+        if self._last_state is not None:
+            benign = self.benign_inputs(self._last_t, self._last_state)
+            self.u_plan = benign
+            self.tau_prev = benign[0].copy()
+            return benign[0].copy()
+        return super().fallback()
+
+    def remaining_m(self) -> float:
+        """Path length left from the last projection."""
+        return self.path.length - self._s_prev
+
+
+class StationKeeper:
+    """Holding a moored vessel at its berth point without ever going astern.
+
+    Body-frame position errors (e_u, e_v) become speed demands u_d = clip(e_u / T_p, u_f, u_h),
+    v_d = clip(e_v / T_p, ±v_h) with T_p = 8 T_s; the surge floor u_f > 0 keeps the box
+    u ≥ 0 of (3.3) (a vessel ahead of its point creeps at u_f instead of backing). The heading
+    turns to ψ_d at |r_d| ≤ 0.3 r_max, r_d = wrap(ψ_d − ψ)/(4 T_s). Each rate follows its demand
+    through the model's own damping at the velocity relative to the known current (3.4)
+    plus a proportional term: for surge τ_u = −X(u_d − u_c) + m_u (u_d − u)/T_s, likewise
+    sway (m_v) and yaw (m_r), clipped to the τ limits.
+    """
+
+    def __init__(self, params, limits: Limits, ts: float, u_floor_mps: float = 0.005, current_xy=(0.0, 0.0)) -> None:
+        self.p, self.limits, self.ts = params, limits, float(ts)
+        self.current_xy = np.asarray(current_xy, float)
+        self.m_u = params.m - params.X_udot
+        self.m_v = params.m - params.Y_vdot
+        self.m_r = params.I_z - params.N_rdot
+        self.u_floor = float(u_floor_mps)
+        self.r_hold = 0.3 * float(limits.nu_max[2])
+
+    def force(self, x: np.ndarray, pos: np.ndarray, heading_rad: float | None) -> np.ndarray:
+        """τ that holds the vessel at ``pos`` (and turns it to ``heading_rad``), full scale."""
+        p, ts = self.p, self.ts
+        c, s = math.cos(x[2]), math.sin(x[2])
+        ex, ey = pos[0] - x[0], pos[1] - x[1]
+        e_u, e_v = c * ex + s * ey, -s * ex + c * ey
+        tp = 8.0 * ts
+        u, v, r = float(x[U]), float(x[U + 1]), float(x[U + 2])
+        u_d = min(max(e_u / tp, self.u_floor), 0.5)
+        v_d = min(max(e_v / tp, -0.3), 0.3)
+        r_d = 0.0
+        if heading_rad is not None:
+            err = (heading_rad - x[2] + math.pi) % (2 * math.pi) - math.pi
+            r_d = min(max(err / (4.0 * ts), -self.r_hold), self.r_hold)
+        # damping acts on the velocity relative to the known current (3.4)
+        uc = c * self.current_xy[0] + s * self.current_xy[1]
+        vc = -s * self.current_xy[0] + c * self.current_xy[1]
+        ur, vr = u_d - uc, v_d - vc
+        tau_u = (-(p.X_u + p.X_absu_u * abs(ur) + p.X_uuu * ur * ur) * ur + self.m_u * (u_d - u) / ts
+                 - self.m_v * v * r)  # cancels the sway-yaw coupling of (3.5) while turning at the berth
+        tau_v = -(p.Y_v + p.Y_absv_v * abs(vr)) * vr + self.m_v * (v_d - v) / ts
+        tau_r = -(p.N_r + p.N_absr_r * abs(r_d)) * r_d + self.m_r * (r_d - r) / ts
+        return np.clip(np.array([tau_u, tau_v, tau_r]), self.limits.tau_min, self.limits.tau_max)
 
 
 class FleetLegFollower(FleetController):
     """Fleet MPC with per-vessel legs that the ITT executor assigns and re-times."""
 
-    def __init__(self, scenario, variant: str = "fast", brake_mps2: float | None = None) -> None:
+    def __init__(self, scenario, variant: str = "fast", brake_mps2: float | None = None,
+                 accel_mps2: float | None = None, turn_rate_fraction: float = 0.9,
+                 corner_radius_m: float = 150.0, weights: TrackingWeights | None = None) -> None:
         super().__init__(None, variant)
         self.name = f"{self.name}-legs"
         self._scenario = scenario
         vt = scenario.vessel_type
         m_u = vt.params.m - vt.params.X_udot
-        # braking ramp of the local reference: a third of the surge force limit
-        self.brake_mps2 = float(brake_mps2) if brake_mps2 is not None else float(vt.limits.tau_max[0]) / (3.0 * m_u)
+        a_max = float(vt.limits.tau_max[0]) / m_u
+        # braking and accelerating ramps of the reference: 60 % / 75 % of what the surge force
+        # limit gives the empty hull (the rest: resistance when accelerating, cargo,
+        # linearisation error; braking is helped by the resistance)
+        self.brake_mps2 = float(brake_mps2) if brake_mps2 is not None else 0.6 * a_max
+        self.accel_mps2 = float(accel_mps2) if accel_mps2 is not None else 0.75 * a_max
+        self.turn_rate = turn_rate_fraction * float(vt.limits.nu_max[2])
+        self.corner_radius_m = float(corner_radius_m)
+        self._weights = weights
 
     def _problem(self, scenario) -> FleetProblem:
         """The fleet problem with every vessel at its start on a stub route (legs come later)."""
@@ -36,66 +405,84 @@ class FleetLegFollower(FleetController):
 
     def reset(self, scenario, vessel_ids: list[str]) -> None:
         self._setup(self._problem(scenario))
-        for i, vid in enumerate(self.ids):
-            self.done[vid] = True  # no leg yet: station keeping at the start berth
-            self.departures[i] = 0.0
-        self.planned_arrival: dict[str, float | None] = {vid: None for vid in self.ids}
+        if self._weights is not None:
+            self.problem = replace(self.problem, weights=self._weights)
+        vt = scenario.vessel_type
+        self._keeper = StationKeeper(vt.params, vt.limits, float(scenario.sampling_time_s),
+                                     current_xy=scenario.environment.current_xy)
+        self.held: dict[str, tuple[np.ndarray, float | None]] = {}
+        self.last_hold_tau = {vid: np.zeros(NU) for vid in self.ids}
+        for vid in self.ids:
+            x = np.asarray(next(v.initial_state for v in scenario.vessels if v.id == vid), float)
+            self.hold(vid, x[:2], float(x[2]))
 
-    def _planner(self, vid: str, waypoints: np.ndarray, departure_s: float, arrival_s: float | None) -> TrackingPlanner:
+    def _planner(self, vid: str, waypoints: np.ndarray, departure_s: float, arrival_s: float | None) -> LegPlanner:
         pb = self.problem
-        return TrackingPlanner(
+        return LegPlanner(
             vid, pb.params, pb.limits, pb.environment, pb.sampling_time_s, pb.horizon,
             np.asarray(waypoints, float), departure_s, arrival_s, pb.arrival_tolerance_m, pb.weights,
-            brake_mps2=self.brake_mps2,
+            speed_cap_mps=0.97 * float(pb.limits.nu_max[0]), brake_mps2=self.brake_mps2,
+            accel_mps2=self.accel_mps2, turn_rate_radps=self.turn_rate, corner_radius_m=self.corner_radius_m,
         )  # fmt: skip
 
     def assign_leg(self, vessel: str, leg: Leg | None) -> None:
         if vessel not in self.planners:
             raise WaterborneError(f"fleet leg follower: unknown vessel {vessel!r}")
+        i = self.ids.index(vessel)
         if leg is None:
             self.done[vessel] = True
+            self.departures[i] = math.inf
             return
-        i = self.ids.index(vessel)
-        old = self.planners[vessel]
         new = self._planner(vessel, leg.route.waypoints, leg.departure_s, leg.preferred_arrival_s)
-        new.u_plan = old.u_plan.copy()  # warm seed: the previous plan's inputs
+        # seed (3.11)-(3.12) from the force that held the vessel at the berth
+        tau0 = self.last_hold_tau.get(vessel, np.zeros(NU))
+        new.u_plan = np.tile(tau0, (new.Np, 1))
+        new.tau_prev = tau0.copy()
         self.planners[vessel] = new
         self.departures[i] = leg.departure_s
         self.destinations[i] = np.asarray(leg.route.waypoints[-1], float)
         self.done[vessel] = False
+        self.held.pop(vessel, None)
 
     def set_reference(self, vessel: str, speed_mps: float | None = None, arrival_s: float | None = None) -> None:
-        if arrival_s is not None and not self.done.get(vessel, True):
+        if arrival_s is not None and vessel not in self.held:
             self.planners[vessel].arrival_s = float(arrival_s)
 
     def hold(self, vessel: str, position, heading_rad: float | None = None) -> None:
-        """Moored: keep station at ``position`` with the local MPC (heading is left as it is)."""
+        """Moored: out of the working set (3.7), PD station keeping at ``position`` (turning to
+        ``heading_rad`` when given), as the LOS baseline holds at a berth."""
         i = self.ids.index(vessel)
-        p = np.asarray(position, float).reshape(2)
-        old = self.planners[vessel]
-        psi = float(heading_rad) if heading_rad is not None else 0.0
-        stub = np.array([p - 1.0 * np.array([np.cos(psi), np.sin(psi)]), p])
-        new = self._planner(vessel, stub, 0.0, None)
-        new.u_plan = old.u_plan.copy()
-        self.planners[vessel] = new
-        self.destinations[i] = p
+        self.held[vessel] = (np.asarray(position, float).reshape(2).copy(), heading_rad)
+        self.destinations[i] = np.asarray(position, float).reshape(2)
+        self.departures[i] = math.inf  # not working: the fleet MPC gives no force
         self.done[vessel] = True
+
+    def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
+        out = super().step(t_s, states)
+        for vid, (pos, heading) in self.held.items():
+            tau = self._keeper.force(np.asarray(states[vid], float), pos, heading)
+            out.tau[vid] = tau
+            self.last_hold_tau[vid] = tau.copy()
+            out.done[vid] = True
+        for vid in self.ids:
+            pl = self.planners[vid]
+            if vid not in self.held and isinstance(pl, LegPlanner):
+                out.log.setdefault(vid, {})["cruise_ref_mps"] = float(pl.last_cruise_mps)
+        return out
 
 
 def _with_stub_tasks(scenario):
     """A copy of ``scenario`` with one 1 m task per vessel at its start (fleet set-up only)."""
-    from dataclasses import replace
-
     from waterborne.port import Route
     from waterborne.scenario.model import Task
 
-    tasks = []
+    out = []
     for v in scenario.vessels:
         x = np.asarray(v.initial_state, float)
         end = x[:2] + np.array([np.cos(x[2]), np.sin(x[2])])
-        tasks.append(Task(vessel=v.id, route=Route(np.array([x[:2], end])), departure_s=0.0,
-                          preferred_arrival_s=None, delay_tolerance_s=None, final_heading_rad=None))
-    return replace(scenario, tasks=tuple(tasks))
+        out.append(Task(vessel=v.id, route=Route(np.array([x[:2], end])), departure_s=0.0,
+                        preferred_arrival_s=None, delay_tolerance_s=None, final_heading_rad=None))
+    return replace(scenario, tasks=tuple(out))
 
 
 def make_leg_follower(scenario, variant: str = "fast") -> FleetLegFollower:
