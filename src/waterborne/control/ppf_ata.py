@@ -490,10 +490,10 @@ class PPFATAVessel:
                 self.j += 1
                 events.append(f"switch: vessel {self.id} step {k} to segment {self.j}")
         self.j = j_new
-        # lower level initial state (first step: the vessel's own along-track position)
+        # lower level initial state: the start of the path at rest (4.6: the task covers the
+        # whole path length s_tf from the origin terminal, whatever the vessel's offset)
         if self.s_l is None:
-            xp = fr.to_frame(x[:2], self.j)
-            self.s_l = float(np.clip(fr.along_track(xp[0], self.j), 0.0, self.s_tf))
+            self.s_l = 0.0
             self.v_l = 0.0
         # 2. higher level
         kk = k - self.departure_step

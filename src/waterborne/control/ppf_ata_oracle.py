@@ -27,11 +27,14 @@ BIG_M = 100.0  # model-scale metres (7 km full scale): far above any error or po
 
 @dataclass
 class OracleResult:
+    """SCIP's answer: ``cost`` is (4.28) evaluated exactly at SCIP's z (its epigraph value can sit above it)."""
+
     status: str
     cost: float
     z: np.ndarray | None
     switch_index: int | None
     faces: dict[tuple[int, int], int]
+    scip_objective: float = float("nan")
 
 
 def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0) -> OracleResult:
@@ -117,8 +120,16 @@ def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0)
     zv = np.array([sol[v] for v in z])
     bpv = [round(sol[b]) for b in bp]
     m = int(sum(bpv)) if has_b else Np
-    faces = {}
-    for (s, i, f), cv in cvars.items():
-        if round(sol[cv]) == 1 and (s, i) not in faces:
-            faces[(s, i)] = f
-    return OracleResult(status, float(mdl.getObjVal()) + const, zv, m, faces)
+    # per stage the selected face with the largest margin (any selected one holds)
+    faces: dict[tuple[int, int], int] = {}
+    r = zv[lay.o_dx : lay.o_sl].reshape(Np, 6)[:, :2] * lay.L + prob.seed_x[1:, :2]
+    for s in range(lay.n_slots):
+        Ah, bh = prob.obstacles[s]
+        for i in range(Np):
+            sel = [f for f in range(4) if round(sol[cvars[(s, i, f)]]) == 1]
+            inside = np.all(Ah @ r[i] < bh)
+            if sel and (inside or len(sel) < 4):
+                faces[(s, i)] = max(sel, key=lambda f: Ah[f] @ r[i] - bh[f])
+    Pf = lay.P + lay.P.T - __import__("scipy.sparse", fromlist=["diags"]).diags(lay.P.diagonal())
+    at_z = float(0.5 * zv @ (Pf @ zv) + q @ zv + const)
+    return OracleResult(status, at_z, zv, m, faces, float(mdl.getObjVal()) + const)

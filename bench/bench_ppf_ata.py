@@ -1,0 +1,158 @@
+"""PPF-ATA speed: one full control step (higher level + linearisation + MPC) and whole experiments.
+
+Goals (issue 3): median step ≤ 10 ms, p99 ≤ 100 ms, a whole experiment < 1 min. Also the
+same MPC step built through a general modelling layer (CVXPY, same OSQP solver) on the
+problems recorded from the run, against the hand-built matrices of ppf_ata_qp.
+
+Usage: python bench/bench_ppf_ata.py [--scenarios ch4_exp1 ch4_exp2 ch4_route] [--cvxpy-steps 60] [--no-append]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import ROOT, append_benchmarks, stats_ms  # noqa: E402
+
+from waterborne.control.ppf_ata import make_controller  # noqa: E402
+from waterborne.control.ppf_ata_qp import build_local_qp  # noqa: E402
+from waterborne.scenario import load_scenario  # noqa: E402
+from waterborne.sim.harness import simulate  # noqa: E402
+from waterborne.sim.metrics import run_metrics  # noqa: E402
+
+
+def run_experiment(name: str, record: list | None = None):
+    """Closed loop of one scenario; ``record`` collects (vessel controller, step problem) pairs."""
+    scn = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    ctrl = make_controller(scn)
+    if record is not None:
+        reset = ctrl.reset
+
+        def reset_and_record(scenario, ids):
+            reset(scenario, ids)
+            for ves in ctrl.vessels.values():
+                inner = ves.step_problem
+
+                def step_problem(x, s_ref, u_seed, _inner=inner, _ves=ves):
+                    prob, seed = _inner(x, s_ref, u_seed)
+                    record.append((_ves, prob))
+                    return prob, seed
+
+                ves.step_problem = step_problem
+
+        ctrl.reset = reset_and_record
+    t0 = time.perf_counter()
+    res = simulate(scn, ctrl)
+    return scn, res, time.perf_counter() - t0
+
+
+def time_hand_built(problems) -> list[float]:
+    """assemble + OSQP update + warm solve of the root QP, per recorded problem."""
+    out = []
+    for ves, prob in problems:
+        m = ves.Np
+        t0 = time.perf_counter()
+        ves.solver.load(prob)
+        ves.solver.solve(m, {})
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def time_cvxpy(problems) -> tuple[list[float], list[float], float]:
+    """The same QP modelled in CVXPY each step (variables, objective, constraints) and solved with OSQP."""
+    import cvxpy as cp
+
+    out, build_only, max_rel = [], [], 0.0
+    for ves, prob in problems:
+        qp = build_local_qp(ves.layout, prob)
+        t0 = time.perf_counter()
+        z = cp.Variable(qp.P.shape[0])
+        Pf = (qp.P + qp.P.T - __import__("scipy.sparse", fromlist=["diags"]).diags(qp.P.diagonal())).tocsc()
+        fin_l = np.isfinite(qp.l)
+        fin_u = np.isfinite(qp.u)
+        cons = [qp.A[fin_l] @ z >= qp.l[fin_l], qp.A[fin_u] @ z <= qp.u[fin_u]]
+        problem = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(Pf)) + qp.q @ z), cons)
+        t1 = time.perf_counter()
+        problem.solve(solver=cp.OSQP, eps_abs=ves.settings.osqp_eps, eps_rel=ves.settings.osqp_eps, warm_start=True)
+        t2 = time.perf_counter()
+        out.append(t2 - t0)
+        build_only.append(t1 - t0)
+        ours = ves.solver
+        ours.load(prob)
+        mine = ours.solve(ves.Np, {})
+        if mine is not None and problem.value is not None:
+            max_rel = max(max_rel, abs(mine[0] - (problem.value + qp.constant)) / max(1.0, abs(mine[0])))
+    return out, build_only, max_rel
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scenarios", nargs="+", default=["ch4_exp1", "ch4_exp2", "ch4_route"])
+    ap.add_argument("--cvxpy-steps", type=int, default=60)
+    ap.add_argument("--los", action="store_true", help="also run the LOS baseline and append the comparison table")
+    ap.add_argument("--no-append", action="store_true")
+    a = ap.parse_args()
+    metrics: dict = {}
+    lines = ["| scenario | steps | wall s | step median ms | step p99 ms | step max ms | median / T_s | arrival s | recoveries |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    recorded: list = []
+    for name in a.scenarios:
+        rec = recorded if not recorded else None
+        scn, res, wall = run_experiment(name, rec)
+        s = stats_ms(np.asarray(res.step_times_ms) / 1e3)
+        m = run_metrics(res)
+        metrics[(name, "PPF-ATA")] = (scn, m)
+        arr = next(iter(m["vessels"].values()))["arrival_time_s"]
+        lines.append(f"| {name} | {res.steps} | {wall:.1f} | {s['median']:.2f} | {s['p99']:.1f} | {s['max']:.0f} | "
+                     f"{s['median'] / 1e3 / scn.sampling_time_s:.1e} | {'-' if arr is None else f'{arr:.0f}'} | {res.recoveries} |")
+        print(lines[-1], flush=True)
+    probs = recorded[: a.cvxpy_steps]
+    mine = time_hand_built(probs)
+    lines += ["", "MPC root QP of the first %d steps of %s (same OSQP tolerances):" % (len(probs), a.scenarios[0]), "",
+              "| build + solve | median ms | p99 ms |", "| --- | ---: | ---: |"]
+    sm = stats_ms(mine)
+    lines.append(f"| hand-built matrices (assemble, update values, warm solve) | {sm['median']:.2f} | {sm['p99']:.1f} |")
+    try:
+        cv, cv_build, rel = time_cvxpy(probs)
+        sc, sb = stats_ms(cv), stats_ms(cv_build)
+        lines.append(f"| CVXPY model + OSQP (per step) | {sc['median']:.2f} | {sc['p99']:.1f} |")
+        lines.append(f"| of which CVXPY modelling only | {sb['median']:.2f} | {sb['p99']:.1f} |")
+        lines.append("")
+        lines.append(f"CVXPY / hand-built median: {sc['median'] / sm['median']:.1f}x; largest relative cost difference {rel:.1e}.")
+    except ImportError:
+        lines.append("| CVXPY | not installed (`pip install waterborne[bench]`) | |")
+    lines.append("")
+    lines.append("Goals: step median <= 10 ms, p99 <= 100 ms, whole experiment < 60 s. Full-scale T_s = 8.367 s.")
+    if a.los:
+        from waterborne.control.los import LOSController
+
+        for name in a.scenarios:
+            scn = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+            metrics[(name, "LOS")] = (scn, run_metrics(simulate(scn, LOSController())))
+        lines += ["", "PPF-ATA against the LOS baseline (same scenario, same plant; metrics.json figures):", "",
+                  "| scenario | controller | mean cross-track m | max cross-track m | worst overshoot at switches m | "
+                  "arrival s | arrival - t_r s | energy kJ (Σ½νᵀMν) | min obstacle clearance m | violations |",
+                  "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        for name in a.scenarios:
+            for ctl in ("PPF-ATA", "LOS"):
+                scn, m = metrics[(name, ctl)]
+                v = next(iter(m["vessels"].values()))
+                arr, tr = v["arrival_time_s"], v["preferred_arrival_s"]
+                err = "-" if arr is None or tr is None else f"{arr - tr:+.0f}"
+                clr = v.get("min_obstacle_clearance_m")
+                lines.append(f"| {name} | {ctl} | {v['mean_cross_track_m']:.2f} | {v['max_cross_track_m']:.1f} | "
+                             f"{v['max_overshoot_m']:.2f} | {'-' if arr is None else f'{arr:.0f}'} | {err} | "
+                             f"{v['energy_kJ']:.3g} | {'-' if clr is None else f'{clr:.1f}'} | {v['constraint_violations']} |")
+    print("\n".join(lines))
+    if not a.no_append:
+        cmd = "python bench/bench_ppf_ata.py " + " ".join(sys.argv[1:])
+        append_benchmarks("PPF-ATA control step and experiments (PPF-ATA engineer)", cmd.strip(), lines)
+
+
+if __name__ == "__main__":
+    main()
