@@ -108,7 +108,8 @@ def main() -> None:
             out = assign_speeds(ii, rr, ss, vessels=vv, speeds=sp)
             samples.append(time.perf_counter() - t)
         st_ = stats_ms(samples)
-        lines.append(f"| {label} | own LP branch-and-bound | {out.model_size['integers']} | {st_['median']:.1f} | {st_['p99']:.1f} |")
+        how = "assign_speeds (own LP branch-and-bound)" if out.model_size["integers"] <= 24 else "assign_speeds (HiGHS MIP: > 24 binaries)"
+        lines.append(f"| {label} | {how} | {out.model_size['integers']} | {st_['median']:.1f} | {st_['p99']:.1f} |")
         print(lines[-1], flush=True)
         model = build_speed_assignment(ii, rr, ss, vessels=vv, speeds=sp)
         samples = []
