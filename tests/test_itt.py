@@ -78,10 +78,12 @@ def test_closed_loop_meets_every_window(runs):
     assert metrics["closed"]["non_performance_rate"] == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="the LOS leg follower has no collision avoidance; fast-ADMM leg following "
-                   "is not yet wired into the ITT loop")
 def test_sailing_vessels_keep_the_safety_distance(runs):
-    """Pairwise distances between working vessels stay >= D_s."""
+    """Pairwise distances between working vessels stay >= D_s.
+
+    Holds on this scenario with LOS (no collision avoidance: the schedule keeps the
+    vessels apart); the fleet-MPC leg follower is what guarantees it in general.
+    """
     scn, _, _, _, metrics = runs
     assert metrics["closed"]["min_pairwise_distance_m"] >= scn.fleet.safety_distance_m
 
