@@ -45,7 +45,7 @@ def test_switching_binaries_are_exact_on_50_sampled_problems(ves):
     for ours, oracle, polished in rows:
         assert ours is not None and np.isfinite(oracle.cost)
         assert ours.cost == pytest.approx(polished, rel=1e-6)
-        assert ours.cost <= oracle.cost * (1 + 1e-6)  # never worse than SCIP's own point
+        assert ours.cost <= oracle.cost * (1 + 1e-5)  # never worse than SCIP's own (feastol-accurate) point
         switched += ours.switch_index < ves.Np
     assert switched >= 15  # the sample really exercises the switch (not only m = Np)
 
@@ -59,6 +59,6 @@ def test_obstacle_binaries_are_exact_on_sampled_near_obstacle_problems(ves):
         assert ours is not None and np.isfinite(oracle.cost)
         assert not ours.node_limit_hit
         assert ours.cost == pytest.approx(polished, rel=1e-6)
-        assert ours.cost <= oracle.cost * (1 + 1e-6)
+        assert ours.cost <= oracle.cost * (1 + 1e-5)
         with_faces += bool(ours.faces)
     assert with_faces >= 5

@@ -69,7 +69,7 @@ class PPFATASettings:
     osqp_eps: float = 1e-5
     osqp_max_iter: int = 4000
     polish: bool = False
-    max_nodes: int = 24
+    max_nodes: int = 120
     max_obstacle_slots: int = 4
     trust_radius_m: float | None = None
 
@@ -114,7 +114,7 @@ class PPFATASettings:
             raise WaterborneError(f"{where}.corner_margin: expected true or false, got {cm!r}")
         tol = raw.get("arrival_tolerance_m")
         tol = None if tol is None else num("arrival_tolerance_m", 0.0, positive=True)
-        max_nodes = raw.get("max_nodes", 24)
+        max_nodes = raw.get("max_nodes", 120)
         if isinstance(max_nodes, bool) or not isinstance(max_nodes, int) or max_nodes < 1:
             raise WaterborneError(f"{where}.max_nodes: expected a positive integer, got {max_nodes!r}")
         return cls(horizon=horizon, upper=upper, mpc=mpc, corner_margin=cm, arrival_tolerance_m=tol,
@@ -419,13 +419,18 @@ class PPFATAVessel:
             for side in (2, 3, 1):
                 faces: dict = {}
                 zz = root_z
-                for _ in range(4):
+                for _ in range(6):
                     faces = self._side_faces(prob, zz, faces, side, m)
-                    sol = sob.solve(m, faces, (zz, None) if False else None)
+                    sol = sob.solve(m, faces)
                     iters += sob.last_iter
                     qps += 1
                     if sol is None:
-                        break
+                        # the side is out of reach for the first stages: keep the earliest one in front
+                        first_side = sorted(k for k, f in faces.items() if f == side)
+                        if side == 1 or not first_side:
+                            break
+                        faces[first_side[0]] = 1
+                        continue
                     if self._first_violation(prob, sol[1], faces) is None:
                         if better(sol[0]):
                             best = StepSolution(sol[0], sol[1].copy(), m, dict(faces), 0, 0)

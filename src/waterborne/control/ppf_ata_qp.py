@@ -350,8 +350,7 @@ class QPLayout:
         nu0 = xs[:, U : U + 3]
         q = np.zeros(self.nz)
         w = self.weights
-        for i in range(Np):
-            q[self.dx(i, U) : self.dx(i, U) + 3] = self._w6M @ nu0[i]
+        q[self.o_dx : self.o_sl].reshape(Np, NX)[:, U : U + 3] = nu0 @ self._w6M.T
         s_ref = np.asarray(prob.s_ref, float) / L
         q[self.o_sl : self.o_sl + Np] = -2.0 * w.w7 * s_ref
         const = float(np.sum(0.5 * np.einsum("ij,jk,ik->i", nu0, self._w6M, nu0)) + w.w7 * np.sum(s_ref**2))
