@@ -70,23 +70,40 @@ def test_station_keeper_holds_without_going_astern(scn):
     assert abs(((x[2] + 1.2 + math.pi) % (2 * math.pi)) - math.pi) < 0.05  # turned to the next departure
 
 
-@pytest.mark.slow
-def test_ch7_closed_loop_with_fast_admm(scn):
-    """Fast-ADMM leg follower on ch. 7: all delivered, no limit violation, D_s kept, no recovery, RTF >= 10,
-    closed-loop non-performance no worse than the LOS open loop (41.67 %)."""
+@pytest.fixture(scope="module")
+def fleet_runs(scn):
     import time
 
     inst = ITTInstance.from_scenario(scn)
     initial = solve_milp(inst)
-    t0 = time.perf_counter()
-    out = run_itt(scn, "closed", initial=initial, controller="dppf-ata-fast")
-    wall = time.perf_counter() - t0
-    m = itt_metrics(out)
+    runs = {}
+    for mode in ("closed", "open"):
+        t0 = time.perf_counter()
+        out = run_itt(scn, mode, initial=initial, controller="dppf-ata-fast")
+        runs[mode] = (out, itt_metrics(out), time.perf_counter() - t0)
+    return inst, runs
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["closed", "open"])
+def test_ch7_fast_admm_delivers_safely(scn, fleet_runs, mode):
+    """Fast-ADMM leg follower on ch. 7: every request delivered, no ν/τ limit violation, sailing vessels
+    >= D_s apart, no recovery (no ADMM at j_max, no failed QP), berth interval >= T."""
+    inst, runs = fleet_runs
+    out, m, _ = runs[mode]
     assert all(r["delivered"] for r in request_table(out))
     assert all(v["constraint_violations"] == 0 for v in m["vessels"].values())
     assert m["min_pairwise_distance_m"] >= scn.fleet.safety_distance_m
     assert m["recoveries"] == 0
     assert m["min_berth_interval_s"] >= inst.berth_interval_s - 1e-6
-    assert m["non_performance_rate"] <= 5.0 / 12.0 + 1e-9
-    sim_s = out.sim.steps * out.sim.sampling_time_s
-    assert sim_s / wall >= 10.0
+
+
+@pytest.mark.slow
+def test_ch7_fast_admm_closed_loop_no_worse_and_fast(scn, fleet_runs):
+    """Closed-loop non-performance is no worse than the open loop and <= the LOS open loop (5/12);
+    the closed loop runs at a real-time factor >= 10."""
+    _, runs = fleet_runs
+    (out, closed, wall), (_, opened, _) = runs["closed"], runs["open"]
+    assert closed["non_performance_rate"] <= opened["non_performance_rate"] + 1e-12
+    assert closed["non_performance_rate"] <= 5.0 / 12.0 + 1e-9
+    assert out.sim.steps * out.sim.sampling_time_s / wall >= 10.0

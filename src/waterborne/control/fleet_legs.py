@@ -22,7 +22,14 @@ What the ch. 7 legs need beyond the ch. 5 planner (:class:`LegPlanner`):
   (the closed loop re-times it every step), found by bisection; v_c = u_cap when late.
 * **Speed box.** The surge speed is planned in [u_lo, f·u_max] with u_lo > 0: the ch. 5
   box (3.3) planned at a fraction of the symmetric range would otherwise forbid u < 0.07
-  m/s or, with a seed outside it, allow astern speeds.
+  m/s or, with a seed outside it, allow astern speeds; sway is planned 3 % further inside.
+* **Keep to starboard.** Away from the berths the reference is shifted 0.6 D_s to the
+  right of the lane (:class:`RoundedPath`): vessels meeting head-on on one fairway pass
+  1.2 D_s apart instead of linearising (3.19) about seeds that run through each other
+  (which made the centralized QP infeasible and ADMM stop at j_max in the open loop).
+* **Seed safeguard.** A shifted seed whose trajectory leaves the speed box is replaced by
+  a tame pursuit plan before linearising (:meth:`LegPlanner.prepare`); without it the
+  repeated tail of a turn spun the seed and the box became infeasible at 6.7 m/s.
 * **Moored vessels** leave the working set (3.7) and keep station with the same PD hold as
   the LOS baseline (and turn to face their next departure), not with the tracking MPC.
 * **Seed after a leg swap:** the held force, shifted (3.11)–(3.12).
@@ -73,10 +80,11 @@ class RoundedPath:
     For a corner of deflection Δχ between segments of lengths l₁, l₂ the tangent length is
     t = min(R tan(Δχ/2), f₁ l₁, f₂ l₂) (f = 0.5 on segments shared by two corners, 0.9 on
     the first/last segment) and the arc radius R' = t / tan(Δχ/2); curvature κ = ±1/R' on
-    the arc, 0 on the straights. Arc length s is measured along the rounded path.
+    the arc, 0 on the straights. Arc length s is measured along the rounded path. With
+    ``keep_right_m`` the path is moved to starboard away from the berths (see the code).
     """
 
-    def __init__(self, waypoints: np.ndarray, radius_m: float) -> None:
+    def __init__(self, waypoints: np.ndarray, radius_m: float, keep_right_m: float = 0.0, ramp_m: float = 300.0) -> None:
         w = _merge_collinear(np.asarray(waypoints, float).reshape(-1, 2))
         self.waypoints = w
         pieces: list[tuple[str, tuple]] = []
@@ -115,13 +123,46 @@ class RoundedPath:
                 kap.append(np.full(k, sign / R))
         self.xy = np.vstack(pts)
         self.curvature = np.concatenate(kap)
+        self._arc_length()
+        if keep_right_m > 0.0 and self.length > 0.0:
+            # keep to starboard (COLREG rule 9, narrow channels): shift the path to the right
+            # by d(s) = d_r sin²(π/2 · min(1, (δ(s) − 45 m)⁺/L_r)), L_r = ramp_m, δ the distance
+            # to the nearer berth, zero at both berths, then averaged over ±20 samples, so that
+            # two vessels meeting head-on on one lane pass 2 d_r apart
+            dist = np.minimum(self.s, self.length - self.s)
+            # ... and zero around right turns tighter than 2 d_r (the shift is to their inside)
+            tight = self.s[(self.curvature < 0) & (np.abs(self.curvature) > 0.5 / keep_right_m)]
+            if tight.size:
+                j = np.clip(np.searchsorted(tight, self.s), 1, tight.size - 1) if tight.size > 1 else np.zeros(len(self.s), int)
+                near = np.abs(self.s - tight[j])
+                if tight.size > 1:
+                    near = np.minimum(near, np.abs(self.s - tight[j - 1]))
+                dist = np.minimum(dist, np.maximum(near - 20.0, 0.0))
+            # (zero within 45 m of a berth, so that the ±20-sample average below is zero there too)
+            ramp = np.clip((dist - 45.0) / max(ramp_m, 1e-9), 0.0, 1.0)
+            off = keep_right_m * np.sin(0.5 * np.pi * ramp) ** 2
+            win = np.ones(41) / 41.0  # ±40 m moving average: no kink where a ramp starts
+            off = np.convolve(np.pad(off, 20, mode="edge"), win, mode="valid")
+            right = np.column_stack([np.sin(self.heading), -np.cos(self.heading)])
+            self.xy = self.xy + off[:, None] * right
+            self._arc_length()
+            # curvature of the shifted path dψ/ds, smoothed over ±5 samples
+            k = np.gradient(self.heading, self.s)
+            w = np.ones(11) / 11.0
+            self.curvature = np.convolve(np.pad(k, 5, mode="edge"), w, mode="valid")
+
+    def _arc_length(self) -> None:
         dd = np.diff(self.xy, axis=0)
         step = np.hypot(dd[:, 0], dd[:, 1])
+        keep = np.concatenate([[True], step > 1e-9])
+        if not np.all(keep):
+            self.xy, self.curvature = self.xy[keep], self.curvature[keep]
+            dd = np.diff(self.xy, axis=0)
+            step = np.hypot(dd[:, 0], dd[:, 1])
         self.s = np.concatenate([[0.0], np.cumsum(step)])
         self.length = float(self.s[-1])
         hd = np.arctan2(dd[:, 1], dd[:, 0])
-        self.heading = np.concatenate([hd[:1], hd])  # heading of the piece ending at sample j
-        self.heading = np.unwrap(self.heading)
+        self.heading = np.unwrap(np.concatenate([hd[:1], hd]))  # heading of the piece ending at sample j
 
     def project(self, p: np.ndarray, s_lo: float, s_hi: float) -> float:
         """Arc length of the nearest sample to ``p`` with s in [s_lo, s_hi] (a window keeps the
@@ -166,8 +207,9 @@ class LegPlanner(TrackingPlanner):
 
     def __init__(self, vessel_id, params, limits: Limits, env, sampling_time_s, horizon, waypoints, departure_s,
                  arrival_s, arrival_tolerance_m, weights: TrackingWeights, *, speed_cap_mps: float,
-                 brake_mps2: float, accel_mps2: float, turn_rate_radps: float, corner_radius_m: float,
-                 u_low_mps: float = 0.05, speed_box_fraction: float = 0.98, final_speed_mps: float = 0.3) -> None:
+                 brake_mps2: float, accel_mps2: float, turn_rate_radps: float, corner_radius_m: float, keep_right_m: float = 0.0,
+                 u_low_mps: float = 0.05, speed_box_fraction: float = 0.98, final_speed_mps: float = 0.3,
+                 sway_margin: float = 0.97) -> None:
         f = speed_box_fraction
         lo, hi = float(u_low_mps), f * float(limits.nu_max[0])
         # (3.3) planned as mid ± f·half of the box: choose the surge range so that the planned
@@ -175,6 +217,8 @@ class LegPlanner(TrackingPlanner):
         mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) / f
         nu_min, nu_max = limits.nu_min.copy(), limits.nu_max.copy()
         nu_min[0], nu_max[0] = mid - half, mid + half  # surge is ν component 0
+        # sway: plan a further 3 % inside (the crabbing sway of a fast turn overshot by ~1 %)
+        nu_min[1], nu_max[1] = sway_margin * nu_min[1], sway_margin * nu_max[1]
         planned = Limits(nu_min, nu_max, limits.tau_min.copy(), limits.tau_max.copy())
         super().__init__(vessel_id, params, planned, env, sampling_time_s, horizon, waypoints, departure_s,
                          arrival_s, arrival_tolerance_m, weights, speed_cap_mps=speed_cap_mps,
@@ -183,7 +227,7 @@ class LegPlanner(TrackingPlanner):
         self.u_max = float(limits.nu_max[0])  # weight scaling as in the ch. 5 planner
         self.accel = float(accel_mps2)
         self.turn_rate = float(turn_rate_radps)
-        self.path = RoundedPath(waypoints, corner_radius_m)
+        self.path = RoundedPath(waypoints, corner_radius_m, keep_right_m)
         self.v_final = float(final_speed_mps)
         # admissible speed along the path: curvature bound, then backward braking pass
         kap = np.abs(self.path.curvature)
@@ -264,6 +308,7 @@ class LegPlanner(TrackingPlanner):
             u_ref[i] = vi
             v_prev = vi
         pts, hdg = self.path.at(s)
+        self.last_u_ref = float(u_ref[0])
         return pts, hdg, u_ref
 
     # ----- seed safeguard -----
@@ -383,7 +428,8 @@ class FleetLegFollower(FleetController):
 
     def __init__(self, scenario, variant: str = "fast", brake_mps2: float | None = None,
                  accel_mps2: float | None = None, turn_rate_fraction: float = 0.9,
-                 corner_radius_m: float = 150.0, weights: TrackingWeights | None = None) -> None:
+                 corner_radius_m: float = 150.0, keep_right_m: float | None = None,
+                 final_speed_mps: float = 0.3, weights: TrackingWeights | None = None) -> None:
         super().__init__(None, variant)
         self.name = f"{self.name}-legs"
         self._scenario = scenario
@@ -397,7 +443,10 @@ class FleetLegFollower(FleetController):
         self.accel_mps2 = float(accel_mps2) if accel_mps2 is not None else 0.75 * a_max
         self.turn_rate = turn_rate_fraction * float(vt.limits.nu_max[2])
         self.corner_radius_m = float(corner_radius_m)
+        # starboard offset of the lanes: 0.6 D_s each, head-on pairs pass 1.2 D_s apart
+        self.keep_right_m = 0.6 * float(scenario.fleet.safety_distance_m) if keep_right_m is None else float(keep_right_m)
         self._weights = weights
+        self.final_speed_mps = float(final_speed_mps)
 
     def _problem(self, scenario) -> FleetProblem:
         """The fleet problem with every vessel at its start on a stub route (legs come later)."""
@@ -423,6 +472,7 @@ class FleetLegFollower(FleetController):
             np.asarray(waypoints, float), departure_s, arrival_s, pb.arrival_tolerance_m, pb.weights,
             speed_cap_mps=0.97 * float(pb.limits.nu_max[0]), brake_mps2=self.brake_mps2,
             accel_mps2=self.accel_mps2, turn_rate_radps=self.turn_rate, corner_radius_m=self.corner_radius_m,
+            keep_right_m=self.keep_right_m, final_speed_mps=self.final_speed_mps,
         )  # fmt: skip
 
     def assign_leg(self, vessel: str, leg: Leg | None) -> None:
@@ -467,7 +517,10 @@ class FleetLegFollower(FleetController):
         for vid in self.ids:
             pl = self.planners[vid]
             if vid not in self.held and isinstance(pl, LegPlanner):
-                out.log.setdefault(vid, {})["cruise_ref_mps"] = float(pl.last_cruise_mps)
+                row = out.log.setdefault(vid, {})
+                row["cruise_ref_mps"] = float(pl.last_cruise_mps)
+                row["u_ref_mpc_mps"] = float(getattr(pl, "last_u_ref", math.nan))
+                row["path_s_m"] = float(pl._s_prev)
         return out
 
 
