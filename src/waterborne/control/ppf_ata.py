@@ -72,6 +72,11 @@ class PPFATASettings:
     max_nodes: int = 120
     max_obstacle_slots: int = 4
     trust_radius_m: float | None = None
+    #: Linearisation margins: the plant (nonlinear) deviates from the linear prediction by
+    #: millimetres to centimetres per step, so the QP keeps ν this fraction of each box's
+    #: width inside its limits and obstacles this far beyond their d_s-enlarged outline.
+    nu_margin_frac: float = 0.005
+    obstacle_buffer_m: float = 0.25
 
     @classmethod
     def from_dict(cls, raw: dict[str, Any] | None, source: str = "scenario") -> "PPFATASettings":
@@ -237,14 +242,17 @@ class PPFATAVessel:
         self.planner = ArrivalPlanner(self.ts, self.u_max, self.s_tf, N, max(N, N_max), self.Np, scenario.scale, st.upper)
         self.linearizer = Linearizer(vt.params, scenario.environment, self.ts, self.Np)
         self.d_s = corner_margin(self.u_max, self.ts) if st.corner_margin else 0.0
-        self.obstacles = [o.inflated(self.d_s) if self.d_s > 0 else o for o in scenario.obstacles]
+        grow = self.d_s + st.obstacle_buffer_m
+        self.obstacles = [o.inflated(grow) if grow > 0 else o for o in scenario.obstacles]
+        width = vt.limits.nu_max - vt.limits.nu_min
+        nu_lo = vt.limits.nu_min + st.nu_margin_frac * width
+        nu_hi = vt.limits.nu_max - st.nu_margin_frac * width
         self.n_slots = min(len(self.obstacles), st.max_obstacle_slots)
         self.trust_radius = st.trust_radius_m if st.trust_radius_m is not None else self.u_max * self.ts
 
         def layout(slots: int) -> QPLayout:
-            return QPLayout(self.Np, self.ts, scenario.scale, vt.params.mass_matrix, vt.limits.nu_min,
-                            vt.limits.nu_max, vt.limits.tau_min, vt.limits.tau_max, self.u_max, st.mpc, slots,
-                            self.trust_radius)
+            return QPLayout(self.Np, self.ts, scenario.scale, vt.params.mass_matrix, nu_lo, nu_hi,
+                            vt.limits.tau_min, vt.limits.tau_max, self.u_max, st.mpc, slots, self.trust_radius)
 
         # the obstacle-free layout solves every root; the one with obstacle rows only the B&B nodes
         self.layout = layout(0)
