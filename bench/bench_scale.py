@@ -130,7 +130,7 @@ def write_scenarios(sizes) -> list[Path]:
     return out
 
 
-def run_one(n: int, variant: str) -> dict:
+def run_one(n: int, variant: str, duration_s: float | None = None) -> dict:
     """One closed-loop run of scale_N under ``variant``; the figures of the table."""
     from waterborne.control.fleet import make_controller
     from waterborne.scenario import load_scenario
@@ -140,7 +140,7 @@ def run_one(n: int, variant: str) -> dict:
     scn = load_scenario(ROOT / "scenarios" / f"scale_{n}.toml")
     ctrl = make_controller(scn, variant)
     t0 = time.perf_counter()
-    res = simulate(scn, ctrl)
+    res = simulate(scn, ctrl, duration_s=duration_s)
     wall = time.perf_counter() - t0
     ctrl.close()
     res.controller = variant
@@ -172,6 +172,8 @@ def run_one(n: int, variant: str) -> dict:
         arrived=int(np.isfinite(delays).sum()),
         recoveries=int(m["recoveries"]),
         run_wall_s=wall,
+        simulated_s=float(res.steps * res.sampling_time_s),
+        truncated=duration_s is not None,
     )
 
 
@@ -216,6 +218,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", nargs="+", default=["central", "admm", "fast"])
     ap.add_argument("--write-scenarios", action="store_true")
     ap.add_argument("--json", default=str(ROOT / "docs" / "figures" / "fleet_scale.json"))
+    ap.add_argument("--duration", type=float, default=None, help="simulate only this long (s): a partial run")
     ap.add_argument("--from-json", nargs="+", help="build table and figure from rows saved by earlier runs")
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args(argv)
@@ -235,7 +238,7 @@ def main(argv=None) -> int:
         rows.sort(key=lambda r: (r["n"], ["central", "admm", "fast"].index(r["variant"])))
     for n in [] if args.from_json else args.sizes:
         for v in args.variants:
-            r = run_one(n, v)
+            r = run_one(n, v, args.duration)
             rows.append(r)
             print(json.dumps(r), flush=True)
     jp = Path(args.json)
@@ -251,8 +254,9 @@ def main(argv=None) -> int:
         lines.append(
             f"| {r['n']} | {r['variant']} | {r['coupled_steps']} | {r['largest']} | {r['it_median']:.0f} / {r['it_max']} | "
             f"{r['thesis_ms_median']:.1f} / {r['thesis_ms_max']:.1f} | {r['wall_ms_median']:.1f} / {r['wall_ms_max']:.1f} | "
-            f"{r['step_ms_median']:.0f} | {r['min_dist']:.1f} | {r['delay_median']:.0f} / {r['delay_max']:.0f} | "
-            f"{r['arrived']}/{r['n']} | {r['recoveries']} |"
+            f"{r['step_ms_median']:.0f} | {r['min_dist']:.1f} | "
+            + (f"(first {r.get('simulated_s', 0):.0f} s only) | " if r.get("truncated") else f"{r['delay_median']:.0f} / {r['delay_max']:.0f} | ")
+            + f"{r['arrived']}/{r['n']} | {r['recoveries']} |"
         )
     lines += ["", f"D_s = 100 m, alpha = 50 m, planning margin 3 m; preferred arrival 2R/{SPEED_NOMINAL} m/s. "
               f"Figure: `{fig.relative_to(ROOT)}`."]
