@@ -1,17 +1,17 @@
 """The ch. 7 ITT closed loop with the fast-ADMM fleet MPC as leg follower (ch. 7.4.2)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from waterborne.control.fleet_legs import FleetLegFollower, LegPlanner, RoundedPath, StationKeeper
+from waterborne.control.fleet_legs import LegPlanner, RoundedPath, StationKeeper
+from waterborne.control.fleet_local import TrackingWeights
 from waterborne.scenario import load_scenario
 from waterborne.schedule import ITTInstance, solve_milp
 from waterborne.sim.itt import itt_metrics, request_table, run_itt
 from waterborne.vessel import Integrator
-
-from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CH7 = ROOT / "scenarios" / "ch7_itt.toml"
@@ -41,7 +41,7 @@ def test_leg_planner_paces_to_the_arrival(scn):
     route = scn.route_between("1", "5")
     kw = dict(speed_cap_mps=6.79, brake_mps2=0.14, accel_mps2=0.17, turn_rate_radps=0.056, corner_radius_m=150.0)
     pl = LegPlanner("V1", vt.params, vt.limits, scn.environment, scn.sampling_time_s, 20, route.waypoints, 0.0,
-                    600.0, 10.0, __import__("waterborne.control.fleet_local", fromlist=["x"]).TrackingWeights(), **kw)
+                    600.0, 10.0, TrackingWeights(), **kw)
     v600 = pl.cruise_speed(0.0, 0.0, 0.0)
     assert pl.time_to_go(0.0, 0.0, v600) == pytest.approx(600.0, rel=1e-3)
     pl.arrival_s = 900.0
