@@ -112,8 +112,8 @@ def outside_overshoots(scn, rows) -> list[float]:
     return out
 
 
-@pytest.mark.xfail(strict=True, reason="measured: outside overshoot 1.35 m at waypoint 1 of ch4_route exceeds the "
-                   "run's mean cross-track error 0.73 m (docs/ppf_ata.md); the predictive switch cuts corners instead")
+@pytest.mark.xfail(strict=True, reason="measured: outside overshoot 1.3 m at waypoint 1 of ch4_route exceeds the "
+                   "run's mean cross-track error 0.7 m (docs/ppf_ata.md); the predictive switch cuts corners instead")
 def test_no_overshoot_larger_than_the_mean_cross_track_error():
     """The issue's criterion read literally: outside overshoot at every switch ≤ the run's mean |cross-track|."""
     scn, res, m = run("ch4_route")
