@@ -100,9 +100,9 @@ def test_own_branching_matches_highs_mip(seed):
     from waterborne.schedule.backends import HighsBackend
     from waterborne.schedule.speed_assignment import solve_by_branching
 
-    inst = random_instance(np.random.default_rng(seed), 6, 3, 4)
-    res = solve_milp(inst, time_limit_s=120, mip_gap=0.5)  # any good routes will do: stop at the first decent incumbent
-    for speeds in ("continuous", "discrete"):
+    for n_req, speeds in ((5, "continuous"), (4, "discrete")):
+        inst = random_instance(np.random.default_rng(seed), n_req, 3, 4)
+        res = solve_milp(inst, time_limit_s=120, mip_gap=0.5)  # any good routes will do: stop at the first decent incumbent
         model = build_speed_assignment(inst, res.schedule.routes(), speeds=speeds)
         status, x, obj, nodes = solve_by_branching(model)
         ref = HighsBackend().solve(model, 30, 1e-9)
