@@ -187,6 +187,39 @@ def _gap(obj: float | None, bound: float | None) -> float | None:
     return abs(obj - bound) / max(abs(obj), 1e-9)
 
 
+_HIGHS_BANNER_SHOWN = False
+
+
+def new_highs():
+    """A silent ``highspy.Highs`` instance.
+
+    HiGHS prints its start-up banner on the C-level stdout when the first instance of a
+    process is made, before any option can be set; that first construction happens with
+    file descriptor 1 pointed at /dev/null, so CLI output stays clean.
+    """
+    import highspy
+
+    global _HIGHS_BANNER_SHOWN
+    if _HIGHS_BANNER_SHOWN:
+        h = highspy.Highs()
+    else:
+        import os
+        import sys
+
+        sys.stdout.flush()
+        saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 1)
+            h = highspy.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(devnull)
+        _HIGHS_BANNER_SHOWN = True
+    h.setOptionValue("output_flag", False)
+    return h
+
+
 class HighsBackend:
     """HiGHS through highspy: the model is passed as one column-wise sparse matrix."""
 
@@ -207,8 +240,7 @@ class HighsBackend:
         import highspy
 
         t0 = time.perf_counter()
-        h = highspy.Highs()
-        h.setOptionValue("output_flag", False)
+        h = new_highs()
         if self.threads:
             h.setOptionValue("threads", int(self.threads))
         if time_limit_s is not None:

@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from waterborne.errors import WaterborneError
-from waterborne.schedule.backends import HighsBackend, ModelBuilder
+from waterborne.schedule.backends import HighsBackend, ModelBuilder, new_highs
 from waterborne.schedule.instance import START, ITTInstance
 from waterborne.schedule.result import Schedule, ScheduleResult, VesselSchedule, Visit, schedule_cost
 
@@ -330,8 +330,7 @@ def solve_by_branching(
     """
     import highspy
 
-    h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
+    h = new_highs()
     lp = highspy.HighsLp()
     inf = highspy.kHighsInf
     lp.num_col_ = model.n_cols
