@@ -54,7 +54,7 @@ def main() -> None:
         "",
         f"Closed loop: {sim_s:.0f} simulated s, real-time factor {sim_s / tim['closed_loop']:.0f} (goal >= 10); "
         f"non-performance closed {100 * rows[0][1]['non_performance_rate']:.2f} %, open "
-        f"{100 * rows[0][1]['open_loop']['non_performance_rate']:.2f} %. Leg follower: LOS.",
+        f"{100 * rows[0][1]['open_loop']['non_performance_rate']:.2f} %. Leg follower: {rows[0][1]['leg_follower']}.",
     ]
     print("\n".join(lines))
     if not a.no_append:

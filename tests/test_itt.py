@@ -91,7 +91,7 @@ def test_sailing_vessels_keep_the_safety_distance(runs):
 def test_run_job_writes_the_report(tmp_path, runs):
     """`waterborne run` writes results, metrics with the run keys, figures and report.html."""
     scn = runs[0]
-    metrics = run_job(scn, tmp_path, progress=False, log=lambda s: None)
+    metrics = run_job(scn, tmp_path, progress=False, controller="los", log=lambda s: None)
     assert 0.0 <= metrics["non_performance_rate"] <= 1.0
     html = (tmp_path / "report.html").read_text()
     assert "data:image/png;base64," in html and "non-performance" in html

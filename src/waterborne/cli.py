@@ -46,6 +46,8 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="the main job: schedule, closed-loop simulation, open-loop comparison, report.html")
     r.add_argument("scenario", nargs="?", default=None, help="scenario TOML file (default: the embedded ch. 7 port scenario)")
     r.add_argument("--out", default="out/run", help="report folder (default: out/run)")
+    r.add_argument("--controller", default="dppf-ata-fast",
+                   help="leg follower: dppf-ata-fast (default: fast-ADMM fleet MPC, collision-free), central, los")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
 
     d = sub.add_parser("pdptw", help="solve a Li & Lim PDPTW instance; last line is a JSON summary")

@@ -452,7 +452,7 @@ def itt_metrics(out: ITTOutcome) -> dict:
     return base
 
 
-def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: str = "los",
+def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: str = "dppf-ata-fast",
             time_limit_s: float | None = None, log: Callable[[str], None] = print) -> dict:
     """The main job: schedule once, run the closed and the open loop, write the report folder.
 
@@ -494,6 +494,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     ctrl_s = sum(closed.sim.step_times_ms) / 1e3 - speed_s
     metrics = dict(m_closed)
     metrics.update({
+        "leg_follower": controller,
         "scheduling": {"status": initial.status, "objective": initial.objective, "solve_time_s": t_sched,
                        "mip_gap": initial.mip_gap, "vessels_used": initial.schedule.vessels_used,
                        "validator_ok": not violations, "violations": violations},
@@ -540,6 +541,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
          "open loop": _fmt_m(m_open["min_pairwise_distance_m"]), "thesis": f"≥ D_s"},
         {"figure": "wall time / real-time factor", "closed loop": f"{timings['closed']:.1f} s / {metrics['real_time_factor_closed']:.0f}",
          "open loop": f"{timings['open']:.1f} s", "thesis": "–"},
+        {"figure": "leg follower", "closed loop": controller, "open loop": controller, "thesis": "fast ADMM (ch. 5)"},
     ]
     sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
     rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
@@ -568,7 +570,7 @@ def run_cli(args) -> int:
         _, metrics = run_simulation(scn, "los", out_dir=args.out, progress=not args.quiet)
         print(f"outputs in {Path(args.out).resolve()}")
         return 0
-    metrics = run_job(scn, args.out, progress=not args.quiet)
+    metrics = run_job(scn, args.out, progress=not args.quiet, controller=getattr(args, "controller", "dppf-ata-fast"))
     print(f"non-performance: closed loop {100 * metrics['non_performance_rate']:.2f} %, "
           f"open loop {100 * metrics['open_loop']['non_performance_rate']:.2f} % (thesis: 0 % vs 41.67 %)")
     print(f"total {metrics['timing_s']['total']:.1f} s wall; report: {(Path(args.out) / 'report.html').resolve()}")
