@@ -190,6 +190,28 @@ def _gap(obj: float | None, bound: float | None) -> float | None:
 _HIGHS_BANNER_SHOWN = False
 
 
+def highs_lp(model: "MilpModel"):
+    """The model's matrices as a ``highspy.HighsLp`` (column-wise; integrality not set)."""
+    import highspy
+
+    lp = highspy.HighsLp()
+    inf = highspy.kHighsInf
+    lp.num_col_ = model.n_cols
+    lp.num_row_ = model.n_rows
+    lp.col_cost_ = model.c
+    lp.col_lower_ = np.where(np.isfinite(model.col_lo), model.col_lo, -inf)
+    lp.col_upper_ = np.where(np.isfinite(model.col_hi), model.col_hi, inf)
+    lp.row_lower_ = np.where(np.isfinite(model.row_lo), model.row_lo, -inf)
+    lp.row_upper_ = np.where(np.isfinite(model.row_hi), model.row_hi, inf)
+    lp.offset_ = float(model.offset)
+    Ac = model.A.tocsc()
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = Ac.indptr.astype(np.int32)
+    lp.a_matrix_.index_ = Ac.indices.astype(np.int32)
+    lp.a_matrix_.value_ = Ac.data.astype(float)
+    return lp
+
+
 def new_highs():
     """A silent ``highspy.Highs`` instance.
 
@@ -250,21 +272,7 @@ class HighsBackend:
             h.setOptionValue("mip_abs_gap", 0.0)
         for k, v in self.options.items():
             h.setOptionValue(k, v)
-        lp = highspy.HighsLp()
-        lp.num_col_ = model.n_cols
-        lp.num_row_ = model.n_rows
-        inf = highspy.kHighsInf
-        lp.col_cost_ = model.c
-        lp.col_lower_ = np.where(np.isfinite(model.col_lo), model.col_lo, -inf)
-        lp.col_upper_ = np.where(np.isfinite(model.col_hi), model.col_hi, inf)
-        lp.row_lower_ = np.where(np.isfinite(model.row_lo), model.row_lo, -inf)
-        lp.row_upper_ = np.where(np.isfinite(model.row_hi), model.row_hi, inf)
-        lp.offset_ = float(model.offset)
-        Ac = model.A.tocsc()
-        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = Ac.indptr.astype(np.int32)
-        lp.a_matrix_.index_ = Ac.indices.astype(np.int32)
-        lp.a_matrix_.value_ = Ac.data.astype(float)
+        lp = highs_lp(model)
         mip = model.n_integer > 0
         if mip:
             lp.integrality_ = [

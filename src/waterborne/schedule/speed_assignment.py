@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from waterborne.errors import WaterborneError
-from waterborne.schedule.backends import HighsBackend, ModelBuilder, new_highs
+from waterborne.schedule.backends import HighsBackend, ModelBuilder, highs_lp, new_highs
 from waterborne.schedule.instance import START, ITTInstance
 from waterborne.schedule.result import Schedule, ScheduleResult, VesselSchedule, Visit, schedule_cost
 
@@ -331,21 +331,7 @@ def solve_by_branching(
     import highspy
 
     h = new_highs()
-    lp = highspy.HighsLp()
-    inf = highspy.kHighsInf
-    lp.num_col_ = model.n_cols
-    lp.num_row_ = model.n_rows
-    lp.col_cost_ = model.c
-    lp.col_lower_ = np.where(np.isfinite(model.col_lo), model.col_lo, -inf)
-    lp.col_upper_ = np.where(np.isfinite(model.col_hi), model.col_hi, inf)
-    lp.row_lower_ = np.where(np.isfinite(model.row_lo), model.row_lo, -inf)
-    lp.row_upper_ = np.where(np.isfinite(model.row_hi), model.row_hi, inf)
-    lp.offset_ = float(model.offset)
-    Ac = model.A.tocsc()
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_ = Ac.indptr.astype(np.int32)
-    lp.a_matrix_.index_ = Ac.indices.astype(np.int32)
-    lp.a_matrix_.value_ = Ac.data.astype(float)
+    lp = highs_lp(model)
     h.passModel(lp)
     ints = np.flatnonzero(model.integrality).astype(np.int32)
     lo0, hi0 = model.col_lo[ints].copy(), model.col_hi[ints].copy()
