@@ -87,7 +87,6 @@ class RoundedPath:
     def __init__(self, waypoints: np.ndarray, radius_m: float, keep_right_m: float = 0.0, ramp_m: float = 300.0) -> None:
         w = _merge_collinear(np.asarray(waypoints, float).reshape(-1, 2))
         self.waypoints = w
-        pieces: list[tuple[str, tuple]] = []
         d = np.diff(w, axis=0)
         seg = np.hypot(d[:, 0], d[:, 1])
         dirs = d / seg[:, None]

@@ -22,20 +22,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from waterborne.io import atomic_write_text  # noqa: E402
+from waterborne.report import save_figure  # noqa: E402
 
 
 def _colour(k: int):
     return plt.get_cmap("tab10")(k % 10)
-
-
-def _save(fig, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
 
 
 def _draw_port(ax, scn) -> None:
@@ -61,7 +52,7 @@ def plot_fleet_map(out, path) -> Path:
         ax.plot(rows["x_m"], rows["y_m"], "-", color=_colour(k), lw=1.2, label=f"vessel {vid}")
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"{scn.name}: fleet tracks ({out.mode} loop)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_fleet_states(out, path) -> Path:
@@ -84,7 +75,7 @@ def plot_fleet_states(out, path) -> Path:
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(f"velocities and forces against their limits ({out.mode} loop)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_cargo(out, path) -> Path:
@@ -99,7 +90,7 @@ def plot_cargo(out, path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"cargo on board ({out.mode} loop)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_actual_berths(out, path, title: str | None = None) -> Path:
@@ -118,7 +109,7 @@ def plot_actual_berths(out, path, title: str | None = None) -> Path:
     ax.grid(True, axis="x", alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     ax.set_title(title or f"actual berth occupation ({out.mode} loop)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_request_execution(outcomes: dict, path) -> Path:
@@ -144,7 +135,7 @@ def plot_request_execution(outcomes: dict, path) -> Path:
         tot = sum(r["volume_teu"] for r in rows)
         ax.set_title(f"{mode} loop: non-performance {100 * m / tot:.2f} %")
         ax.legend(fontsize=7, loc="lower right")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 _REPLAY_JS = """

@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -25,18 +24,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-from waterborne.io import atomic_write_bytes  # noqa: E402
+from waterborne.report import save_figure  # noqa: E402
 from waterborne.report.trajectory import hull_outline  # noqa: E402
 
 #: Cybership II beam/length (0.296 m / 1.255 m), for the hull outlines.
 BEAM_RATIO = 0.296 / 1.255
-
-
-def _save(fig, path: Path) -> Path:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return atomic_write_bytes(path, buf.getvalue())
 
 
 def _limits_of(scn):
@@ -112,7 +104,7 @@ def plot_ppf_ata(result, out_dir: str | Path) -> list[Path]:
             _track(zx, scn, rows, route, d_s, length, ts, ts, window=(c[0] - half, c[0] + half, c[1] - half, c[1] + half))
             zx.set_title(name, fontsize=8)
             zx.tick_params(labelsize=6)
-        paths.append(_save(fig, out / f"ppf_ata_track{suffix}.png"))
+        paths.append(save_figure(fig, out / f"ppf_ata_track{suffix}.png"))
 
         # errors
         fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
@@ -124,7 +116,7 @@ def plot_ppf_ata(result, out_dir: str | Path) -> list[Path]:
         for a in axs:
             a.grid(True, alpha=0.3)
         axs[0].set_title(f"cross-track (mean |y| {np.mean(np.abs(rows['cross_track_m'])):.2f} m) and heading errors")
-        paths.append(_save(fig, out / f"ppf_ata_errors{suffix}.png"))
+        paths.append(save_figure(fig, out / f"ppf_ata_errors{suffix}.png"))
 
         # along-track errors of both levels
         fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
@@ -136,7 +128,7 @@ def plot_ppf_ata(result, out_dir: str | Path) -> list[Path]:
         axs[1].set_xlabel("t [s]")
         for a in axs:
             a.grid(True, alpha=0.3)
-        paths.append(_save(fig, out / f"ppf_ata_along{suffix}.png"))
+        paths.append(save_figure(fig, out / f"ppf_ata_along{suffix}.png"))
 
         # ν against limits, and ψ
         fig, axs = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
@@ -155,7 +147,7 @@ def plot_ppf_ata(result, out_dir: str | Path) -> list[Path]:
         axs[3].grid(True, alpha=0.3)
         axs[3].set_xlabel("t [s]")
         axs[0].set_title("velocities against their limits (dashed) and heading")
-        paths.append(_save(fig, out / f"ppf_ata_nu{suffix}.png"))
+        paths.append(save_figure(fig, out / f"ppf_ata_nu{suffix}.png"))
 
         # τ against limits
         fig, axs = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
@@ -167,7 +159,7 @@ def plot_ppf_ata(result, out_dir: str | Path) -> list[Path]:
             a.grid(True, alpha=0.3)
         axs[-1].set_xlabel("t [s]")
         axs[0].set_title("forces and moment against their limits (dashed)")
-        paths.append(_save(fig, out / f"ppf_ata_tau{suffix}.png"))
+        paths.append(save_figure(fig, out / f"ppf_ata_tau{suffix}.png"))
 
         # energy Σ ½ νᵀ M ν over the steps (the thesis's figure)
         nu = np.column_stack([rows["u_mps"], rows["v_mps"], rows["r_radps"]])
@@ -178,7 +170,7 @@ def plot_ppf_ata(result, out_dir: str | Path) -> list[Path]:
         ax.set_ylabel("Σ ½ νᵀMν [kJ]")
         ax.set_title(f"cumulative kinetic-energy figure (total {np.sum(ke):.3g} kJ)")
         ax.grid(True, alpha=0.3)
-        paths.append(_save(fig, out / f"ppf_ata_energy{suffix}.png"))
+        paths.append(save_figure(fig, out / f"ppf_ata_energy{suffix}.png"))
 
         # planned arrival per step
         fig, ax = plt.subplots(figsize=(9, 4))
@@ -192,5 +184,5 @@ def plot_ppf_ata(result, out_dir: str | Path) -> list[Path]:
         ax.legend(fontsize=8)
         ax.grid(True, alpha=0.3)
         ax.set_title("arrival time calculated by the higher level at each step")
-        paths.append(_save(fig, out / f"ppf_ata_arrival{suffix}.png"))
+        paths.append(save_figure(fig, out / f"ppf_ata_arrival{suffix}.png"))
     return paths

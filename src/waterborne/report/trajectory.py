@@ -12,6 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
+from waterborne.report import save_figure  # noqa: E402
+
 
 def hull_outline(x: float, y: float, psi: float, length: float, beam: float | None = None) -> np.ndarray:
     """A pointed-bow hull polygon (5 corners) at pose (x, y, ψ)."""
@@ -52,10 +54,4 @@ def plot_trajectories(result, path: str | Path, title: str | None = None, hull_e
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title or f"{scn.name}: {result.controller}")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path, dpi=120)

@@ -45,14 +45,13 @@ from __future__ import annotations
 import logging
 import math
 import time
-from typing import Any
 
 import numpy as np
 
 from waterborne.errors import WaterborneError
 from waterborne.schedule.backends import MilpBackend, MilpModel, ModelBuilder, get_backend
 from waterborne.schedule.bounds import node_bounds, shortest_paths
-from waterborne.schedule.instance import DELIVERY, PICKUP, START, ITTInstance
+from waterborne.schedule.instance import DELIVERY, PICKUP, ITTInstance
 from waterborne.schedule.result import Schedule, ScheduleResult, VesselSchedule, Visit, schedule_cost
 
 log = logging.getLogger(__name__)

@@ -538,7 +538,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         {"figure": "max load", "closed loop": f"{m_closed['max_load_teu']:.0f} TEU", "open loop": f"{m_open['max_load_teu']:.0f} TEU",
          "thesis": "≤ 4 TEU"},
         {"figure": "min distance between sailing vessels", "closed loop": _fmt_m(m_closed["min_pairwise_distance_m"]),
-         "open loop": _fmt_m(m_open["min_pairwise_distance_m"]), "thesis": f"≥ D_s"},
+         "open loop": _fmt_m(m_open["min_pairwise_distance_m"]), "thesis": "≥ D_s"},
         {"figure": "wall time / real-time factor", "closed loop": f"{timings['closed']:.1f} s / {metrics['real_time_factor_closed']:.0f}",
          "open loop": f"{timings['open']:.1f} s", "thesis": "–"},
         {"figure": "leg follower", "closed loop": controller, "open loop": controller, "thesis": "fast ADMM (ch. 5)"},
