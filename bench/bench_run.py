@@ -43,7 +43,7 @@ def main() -> None:
     sim_s = rows[0][1]["steps"] * rows[0][1]["sampling_time_s"]
     lines = [
         "| part | median wall s |", "| --- | --- |",
-        f"| whole `waterborne run` (CLI, incl. start-up, figures, GIF, report) | {med(cli_walls):.1f} |",
+        f"| whole `waterborne run` (CLI, incl. start-up, figures, report) | {med(cli_walls):.1f} |",
         f"| run_job (schedule + both loops + figures) | {med([r[0] for r in rows]):.1f} |",
         f"| scheduling MILP | {tim['scheduling']:.2f} |",
         f"| closed loop: total | {tim['closed_loop']:.2f} |",
