@@ -184,20 +184,25 @@ def plot(rows: list[dict], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 3, figsize=(14, 4))
-    for variant, mk in (("central", "s-"), ("admm", "o-"), ("fast", "^-")):
-        rr = sorted((r for r in rows if r["variant"] == variant), key=lambda r: r["n"])
-        if not rr:
-            continue
-        n = [r["n"] for r in rr]
-        if variant != "central":
-            ax[0].plot(n, [r["it_median"] for r in rr], mk, label=f"{variant} median")
-            ax[0].plot(n, [r["it_max"] for r in rr], mk, alpha=0.4, label=f"{variant} max")
-        ax[1].plot(n, [r["thesis_ms_median"] for r in rr], mk, label=f"{variant}: thesis timing (median)")
-        ax[1].plot(n, [r["wall_ms_median"] for r in rr], mk, alpha=0.4, label=f"{variant}: wall (median)")
-        ax[2].plot(n, [r["min_dist"] for r in rr], mk, label=f"{variant}: min distance")
+    colors = {"central": "C0", "admm": "C1", "fast": "C2"}
+    for variant, mk in (("central", "s"), ("admm", "o"), ("fast", "^")):
+        col = colors[variant]
+        full = sorted((r for r in rows if r["variant"] == variant and not r.get("truncated")), key=lambda r: r["n"])
+        part = [r for r in rows if r["variant"] == variant and r.get("truncated")]
+        for rr, ls, tag in ((full, "-", ""), (part, "none", " (partial run)")):
+            if not rr:
+                continue
+            n = [r["n"] for r in rr]
+            m = mk if not tag else "x"
+            if variant != "central":
+                ax[0].plot(n, [r["it_median"] for r in rr], m, ls=ls, color=col, label=f"{variant} median{tag}")
+                ax[0].plot(n, [r["it_max"] for r in rr], m, ls=":" if ls == "-" else ls, color=col, alpha=0.5, label=f"{variant} max{tag}")
+            ax[1].plot(n, [r["thesis_ms_median"] for r in rr], m, ls=ls, color=col, label=f"{variant}: thesis timing{tag}")
+            ax[1].plot(n, [r["wall_ms_median"] for r in rr], m, ls=":" if ls == "-" else ls, color=col, alpha=0.5, label=f"{variant}: wall{tag}")
+            ax[2].plot(n, [r["min_dist"] for r in rr], m, ls=ls, color=col, label=f"{variant}{tag}")
     ax[2].axhline(100.0, color="r", ls="--", label="D_s")
     ax[0].set_ylabel("iterations per coupled step")
-    ax[1].set_ylabel("solve time per coupled step [ms]")
+    ax[1].set_ylabel("solve time per coupled step, median [ms]")
     ax[1].set_yscale("log")
     ax[2].set_ylabel("minimum true distance [m]")
     for a in ax:
