@@ -82,7 +82,6 @@ class ITTOutcome:
     berth_log: list[tuple[str, str, float, float]]  # (berth, vessel, start, end)
     speed_times_ms: list[float]
     recoveries: int
-    phases: dict[str, list[str]]  # per vessel, per step
 
 
 class ITTController:
@@ -100,7 +99,6 @@ class ITTController:
         self.berth_log: list[tuple[str, str, float, float]] = []
         self.speed_times_ms: list[float] = []
         self.recoveries = 0
-        self.phases: dict[str, list[str]] = {}
         self.current = initial.schedule
         self.leg_overhead_s = leg_overhead_estimate(scenario, instance) if leg_overhead_s is None else float(leg_overhead_s)
         self._speed_of = self._speeds_by_node(initial.schedule)
@@ -124,7 +122,6 @@ class ITTController:
             if not m.nodes:
                 m.phase = FINISHED
             self.missions[vid] = m
-            self.phases[vid] = []
         self.inner.reset(scenario, vessel_ids)
         for vid, m in self.missions.items():
             self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
@@ -291,7 +288,6 @@ class ITTController:
         self._inner_done = {vid: bool(out.done.get(vid)) and self.missions[vid].phase == SAILING for vid in self.missions}
         out.events = events + out.events
         for vid, m in self.missions.items():
-            self.phases[vid].append(m.phase)
             row = out.log.setdefault(vid, {})
             row["load_teu"] = m.load_teu
             row["mass_kg"] = self.mass(t_s, vid)
@@ -357,7 +353,7 @@ def run_itt(
     res.controller = f"itt-{mode}-{controller}"
     return ITTOutcome(
         mode=mode, sim=res, instance=inst, initial=initial, missions=ctrl.missions, schedules=ctrl.schedules,
-        berth_log=ctrl.berth_log, speed_times_ms=ctrl.speed_times_ms, recoveries=ctrl.recoveries, phases=ctrl.phases,
+        berth_log=ctrl.berth_log, speed_times_ms=ctrl.speed_times_ms, recoveries=ctrl.recoveries,
     )
 
 
