@@ -40,7 +40,8 @@ def test_heuristic_matches_milp_on_tiny_instance():
 def test_planted_instance_berth_intervals_kept():
     """A 40-request, 5-vessel planted port: the schedule is valid, berth intervals included, and no dearer than the plan."""
     inst, plan = planted_port_instance(np.random.default_rng(4), 40, 5)
-    res = solve_heuristic(inst, 12.0)
+    # 30 s, not 12: on a loaded 2-core machine 12 s left the search short of the plan's cost
+    res = solve_heuristic(inst, 30.0)
     assert res.ok, res.message
     assert validate_schedule(inst, res.schedule) == []
     assert res.objective <= schedule_cost(inst, plan)["total"] * 1.001
