@@ -99,11 +99,11 @@ def test_ch7_fast_admm_delivers_safely(scn, fleet_runs, mode):
 
 
 @pytest.mark.slow
-def test_ch7_fast_admm_closed_loop_no_worse_and_fast(scn, fleet_runs):
-    """Closed-loop non-performance is no worse than the open loop and <= the LOS open loop (5/12);
-    the closed loop runs at a real-time factor >= 10."""
+def test_ch7_fast_admm_closed_loop_no_worse(scn, fleet_runs):
+    """Closed-loop non-performance is no worse than the open loop and <= the LOS open loop (5/12).
+
+    (Its speed, real-time factor >= 10, is measured by bench/bench_run.py, not here.)"""
     _, runs = fleet_runs
     (out, closed, wall), (_, opened, _) = runs["closed"], runs["open"]
     assert closed["non_performance_rate"] <= opened["non_performance_rate"] + 1e-12
     assert closed["non_performance_rate"] <= 5.0 / 12.0 + 1e-9
-    assert out.sim.steps * out.sim.sampling_time_s / wall >= 10.0
