@@ -22,18 +22,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from waterborne.report import save_figure  # noqa: E402
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "*", "X")
-
-
-def _save(fig, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
 
 
 def _tracks(result) -> dict[str, dict[str, np.ndarray]]:
@@ -68,7 +59,7 @@ def plot_fleet_trajectories(result, path: str | Path, instants_s: list[float] | 
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     ax.set_title(f"{scn.name}: {result.controller}")
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=120)
 
 
 def plot_fleet_distances(result, path: str | Path, max_pairs: int = 12) -> Path:
@@ -95,7 +86,7 @@ def plot_fleet_distances(result, path: str | Path, max_pairs: int = 12) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, ncol=2, loc="upper right")
     ax.set_title("pairwise distances (plant)")
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=120)
 
 
 def plot_fleet_subgraphs(result, path: str | Path) -> Path:
@@ -119,7 +110,7 @@ def plot_fleet_subgraphs(result, path: str | Path) -> Path:
     ax.set_xlim(t_all.min() if len(t_all) else 0, t_all.max() if len(t_all) else 1)
     ax.set_title("time-varying subgraphs (same colour = coupled in one subgraph; grey = singleton)")
     ax.grid(True, axis="x", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=120)
 
 
 def plot_fleet_iterations(result, path: str | Path) -> Path:
@@ -147,7 +138,7 @@ def plot_fleet_iterations(result, path: str | Path) -> Path:
     for a in (a1, a2):
         a.grid(True, alpha=0.3)
     a1.set_title(f"{result.controller}: iterations and computation time per step")
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=120)
 
 
 def plot_fleet(result, out_dir: str | Path) -> list[Path]:
@@ -186,4 +177,4 @@ def plot_convergence(traces: dict[str, object], central_cost: float, path: str |
         a.legend(fontsize=7)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=120)
