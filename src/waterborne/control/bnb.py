@@ -160,34 +160,11 @@ class QPRelaxation:
         return res
 
     def _clarabel(self, u: np.ndarray) -> RelaxResult:
-        import clarabel
-
-        A, l = self.A, self.l
-        eq = np.isfinite(l) & np.isfinite(u) & (np.abs(u - l) <= 1e-12)
-        up = np.isfinite(u) & ~eq
-        lo = np.isfinite(l) & ~eq
-        Acsr = A.tocsr()
-        blocks = [Acsr[eq], Acsr[up], -Acsr[lo]]
-        b = np.concatenate([u[eq], u[up], -l[lo]])
-        Ac = sp.vstack(blocks, format="csc")
-        cones = []
-        if eq.any():
-            cones.append(clarabel.ZeroConeT(int(eq.sum())))
-        if up.any() or lo.any():
-            cones.append(clarabel.NonnegativeConeT(int(up.sum() + lo.sum())))
-        st = clarabel.DefaultSettings()
-        st.verbose = False
-        st.tol_gap_abs = st.tol_gap_rel = self.tol
-        st.tol_feas = self.tol
-        st.max_iter = 400
-        solver = clarabel.DefaultSolver(self.Pu, self.problem.q, Ac, b, cones, st)
-        sol = solver.solve()
-        status = str(sol.status)
-        if status in ("Solved", "AlmostSolved"):
-            x = np.asarray(sol.x)
-            obj = float(sol.obj_val) + self.problem.const
+        status, x, obj = solve_qp_clarabel(self.Pu, self.problem.q, self.A, self.l, u, self.tol)
+        if status == "optimal":
+            obj += self.problem.const
             return RelaxResult("optimal", obj, x, bound=obj, info={"status": status})
-        if "Infeasible" in status:
+        if status == "infeasible":
             return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"status": status})
         return RelaxResult("failed", math.nan, None, info={"status": status})
 
@@ -206,6 +183,40 @@ class QPRelaxation:
         if "infeasible" in st:
             return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"status": st})
         return RelaxResult("failed", math.nan, None, info={"status": st})
+
+
+def solve_qp_clarabel(
+    Pu: sp.csc_matrix, q: np.ndarray, A: sp.spmatrix, l: np.ndarray, u: np.ndarray, tol: float = 1e-9
+) -> tuple[str, np.ndarray | None, float]:
+    """min ½xᵀPx + qᵀx s.t. l ≤ Ax ≤ u with Clarabel (interior point); ``Pu`` upper-triangular CSC.
+
+    Returns ("optimal" | "infeasible" | Clarabel's status, x, objective without constant).
+    """
+    import clarabel
+
+    eq = np.isfinite(l) & np.isfinite(u) & (np.abs(u - l) <= 1e-12)
+    up = np.isfinite(u) & ~eq
+    lo = np.isfinite(l) & ~eq
+    Acsr = sp.csr_matrix(A)
+    Ac = sp.vstack([Acsr[eq], Acsr[up], -Acsr[lo]], format="csc")
+    b = np.concatenate([u[eq], u[up], -l[lo]])
+    cones = []
+    if eq.any():
+        cones.append(clarabel.ZeroConeT(int(eq.sum())))
+    if up.any() or lo.any():
+        cones.append(clarabel.NonnegativeConeT(int(up.sum() + lo.sum())))
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = st.tol_gap_rel = tol
+    st.tol_feas = tol
+    st.max_iter = 400
+    sol = clarabel.DefaultSolver(Pu, np.asarray(q, float), Ac, b, cones, st).solve()
+    status = str(sol.status)
+    if status in ("Solved", "AlmostSolved"):
+        return "optimal", np.asarray(sol.x), float(sol.obj_val)
+    if "Infeasible" in status:
+        return "infeasible", None, math.inf
+    return status, None, math.nan
 
 
 @dataclass

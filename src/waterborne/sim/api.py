@@ -49,6 +49,7 @@ CONTROLLERS: dict[str, Callable] = {
     "central": _lazy("waterborne.control.fleet", "make_controller", "central"),
     "dppf-ata-admm": _lazy("waterborne.control.fleet", "make_controller", "admm"),
     "dppf-ata-fast": _lazy("waterborne.control.fleet", "make_controller", "fast"),
+    "rdmpc": _lazy("waterborne.control.rdmpc", "make_controller"),
 }
 
 #: Controller name -> extra figure writers (module, function(result, out_dir)).
@@ -57,6 +58,7 @@ FIGURES: dict[str, list[tuple[str, str]]] = {
     "central": [("waterborne.report.fleet", "plot_fleet")],
     "dppf-ata-admm": [("waterborne.report.fleet", "plot_fleet")],
     "dppf-ata-fast": [("waterborne.report.fleet", "plot_fleet")],
+    "rdmpc": [("waterborne.report.fleet", "plot_fleet"), ("waterborne.report.robust", "plot_robust")],
 }
 
 

@@ -1,0 +1,549 @@
+"""Cost-effective robust distributed MPC (RDMPC) of ch. 6: ``waterborne simulate --controller rdmpc``.
+
+Per control step and coupled subgraph G(k) (graph, working set, seeds: the ch. 5 fleet
+controller, :class:`~waterborne.control.fleet.FleetController`, which this subclasses):
+
+1. every vessel linearises along its shifted seed with the disturbance at its mean b̄
+   (ch. 3.2), computes the time-varying LQR gains (6.10)–(6.11) and its tube widths per
+   unit bound z (6.22)–(6.27) (:mod:`waterborne.control.tube`);
+2. the tightened nominal problem (Problem 2, (6.16) with (6.32)–(6.35)) is built with one
+   SOS1 probability set a(k) over the bound grid Z (6.2)–(6.4), shared by the subgraph:
+
+       min Σ_p J_p(Δū_p) + Q_p (1 − a·P)
+       s.t. speed rows   ν_min + w_ν(i) Z·a ≤ ν⁰(i) + Δν̄(i) ≤ ν_max − w_ν(i) Z·a    (6.25)
+            input rows   τ_min + w_τ(i) Z·a ≤ u⁰(i) + Δū(i) ≤ τ_max − w_τ(i) Z·a     (6.26)–(6.27)
+            coupling     C(i)·(r̄_p(i) − r̄_q(i)) − (b_p(i) + b_q(i)) Z·a ≥ D_s       (6.29)–(6.31)
+            Σ a = 1, a ∈ {0, 1}^{n_b}                                                 (6.35)
+
+   The tightening is linear in z = Z·a because the offsets (6.23) are √Σ z‖cΘ(i)‖₁;
+3. the problem is solved exactly by the SOS1 branch & bound of :mod:`waterborne.control.bnb`
+   with, at each node, the relaxation (6.36) solved either centrally (``solver =
+   "central"``, Clarabel) or distributedly by ADMM over the vessels (``solver = "admm"``,
+   the default, Algorithms 6.1–6.3, :mod:`waterborne.control.rdmpc_admm`);
+4. each vessel applies the first nominal input (6.6) — Δx̃(0|k) = 0, so the ancillary
+   feedback K(0)Δx̃(0) is zero (6.9) and the tube enters only through the tightening.
+
+A singleton subgraph solves the same problem for itself (its own SOS1 set). When no
+level is feasible (not even z = 0) the vessel keeps its previous plan (a ``recovery:``
+event, as in ch. 5). Reported per vessel and step: the selected level p and bound z,
+branchings and B&B nodes, the tube half-widths, the coupling buffer.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from waterborne.errors import WaterborneError
+from waterborne.vessel import NU, NX, U
+
+from .admm_types import LocalQP
+from .base import ControlOutput
+from .bnb import MIQP, BnBResult, QPRelaxation, SOS1Set, solve_sos1
+from .fleet import FleetController, FleetProblem, problem_from_scenario
+from .fleet_local import STATE_SCALE, TrackingPlanner
+from .fleet_qp import coupling_rows, edge_directions
+from .tube import BoundGrid, TubeWidths, bound_grid, lqr_gains, tube_widths
+
+
+@dataclass(frozen=True)
+class RobustSettings:
+    """``[controller.rdmpc]`` of a scenario (ch. 6.5 values as defaults).
+
+    ``Q_p`` weighs 1 − p in the cost units of the local tracking cost. ``feedback``: "tv"
+    (the thesis's time-varying LQR) or "dare" (one stationary gain). ``solver``: "admm"
+    (distributed node relaxations) or "central". ``j_frac`` is j'_max of ch. 6.4.2,
+    ``j_max`` the ADMM iteration limit per node, ``eps_abs`` in model-scale metres (as the
+    thesis prints it; converted with the scenario's Froude scale), ``order`` the B&B child
+    explored first. ``w1``, ``w2``, ``w3`` (the thesis's PPF-ATA path-frame weights) are
+    read for completeness; the local cost is the fleet tracking cost of ch. 5
+    (``[controller.fleet_local]``), see docs/robust_mpc.md.
+    """
+
+    horizon: int = 7
+    Q_p: float = 1e7
+    lqr_Q: tuple = (100.0, 20.0, 20.0, 0.0, 0.0, 0.0)
+    lqr_Qf: tuple = (1e4, 1e4, 1e4, 0.0, 0.0, 0.0)
+    lqr_R: tuple = (1.0, 1.0, 1.0)
+    z_step: float = 0.2
+    z_max: float = 3.9
+    big_m: float = 1e4
+    eps_abs: float = 2e-3
+    eps_rel: float = 1e-4
+    feedback: str = "tv"
+    solver: str = "admm"
+    j_frac: int = 20
+    j_max: int = 400
+    rho0: float = 0.1
+    order: str = "right"
+    branch_on: str = "coordinator"
+    w1: tuple = (100.0, 50.0, 10.0)
+    w2: tuple = (1.0, 1.0, 1.0)
+    w3: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.horizon < 2:
+            raise ValueError(f"horizon must be >= 2, got {self.horizon}")
+        if not self.Q_p >= 0:
+            raise ValueError(f"Q_p must be non-negative, got {self.Q_p}")
+        if self.feedback not in ("tv", "dare"):
+            raise ValueError(f"feedback must be 'tv' or 'dare', got {self.feedback!r}")
+        if self.solver not in ("admm", "central"):
+            raise ValueError(f"solver must be 'admm' or 'central', got {self.solver!r}")
+        if self.branch_on not in ("coordinator", "average"):
+            raise ValueError(f"branch_on must be 'coordinator' or 'average', got {self.branch_on!r}")
+        if self.order not in ("left", "right"):
+            raise ValueError(f"order must be 'left' or 'right', got {self.order!r}")
+        for name, n in (("lqr_Q", NX), ("lqr_Qf", NX), ("lqr_R", NU)):
+            v = np.asarray(getattr(self, name), float)
+            if v.shape != (n,) or np.any(v < 0):
+                raise ValueError(f"{name} must be {n} non-negative diagonal entries, got {getattr(self, name)!r}")
+        if np.any(np.asarray(self.lqr_R, float) <= 0):
+            raise ValueError("lqr_R must be positive")
+        if self.j_frac < 1 or self.j_max < self.j_frac:
+            raise ValueError(f"need 1 <= j_frac <= j_max, got {self.j_frac}, {self.j_max}")
+
+
+_TUPLE_KEYS = {"lqr_Q", "lqr_Qf", "lqr_R", "w1", "w2"}
+
+
+def settings_from_scenario(scn) -> RobustSettings:
+    """Read and check ``[controller.rdmpc]``; unknown keys and bad values name the file and key."""
+    src = getattr(scn, "source", None) or scn.name
+    cfg = dict(scn.controller.get("rdmpc", {}) or {})
+    known = {f for f in RobustSettings.__dataclass_fields__}
+    bad = sorted(set(cfg) - known)
+    if bad:
+        raise WaterborneError(f"{src}: [controller.rdmpc] unknown key(s) {', '.join(bad)}; expected some of {', '.join(sorted(known))}")
+    kw = {}
+    for k, v in cfg.items():
+        kw[k] = tuple(float(x) for x in v) if k in _TUPLE_KEYS else v
+    try:
+        return RobustSettings(**kw)
+    except (TypeError, ValueError) as exc:
+        raise WaterborneError(f"{src}: [controller.rdmpc]: {exc}") from None
+
+
+class _RecordingLinearizer:
+    """Passes calls to a :class:`~waterborne.vessel.Linearizer` and keeps the last seed (A, B, E)."""
+
+    def __init__(self, lin) -> None:
+        self._lin = lin
+        self.last = None
+
+    def seed(self, *args, **kw):
+        s = self._lin.seed(*args, **kw)
+        self.last = s
+        return s
+
+    def __getattr__(self, name):
+        return getattr(self._lin, name)
+
+
+@dataclass
+class RobustLocalQP(LocalQP):
+    """A vessel's tightened QP over (z, â): the :class:`LocalQP` of its tracking problem with
+    ``n_b`` bound-selection columns appended (module docstring, step 2).
+
+    ``Az``/``Aa``: the row blocks acting on z and on a; ``n_z``: the size of z; ``tube``: the
+    widths per unit z; ``nominal``: the seed states x⁰(i), i = 0..Np.
+    """
+
+    Az: sp.csr_matrix = None
+    Aa: sp.csr_matrix = None
+    n_z: int = 0
+    tube: TubeWidths | None = None
+    nominal: np.ndarray | None = None
+    grid: BoundGrid | None = None
+    penalty: float = 0.0
+
+
+class RobustPlanner:
+    """A :class:`TrackingPlanner` whose QP carries the tube tightening of ch. 6.2.3."""
+
+    def __init__(self, base: TrackingPlanner, settings: RobustSettings, grid: BoundGrid, sigma: float, scale) -> None:
+        self.base = base
+        self.vessel_id = base.vessel_id
+        self.settings = settings
+        self.grid = grid
+        self.sigma = float(sigma)
+        self.scale = scale
+        base.lin = _RecordingLinearizer(base.lin)
+        self.Q = np.diag(settings.lqr_Q)
+        self.Qf = np.diag(settings.lqr_Qf)
+        self.R = np.diag(settings.lqr_R)
+        self.last_qp: RobustLocalQP | None = None
+
+    def prepare(self, t_s: float, x: np.ndarray) -> RobustLocalQP:
+        """Linearise (3.18), LQR (6.10)–(6.11), widths (6.22)–(6.27), tightened rows (6.25)–(6.27)."""
+        qp = self.base.prepare(t_s, x)
+        seed = self.base.lin.last
+        K = lqr_gains(seed.A, seed.B, self.Q, self.Qf, self.R, scale=self.scale, kind=self.settings.feedback)
+        tw = tube_widths(seed.A, seed.B, seed.E, K, self.sigma)
+        rq = tighten(qp, tw, self.base.tau_scale, self.grid, self.base.Np)
+        rq.nominal = seed.x.copy()
+        self.last_qp = rq
+        return rq
+
+    def commit(self, z: np.ndarray) -> np.ndarray:
+        return self.base.commit(np.asarray(z, float)[: self.last_qp.n_z])
+
+    def fallback(self) -> np.ndarray:
+        return self.base.fallback()
+
+    def arrived(self, x: np.ndarray) -> bool:
+        return self.base.arrived(x)
+
+    def inputs(self, z: np.ndarray) -> np.ndarray:
+        return self.base.inputs(np.asarray(z, float)[: self.last_qp.n_z])
+
+
+def tighten(qp: LocalQP, tw: TubeWidths, tau_scale: np.ndarray, grid: BoundGrid, Np: int) -> RobustLocalQP:
+    """The tightened rows of a tracking QP (layout of :class:`TrackingPlanner`).
+
+    Rows: the NX·Np dynamics equalities (unchanged), then per input row (i, j) the pair
+    Δw_j(i) + (w_τ(i, j)/τ_max,j) Z·a ≤ hi and Δw_j(i) − (…) Z·a ≥ lo (6.26)–(6.27), then per
+    speed row (i, k) the same with w_ν(i, k)/σ_k on the scaled Δν (6.25).
+    """
+    A = sp.csr_matrix(qp.A)
+    nb = grid.size
+    n0 = qp.n
+    n_dyn = NX * Np
+    n_in = NU * Np
+    n_sp = 3 * Np
+    if A.shape[0] != n_dyn + n_in + n_sp:
+        raise ValueError(f"tighten: unexpected row layout {A.shape[0]} rows for Np = {Np}")
+    t_in = (tw.input / tau_scale[None, :]).ravel()  # (Np·NU,) rows i = 0..Np−1
+    t_sp = (tw.state[1:, U:] / STATE_SCALE[None, U:]).ravel()  # (Np·3,) rows i = 1..Np
+    t = np.concatenate([t_in, t_sp])
+    body = A[n_dyn:]
+    Z = grid.Z
+    Aa_t = sp.csr_matrix(np.outer(t, Z))
+    Az = sp.vstack([A[:n_dyn], body, body], format="csr")
+    Aa = sp.vstack([sp.csr_matrix((n_dyn, nb)), Aa_t, -Aa_t], format="csr")
+    lo_b, hi_b = qp.l[n_dyn:], qp.u[n_dyn:]
+    l = np.concatenate([qp.l[:n_dyn], np.full(lo_b.size, -np.inf), lo_b])
+    u = np.concatenate([qp.u[:n_dyn], hi_b, np.full(hi_b.size, np.inf)])
+    P = sp.block_diag([qp.P, sp.csc_matrix((nb, nb))], format="csc")
+    sel = sp.hstack([qp.pos_sel, sp.csr_matrix((qp.pos_sel.shape[0], nb))], format="csr")
+    return RobustLocalQP(
+        P=P, q=np.concatenate([qp.q, np.zeros(nb)]), A=sp.hstack([Az, Aa], format="csc"), l=l, u=u,
+        pos_sel=sel, pos_off=qp.pos_off.copy(), const=qp.const,
+        Az=Az, Aa=Aa, n_z=n0, tube=tw, grid=grid,
+    )  # fmt: skip
+
+
+@dataclass
+class GroupProblem:
+    """Problem 2 of one subgraph as an :class:`MIQP` over (z_p for p in members, a)."""
+
+    miqp: MIQP
+    members: list[str]
+    slices: dict[str, slice]
+    a_slice: slice
+    edges: list[tuple[str, str]]
+    C: dict[tuple[str, str], np.ndarray]
+    buffers: dict[tuple[str, str], np.ndarray]  # (b_p + b_q)(i) per unit z, metres
+    safety_distance_m: float = 0.0  # D_s as planned (with the planning margin)
+    required_distance_m: float = 0.0  # D_s the applied plans must keep
+
+
+def build_group_problem(
+    qps: dict[str, RobustLocalQP],
+    edges: list[tuple[str, str]],
+    safety_distance_m: float,
+    Q_p: float,
+    pass_bias_rad: float = 0.0,
+    required_distance_m: float | None = None,
+) -> GroupProblem:
+    """Stack the tightened vessel QPs with one shared a and the tightened coupling rows (6.29)."""
+    members = list(qps)
+    grid = qps[members[0]].grid
+    nb = grid.size
+    slices, off = {}, 0
+    for p in members:
+        slices[p] = slice(off, off + qps[p].n_z)
+        off += qps[p].n_z
+    a_sl = slice(off, off + nb)
+    n = off + nb
+    Pz = sp.block_diag([sp.csc_matrix(qps[p].P)[: qps[p].n_z, : qps[p].n_z] for p in members] + [sp.csc_matrix((nb, nb))], format="csc")
+    q = np.concatenate([qps[p].q[: qps[p].n_z] for p in members] + [-Q_p * grid.P])
+    rows = []
+    lo, hi = [], []
+    for p in members:
+        Qp = qps[p]
+        left = sp.csr_matrix((Qp.Az.shape[0], slices[p].start))
+        right = sp.csr_matrix((Qp.Az.shape[0], off - slices[p].stop))
+        rows.append(sp.hstack([left, Qp.Az, right, Qp.Aa], format="csr"))
+        lo.append(Qp.l)
+        hi.append(Qp.u)
+    Cs, bufs = {}, {}
+    for p, qv in edges:
+        Qp, Qq = qps[p], qps[qv]
+        _, C = edge_directions(Qp.seed_positions, Qq.seed_positions, safety_distance_m, pass_bias_rad)
+        Sp = sp.csr_matrix(Qp.pos_sel)[:, : Qp.n_z]
+        Sq = sp.csr_matrix(Qq.pos_sel)[:, : Qq.n_z]
+        blk = coupling_rows(C, Sp, Sq).tocsc()
+        Np = C.shape[0]
+        buf = Qp.tube.coupling(C) + Qq.tube.coupling(C)
+        full = sp.lil_matrix((Np, n))
+        full[:, slices[p]] = blk[:, : Qp.n_z]
+        full[:, slices[qv]] = blk[:, Qp.n_z :]
+        full[:, a_sl] = -np.outer(buf, grid.Z)
+        rows.append(sp.csr_matrix(full))
+        lo.append(safety_distance_m - np.einsum("ij,ij->i", C, Qp.seed_positions - Qq.seed_positions))
+        hi.append(np.full(Np, np.inf))
+        Cs[(p, qv)] = C
+        bufs[(p, qv)] = buf
+    A = sp.vstack(rows, format="csc")
+    const = float(sum(qps[p].const for p in members)) + Q_p
+    miqp = MIQP(Pz, q, A, np.concatenate(lo), np.concatenate(hi), [SOS1Set(np.arange(a_sl.start, a_sl.stop), grid.P)], const)
+    req = safety_distance_m if required_distance_m is None else float(required_distance_m)
+    return GroupProblem(miqp, members, slices, a_sl, list(edges), Cs, bufs, float(safety_distance_m), req)
+
+
+@dataclass
+class StepRecord:
+    """What the robust solve of one subgraph did at one step (figures, benches, tests)."""
+
+    t_s: float
+    members: list[str]
+    level: int | None
+    z: float
+    p: float
+    branchings: int
+    nodes: int
+    obj: float
+    solve_time_s: float
+    status: str
+    solver: str
+    admm_iterations: int = 0
+    tree: list = field(default_factory=list)
+    buffers: dict = field(default_factory=dict)
+
+
+class RobustFleetController(FleetController):
+    """Cost-effective RDMPC on the ch. 5 fleet controller (module docstring)."""
+
+    def __init__(self, problem: FleetProblem | None, settings: RobustSettings, sigma: float, scale) -> None:
+        self.settings = settings
+        self.sigma = float(sigma)
+        self.scale = scale
+        self.grid = bound_grid(settings.z_step, settings.z_max, settings.big_m)
+        self.robust_records: list[StepRecord] = []
+        super().__init__(problem, "admm")
+        self.name = "rdmpc"
+
+    # ----- set-up -----
+    def _tracking_planners(self, problem: FleetProblem):
+        base = super()._tracking_planners(problem)
+        return {vid: RobustPlanner(p, self.settings, self.grid, self.sigma, self.scale) for vid, p in base.items()}
+
+    def _finish_setup(self, problem: FleetProblem) -> None:
+        super()._finish_setup(problem)
+        self.agents = {vid: _SingletonSolver(self, vid) for vid in self.ids}
+        self.robust_records = []
+        self._info: dict[str, dict[str, float]] = {}
+        if self.settings.solver == "admm":
+            from .rdmpc_admm import RobustADMM
+
+            self._admm = RobustADMM(self.settings, self.scale, pool=self._pool)
+
+    def reset(self, scenario, vessel_ids: list[str]) -> None:
+        if scenario is not None:
+            self._setup(robust_problem(scenario, self.settings))
+        elif self.problem is not None:
+            self._setup(self.problem)
+        missing = [v for v in vessel_ids if v not in self.planners]
+        if missing:
+            raise WaterborneError(f"rdmpc: no task for vessel(s) {', '.join(missing)}")
+
+    # ----- the step -----
+    def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
+        self._info = {}
+        self._t = float(t_s)
+        out = super().step(t_s, states)
+        for vid, extra in self._info.items():
+            out.log.setdefault(vid, {}).update(extra)
+        return out
+
+    def _solve_group(self, t_s: float, qps: dict[str, RobustLocalQP], edges: list[tuple[str, str]]) -> tuple[GroupProblem, BnBResult, int]:
+        pb = self.problem
+        Ds = pb.safety_distance_m + pb.safety_margin_m
+        gp = build_group_problem(qps, edges, Ds, self.settings.Q_p, pb.admm.pass_bias_rad, pb.safety_distance_m)
+        iters = 0
+        if self.settings.solver == "admm" and len(qps) > 1:
+            relax = self._admm.relaxation(gp, qps)
+            res = solve_sos1(gp.miqp, relax, order=self.settings.order)
+            iters = relax.iterations
+            if res.status != "optimal":  # safety net: the centralized B&B
+                res = solve_sos1(gp.miqp, QPRelaxation(gp.miqp), order=self.settings.order)
+                res.status = res.status + "(central)" if res.status != "optimal" else "central-recovery"
+        else:
+            res = solve_sos1(gp.miqp, QPRelaxation(gp.miqp), order=self.settings.order)
+        return gp, res, iters
+
+    def _record(self, t_s, gp: GroupProblem, res: BnBResult, qps, dt: float, iters: int) -> StepRecord:
+        level = res.selection[0] if res.selection else None
+        z = float(self.grid.Z[level]) if level is not None else math.nan
+        p = float(self.grid.P[level]) if level is not None else math.nan
+        rec = StepRecord(
+            t_s=t_s, members=gp.members, level=level, z=z, p=p, branchings=res.branchings, nodes=res.nodes,
+            obj=res.obj, solve_time_s=dt, status=res.status, solver=self.settings.solver if len(gp.members) > 1 else "local",
+            admm_iterations=iters, tree=[(nd.number, nd.parent, nd.intervals, nd.lower, nd.status) for nd in res.tree],
+            buffers={e: b * (z if level is not None else 0.0) for e, b in gp.buffers.items()},
+        )  # fmt: skip
+        self.robust_records.append(rec)
+        for vid in gp.members:
+            Q = qps[vid]
+            tw = Q.tube
+            zz = z if level is not None else 0.0
+            zv = res.x[gp.slices[vid]] if res.x is not None else np.zeros(Q.n_z)
+            nom = (Q.pos_sel[:, : Q.n_z] @ zv + Q.pos_off).reshape(-1, 2)
+            buf = max((float(np.max(b)) * zz for e, b in gp.buffers.items() if vid in e), default=0.0)
+            self._info[vid] = dict(
+                robust_p=p, robust_z=z, bnb_branchings=float(res.branchings), bnb_nodes=float(res.nodes),
+                bnb_ms=dt * 1e3, rdmpc_admm_iterations=float(iters),
+                tube_x1_m=tw.state[1, 0] * zz, tube_y1_m=tw.state[1, 1] * zz,
+                tube_xN_m=tw.state[-1, 0] * zz, tube_yN_m=tw.state[-1, 1] * zz,
+                tube_uN_mps=tw.state[-1, 3] * zz, tube_vN_mps=tw.state[-1, 4] * zz,
+                nominal_x1_m=float(nom[0, 0]), nominal_y1_m=float(nom[0, 1]),
+                nominal_xN_m=float(nom[-1, 0]), nominal_yN_m=float(nom[-1, 1]),
+                coupling_buffer_m=buf,
+            )  # fmt: skip
+        return rec
+
+    def _solve_coupled(self, t_s, members, edges, qps, events):
+        """Problem 2 of a coupled subgraph by B&B (+ ADMM), then commit as the ch. 5 controller."""
+        from .fleet import SubgraphRecord
+
+        self._last_tau = {}
+        t0 = time.perf_counter()
+        gp, res, iters = self._solve_group(t_s, qps, edges)
+        dt = time.perf_counter() - t0
+        self._record(t_s, gp, res, qps, dt, iters)
+        recovery = None
+        if res.x is None:
+            recovery = f"RDMPC B&B {res.status}: no bound level feasible"
+            for p in members:
+                self._last_tau[p] = self.planners[p].fallback()
+            events.append(f"recovery: subgraph {members} at t={t_s:.1f}s: {recovery}; previous plans kept")
+            cost = math.nan
+        else:
+            for p in members:
+                self._last_tau[p] = self.planners[p].commit(res.x[gp.slices[p]])
+            cost = res.obj
+            if "recovery" in res.status:
+                events.append(f"recovery: subgraph {members} at t={t_s:.1f}s: distributed B&B failed; centralized B&B applied")
+        rec = SubgraphRecord(t_s=t_s, members=members, edges=edges, trace=None, cost=cost, central_cost=None,
+                             solve_time_s=dt, recovery=recovery)  # fmt: skip
+        self.records.append(rec)
+        return rec
+
+
+class _SingletonSolver:
+    """Stands in for a ch. 5 :class:`VesselAgent` of a singleton subgraph: its own B&B."""
+
+    def __init__(self, ctrl: RobustFleetController, vid: str) -> None:
+        self.ctrl = ctrl
+        self.vid = vid
+
+    def solve_alone(self, qp: RobustLocalQP):
+        t0 = time.perf_counter()
+        gp, res, _ = self.ctrl._solve_group(0.0, {self.vid: qp}, [])
+        dt = time.perf_counter() - t0
+        self.ctrl._record(getattr(self.ctrl, "_t", math.nan), gp, res, {self.vid: qp}, dt, 0)
+        status = type("S", (), {"status": res.status})()
+        if res.x is None:
+            return None, status
+        z = np.concatenate([res.x[gp.slices[self.vid]], res.x[gp.a_slice]])
+        return z, status
+
+
+def robust_problem(scn, settings: RobustSettings) -> FleetProblem:
+    """The fleet problem of a scenario at the RDMPC horizon and tolerances."""
+    base = problem_from_scenario(scn, "admm")
+    eps = float(scn.scale.to_full(settings.eps_abs, "length"))
+    return replace(base, horizon=int(settings.horizon), admm=replace(base.admm, eps_abs_m=eps, eps_rel=settings.eps_rel))
+
+
+def make_controller(scenario) -> RobustFleetController:
+    """Factory for ``waterborne simulate SCENARIO --controller rdmpc``."""
+    settings = settings_from_scenario(scenario)
+    env = scenario.environment
+    if env.force_std_N <= 0:
+        src = getattr(scenario, "source", None) or scenario.name
+        raise WaterborneError(f"{src}: [environment] force_std_N: rdmpc needs a stochastic force (expected > 0)")
+    ctrl = RobustFleetController(None, settings, env.force_std_N, scenario.scale)
+    ctrl._setup(robust_problem(scenario, settings))
+    return ctrl
+
+
+def robustness_summary(result) -> dict:
+    """Measured robustness of one run on the true plant (docs/robust_mpc.md, "measuring").
+
+    Over the (vessel, step) samples where the vessel works (p logged):
+
+    * ``claimed_level``: mean selected p(k) — the level the controller claims (Definition 6.1);
+    * ``coverage``: fraction with |b(k) − b̄| ≤ z(k)√Σ, i.e. the realised disturbance inside
+      the bounded set W(k) of (6.8) that the tube was built for;
+    * ``state_ok``: fraction whose next plant state keeps the speed box (3.3);
+    * ``pairs_ok``: fraction of (pair, step) samples with plant distance ≥ D_s (3.8);
+    * ``tube_ok``: fraction whose next plant position lies in the one-step tube
+      x̄(1|k) ± z√Σ‖Θ(1)‖₁ (plus 1 m for the linearisation error of (3.18));
+    * ``min_distance_m``, ``collision`` (any pair below D_s), ``violations`` (speed-box samples).
+
+    For a non-robust controller (no ``robust_p`` column) the claimed level is 0 and only the
+    plant-side figures are filled.
+    """
+    from itertools import combinations
+
+    scn = result.scenario
+    env = scn.environment
+    lim = scn.vessel_type.limits
+    tol = 1e-3 * (lim.nu_max - lim.nu_min)
+    tr = {vid: result.vessel(vid) for vid in result.arrival_time_s}
+    claimed, covered, state_ok, tube_ok = [], [], [], []
+    for vid, d in tr.items():
+        nu = np.column_stack([d["u_mps"], d["v_mps"], d["r_radps"]])
+        inside = np.all((nu >= lim.nu_min - tol) & (nu <= lim.nu_max + tol), axis=1)
+        p = d.get("robust_p")
+        work = np.isfinite(p) if p is not None else np.ones(len(d["t_s"]), bool)
+        arr = result.arrival_time_s.get(vid)
+        if arr is not None:
+            work &= d["t_s"] <= arr + 1e-9
+        for k in np.flatnonzero(work[:-1]):
+            state_ok.append(bool(inside[k + 1]))
+            if p is None:
+                continue
+            claimed.append(float(p[k]))
+            db = abs(d["env_force_N"][k] - env.force_N)
+            covered.append(bool(db <= d["robust_z"][k] * env.force_std_N))
+            ex = abs(d["x_m"][k + 1] - d["nominal_x1_m"][k])
+            ey = abs(d["y_m"][k + 1] - d["nominal_y1_m"][k])
+            tube_ok.append(bool(ex <= d["tube_x1_m"][k] + 1.0 and ey <= d["tube_y1_m"][k] + 1.0))
+    Ds = float(scn.fleet.safety_distance_m)
+    pair_ok, dmin = [], math.inf
+    for a, b in combinations(tr, 2):
+        n = min(len(tr[a]["t_s"]), len(tr[b]["t_s"]))
+        dd = np.hypot(tr[a]["x_m"][:n] - tr[b]["x_m"][:n], tr[a]["y_m"][:n] - tr[b]["y_m"][:n])
+        pair_ok.extend((dd >= Ds).tolist())
+        if n:
+            dmin = min(dmin, float(dd.min()))
+    frac = lambda xs: float(np.mean(xs)) if xs else math.nan  # noqa: E731
+    return dict(
+        claimed_level=frac(claimed) if claimed else 0.0,
+        min_claimed_level=float(min(claimed)) if claimed else 0.0,
+        coverage=frac(covered),
+        state_ok=frac(state_ok),
+        pairs_ok=frac(pair_ok),
+        tube_ok=frac(tube_ok),
+        samples=len(state_ok),
+        min_distance_m=dmin,
+        collision=bool(dmin < Ds),
+        violations=int(len(state_ok) - sum(state_ok)),
+    )
