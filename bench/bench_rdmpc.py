@@ -9,8 +9,8 @@ seed + 1000 + i), each controller on the same draws:
 
 * ``rdmpc`` (centralized node relaxations by default, ``--mc-solver``: the same optimum as
   the distributed B&B, three times faster here — tests/test_rdmpc.py compares the two);
-* ``nominal Np=7``: the same planner and horizon with Q_p = 0 (the B&B then selects z = 0:
-  no tightening) — the non-robust fleet MPC of the same problem;
+* ``nominal Np=7``: the same planner and horizon with the grid {0, M} and Q_p = 0 (the B&B
+  then selects z = 0: no tightening) — the non-robust fleet MPC of the same problem;
 * ``dppf-ata-admm``: the ch. 5 fleet controller as shipped (N_p = 20).
 
 Robustness figures per :func:`waterborne.control.rdmpc.robustness_summary`.
@@ -51,7 +51,7 @@ def one_run(scn, kind: str, solver: str = "central") -> dict:
     if kind == "rdmpc":
         ctrl = robust_controller(scn, solver=solver)
     elif kind == "nominal7":
-        ctrl = robust_controller(scn, solver="central", Q_p=0.0)
+        ctrl = robust_controller(scn, solver="central", Q_p=0.0, z_step=1.0, z_max=0.5)  # grid {0, M}: z = 0
     else:
         ctrl = fleet_controller(scn, "admm")
     t0 = time.perf_counter()

@@ -340,18 +340,18 @@ def solve_sos1(
     return BnBResult(status, best_x, best, branchings, len(tree), selection, tree, time.perf_counter() - t0)
 
 
-def solve_with_scip(problem: MIQP, time_limit_s: float = 60.0) -> tuple[str, float, np.ndarray | None]:
+def solve_with_scip(problem: MIQP, time_limit_s: float = 60.0, gap: float = 1e-8, with_bound: bool = False):
     """The same MIQP with binaries for the SOS variables, solved by SCIP (a test oracle).
 
     The convex quadratic objective goes into an epigraph constraint t ≥ ½xᵀPx + qᵀx.
+    Returns (status, objective of SCIP's best solution, x) and, ``with_bound``, SCIP's dual bound.
     """
     from pyscipopt import Model, quicksum
 
     m = Model()
     m.hideOutput()
     m.setParam("limits/time", time_limit_s)
-    m.setParam("limits/gap", 1e-10)
-    m.setParam("numerics/feastol", 1e-9)
+    m.setParam("limits/gap", gap)
     n = problem.n
     sos = set(problem.sos_indices().tolist())
     x = [m.addVar(vtype="B" if i in sos else "C", lb=None if i not in sos else 0, ub=None if i not in sos else 1) for i in range(n)]
@@ -379,9 +379,10 @@ def solve_with_scip(problem: MIQP, time_limit_s: float = 60.0) -> tuple[str, flo
     m.setObjective(t, "minimize")
     m.optimize()
     st = m.getStatus()
+    bound = float(m.getDualbound()) + problem.const
     if m.getNSols() == 0:
-        return st, math.inf, None
+        return (st, math.inf, None, bound) if with_bound else (st, math.inf, None)
     sol = m.getBestSol()
     xv = np.array([m.getSolVal(sol, v) for v in x])
-    return st, problem.objective(xv), xv
+    return (st, problem.objective(xv), xv, bound) if with_bound else (st, problem.objective(xv), xv)
 
