@@ -57,7 +57,7 @@ def test_bnb_equals_scip_one_set(seed):
     """The SOS1 B&B optimum equals SCIP's MIQP optimum (relative 1e-6) with one probability set."""
     prob = sampled_problem(seed)
     res = solve_sos1(prob)
-    st, obj, _ = solve_with_scip(prob)
+    st, obj, _ = solve_with_scip(prob, gap=1e-10, feastol=1e-9)
     assert res.status == "optimal" and st == "optimal"
     assert res.obj == pytest.approx(obj, rel=1e-6, abs=1e-7)
     assert res.branchings <= res.nodes
@@ -68,7 +68,7 @@ def test_bnb_equals_scip_two_sets(seed):
     """With two SOS1 sets (one per constraint group) B&B and SCIP agree (relative 1e-6)."""
     prob = sampled_problem(100 + seed, n_x=5, set_sizes=(5, 7), q_p=3.0)
     res = solve_sos1(prob)
-    st, obj, _ = solve_with_scip(prob)
+    st, obj, _ = solve_with_scip(prob, gap=1e-10, feastol=1e-9)
     assert res.status == "optimal" and st == "optimal"
     assert res.obj == pytest.approx(obj, rel=1e-6, abs=1e-7)
 

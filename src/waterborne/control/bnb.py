@@ -147,6 +147,7 @@ class QPRelaxation:
         self.tol = float(tol)
         self.A, self.l, self.u, self.bound_rows = problem.relaxed()
         self.Pu = sp.csc_matrix(sp.triu(problem.P))
+        self._form = ConicForm()
         self.solves = 0
         self.solve_time_s = 0.0
 
@@ -160,7 +161,7 @@ class QPRelaxation:
         return res
 
     def _clarabel(self, u: np.ndarray) -> RelaxResult:
-        status, x, obj = solve_qp_clarabel(self.Pu, self.problem.q, self.A, self.l, u, self.tol)
+        status, x, obj = solve_qp_clarabel(self.Pu, self.problem.q, self.A, self.l, u, self.tol, self._form)
         if status == "optimal":
             obj += self.problem.const
             return RelaxResult("optimal", obj, x, bound=obj, info={"status": status})
@@ -185,26 +186,50 @@ class QPRelaxation:
         return RelaxResult("failed", math.nan, None, info={"status": st})
 
 
+class ConicForm:
+    """Clarabel's (A, b, cones) of l ≤ Ax ≤ u, rebuilt only when A or the row partition changes.
+
+    Rows with l = u become the zero cone, finite upper and lower bounds nonnegative-cone rows
+    Ax ≤ u and −Ax ≤ −l (a repeated solve with new vectors on the same A reuses the split).
+    """
+
+    def __init__(self) -> None:
+        self._key = None
+        self._A = None
+
+    def __call__(self, A: sp.spmatrix, l: np.ndarray, u: np.ndarray):
+        import clarabel
+
+        eq = np.isfinite(l) & np.isfinite(u) & (np.abs(u - l) <= 1e-12)
+        up = np.isfinite(u) & ~eq
+        lo = np.isfinite(l) & ~eq
+        key = (id(A), eq.tobytes(), up.tobytes(), lo.tobytes())
+        if key != self._key:
+            Acsr = sp.csr_matrix(A)
+            self._Ac = sp.vstack([Acsr[eq], Acsr[up], -Acsr[lo]], format="csc")
+            cones = []
+            if eq.any():
+                cones.append(clarabel.ZeroConeT(int(eq.sum())))
+            if up.any() or lo.any():
+                cones.append(clarabel.NonnegativeConeT(int(up.sum() + lo.sum())))
+            self._cones = cones
+            self._key, self._A = key, A  # keep A alive so that its id stays unique
+        b = np.concatenate([u[eq], u[up], -l[lo]])
+        return self._Ac, b, self._cones
+
+
 def solve_qp_clarabel(
-    Pu: sp.csc_matrix, q: np.ndarray, A: sp.spmatrix, l: np.ndarray, u: np.ndarray, tol: float = 1e-9
+    Pu: sp.csc_matrix, q: np.ndarray, A: sp.spmatrix, l: np.ndarray, u: np.ndarray, tol: float = 1e-9,
+    form: ConicForm | None = None,
 ) -> tuple[str, np.ndarray | None, float]:
     """min ½xᵀPx + qᵀx s.t. l ≤ Ax ≤ u with Clarabel (interior point); ``Pu`` upper-triangular CSC.
 
-    Returns ("optimal" | "infeasible" | Clarabel's status, x, objective without constant).
+    ``form`` caches the conic split of A between calls. Returns ("optimal" | "infeasible" |
+    Clarabel's status, x, objective without constant).
     """
     import clarabel
 
-    eq = np.isfinite(l) & np.isfinite(u) & (np.abs(u - l) <= 1e-12)
-    up = np.isfinite(u) & ~eq
-    lo = np.isfinite(l) & ~eq
-    Acsr = sp.csr_matrix(A)
-    Ac = sp.vstack([Acsr[eq], Acsr[up], -Acsr[lo]], format="csc")
-    b = np.concatenate([u[eq], u[up], -l[lo]])
-    cones = []
-    if eq.any():
-        cones.append(clarabel.ZeroConeT(int(eq.sum())))
-    if up.any() or lo.any():
-        cones.append(clarabel.NonnegativeConeT(int(up.sum() + lo.sum())))
+    Ac, b, cones = (form or ConicForm())(A, np.asarray(l, float), np.asarray(u, float))
     st = clarabel.DefaultSettings()
     st.verbose = False
     st.tol_gap_abs = st.tol_gap_rel = tol
@@ -340,7 +365,9 @@ def solve_sos1(
     return BnBResult(status, best_x, best, branchings, len(tree), selection, tree, time.perf_counter() - t0)
 
 
-def solve_with_scip(problem: MIQP, time_limit_s: float = 60.0, gap: float = 1e-8, with_bound: bool = False):
+def solve_with_scip(
+    problem: MIQP, time_limit_s: float = 60.0, gap: float = 1e-8, feastol: float | None = None, with_bound: bool = False
+):
     """The same MIQP with binaries for the SOS variables, solved by SCIP (a test oracle).
 
     The convex quadratic objective goes into an epigraph constraint t ≥ ½xᵀPx + qᵀx.
@@ -352,6 +379,8 @@ def solve_with_scip(problem: MIQP, time_limit_s: float = 60.0, gap: float = 1e-8
     m.hideOutput()
     m.setParam("limits/time", time_limit_s)
     m.setParam("limits/gap", gap)
+    if feastol is not None:
+        m.setParam("numerics/feastol", feastol)
     n = problem.n
     sos = set(problem.sos_indices().tolist())
     x = [m.addVar(vtype="B" if i in sos else "C", lb=None if i not in sos else 0, ub=None if i not in sos else 1) for i in range(n)]

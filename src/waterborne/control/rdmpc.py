@@ -149,12 +149,14 @@ class RobustLocalQP(LocalQP):
     """A vessel's tightened QP over (z, â): the :class:`LocalQP` of its tracking problem with
     ``n_b`` bound-selection columns appended (module docstring, step 2).
 
-    ``Az``/``Aa``: the row blocks acting on z and on a; ``n_z``: the size of z; ``tube``: the
+    ``Az``/``Aa``: the row blocks acting on z and on a, Aa = t_rows Zᵀ (rank one: a enters
+    only through z = Z·a); ``n_z``: the size of z; ``tube``: the
     widths per unit z; ``nominal``: the seed states x⁰(i), i = 0..Np.
     """
 
     Az: sp.csr_matrix = None
     Aa: sp.csr_matrix = None
+    t_rows: np.ndarray | None = None
     n_z: int = 0
     tube: TubeWidths | None = None
     nominal: np.ndarray | None = None
@@ -233,13 +235,17 @@ def tighten(qp: LocalQP, tw: TubeWidths, tau_scale: np.ndarray, grid: BoundGrid,
     return RobustLocalQP(
         P=P, q=np.concatenate([qp.q, np.zeros(nb)]), A=sp.hstack([Az, Aa], format="csc"), l=l, u=u,
         pos_sel=sel, pos_off=qp.pos_off.copy(), const=qp.const,
-        Az=Az, Aa=Aa, n_z=n0, tube=tw, grid=grid,
+        Az=Az, Aa=Aa, t_rows=np.concatenate([np.zeros(n_dyn), t, -t]), n_z=n0, tube=tw, grid=grid,
     )  # fmt: skip
 
 
 @dataclass
 class GroupProblem:
-    """Problem 2 of one subgraph as an :class:`MIQP` over (z_p for p in members, a)."""
+    """Problem 2 of one subgraph as an :class:`MIQP` over (z_p for p in members, a, z̄).
+
+    z̄ = Z·a is an auxiliary column (one equality row): every tightened row depends on a only
+    through z̄, so each row carries one coefficient instead of n_b (a sparser KKT system).
+    """
 
     miqp: MIQP
     members: list[str]
@@ -269,16 +275,18 @@ def build_group_problem(
         slices[p] = slice(off, off + qps[p].n_z)
         off += qps[p].n_z
     a_sl = slice(off, off + nb)
-    n = off + nb
-    Pz = sp.block_diag([sp.csc_matrix(qps[p].P)[: qps[p].n_z, : qps[p].n_z] for p in members] + [sp.csc_matrix((nb, nb))], format="csc")
-    q = np.concatenate([qps[p].q[: qps[p].n_z] for p in members] + [-Q_p * grid.P])
+    iz = off + nb  # the z̄ column
+    n = iz + 1
+    Pz = sp.block_diag([sp.csc_matrix(qps[p].P)[: qps[p].n_z, : qps[p].n_z] for p in members] + [sp.csc_matrix((nb + 1, nb + 1))], format="csc")
+    q = np.concatenate([qps[p].q[: qps[p].n_z] for p in members] + [-Q_p * grid.P, [0.0]])
     rows = []
     lo, hi = [], []
     for p in members:
         Qp = qps[p]
-        left = sp.csr_matrix((Qp.Az.shape[0], slices[p].start))
-        right = sp.csr_matrix((Qp.Az.shape[0], off - slices[p].stop))
-        rows.append(sp.hstack([left, Qp.Az, right, Qp.Aa], format="csr"))
+        m = Qp.Az.shape[0]
+        left = sp.csr_matrix((m, slices[p].start))
+        right = sp.csr_matrix((m, off - slices[p].stop + nb))
+        rows.append(sp.hstack([left, Qp.Az, right, sp.csr_matrix(Qp.t_rows[:, None])], format="csr"))
         lo.append(Qp.l)
         hi.append(Qp.u)
     Cs, bufs = {}, {}
@@ -287,18 +295,24 @@ def build_group_problem(
         _, C = edge_directions(Qp.seed_positions, Qq.seed_positions, safety_distance_m, pass_bias_rad)
         Sp = sp.csr_matrix(Qp.pos_sel)[:, : Qp.n_z]
         Sq = sp.csr_matrix(Qq.pos_sel)[:, : Qq.n_z]
-        blk = coupling_rows(C, Sp, Sq).tocsc()
+        blk = coupling_rows(C, Sp, Sq).tocoo()
         Np = C.shape[0]
         buf = Qp.tube.coupling(C) + Qq.tube.coupling(C)
-        full = sp.lil_matrix((Np, n))
-        full[:, slices[p]] = blk[:, : Qp.n_z]
-        full[:, slices[qv]] = blk[:, Qp.n_z :]
-        full[:, a_sl] = -np.outer(buf, grid.Z)
-        rows.append(sp.csr_matrix(full))
+        cols = np.where(blk.col < Qp.n_z, blk.col + slices[p].start, blk.col - Qp.n_z + slices[qv].start)
+        r = np.concatenate([blk.row, np.arange(Np)])
+        c = np.concatenate([cols, np.full(Np, iz)])
+        v = np.concatenate([blk.data, -buf])
+        rows.append(sp.csr_matrix((v, (r, c)), shape=(Np, n)))
         lo.append(safety_distance_m - np.einsum("ij,ij->i", C, Qp.seed_positions - Qq.seed_positions))
         hi.append(np.full(Np, np.inf))
         Cs[(p, qv)] = C
         bufs[(p, qv)] = buf
+    link = np.zeros((1, n))
+    link[0, a_sl] = -grid.Z
+    link[0, iz] = 1.0
+    rows.append(sp.csr_matrix(link))  # z̄ − Z·a = 0
+    lo.append([0.0])
+    hi.append([0.0])
     A = sp.vstack(rows, format="csc")
     const = float(sum(qps[p].const for p in members)) + Q_p
     miqp = MIQP(Pz, q, A, np.concatenate(lo), np.concatenate(hi), [SOS1Set(np.arange(a_sl.start, a_sl.stop), grid.P)], const)

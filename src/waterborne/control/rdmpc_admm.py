@@ -44,7 +44,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import scipy.sparse as sp
 
-from .bnb import QPRelaxation, RelaxResult, solve_qp_clarabel
+from .bnb import ConicForm, QPRelaxation, RelaxResult, solve_qp_clarabel
 from .fleet_qp import WarmQP
 
 #: OSQP settings of the robust local and coordinator QPs: tighter than the ch. 5 QPs so that
@@ -127,24 +127,30 @@ class ADMMRelaxation:
         self.mu = {p: np.zeros(self.nb) for p in self.members}
         self.r_hat = {p: qps[p].pos_off.copy() for p in self.members}
         self._lb_relax: dict = {}
+        self._cform = ConicForm()
 
     def _local_A(self, p: str) -> sp.csc_matrix:
-        """Rows of vessel p over (z_p, ã_p): tightened rows (Aa/sa on ã), Σã = sa, 0 ≤ ã ≤ sa·ub."""
+        """Rows of vessel p over (z_p, ã_p, z̄_p): tightened rows (t_rows on z̄_p), z̄_p = Z·ã_p/sa,
+        Σã = sa, 0 ≤ ã ≤ sa·ub."""
         Q = self.qps[p]
-        nz = Q.n_z
+        nz, nb = Q.n_z, self.nb
+        link = np.concatenate([np.zeros(nz), -self.grid.Z / self.sa, [1.0]])
         return sp.vstack(
             [
-                sp.hstack([Q.Az, Q.Aa / self.sa]),
-                sp.hstack([sp.csr_matrix((1, nz)), sp.csr_matrix(np.ones((1, self.nb)))]),
-                sp.hstack([sp.csr_matrix((self.nb, nz)), sp.identity(self.nb, format="csr")]),
+                sp.hstack([Q.Az, sp.csr_matrix((Q.Az.shape[0], nb)), sp.csr_matrix(Q.t_rows[:, None])]),
+                sp.csr_matrix(link[None, :]),
+                sp.hstack([sp.csr_matrix((1, nz)), sp.csr_matrix(np.ones((1, nb))), sp.csr_matrix((1, 1))]),
+                sp.hstack([sp.csr_matrix((nb, nz)), sp.identity(nb, format="csr"), sp.csr_matrix((nb, 1))]),
             ],
             format="csc",
         )
 
     def _coord_A(self) -> sp.csc_matrix:
-        """Coordinator rows over y = (r̂_1, …, r̂_nv, ã): coupling (6.41), then Σã = sa and the box."""
+        """Coordinator rows over y = (r̂_1, …, r̂_nv, ã, z̄): coupling (6.41) on z̄, z̄ = Z·ã/sa,
+        then Σã = sa and the box."""
         ri, ci, vi = [], [], []
         r = 0
+        iz = self.ny_r + self.nb
         for (p, q), C in self.gp.C.items():
             buf = self.gp.buffers[(p, q)]
             for i in range(self.Np):
@@ -153,30 +159,43 @@ class ADMMRelaxation:
                     ri += [r, r]
                     ci += [base, base + 1]
                     vi += [sgn * C[i, 0], sgn * C[i, 1]]
-                ri += [r] * self.nb
-                ci += list(range(self.ny_r, self.ny_r + self.nb))
-                vi += list(-buf[i] * self.grid.Z / self.sa)
+                ri.append(r)
+                ci.append(iz)
+                vi.append(-buf[i])
                 r += 1
+        ri += [r] * (self.nb + 1)
+        ci += list(range(self.ny_r, self.ny_r + self.nb)) + [iz]
+        vi += list(-self.grid.Z / self.sa) + [1.0]
+        r += 1
         ri += [r] * self.nb + list(range(r + 1, r + 1 + self.nb))
         ci += list(range(self.ny_r, self.ny_r + self.nb)) * 2
         vi += [1.0] * (2 * self.nb)
-        return sp.csc_matrix((vi, (ri, ci)), shape=(r + 1 + self.nb, self.ny_r + self.nb))
+        return sp.csc_matrix((vi, (ri, ci)), shape=(r + 1 + self.nb, self.ny_r + self.nb + 1))
 
     # ----- QPs -----
     def _local_P(self, p: str) -> sp.csc_matrix:
+        """Upper triangle of the Step-1 Hessian, cached per ρ."""
         L = self.loc[p]
-        return sp.block_diag([L["Pz"] + self.rho * L["StS"], sp.identity(self.nb, format="csc")], format="csc")
+        if L.get("P_rho") == self.rho:
+            return L["P"]
+        L["P_rho"] = self.rho
+        L["P"] = sp.csc_matrix(sp.triu(self._local_P_full(p)))
+        return L["P"]
+
+    def _local_P_full(self, p: str) -> sp.csc_matrix:
+        L = self.loc[p]
+        return sp.block_diag([L["Pz"] + self.rho * L["StS"], sp.identity(self.nb, format="csc"), sp.csc_matrix((1, 1))], format="csc")
 
     def _local_q(self, p: str, a: np.ndarray) -> np.ndarray:
         L = self.loc[p]
         qz = L["qz"] + L["ST"] @ (self.lam[p] + self.rho * (L["o"] - self.r_hat[p]))
         qa = (-self.c * self.grid.P + self.mu[p] - self.rho_a * a) / self.sa
-        return np.concatenate([qz, qa])
+        return np.concatenate([qz, qa, [0.0]])
 
     def _local_bounds(self, p: str, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Q = self.qps[p]
-        l = np.concatenate([Q.l, [self.sa], np.zeros(self.nb)])
-        u = np.concatenate([Q.u, [self.sa], self.sa * ub])
+        l = np.concatenate([Q.l, [0.0, self.sa], np.zeros(self.nb)])
+        u = np.concatenate([Q.u, [0.0, self.sa], self.sa * ub])
         return l, u
 
     def _local_solve(self, p: str, a: np.ndarray, ub: np.ndarray):
@@ -185,7 +204,7 @@ class ADMMRelaxation:
         P, q = self._local_P(p), self._local_q(p, a)
         l, u = self._local_bounds(p, ub)
         t0 = time.perf_counter()
-        status, x, _ = solve_qp_clarabel(sp.csc_matrix(sp.triu(P)), q, L["A"], l, u, 1e-8)
+        status, x, _ = solve_qp_clarabel(P, q, L["A"], l, u, 1e-8, L.setdefault("form", ConicForm()))
         return _Res(status == "optimal", status, x), time.perf_counter() - t0
 
     # ----- one node -----
@@ -238,7 +257,7 @@ class ADMMRelaxation:
                     return RelaxResult("failed", math.nan, None, info={"reason": f"{p} step 1 {res.status}"})
                 nz = self.loc[p]["nz"]
                 z[p] = res.x[:nz]
-                ahat[p] = res.x[nz:] / self.sa
+                ahat[p] = res.x[nz : nz + self.nb] / self.sa
             r_pos = {p: self.qps[p].pos_sel[:, : self.loc[p]["nz"]] @ z[p] + self.loc[p]["o"] for p in members}
             # integer agreement (Algorithm 6.3, line 14): fix a to the common vertex
             if fixed is None:
@@ -253,18 +272,18 @@ class ADMMRelaxation:
             w = sum(ahat[p] + self.mu[p] / self.rho_a for p in members)
             # ½‖r̂ − v‖² + ½ Σ_p (ρ_a/ρ)‖a − w_p‖² with ã = sa a: curvature nv ρ_a/(ρ sa²) = nv/ρ on ã
             ka = self.nv * self.rho_a / (self.rho * self.sa**2)
-            Pc = sp.diags(np.r_[np.ones(self.ny_r), np.full(self.nb, ka)], format="csc")
-            qc = np.r_[-v, -(self.rho_a / self.rho) * w / self.sa]
-            lc = np.r_[self._coupling_rhs(), self.sa, np.zeros(self.nb)]
-            uc = np.r_[np.full(self.n_c, np.inf), self.sa, self.sa * ub]
-            cst, cx, _ = solve_qp_clarabel(sp.csc_matrix(sp.triu(Pc)), qc, self.Ac, lc, uc, 1e-8)
+            Pc = sp.diags(np.r_[np.ones(self.ny_r), np.full(self.nb, ka), 0.0], format="csc")
+            qc = np.r_[-v, -(self.rho_a / self.rho) * w / self.sa, 0.0]
+            lc = np.r_[self._coupling_rhs(), 0.0, self.sa, np.zeros(self.nb)]
+            uc = np.r_[np.full(self.n_c, np.inf), 0.0, self.sa, self.sa * ub]
+            cst, cx, _ = solve_qp_clarabel(sp.csc_matrix(Pc), qc, self.Ac, lc, uc, 1e-8, self._cform)
             cres = _Res(cst == "optimal", cst, cx)
             if not cres.ok:
                 if "infeasible" in cres.status:
                     return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"reason": "coupling set"})
                 return RelaxResult("failed", math.nan, None, info={"reason": f"coordinator {cres.status}"})
             new_hat = {p: cres.x[2 * self.Np * k : 2 * self.Np * (k + 1)] for p, k in self.idx.items()}
-            a_new = np.clip(cres.x[self.ny_r :] / self.sa, 0.0, 1.0)
+            a_new = np.clip(cres.x[self.ny_r : self.ny_r + self.nb] / self.sa, 0.0, 1.0)
             t2 = time.perf_counter() - t2
             # Step 3 (6.47)
             sR = A_RESIDUAL_SCALE_M
