@@ -69,6 +69,8 @@ def test_unknown_key_and_deterministic_force_are_user_errors(scn):
         rdmpc.settings_from_scenario(bad)
     with pytest.raises(WaterborneError, match="feedback"):
         rdmpc.settings_from_scenario(replace(scn, controller={"rdmpc": {"feedback": "pid"}}))
+    with pytest.raises(WaterborneError, match="lqr_Q"):
+        rdmpc.settings_from_scenario(replace(scn, controller={"rdmpc": {"lqr_Q": 5.0}}))
     calm = replace(scn, environment=replace(scn.environment, force_std_N=0.0))
     with pytest.raises(WaterborneError, match="force_std_N"):
         rdmpc.make_controller(calm)

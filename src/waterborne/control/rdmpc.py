@@ -121,7 +121,12 @@ def settings_from_scenario(scn) -> RobustSettings:
         raise WaterborneError(f"{src}: [controller.rdmpc] unknown key(s) {', '.join(bad)}; expected some of {', '.join(sorted(known))}")
     kw = {}
     for k, v in cfg.items():
-        kw[k] = tuple(float(x) for x in v) if k in _TUPLE_KEYS else v
+        if k in _TUPLE_KEYS:
+            try:
+                v = tuple(float(x) for x in v)
+            except (TypeError, ValueError):
+                raise WaterborneError(f"{src}: [controller.rdmpc] {k}: expected a list of numbers, got {v!r}") from None
+        kw[k] = v
     try:
         return RobustSettings(**kw)
     except (TypeError, ValueError) as exc:
