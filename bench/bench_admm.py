@@ -9,7 +9,9 @@ of the three coupled vessels V1, V2, V3 at that step, and solves that one step r
 * fast ADMM in the thesis's literal form (copies at the full D_s, β = 0) and relaxed (β).
 
 Per variant: iterations, the thesis's timing (Σ_j of the slowest vessel's solve plus the
-coordinator), the wall time with the thread pool, the cost gap to the centralized optimum.
+coordinator), the wall time with the thread pool and with the local solves run inline
+(sequential), the part of it spent setting the step up, the cost gap to the centralized
+optimum.
 Medians over ``--repeats``. Writes the convergence figure (Fig. 5.7) and appends the table
 to BENCHMARKS.md.
 
@@ -70,7 +72,7 @@ def main(argv=None) -> int:
         c_cost = r.cost
     variants = {
         "ADMM, cold start": (False, base, None),
-        "fast ADMM (thesis, beta=0), cold": (True, replace(base, fast_relax_m=0.0), None),
+        "fast ADMM (thesis, beta=0), cold": (True, replace(base, fast_relax_m=0.0, fast_slack_weight=0.0), None),
         f"fast ADMM (beta={base.fast_relax_m:g} m), cold": (True, base, None),
         "ADMM, warm start": (False, base, duals),
         f"fast ADMM (beta={base.fast_relax_m:g} m), warm": (True, base, duals),
@@ -79,30 +81,42 @@ def main(argv=None) -> int:
     traces = {}
     with ThreadPoolExecutor(max_workers=len(qps)) as pool:
         for label, (fast, settings, warm) in variants.items():
-            agents = {p: VesselAgent(p, Dplan, settings.fast_relax_m) for p in qps}
-            coord = Coordinator(settings, Dplan, pb.safety_distance_m)
-            th, wa, its, gap = [], [], [], []
+            # the same agents run with the thread pool and sequentially (Step 1 inline),
+            # alternating, so that both see the same machine load
+            runs = {}
+            for par in (True, False):
+                st = replace(settings, parallel=par)
+                agents = {p: VesselAgent(p, Dplan, st.fast_relax_m, st.fast_slack_weight) for p in qps}
+                runs[par] = (agents, Coordinator(st, Dplan, pb.safety_distance_m))
+            th, wa, ws, su, its, gap = [], [], [], [], [], []
             for _ in range(args.repeats):
-                out = run_admm(agents, coord, qps, edges, fast=fast, pool=pool, warm_duals=warm)
-                tr = out.trace
-                th.append(tr.thesis_time_s)
-                wa.append(tr.wall_time_s)
-                its.append(tr.iterations)
-                gap.append((tr.cost[-1] - c_cost) / abs(c_cost) * 100)
+                for par, (agents, coord) in runs.items():
+                    tr = run_admm(agents, coord, qps, edges, fast=fast, pool=pool, warm_duals=warm).trace
+                    if par:
+                        th.append(tr.thesis_time_s)
+                        wa.append(tr.wall_time_s)
+                        su.append(tr.setup_time_s)
+                        its.append(tr.iterations)
+                        gap.append((tr.cost[-1] - c_cost) / abs(c_cost) * 100)
+                    else:
+                        ws.append(tr.wall_time_s)
             traces[label] = tr
-            rows.append((label, int(np.median(its)), np.median(th) * 1e3, np.median(wa) * 1e3, float(np.median(gap)), tr.converged))
+            rows.append(
+                (label, int(np.median(its)), np.median(th) * 1e3, np.median(wa) * 1e3, np.median(ws) * 1e3,
+                 np.median(su) * 1e3, float(np.median(gap)), tr.converged)
+            )  # fmt: skip
     lines = [
         f"Step t = {cap['t_s']:.1f} s of ch5_five_vessels, subgraph {cap['members']}, edges {len(edges)}; "
         f"eps_abs = {base.eps_abs_m:g} m (1e-2 model), eps_rel = {base.eps_rel:g}, rho0 = {base.rho0:g}, "
         f"D_s = {pb.safety_distance_m:g} m (+{pb.safety_margin_m:g} m planning margin), alpha = {pb.comm_margin_m:g} m. "
         f"Centralized cost {c_cost:.2f}.",
         "",
-        "| solver | iterations | thesis timing ms | wall ms (thread pool) | cost gap to central % | converged |",
-        "| --- | ---: | ---: | ---: | ---: | --- |",
-        f"| centralized QP (OSQP) | 1 | {np.median(c_times) * 1e3:.2f} | {np.median(c_times) * 1e3:.2f} | 0 | yes |",
+        "| solver | iterations | thesis timing ms | wall ms (thread pool) | wall ms (sequential) | of which set-up ms | cost gap to central % | converged |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
+        f"| centralized QP (OSQP) | 1 | {np.median(c_times) * 1e3:.2f} | {np.median(c_times) * 1e3:.2f} | | | 0 | yes |",
     ]
-    for label, it, th, wa, gap, conv in rows:
-        lines.append(f"| {label} | {it} | {th:.2f} | {wa:.2f} | {gap:+.2f} | {'yes' if conv else 'no'} |")
+    for label, it, th, wa, ws, su, gap, conv in rows:
+        lines.append(f"| {label} | {it} | {th:.2f} | {wa:.2f} | {ws:.2f} | {su:.2f} | {gap:+.2f} | {'yes' if conv else 'no'} |")
     lines += [
         "",
         "Thesis (MATLAB + CPLEX, Xeon E5-1620): ADMM 108 iterations / 4.65 s, fast ADMM 6 / 0.27 s.",
@@ -116,7 +130,7 @@ def main(argv=None) -> int:
         if "cold" not in label:
             continue
         st = replace(settings, eps_abs_m=args.tight_eps, eps_rel=0.0, j_max=400, parallel=False)
-        agents = {p: VesselAgent(p, Dplan, st.fast_relax_m) for p in qps}
+        agents = {p: VesselAgent(p, Dplan, st.fast_relax_m, st.fast_slack_weight) for p in qps}
         tr = run_admm(agents, Coordinator(st, Dplan, pb.safety_distance_m), qps, edges, fast=fast).trace
         tight[label] = tr
         lines.append(

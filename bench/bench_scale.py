@@ -183,7 +183,8 @@ def plot(rows: list[dict], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 3, figsize=(14, 4))
+    fig, axs = plt.subplots(2, 2, figsize=(12, 8))
+    ax = axs.ravel()
     colors = {"central": "C0", "admm": "C1", "fast": "C2"}
     for variant, mk in (("central", "s"), ("admm", "o"), ("fast", "^")):
         col = colors[variant]
@@ -200,11 +201,15 @@ def plot(rows: list[dict], path: Path) -> Path:
             ax[1].plot(n, [r["thesis_ms_median"] for r in rr], m, ls=ls, color=col, label=f"{variant}: thesis timing{tag}")
             ax[1].plot(n, [r["wall_ms_median"] for r in rr], m, ls=":" if ls == "-" else ls, color=col, alpha=0.5, label=f"{variant}: wall{tag}")
             ax[2].plot(n, [r["min_dist"] for r in rr], m, ls=ls, color=col, label=f"{variant}{tag}")
+            if not tag:
+                ax[3].plot(n, [r["delay_median"] for r in rr], m, ls=ls, color=col, label=f"{variant} median")
+                ax[3].plot(n, [r["delay_max"] for r in rr], m, ls=":", color=col, alpha=0.5, label=f"{variant} max")
     ax[2].axhline(100.0, color="r", ls="--", label="D_s")
     ax[0].set_ylabel("iterations per coupled step")
     ax[1].set_ylabel("solve time per coupled step, median [ms]")
     ax[1].set_yscale("log")
     ax[2].set_ylabel("minimum true distance [m]")
+    ax[3].set_ylabel("arrival delay after the preferred time [s]")
     for a in ax:
         a.set_xscale("log", base=2)
         a.set_xlabel("vessels N")
@@ -225,6 +230,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=str(ROOT / "docs" / "figures" / "fleet_scale.json"))
     ap.add_argument("--duration", type=float, default=None, help="simulate only this long (s): a partial run")
     ap.add_argument("--from-json", nargs="+", help="build table and figure from rows saved by earlier runs")
+    ap.add_argument("--figure", default=str(ROOT / "docs" / "figures" / "fleet_scale.png"))
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args(argv)
     if args.write_scenarios:
@@ -249,7 +255,7 @@ def main(argv=None) -> int:
     jp = Path(args.json)
     jp.parent.mkdir(parents=True, exist_ok=True)
     jp.write_text(json.dumps(rows, indent=1), encoding="utf-8")
-    fig = plot(rows, ROOT / "docs" / "figures" / "fleet_scale.png")
+    fig = plot(rows, Path(args.figure).resolve())
     lines = [
         "| N | controller | coupled steps | largest subgraph | iterations median / max | thesis timing ms median / max | "
         "wall ms median / max | controller step ms (median) | min distance m | delay s median / max | arrived | recoveries |",
@@ -264,7 +270,7 @@ def main(argv=None) -> int:
             + f"{r['arrived']}/{r['n']} | {r['recoveries']} |"
         )
     lines += ["", f"D_s = 100 m, alpha = 50 m, planning margin 3 m; preferred arrival 2R/{SPEED_NOMINAL} m/s. "
-              f"Figure: `{fig.relative_to(ROOT)}`."]
+              f"Figure: `{fig.relative_to(ROOT) if fig.is_relative_to(ROOT) else fig}`."]
     print("\n".join(lines))
     if not args.no_append:
         cmd = "python bench/bench_scale.py" + "".join(f" {a}" for a in (argv if argv is not None else sys.argv[1:]))

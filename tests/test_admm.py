@@ -39,7 +39,7 @@ def _coupled_step(n=2):
 
 def _admm(qps, edges, fast, **kw):
     settings = ADMMSettings(parallel=False, **kw)
-    agents = {p: VesselAgent(p, PLAN, settings.fast_relax_m) for p in qps}
+    agents = {p: VesselAgent(p, PLAN, settings.fast_relax_m, settings.fast_slack_weight) for p in qps}
     return run_admm(agents, Coordinator(settings, PLAN, DS), qps, edges, fast=fast)
 
 
@@ -111,7 +111,7 @@ def test_thesis_fast_admm_needs_fewer_iterations_than_admm_from_a_cold_start():
     """Ch. 5.4: the local copies of the coupling (5.18) at the full D_s cut ADMM's iterations."""
     qps, edges = _coupled_step(3)
     slow = _admm(qps, edges, False, eps_abs_m=0.05, eps_rel=0.0)
-    quick = _admm(qps, edges, True, eps_abs_m=0.05, eps_rel=0.0, fast_relax_m=0.0)
+    quick = _admm(qps, edges, True, eps_abs_m=0.05, eps_rel=0.0, fast_relax_m=0.0, fast_slack_weight=0.0)
     assert quick.trace.converged and slow.trace.converged
     assert quick.trace.iterations * 3 < slow.trace.iterations
 
@@ -121,7 +121,7 @@ def test_thesis_fast_admm_fixed_point_is_not_the_centralized_optimum():
     limit is feasible but costlier than (5.1)–(5.5); relaxing the copies by β removes the gap."""
     qps, edges = _coupled_step(3)
     central = CentralSolver(PLAN, 0.7).solve(qps, edges).cost
-    literal = _admm(qps, edges, True, eps_abs_m=0.01, eps_rel=0.0, fast_relax_m=0.0, j_max=400)
+    literal = _admm(qps, edges, True, eps_abs_m=0.01, eps_rel=0.0, fast_relax_m=0.0, fast_slack_weight=0.0, j_max=400)
     relaxed = _admm(qps, edges, True, eps_abs_m=0.01, eps_rel=0.0, fast_relax_m=10.0, j_max=400)
     assert literal.trace.cost[-1] > 1.03 * central
     assert relaxed.trace.cost[-1] == pytest.approx(central, rel=5e-3)
@@ -132,7 +132,7 @@ def test_parallel_and_sequential_exchanges_agree():
     qps, edges = _coupled_step(3)
     seq = _admm(qps, edges, True)
     settings = ADMMSettings(parallel=True)
-    agents = {p: VesselAgent(p, PLAN, settings.fast_relax_m) for p in qps}
+    agents = {p: VesselAgent(p, PLAN, settings.fast_relax_m, settings.fast_slack_weight) for p in qps}
     with ThreadPoolExecutor(3) as pool:
         par = run_admm(agents, Coordinator(settings, PLAN, DS), qps, edges, fast=True, pool=pool)
     assert par.trace.iterations == seq.trace.iterations
@@ -196,3 +196,63 @@ def test_safety_net_applies_the_centralized_plan_at_j_max():
     assert recs, "j_max = 1 with a tiny tolerance must trigger the safety net"
     d = [np.hypot(*(h["A"][:2] - h["B"][:2])) for h in hist]
     assert min(d) >= pb.safety_distance_m
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_exact_projection_agrees_with_the_osqp_projection(seed):
+    """(5.11) per prediction step (active-set guesses + least distance) = one QP over the horizon."""
+    qps, edges = _coupled_step(3)
+    rng = np.random.default_rng(seed)
+    seeds = {p: SeedMessage(p, qps[p].seed_positions) for p in qps}
+    out = {}
+    for proj in ("exact", "osqp"):
+        co = Coordinator(ADMMSettings(projection=proj), PLAN, DS)
+        co.begin(list(qps), edges, seeds, fast=False)
+        V = np.stack([qps[p].seed_positions + rng.normal(scale=30.0, size=(20, 2)) for p in qps], axis=1)
+        rng = np.random.default_rng(seed)  # the same V for both
+        out[proj] = co.project(V)
+    assert out["exact"] == pytest.approx(out["osqp"], abs=1e-3)
+    co = Coordinator(ADMMSettings(), PLAN, DS)
+    co.begin(list(qps), edges, seeds, fast=False)
+    X = out["exact"]
+    for p, q in edges:
+        C = co.C[(p, q)]
+        assert np.min(np.einsum("ij,ij->i", C, X[:, co.idx[p]] - X[:, co.idx[q]])) >= PLAN - 1e-7
+
+
+def test_fast_admm_local_problem_stays_solvable_against_unreachable_copies():
+    """A neighbour's copy on top of the vessel at step 1: hard (5.18) is infeasible, the
+    softened copy gives a solved QP with a positive slack and the vessel's own constraints met."""
+    from waterborne.control.admm import NeighbourInfo
+
+    qps, edges = _coupled_step(2)
+    qa = qps["A"]
+    C = np.tile([1.0, 0.0], (20, 1))
+    copy_b = qa.seed_positions.copy()  # B's copy at A's own seed: C·(r_A − r̂_B) ≥ D_s − β is out of reach
+    nb = [NeighbourInfo("B", C, copy_b)]
+    hard = VesselAgent("A", PLAN, 10.0, slack_weight=0.0)
+    hard.begin(qa, 0.1, nb)
+    soft = VesselAgent("A", PLAN, 10.0, slack_weight=30.0)
+    soft.begin(qa, 0.1, nb)
+    assert "infeasible" in hard.local_solve(0).status
+    upd = soft.local_solve(0)
+    assert upd.status == "solved" and soft.slack_m > 1.0
+    z = soft.z
+    assert np.all(qa.A @ z >= qa.l - 1e-2) and np.all(qa.A @ z <= qa.u + 1e-2)
+
+
+def test_stacked_neighbour_rows_equal_the_coupling_rows_of_each_neighbour():
+    """Fast ADMM's local A = [A_p; C_pq(i)·S_p(i) per neighbour q], whatever the directions."""
+    import scipy.sparse as sp
+
+    from waterborne.control.admm import _with_neighbour_rows
+    from waterborne.control.fleet_qp import coupling_rows
+
+    qps, _ = _coupled_step(2)
+    qa = qps["A"]
+    rng = np.random.default_rng(3)
+    for C in (rng.normal(size=(3, 20, 2)), np.tile([1.0, 0.0], (2, 20, 1))):
+        got = _with_neighbour_rows(qa.A, qa.pos_sel, C)
+        ref = sp.vstack([qa.A] + [coupling_rows(Cj, qa.pos_sel, None) for Cj in C])
+        assert got.shape == ref.shape and abs(got - ref).max() == 0.0
+        assert got.has_sorted_indices

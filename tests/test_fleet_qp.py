@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from waterborne.control.fleet_qp import WarmQP, coupling_rows, edge_directions
+from waterborne.control.fleet_qp import OSQP_SETTINGS, WarmQP, coupling_rows, edge_directions, project_least_distance
 
 
 def _qp(rng, n=6, m=4):
@@ -87,3 +87,31 @@ def test_turned_direction_keeps_the_seed_feasible_without_reach():
     assert np.all(np.einsum("ij,ij->i", C, rp0 - rq0) >= 100.0 - 1e-9)
     plain = edge_directions(rp0, rq0)[1]
     assert np.max(np.abs(plain[:, 0] * C[:, 1] - plain[:, 1] * C[:, 0])) > 0.1  # and it does turn
+
+
+def _osqp_projection(v, G, h):
+    w = WarmQP({**OSQP_SETTINGS, "eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000, "polish": True})
+    n = v.size
+    w.load(sp.identity(n, format="csc"), -v, sp.csc_matrix(G), h, np.full(h.size, np.inf))
+    return w.solve().x
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_least_distance_projection_matches_a_tight_qp_solve(seed):
+    """(5.11) by the Lawson–Hanson least-distance reduction: the nearest point of {G x ≥ h}."""
+    rng = np.random.default_rng(seed)
+    n, m = 12, 18
+    G = rng.normal(size=(m, n))
+    x_in = rng.normal(size=n)
+    h = G @ x_in - rng.uniform(0.0, 1.0, m)  # x_in is feasible: the set is not empty
+    v = x_in + 3.0 * rng.normal(size=n)
+    x = project_least_distance(v, G, h, active_tol=0.5)
+    assert x is not None and np.all(G @ x >= h - 1e-8)
+    assert x == pytest.approx(_osqp_projection(v, G, h), abs=1e-5)
+
+
+def test_least_distance_projection_keeps_feasible_points_and_flags_empty_sets():
+    """A point inside stays where it is; x ≥ 1 and x ≤ −1 together have no projection."""
+    G = np.array([[1.0], [-1.0]])
+    assert project_least_distance(np.array([0.5]), G, np.array([0.0, -1.0])) == pytest.approx([0.5])
+    assert project_least_distance(np.array([0.0]), G, np.array([1.0, 1.0])) is None

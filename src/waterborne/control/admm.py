@@ -44,82 +44,134 @@ import numpy as np
 import scipy.sparse as sp
 
 from .admm_types import ADMMSettings, ADMMTrace, CoordinatorBroadcast, LocalQP, LocalUpdate, SeedMessage
-from .fleet_qp import OSQP_SETTINGS, QPResult, WarmQP, coupling_rows, edge_directions
+from .fleet_qp import OSQP_SETTINGS, QPResult, WarmQP, _selection_layout, edge_directions, project_least_distance
 
 #: The projection (5.11) is tiny (P = I): solve it tightly, so that the copies
 #: lie in the coupling set to the millimetre.
 PROJECTION_SETTINGS = {**OSQP_SETTINGS, "eps_abs": 1e-7, "eps_rel": 1e-7}
 
+#: rows of the projection slacker than this (metres) at the point projected are left out of
+#: the first active-set solve and added back only if the result violates them
+_ACTIVE_TOL_M = 60.0
+
+#: rounds of the batched active-set guess of the projection before the exact method
+_GUESS_ROUNDS = 3
+
+#: steps whose guessed active set has more rows than this go straight to the active-set method
+_GUESS_MAX_ROWS = 40
+
+#: quadratic weight (cost per m²) of the fast-ADMM slack σ beside its linear weight
+_SLACK_QUAD = 1.0
+
 
 _PATTERN_CACHE: dict[tuple, tuple] = {}
 
 
-def _union_pattern(P: sp.spmatrix, M: sp.csc_matrix) -> tuple:
-    """CSC pattern (upper triangle) of the union of P's and M's structural non-zeros,
-    cached on P's pattern (fixed per vessel from step to step)."""
+def _upper_csc(P: sp.spmatrix) -> sp.csc_matrix:
+    """P's upper triangle as CSC with sorted indices (P itself when it already is one)."""
+    if sp.issparse(P) and P.format == "csc":
+        cols = np.repeat(np.arange(P.shape[1]), np.diff(P.indptr))
+        same_col = np.diff(cols) == 0
+        if np.all(P.indices <= cols) and np.all(np.diff(P.indices)[same_col] > 0):
+            return P
     Pu = sp.csc_matrix(sp.triu(P, format="csc"))
     Pu.sort_indices()
-    key = (Pu.shape, hash(Pu.indptr.tobytes()), hash(Pu.indices.tobytes()), hash(M.indices.tobytes()))
+    return Pu
+
+
+def _union_pattern(P: sp.spmatrix, M: sp.csc_matrix) -> tuple:
+    """CSC pattern (upper triangle) of the union of P's and M's structural non-zeros, and
+    where P's and M's entries sit in it; cached on both patterns (fixed per vessel from
+    step to step). Returns ((rows, cols, indptr, shape), P's upper triangle, P positions,
+    M's values on the pattern)."""
+    Pu = _upper_csc(P)
+    key = (Pu.shape, Pu.indptr.tobytes(), Pu.indices.tobytes(), id(M))
     hit = _PATTERN_CACHE.get(key)
-    if hit is None:
+    if hit is None or hit[0] is not M:
+        Mu = sp.csc_matrix(sp.triu(M, format="csc"))
+        Mu.sort_indices()
         P1 = Pu.copy()
         P1.data = np.ones_like(P1.data)
-        M1 = sp.csc_matrix(sp.triu(M, format="csc"), copy=True)
+        M1 = Mu.copy()
         M1.data = np.ones_like(M1.data)
         acc = sp.csc_matrix(P1 + M1)  # all entries ≥ 1: no structural entry is lost
         acc.sort_indices()
+        n = acc.shape[0]
         cols = np.repeat(np.arange(acc.shape[1]), np.diff(acc.indptr))
-        hit = (acc.indices.copy(), cols, acc.indptr.copy(), acc.shape)
+        lin = cols * n + acc.indices  # column-major linear index, increasing along the CSC order
+        pcols = np.repeat(np.arange(Pu.shape[1]), np.diff(Pu.indptr))
+        ppos = np.searchsorted(lin, pcols * n + Pu.indices)
+        mcols = np.repeat(np.arange(Mu.shape[1]), np.diff(Mu.indptr))
+        Mv = np.zeros(lin.size)
+        Mv[np.searchsorted(lin, mcols * n + Mu.indices)] = Mu.data
+        hit = (M, ((acc.indices.copy(), cols, acc.indptr.copy(), acc.shape), ppos, Mv))
         if len(_PATTERN_CACHE) > 256:
             _PATTERN_CACHE.clear()
         _PATTERN_CACHE[key] = hit
-    return hit
+    pattern, ppos, Mv = hit[1]
+    return pattern, Pu, ppos, Mv
 
 
 _STACK_CACHE: dict[tuple, tuple] = {}
 
 
-def _stack_rows(A: sp.spmatrix, *Bs: sp.spmatrix) -> sp.csc_matrix:
-    """[A; B₁; …] as CSC with sorted indices, explicit zeros kept (a fixed pattern for OSQP).
+def _with_neighbour_rows(A: sp.csc_matrix, sel: sp.spmatrix, C: np.ndarray) -> sp.csc_matrix:
+    """[A; R₁; …; R_k] as CSC (sorted, explicit zeros kept) with R_j(i) = C_j(i)·r(i), the
+    rows of (5.18) for neighbour j on the positions r = sel z (+ off), C (k, Np, 2).
 
-    The permutation from the blocks' CSR/CSC data to the stacked CSC data is cached on the
-    blocks' patterns, so a recurring stack costs one gather.
+    The gather from (A's data, the rows' values) to the stacked CSC data is cached on A's
+    pattern, the position map and k, so a recurring stack costs one gather.
     """
-    mats = [A] + [sp.csr_matrix(B) for B in Bs]
-    key = tuple(
-        (M.format, M.shape, hash(M.indptr.tobytes()), hash(M.indices.tobytes())) for M in mats
-    )
+    indptr_s, cols_s, step_s, cx, cy = _selection_layout(sel)
+    k, Np, _ = C.shape
+    vals = C[:, step_s, 0] * cx + C[:, step_s, 1] * cy  # (k, entries of one block), row-major
+    if not (A.format == "csc" and A.has_sorted_indices):
+        A = sp.csc_matrix(A)
+        A.sort_indices()
+    key = (A.shape, A.indptr.tobytes(), A.indices.tobytes(), id(sel), k)
     hit = _STACK_CACHE.get(key)
-    if hit is None:
-        rows, cols, src = [], [], []
-        off = 0
-        base = 0
-        for M in mats:
-            C = sp.coo_matrix(M)  # same entry order as M.data for csr / csc
-            rows.append(C.row + off)
-            cols.append(C.col)
-            src.append(base + np.arange(C.nnz))
-            off += M.shape[0]
-            base += C.nnz
-        r, c, sidx = np.concatenate(rows), np.concatenate(cols), np.concatenate(src)
+    if hit is None or hit[0] is not sel:
+        m, n = A.shape
+        a_cols = np.repeat(np.arange(n), np.diff(A.indptr))
+        blk = np.arange(k)[:, None]
+        r = np.concatenate([A.indices, (m + blk * Np + step_s[None, :]).ravel()])
+        c = np.concatenate([a_cols, np.broadcast_to(cols_s, (k, cols_s.size)).ravel()])
         order = np.lexsort((r, c))
-        n = A.shape[1]
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=n))])
-        hit = (sidx[order], r[order], indptr, (off, n))
+        ptr = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=n))])
+        hit = (sel, (order, r[order], ptr, (m + k * Np, n)))
         if len(_STACK_CACHE) > 256:
             _STACK_CACHE.clear()
         _STACK_CACHE[key] = hit
-    perm, indices, indptr, shape = hit
-    data = np.concatenate([M.data for M in mats])[perm]
-    out = sp.csc_matrix((data, indices, indptr), shape=shape)
+    order, indices, ptr, shape = hit[1]
+    out = sp.csc_matrix((np.concatenate([A.data, vals.ravel()])[order], indices, ptr), shape=shape)
     out.has_sorted_indices = True
     return out
 
 
-def _values_on(pattern, M: sp.spmatrix) -> np.ndarray:
-    rows, cols, _, shape = pattern
-    D = sp.csc_matrix(M).toarray()
-    return D[rows, cols]
+def _kkt_guess(
+    V: np.ndarray, G: np.ndarray, slack: np.ndarray, act: np.ndarray, Ds: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Projection of k points V (k, n) onto G_i x ≥ D_s with a guessed active set ``act``
+    (k, m) per point: x = v + G_Aᵀ μ with G_A G_Aᵀ μ = D_s − G_A v. Returns which guesses are
+    the projection (μ ≥ 0 and every row met: the KKT conditions), the next guess (rows with
+    μ < 0 out, rows x violates in) and the candidate points."""
+    kmax = max(1, int(act.sum(axis=1).max()))
+    order = np.argsort(~act, axis=1, kind="stable")[:, :kmax]  # guessed rows first
+    valid = np.take_along_axis(act, order, axis=1)  # (k, kmax)
+    GA = np.take_along_axis(G, order[:, :, None], axis=1) * valid[:, :, None]
+    # (a tiny ridge keeps dependent guesses solvable; the KKT check below decides anyway)
+    M = np.einsum("kam,kbm->kab", GA, GA) + np.eye(kmax)[None] * ((~valid)[:, :, None] + 1e-10)
+    rhs = -np.take_along_axis(slack, order, axis=1) * valid
+    try:
+        mu = np.linalg.solve(M, rhs[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:  # a singular guess (dependent rows): the exact method decides
+        return np.zeros(len(V), bool), act, V
+    Xc = V + np.einsum("ka,kam->km", mu, GA)
+    rows = np.einsum("kem,km->ke", G, Xc) - Ds
+    ok = (np.min(mu, axis=1) >= -1e-12) & (np.min(rows, axis=1) >= -1e-7)
+    neg = np.zeros_like(act)
+    np.put_along_axis(neg, order, (mu < 0) & valid, axis=1)
+    return ok, (act & ~neg) | (rows < -1e-7), Xc
 
 
 @dataclass(frozen=True)
@@ -134,10 +186,15 @@ class NeighbourInfo:
 class VesselAgent:
     """Vessel p's side of Algorithms 5.1 (ADMM) and its fast variant (5.19): Steps 1 and 3."""
 
-    def __init__(self, vessel_id: str, safety_distance_m: float, fast_relax_m: float = 0.0) -> None:
+    def __init__(
+        self, vessel_id: str, safety_distance_m: float, fast_relax_m: float = 0.0, slack_weight: float = 0.0
+    ) -> None:
         self.vessel_id = vessel_id
         self.safety_distance_m = float(safety_distance_m)
         self.local_distance_m = float(safety_distance_m) - float(fast_relax_m)
+        #: fast ADMM: weight (cost per metre) of the one slack σ ≥ 0 that softens the local
+        #: copies (5.18) as C·(r_p − r̂_q) + σ ≥ D_s − β; 0 keeps them hard (see ADMMSettings)
+        self.slack_weight = float(slack_weight)
         self._solvers: dict[tuple, WarmQP] = {}
         self.qp: LocalQP | None = None
         self.z: np.ndarray | None = None
@@ -159,49 +216,68 @@ class VesselAgent:
             self._ST = sp.csr_matrix(S.T)
             self._StS = sp.csc_matrix(S.T @ S)
         S = self._S
-        self._pattern = _union_pattern(qp.P, self._StS)
-        self._Pv = _values_on(self._pattern, qp.P)
-        self._Mv = _values_on(self._pattern, self._StS)
+        self._pattern, Pu, ppos, self._Mv = _union_pattern(qp.P, self._StS)
+        self._Pv = np.zeros(self._Mv.size)
+        self._Pv[ppos] = Pu.data
         self.lam = np.zeros(S.shape[0])
         if warm_dual is not None and warm_dual.shape == self.lam.shape:
             self.lam = warm_dual.copy()
         self.r_hat = qp.pos_off.copy()
         self.rho = float(rho)
         self.neighbours = list(neighbours or [])
-        self._C_rows = None
-        if self.neighbours:
-            rows = [coupling_rows(nb.C, S, None) for nb in self.neighbours]
-            self._C_rows = rows
-        key = (qp.n, qp.A.shape[0], 0 if self._C_rows is None else sum(r.shape[0] for r in self._C_rows))
+        # fast ADMM: one row C_pq(i)·r_p(i) per neighbour q and step i below the own rows
+        self._C_rows = bool(self.neighbours)
+        self._soft = self._C_rows and self.slack_weight > 0.0
+        K = len(self.neighbours) * qp.horizon
+        key = (qp.n, qp.A.shape[0], K, self._soft)
         self._qp_solver = self._solvers.setdefault(key, WarmQP())
-        A = qp.A if self._C_rows is None else _stack_rows(qp.A, *self._C_rows)
+        if self._C_rows:
+            A = _with_neighbour_rows(qp.A, qp.pos_sel, np.stack([nb.C for nb in self.neighbours]))
+        else:
+            A = qp.A
+        if self._soft:
+            # one more column (σ, +1 on the K rows of (5.18)) and one more row (σ ≥ 0)
+            m = qp.A.shape[0]
+            A = sp.csc_matrix(
+                (
+                    np.concatenate([A.data, np.ones(K + 1)]),
+                    np.concatenate([A.indices, np.arange(m, m + K + 1)]),
+                    np.concatenate([A.indptr, [A.indptr[-1] + K + 1]]),
+                ),
+                shape=(m + K + 1, qp.n + 1),
+            )
+            A.has_sorted_indices = True
         self._A_full = A
         l, u = self._bounds()
         self._qp_solver.load(self._P_aug(), self._q_aug(), A, l, u, upper=True)
-        self._qp_solver.warm(np.zeros(qp.n))
+        self._qp_solver.warm(np.zeros(A.shape[1]))
         self.z = np.zeros(qp.n)
         return SeedMessage(self.vessel_id, qp.seed_positions.copy())
 
     def _P_aug(self) -> sp.csc_matrix:
         rows, _, indptr, shape = self._pattern
-        return sp.csc_matrix((self._Pv + self.rho * self._Mv, rows, indptr), shape=shape)
+        vals = self._Pv + self.rho * self._Mv
+        if self._soft:  # σ's diagonal entry (a small quadratic term keeps P definite in σ)
+            n = shape[0]
+            return sp.csc_matrix(
+                (np.append(vals, _SLACK_QUAD), np.append(rows, n), np.append(indptr, indptr[-1] + 1)), shape=(n + 1, n + 1)
+            )
+        return sp.csc_matrix((vals, rows, indptr), shape=shape)
 
     def _q_aug(self) -> np.ndarray:
         # λᵀ(Sz + o − r̂) + ρ/2‖Sz + o − r̂‖²  →  linear term Sᵀ(λ + ρ(o − r̂))
-        return self.qp.q + self._ST @ (self.lam + self.rho * (self.qp.pos_off - self.r_hat))
+        q = self.qp.q + self._ST @ (self.lam + self.rho * (self.qp.pos_off - self.r_hat))
+        return np.append(q, self.slack_weight) if self._soft else q
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._C_rows is None:
+        if not self._C_rows:
             return self.qp.l, self.qp.u
-        extra_l = []
-        for nb in self.neighbours:
-            # C·(S z + o − r̂_q) ≥ D_s
-            extra_l.append(
-                self.local_distance_m
-                + np.einsum("ij,ij->i", nb.C, nb.coordinated)
-                - np.einsum("ij,ij->i", nb.C, self.qp.seed_positions)
-            )
-        el = np.concatenate(extra_l)
+        # C·(S z + o − r̂_q) ≥ D_s − β for every neighbour q and step i, all at once
+        C = np.stack([nb.C for nb in self.neighbours])  # (k, Np, 2)
+        Rq = np.stack([nb.coordinated for nb in self.neighbours])
+        el = (self.local_distance_m + np.einsum("kij,kij->ki", C, Rq - self.qp.seed_positions[None])).ravel()
+        if self._soft:
+            return np.concatenate([self.qp.l, el, [0.0]]), np.concatenate([self.qp.u, np.full(el.size + 1, np.inf)])
         return np.concatenate([self.qp.l, el]), np.concatenate([self.qp.u, np.full(el.shape, np.inf)])
 
     # -- Step 1 --
@@ -210,7 +286,8 @@ class VesselAgent:
         t0 = time.perf_counter()
         res: QPResult = self._qp_solver.solve()
         if res.ok:
-            self.z = res.x
+            self.z = res.x[: self.qp.n]
+            self.slack_m = float(res.x[-1]) if self._soft else 0.0
         pos = self.qp.positions(self.z)
         dt = time.perf_counter() - t0
         return LocalUpdate(
@@ -243,12 +320,12 @@ class VesselAgent:
         self.rho = msg.rho
         if not msg.stop:
             nbs = msg.neighbours.get(self.vessel_id)
-            if nbs is not None and self._C_rows is not None:
+            if nbs is not None and self._C_rows:
                 self.neighbours = nbs
             l, u = self._bounds()
             if rho_changed:  # new P values on the same pattern: an in-place update
                 self._qp_solver.load(self._P_aug(), self._q_aug(), self._A_full, l, u, upper=True)
-            elif self._C_rows is not None:
+            elif self._C_rows:
                 self._qp_solver.update_vectors(q=self._q_aug(), l=l)
             else:
                 self._qp_solver.update_vectors(q=self._q_aug())
@@ -284,30 +361,25 @@ class Coordinator:
         self.seed = {p: seeds[p].seed_positions for p in members}
         self.Np = next(iter(self.seed.values())).shape[0]
         self.idx = {p: k for k, p in enumerate(members)}
-        self.C = {}
-        for p, q in edges:
-            _, C = edge_directions(self.seed[p], self.seed[q], self.safety_distance_m, self.settings.pass_bias_rad)
-            self.C[(p, q)] = C
-        n = 2 * self.Np * len(members)
-        # one row per edge and step: +C(i) on r̂_p(i), −C(i) on r̂_q(i)
-        Np = self.Np
-        ri, ci, vi = [], [], []
-        for e, (p, q) in enumerate(edges):
-            C = self.C[(p, q)]
-            row = e * Np + np.arange(Np)
-            for v, sign in ((p, 1.0), (q, -1.0)):
-                base = 2 * Np * self.idx[v] + 2 * np.arange(Np)
-                ri += [row, row]
-                ci += [base, base + 1]
-                vi += [sign * C[:, 0], sign * C[:, 1]]
-        A = sp.csc_matrix(
-            (np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))), shape=(len(edges) * Np, n)
-        )
-        l = np.full(A.shape[0], self.safety_distance_m)
-        u = np.full(A.shape[0], np.inf)
-        key = (tuple(members), tuple(edges))
-        self._proj = self._solvers.setdefault(key, WarmQP(PROJECTION_SETTINGS))
-        self._proj.load(sp.identity(n, format="csc"), np.zeros(n), A, l, u)
+        Np, ns = self.Np, len(members)
+        self._pe = np.array([self.idx[p] for p, _ in edges], dtype=int)
+        self._qe = np.array([self.idx[q] for _, q in edges], dtype=int)
+        S0 = np.stack([self.seed[p] for p in members])  # (n_s, Np, 2)
+        if edges:  # all edges linearised at once: C (|E|, Np, 2)
+            _, Cst = edge_directions(S0[self._pe], S0[self._qe], self.safety_distance_m, self.settings.pass_bias_rad)
+        else:
+            Cst = np.zeros((0, Np, 2))
+        self._Cst = Cst
+        self.C = {e: Cst[k] for k, e in enumerate(edges)}
+        self._proj = None  # the OSQP form, set up only if the exact projection fails
+        # the coupling set decomposes by prediction step: the rows of step i act on the
+        # members' positions at step i only, G_i (|E_s|, 2 n_s) dense
+        G = np.zeros((Np, len(edges), ns, 2))
+        e = np.arange(len(edges))
+        G[:, e, self._pe, :] = Cst.transpose(1, 0, 2)
+        G[:, e, self._qe, :] = -Cst.transpose(1, 0, 2)
+        self._G = G.reshape(Np, len(edges), 2 * ns)
+        self._active = np.zeros((Np, len(edges)), bool)  # rows active at the last projection
         self.r_hat = {p: self.seed[p].copy() for p in members}
         self.rho = self.settings.rho0
         self.iteration = 0
@@ -319,6 +391,81 @@ class Coordinator:
             stop=False,
             neighbours=self._neighbour_info() if fast else {},
         )
+
+    def project(self, V: np.ndarray) -> np.ndarray | None:
+        """(5.11): the Euclidean projection of V (Np, n_s, 2) onto the coupling set.
+
+        ``settings.projection == "exact"``: per prediction step the least-distance problem
+        of :func:`~waterborne.control.fleet_qp.project_least_distance` (exact active set);
+        a step whose rows it finds incompatible, or ``"osqp"``, uses one OSQP QP (P = I)
+        over all steps at 1e-7. None when both fail.
+        """
+        Np, ns, _ = V.shape
+        Ds = self.safety_distance_m
+        if self.settings.projection == "exact":
+            Vf = V.reshape(Np, 2 * ns)
+            X = Vf.copy()
+            # steps whose rows V already meets need no work (the common case near consensus)
+            G = self._G
+            slack = np.einsum("iem,im->ie", G, Vf) - Ds
+            bad = np.flatnonzero(np.min(slack, axis=1) < 0.0)
+            # first guess the active set: the rows V violates. With A those rows, the KKT
+            # point is x = v + G_Aᵀ μ, G_A G_Aᵀ μ = D_s − G_A v; it is the projection wherever
+            # μ ≥ 0 and x meets every row. All steps at once (padded systems); a second
+            # round drops the rows with μ < 0 and adds those x violates. Steps with large
+            # guesses, or unsolved, go to the exact active-set method.
+            # The first guess is the set of rows active at the previous iteration's
+            # projection where there is one (consecutive iterations share most of it).
+            last = self._active
+            self._active = np.zeros_like(last)
+            viol, prev = slack[bad] < 0.0, last[bad]
+            todo, act = bad, np.where(prev.any(axis=1)[:, None], prev, viol)
+            for _ in range(_GUESS_ROUNDS):
+                small = np.flatnonzero(act.sum(axis=1) <= _GUESS_MAX_ROWS)
+                if not small.size:
+                    break
+                cand = todo[small]
+                ok, act_next, Xc = _kkt_guess(Vf[cand], G[cand], slack[cand], act[small], Ds)
+                X[cand[ok]] = Xc[ok]
+                self._active[cand[ok]] = act[small[ok]]
+                act[small[~ok]] = act_next[~ok]
+                keep = np.ones(todo.size, bool)
+                keep[small[ok]] = False
+                todo, act = todo[keep], act[keep]
+                if not todo.size:
+                    break
+            bad = todo
+            h = np.full(G.shape[1], Ds)
+            for i in bad:
+                x = project_least_distance(Vf[i], G[i], h, active_tol=_ACTIVE_TOL_M)
+                if x is None:
+                    break
+                X[i] = x
+                self._active[i] = G[i] @ x - Ds < 1e-6
+            else:
+                return X.reshape(Np, ns, 2)
+        if self._proj is None:
+            n = 2 * Np * ns
+            key = (tuple(self.members), tuple(self.edges))
+            self._proj = self._solvers.setdefault(key, WarmQP(PROJECTION_SETTINGS))
+            # one row per edge and step: +C(i) on r̂_p(i), −C(i) on r̂_q(i), r̂ stacked per vessel
+            E = len(self.edges)
+            row = np.repeat(np.arange(E * Np), 2)
+            steps = np.tile(np.repeat(np.arange(Np), 2), E)
+            xy = np.tile([0, 1], E * Np)
+            cp = (2 * Np * np.repeat(self._pe, 2 * Np)) + 2 * steps + xy
+            cq = (2 * Np * np.repeat(self._qe, 2 * Np)) + 2 * steps + xy
+            vals = self._Cst.reshape(-1)
+            A = sp.csc_matrix(
+                (np.concatenate([vals, -vals]), (np.concatenate([row, row]), np.concatenate([cp, cq]))), shape=(E * Np, n)
+            )
+            self._proj.load(sp.identity(n, format="csc"), np.zeros(n), A, np.full(A.shape[0], Ds), np.full(A.shape[0], np.inf))
+        v = np.concatenate([V[:, k, :].ravel() for k in range(ns)])
+        self._proj.update_vectors(q=-v)
+        res = self._proj.solve()
+        if not res.ok:
+            return None
+        return np.stack([res.x[2 * Np * k : 2 * Np * (k + 1)].reshape(-1, 2) for k in range(ns)], axis=1)
 
     def neighbours_of(self, p: str) -> list[tuple[str, np.ndarray]]:
         """(q, C oriented q → p) for every q adjacent to p in E_s (within D_c)."""
@@ -338,13 +485,12 @@ class Coordinator:
     def coordinate(self, updates: dict[str, LocalUpdate]) -> tuple[CoordinatorBroadcast, dict[str, float]]:
         """Step 2 (5.11), residuals (5.13)–(5.16), ρ update (5.17); returns the broadcast."""
         rho = self.rho
-        v = np.concatenate([(updates[p].positions + updates[p].dual / rho).ravel() for p in self.members])
-        self._proj.update_vectors(q=-v)
-        res = self._proj.solve()
-        if not res.ok:  # keep the previous copies; the iteration goes on
+        V = np.stack([updates[p].positions + updates[p].dual / rho for p in self.members], axis=1)  # (Np, n_s, 2)
+        X = self.project(V)
+        if X is None:  # keep the previous copies; the iteration goes on
             new_hat = {p: self.r_hat[p].copy() for p in self.members}
         else:
-            new_hat = {p: res.x[2 * self.Np * k : 2 * self.Np * (k + 1)].reshape(-1, 2) for p, k in self.idx.items()}
+            new_hat = {p: X[:, k, :].copy() for p, k in self.idx.items()}
         r_pri = sum(np.linalg.norm(updates[p].positions - new_hat[p]) for p in self.members)
         s_dual = sum(np.linalg.norm(new_hat[p] - self.r_hat[p]) for p in self.members)
         if self.settings.dual_residual == "scaled":
@@ -357,10 +503,8 @@ class Coordinator:
         eps_dual = root + self.settings.eps_rel * sum(np.linalg.norm(lam_next[p]) for p in self.members)
         # the local plans themselves must meet (3.19) at the required distance: the vessels
         # apply their own solutions, not the coordinator's copies
-        worst = min(
-            float(np.min(np.einsum("ij,ij->i", C, updates[p].positions - updates[q].positions)))
-            for (p, q), C in self.C.items()
-        )
+        P = np.stack([updates[p].positions for p in self.members])  # (n_s, Np, 2)
+        worst = float(np.min(np.einsum("eik,eik->ei", self._Cst, P[self._pe] - P[self._qe])))
         self.iteration += 1
         converged = r_pri <= eps_pri and s_dual <= eps_dual and worst >= self.required_distance_m
         stop = converged or self.iteration >= self.settings.j_max
@@ -417,6 +561,7 @@ def run_admm(
         nbs = msg0.neighbours.get(p) if fast else None
         agents[p].begin(qps[p], msg0.rho, nbs, None if warm_duals is None else warm_duals.get(p))
     use_pool = pool is not None and settings.parallel and len(members) > 1
+    trace.setup_time_s = time.perf_counter() - t_wall
     thesis_t = 0.0
     while True:
         it = coordinator.iteration

@@ -103,6 +103,13 @@ class ADMMSettings:
     #: fast ADMM: the local copies (5.18) of the coupling constraint use D_s − β (metres),
     #: so that they are slack at consensus and the fixed point is the centralized optimum
     fast_relax_m: float = 10.0
+    #: fast ADMM: weight (local cost per metre) of one slack σ ≥ 0 per vessel that softens
+    #: its copies (5.18), C·(r_p − r̂_q) + σ ≥ D_s − β. Copies that the vessel cannot meet
+    #: (a neighbour's copy pushed within reach at the first prediction steps) otherwise
+    #: make the local QP infeasible; OSQP then spends up to max_iter proving it. The weight
+    #: is far above the constraints' multipliers, so σ = 0 whenever (5.18) can be met (an
+    #: exact penalty). 0: hard (5.18) as printed.
+    fast_slack_weight: float = 30.0
     #: counter-clockwise turn of the linearisation direction of approaching pairs (radians),
     #: see :func:`waterborne.control.fleet_qp.edge_directions`; 0 gives plain (3.19)
     pass_bias_rad: float = 0.7
@@ -110,6 +117,9 @@ class ADMMSettings:
     dual_residual: str = "thesis"
     #: λ⁰ from the previous step's final λ, shifted (see :mod:`waterborne.control.admm`)
     warm_start_dual: bool = True
+    #: the coordinator's projection (5.11): "exact" (least-distance active set per prediction
+    #: step) or "osqp" (one QP over the horizon at 1e-7)
+    projection: str = "exact"
 
     def __post_init__(self) -> None:
         if self.j_max < 1:
@@ -118,6 +128,8 @@ class ADMMSettings:
             raise ValueError("ADMMSettings: eps_abs_m and rho0 must be positive, eps_rel non-negative")
         if self.dual_residual not in ("thesis", "scaled"):
             raise ValueError(f"ADMMSettings.dual_residual must be 'thesis' or 'scaled', got {self.dual_residual!r}")
+        if self.projection not in ("exact", "osqp"):
+            raise ValueError(f"ADMMSettings.projection must be 'exact' or 'osqp', got {self.projection!r}")
         if self.recovery not in ("central", "projected"):
             raise ValueError(f"ADMMSettings.recovery must be 'central' or 'projected', got {self.recovery!r}")
 
@@ -188,4 +200,6 @@ class ADMMTrace:
     #: Σ_j (max_p local solve time + coordinator time + dual update time), as ch. 5.5.2
     thesis_time_s: float = 0.0
     wall_time_s: float = 0.0
+    #: part of ``wall_time_s`` before the first iteration: linearising (3.19), loading the QPs
+    setup_time_s: float = 0.0
     recovery: str | None = None

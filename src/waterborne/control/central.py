@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .admm_types import LocalQP
-from .fleet_qp import QPResult, WarmQP, coupling_rows, edge_directions
+from .fleet_qp import QPResult, WarmQP, _selection_layout, edge_directions
 
 
 @dataclass
@@ -51,21 +51,34 @@ def build_central_qp(
     n = off
     P = sp.block_diag([qps[p].P for p in members], format="csc")
     A_loc = sp.block_diag([qps[p].A for p in members], format="csr")
-    rows = [A_loc]
     lo = [np.concatenate([qps[p].l for p in members])]
     hi = [np.concatenate([qps[p].u for p in members])]
-    for p, q in edges:
-        Qp, Qq = qps[p], qps[q]
-        _, C = edge_directions(Qp.seed_positions, Qq.seed_positions, safety_distance_m, pass_bias_rad)
-        block = coupling_rows(C, Qp.pos_sel, Qq.pos_sel).tocsc()
-        Np = C.shape[0]
-        # scatter the (Np, n_p + n_q) block into the stacked columns
-        full = _place(block[:, : Qp.n], block[:, Qp.n :], slices[p], slices[q], n)
-        rows.append(full)
-        rhs = safety_distance_m - np.einsum("ij,ij->i", C, Qp.seed_positions - Qq.seed_positions)
-        lo.append(rhs)
-        hi.append(np.full(Np, np.inf))
-    A = sp.vstack(rows, format="csc")
+    if edges:
+        # all edges linearised at once, then one COO block of rows e·Np + i:
+        # +C(i) on p's positions at step i, −C(i) on q's (explicit zeros kept)
+        idx = {p: k for k, p in enumerate(members)}
+        pe = np.array([idx[p] for p, _ in edges])
+        qe = np.array([idx[q] for _, q in edges])
+        S0 = np.stack([qps[p].seed_positions for p in members])
+        _, C = edge_directions(S0[pe], S0[qe], safety_distance_m, pass_bias_rad)  # (|E|, Np, 2)
+        Np = C.shape[1]
+        layouts = [_selection_layout(qps[p].pos_sel) for p in members]
+        ri, ci, vi = [], [], []
+        for e in range(len(edges)):
+            for k, sign in ((pe[e], 1.0), (qe[e], -1.0)):
+                _, cols, step, cx, cy = layouts[k]
+                ri.append(e * Np + step)
+                ci.append(slices[members[k]].start + cols)
+                vi.append(sign * (C[e, step, 0] * cx + C[e, step, 1] * cy))
+        coup = sp.csr_matrix(
+            (np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))), shape=(len(edges) * Np, n)
+        )
+        A = sp.vstack([A_loc, coup], format="csc")
+        rel = S0[pe] - S0[qe]
+        lo.append((safety_distance_m - np.einsum("eij,eij->ei", C, rel)).ravel())
+        hi.append(np.full(len(edges) * Np, np.inf))
+    else:
+        A = A_loc.tocsc()
     return CentralQP(
         P=P,
         q=np.concatenate([qps[p].q for p in members]),
@@ -77,19 +90,6 @@ def build_central_qp(
         n_local_rows=A_loc.shape[0],
         const=float(sum(qps[p].const for p in members)),
     )
-
-
-def _place(left: sp.spmatrix, right: sp.spmatrix, sp_: slice, sq: slice, n: int) -> sp.csr_matrix:
-    """Rows with ``left`` in the columns ``sp_`` and ``right`` in ``sq`` (explicit zeros kept)."""
-    left = sp.coo_matrix(left)
-    right = sp.coo_matrix(right)
-    r = np.concatenate([left.row, right.row])
-    c = np.concatenate([left.col + sp_.start, right.col + sq.start])
-    v = np.concatenate([left.data, right.data])
-    order = np.lexsort((c, r))
-    m = left.shape[0]
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=m))])
-    return sp.csr_matrix((v[order], c[order], indptr), shape=(m, n))
 
 
 @dataclass

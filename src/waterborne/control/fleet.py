@@ -247,7 +247,7 @@ class FleetController:
         self.ids = [v.id for v in problem.vessels]
         self.departures = np.array([v.departure_s for v in problem.vessels])
         self.destinations = np.array([v.waypoints[-1] for v in problem.vessels])
-        self.agents = {vid: VesselAgent(vid, Ds, problem.admm.fast_relax_m) for vid in self.ids}
+        self.agents = {vid: VesselAgent(vid, Ds, problem.admm.fast_relax_m, problem.admm.fast_slack_weight) for vid in self.ids}
         self.coordinators: dict[str, Coordinator] = {
             vid: Coordinator(problem.admm, Ds, problem.safety_distance_m) for vid in self.ids
         }

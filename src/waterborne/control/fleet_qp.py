@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from scipy.optimize import nnls
 
 #: OSQP settings for the fleet QPs. The variables are scaled to O(1) by the local problem,
 #: so 1e-3 gives costs within ~1e-4 relative of a 1e-6 solve (measured on the coupled
@@ -206,24 +207,70 @@ def edge_directions(
     half-plane) in the sense of a port-to-port passing, COLREG rule 14, for every pair
     alike. The turn is capped at arccos(D_s/d⁰(i)) so that the seed keeps meeting the
     turned constraint wherever it met the plain one, widened at step i by ``reach_m``·i²
-(what the pair can move apart by then).
+    (what the pair can move apart by then).
+
+    Batched: ``rp0``/``rq0`` of shape (…, Np, 2) give d⁰ (…, Np) and C (…, Np, 2), one
+    pair per leading index (the coordinator linearises all its edges in one call).
     """
     rp0 = np.asarray(rp0, float)
     rq0 = np.asarray(rq0, float)
     diff = rp0 - rq0
-    d0 = np.hypot(diff[:, 0], diff[:, 1])
-    C = np.where(d0[:, None] > 1e-9, diff / np.maximum(d0, 1e-9)[:, None], np.array([1.0, 0.0]))
-    if pass_bias_rad and len(rp0) > 1 and safety_distance_m is not None:
-        vrel = np.gradient(diff, axis=0)  # relative seed velocity per prediction step
-        speed = np.hypot(vrel[:, 0], vrel[:, 1])
+    d0 = np.hypot(diff[..., 0], diff[..., 1])
+    C = np.where(d0[..., None] > 1e-9, diff / np.maximum(d0, 1e-9)[..., None], np.array([1.0, 0.0]))
+    Np = diff.shape[-2]
+    if pass_bias_rad and Np > 1 and safety_distance_m is not None:
+        vrel = np.gradient(diff, axis=-2)  # relative seed velocity per prediction step
+        speed = np.hypot(vrel[..., 0], vrel[..., 1])
         # closing: 1 head-on, 0 abeam or receding; a pair at a stand-off (no relative
         # seed motion) counts as closing
-        closing = np.where(speed > 0.5, -np.einsum("ij,ij->i", vrel, C) / np.maximum(speed, 1e-9), 1.0)
+        closing = np.where(speed > 0.5, -np.einsum("...ij,...ij->...i", vrel, C) / np.maximum(speed, 1e-9), 1.0)
         # room: the turn the seed separation allows at step i, widened by what the pair
         # can move apart by then (reach_m·i², well within the CSII's acceleration)
-        i = np.arange(1, len(d0) + 1)
+        i = np.arange(1, Np + 1)
         room = np.arccos(np.clip(safety_distance_m / np.maximum(d0 + reach_m * i * i, 1e-9), 0.0, 1.0))
         theta = np.minimum(pass_bias_rad * np.clip(closing, 0.0, 1.0), 0.9 * room)
         c, s = np.cos(theta), np.sin(theta)
-        C = np.column_stack([c * C[:, 0] - s * C[:, 1], s * C[:, 0] + c * C[:, 1]])
+        C = np.stack([c * C[..., 0] - s * C[..., 1], s * C[..., 0] + c * C[..., 1]], axis=-1)
     return d0, C
+
+
+def project_least_distance(v: np.ndarray, G: np.ndarray, h: np.ndarray, active_tol: float = np.inf) -> np.ndarray | None:
+    """Euclidean projection argmin_x ‖x − v‖² s.t. G x ≥ h, exactly (no iteration tolerance).
+
+    With y = x − v this is the least-distance problem min ‖y‖ s.t. G y ≥ b, b = h − G v,
+    solved by its reduction to non-negative least squares (Lawson & Hanson, *Solving Least
+    Squares Problems*, 1974, ch. 23): u = argmin_{u ≥ 0} ‖E u − f‖ with E = [Gᵀ; bᵀ] and
+    f = (0, …, 0, 1); the residual ρ = E u − f gives y = −ρ[:n]/ρ[n] (ρ = 0: infeasible).
+    NNLS is the Lawson–Hanson active-set method (``scipy.optimize.nnls``), so the result
+    lies in the polyhedron to rounding.
+
+    ``active_tol``: rows with G v − h > ``active_tol`` are left out first; the result is
+    checked against all rows and the violated ones added back until none is (the
+    projection onto a superset that lands in the set is the projection onto the set).
+    Returns None when the constraints are incompatible.
+    """
+    v = np.asarray(v, float)
+    G = np.asarray(G, float)
+    b = np.asarray(h, float) - G @ v
+    if G.shape[0] == 0 or np.all(b <= 0.0):
+        return v.copy()
+    use = b >= -active_tol
+    scale = max(1.0, float(np.max(np.abs(b))))
+    for _ in range(G.shape[0] + 1):
+        Gs, bs = G[use], b[use] / scale
+        E = np.vstack([Gs.T, bs[None, :]])
+        f = np.zeros(E.shape[0])
+        f[-1] = 1.0
+        try:
+            u, _ = nnls(E, f, maxiter=50 * E.shape[1] + 100)
+        except RuntimeError:
+            return None
+        res = E @ u - f
+        if abs(res[-1]) < 1e-12:
+            return None
+        y = -res[:-1] / res[-1] * scale
+        viol = (G @ y < b - 1e-9 * scale) & ~use
+        if not np.any(viol):
+            return v + y
+        use |= viol
+    return None
