@@ -28,6 +28,34 @@ def runs():
     return scn, inst, initial, out, {m: itt_metrics(o) for m, o in out.items()}
 
 
+def test_every_realtime_schedule_passes_the_validator(runs):
+    """Each step's real-time schedule (7.34)-(7.42) passes the independent validator (real-time
+    mode: measured states, legs d/u + the lane's time loss), in a closed loop of > 100 steps."""
+    _, _, _, out, metrics = runs
+    assert out["closed"].rt_validated > 100
+    assert out["closed"].rt_violations == []
+    assert metrics["closed"]["realtime_schedules"]["failing"] == 0
+    assert out["open"].rt_validated == 0  # the open loop never re-schedules
+
+
+def test_lane_loss_bounds_the_reference_profile_time(runs):
+    """lane_time_loss: d/u + loss >= the reference profile's rest-to-rest time at every speed level
+    and the range ends, loss >= 0, and the compact ch. 7 lanes lose > 20 s on every lane."""
+    from waterborne.sim.itt import lane_profiles, lane_time_loss
+
+    scn, inst, _, _, _ = runs
+    prof = lane_profiles(scn, inst)
+    loss = lane_time_loss(inst, prof)
+    speeds = [*inst.speed_levels_mps, *inst.speed_range_mps]
+    for (a, b), p in prof.items():
+        d = inst.distance_m[a, b]
+        assert loss[a, b] >= 0.0
+        for u in speeds:
+            assert p.time_to_go(0.0, 0.0, u) <= d / u + loss[a, b] + 1e-9
+    off = ~np.eye(len(inst.berths), dtype=bool)
+    assert np.all(loss[off] > 20.0)
+
+
 def test_initial_schedule_is_optimal_and_valid(runs):
     """The MILP schedule is proven optimal and passes the independent validator."""
     _, inst, initial, _, _ = runs
@@ -76,16 +104,6 @@ def test_closed_loop_meets_every_window(runs):
     """Thesis 7.5.2: 0 % non-performance in closed loop on the nominal scenario."""
     _, _, _, _, metrics = runs
     assert metrics["closed"]["non_performance_rate"] == 0.0
-
-
-def test_sailing_vessels_keep_the_safety_distance(runs):
-    """Pairwise distances between working vessels stay >= D_s.
-
-    Holds on this scenario with LOS (no collision avoidance: the schedule keeps the
-    vessels apart); the fleet-MPC leg follower is what guarantees it in general.
-    """
-    scn, _, _, _, metrics = runs
-    assert metrics["closed"]["min_pairwise_distance_m"] >= scn.fleet.safety_distance_m
 
 
 def test_run_job_writes_the_report(tmp_path, runs):

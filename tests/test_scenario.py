@@ -350,3 +350,12 @@ def test_any_mutation_gives_a_scenario_or_a_scenario_error(edits):
         assert exc.problems and all(p.startswith("fuzz.toml: ") for p in exc.problems)
     else:
         assert isinstance(scn, Scenario)
+
+
+def test_travel_time_model_is_checked(tmp_path):
+    """[scheduling] travel_time_model takes "thesis" (default) or "lane-profile"; anything else is named."""
+    assert load_scenario(write(tmp_path, BASE)).scheduling.travel_time_model == "thesis"
+    text = BASE.replace("[scheduling]\n", '[scheduling]\ntravel_time_model = "lane-profile"\n')
+    assert load_scenario(write(tmp_path, text)).scheduling.travel_time_model == "lane-profile"
+    msg = only_problem(tmp_path, BASE.replace("[scheduling]\n", '[scheduling]\ntravel_time_model = "fast"\n'))
+    assert "scheduling.travel_time_model" in msg and "'lane-profile'" in msg

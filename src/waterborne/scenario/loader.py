@@ -82,11 +82,16 @@ KEYS: dict[str, tuple[str, ...]] = {
     "scheduling": (
         "speed_min_mps", "speed_max_mps", "speed_levels", "speed_levels_mps", "capacity_teu", "service_time_s",
         "berth_interval_s", "weights", "max_wait_s", "max_delay_s", "time_limit_s", "mip_gap",
+        "travel_time_model",
     ),
     "weights": tuple(THESIS_WEIGHTS),
     "fleet": ("safety_distance_m", "comm_margin_m", "arrival_tolerance_m"),
     "replay": ("csv",),
 }  # fmt: skip
+
+#: [scheduling] travel_time_model: "thesis" = d / u (7.9); "lane-profile" = d / u + the
+#: lane's time loss (speeding up, corners, braking) from the leg follower's speed profile
+TRAVEL_TIME_MODELS = ("thesis", "lane-profile")
 
 _MISSING = object()
 
@@ -884,6 +889,10 @@ def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float |
     dmax = rd.number(st, "max_delay_s", where, default=horizon, minimum=0.0)
     tl = rd.number(st, "time_limit_s", where, positive=True)
     gap = rd.number(st, "mip_gap", where, minimum=0.0)
+    travel = st.get("travel_time_model", "thesis")
+    if travel not in TRAVEL_TIME_MODELS:
+        rd.problem(f"{where}.travel_time_model", f"expected one of {', '.join(repr(m) for m in TRAVEL_TIME_MODELS)}, got {_describe(travel)}")
+        travel = "thesis"
     weights = dict(THESIS_WEIGHTS)
     wt = rd.table(st, "weights", where)
     if wt is not None:
@@ -907,4 +916,5 @@ def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float |
         mip_gap=gap,
         speed_min_mps=umin if umin is not None else levels[0],
         speed_max_mps=umax if umax is not None else levels[-1],
+        travel_time_model=travel,
     )

@@ -94,6 +94,8 @@ class SchedulingSettings:
     mip_gap: float | None = None
     speed_min_mps: float | None = None
     speed_max_mps: float | None = None
+    #: "thesis": a leg takes d / u (7.9); "lane-profile": d / u + the lane's time loss
+    travel_time_model: str = "thesis"
 
 
 @dataclass(frozen=True)

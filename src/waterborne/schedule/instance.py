@@ -109,6 +109,10 @@ class ITTInstance:
     start_time_s: float = 0.0  # no vessel leaves its start berth before this time
     speed_min_mps: float | None = None  # continuous range (7.19); None: lowest level
     speed_max_mps: float | None = None  # None: highest level
+    # (B, B) time lost on each lane against sailing all of it at the cruise speed (speeding
+    # up from rest, braking to rest, slowing for corners): a leg of d > 0 at speed u takes
+    # d / u + loss. None: no loss, the thesis's model (7.9).
+    lane_loss_s: np.ndarray | None = None
 
     @property
     def speed_range_mps(self) -> tuple[float, float]:
@@ -435,6 +439,36 @@ class ITTInstance:
         """d_ij between numbered nodes, (K+2n, K+2n), from the berth distance matrix."""
         L = self.node_berth
         return self.distance_m[np.ix_(L, L)]
+
+    @property
+    def lane_loss(self) -> np.ndarray:
+        """(B, B) time loss per lane (zeros for the thesis's model d_ij / u, (7.9))."""
+        if self.lane_loss_s is None:
+            return np.zeros_like(self.distance_m)
+        return self.lane_loss_s
+
+    def node_loss(self) -> np.ndarray:
+        """Lane time loss between numbered nodes, (K+2n, K+2n); 0 between nodes at one berth."""
+        L = self.node_berth
+        return self.lane_loss[np.ix_(L, L)]
+
+    def travel_time(self, b_from: int, b_to: int, u: float) -> float:
+        """Time of a leg between berth indices at cruise speed u: d / u + loss (0 at one berth)."""
+        d = float(self.distance_m[b_from, b_to])
+        return 0.0 if d == 0.0 else d / u + float(self.lane_loss[b_from, b_to])
+
+    def with_lane_loss(self, loss_s: Any) -> "ITTInstance":
+        """A copy whose legs take d / u + loss_s[a, b] (a (B, B) matrix, seconds, >= 0)."""
+        loss = np.asarray(loss_s, dtype=float)
+        B = len(self.berths)
+        if loss.shape != (B, B) or not np.all(np.isfinite(loss)) or np.any(loss < 0.0):
+            raise WaterborneError(
+                f"instance {self.name}: lane_loss_s: expected a {B}x{B} matrix of finite "
+                f"non-negative seconds, got shape {loss.shape}"
+            )
+        loss = loss.copy()
+        np.fill_diagonal(loss, 0.0)
+        return replace(self, lane_loss_s=loss)
 
     def node_label(self, i: int) -> str:
         """Readable name: 'start V1', 'pickup 3', 'delivery 3'."""

@@ -100,6 +100,7 @@ def _build_strong(inst: ITTInstance) -> MilpModel:
     w = inst.weights
     L = inst.node_berth
     D = inst.node_distance()
+    DL = inst.node_loss()
     q = inst.node_load
     s = inst.node_service
     rel = inst.node_release
@@ -153,7 +154,7 @@ def _build_strong(inst: ITTInstance) -> MilpModel:
             cols.append((c, -1))
         else:
             for r, ur in enumerate(lev):
-                tau = dij / ur
+                tau = dij / ur + float(DL[i, j])
                 if ES[i] + s[i] + tau > LS[j] + 1e-9:
                     continue  # too slow to arrive in time
                 if LS[i] + s[i] + tau < EA[j] - 1e-9:
@@ -265,7 +266,7 @@ def _build_strong(inst: ITTInstance) -> MilpModel:
         # a_j - sigma_i - s_i - sum tau_r b_r  in  [-Mlo (1 - x), Mhi (1 - x)]
         Mlo = max(LS[i] + s[i] - EA[j], 0.0)
         Mhi = max(LS[j] - ES[i] - s[i], 0.0)
-        taus = [(c, (float(D[i, j]) / lev[r]) if r >= 0 else 0.0) for c, r in cols]
+        taus = [(c, (float(D[i, j]) / lev[r] + float(DL[i, j])) if r >= 0 else 0.0) for c, r in cols]
         terms = [(int(a[j]), 1.0), (int(sig[i]), -1.0)] + [(c, -tau - Mlo) for c, tau in taus]
         mb.row(terms, s[i] - Mlo, math.inf, f"time_lo[{i},{j}]")
         terms = [(int(a[j]), 1.0), (int(sig[i]), -1.0)] + [(c, -tau + Mhi) for c, tau in taus]
@@ -347,6 +348,7 @@ def _build_thesis(inst: ITTInstance) -> MilpModel:
     w = inst.weights
     L = inst.node_berth
     D = inst.node_distance()
+    DL = inst.node_loss()
     q = inst.node_load
     s = inst.node_service
     rel = inst.node_release
@@ -355,7 +357,7 @@ def _build_thesis(inst: ITTInstance) -> MilpModel:
     Q = inst.capacity_teu
     T = inst.berth_interval_s
     wmax, dmax = inst.max_wait_s, inst.max_delay_s
-    H = inst.horizon_s + float(np.max(inst.distance_m)) / lev[0] + T + wmax
+    H = inst.horizon_s + float(np.max(inst.distance_m)) / lev[0] + float(np.max(inst.lane_loss)) + T + wmax
     mb = ModelBuilder()
     ends = [N + v for v in range(K)]
     allnodes = list(range(N + K))
@@ -441,7 +443,7 @@ def _build_thesis(inst: ITTInstance) -> MilpModel:
         for (i, j) in arc_set:  # (7.27)
             xc = x[i, j, v]
             dij = dist(i, j)
-            taus = [(c, dij / lev[r]) for c, r in bvars[i, j, v]]
+            taus = [(c, dij / lev[r] + (float(DL[i, j]) if (i < N and j < N) else 0.0)) for c, r in bvars[i, j, v]]
             terms = [(sig[i], 1.0)] + [(c, tau) for c, tau in taus] + [(a[j], -1.0), (xc, M1)]
             mb.row(terms, -math.inf, M1 - s[i])
             terms = [(sig[i], 1.0)] + [(c, tau) for c, tau in taus] + [(a[j], -1.0), (xc, -M1)]

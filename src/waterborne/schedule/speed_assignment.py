@@ -43,7 +43,9 @@ class VesselState:
     """Where a vessel stands at ``time_s`` with respect to the first node of its remaining route.
 
     - sailing (``at_berth=False``): ``remaining_distance_m`` left to that node's berth
-      (projected position on the current leg, ch. 7.4.2);
+      (projected position on the current leg, ch. 7.4.2) and ``remaining_loss_s``, the part
+      of the lane's time loss still ahead (braking, corners; 0 in the thesis's model), so
+      that the arrival is t + remaining / u + remaining loss;
     - at the berth (``at_berth=True``): it arrived at ``arrival_s``; if ``service_elapsed_s``
       > 0 its service started ``service_elapsed_s`` ago, otherwise it is waiting.
     ``load_teu`` is the load on board on arrival at that node (before its service).
@@ -51,6 +53,7 @@ class VesselState:
 
     time_s: float
     remaining_distance_m: float = 0.0
+    remaining_loss_s: float = 0.0
     at_berth: bool = False
     arrival_s: float | None = None
     service_elapsed_s: float = 0.0
@@ -70,16 +73,15 @@ def build_speed_assignment(
     n_tangents: int = 12,
     relax_windows: bool = False,
     vessels: Sequence[int] | None = None,
-    leg_overhead_s: float = 0.0,
 ):
     """Builder of (7.34)-(7.42): returns the MilpModel (``meta`` holds the decoding maps).
 
     ``routes[k]`` lists the remaining request nodes of vessel ``vessels[k]`` (default: k);
     ``state[k]`` is its :class:`VesselState`, or None for a vessel at its start berth with a
     free departure time (the initial schedule). ``relax_windows`` drops w_max and d_max.
-    ``leg_overhead_s`` is a time margin added to every leg's travel time, d/u + overhead
-    (the closed loop's allowance for accelerating and braking, which (7.35) leaves out;
-    half of it on a leg already under way). 0 gives the thesis's model.
+    A leg between berths a, b takes d / u + ``inst.lane_loss[a, b]`` (the lane's time loss,
+    zero in the thesis's model (7.35)); a leg under way takes remaining / u + the state's
+    ``remaining_loss_s``.
     """
     if speeds not in ("continuous", "discrete"):
         raise WaterborneError(f"speeds={speeds!r}: expected 'continuous' or 'discrete'")
@@ -103,7 +105,8 @@ def build_speed_assignment(
     wmax = math.inf if relax_windows else inst.max_wait_s
     dmax = math.inf if relax_windows else inst.max_delay_s
     T = inst.berth_interval_s
-    H = inst.horizon_s + 10 * T + float(np.max(inst.distance_m, initial=0.0)) / u_lo * (inst.n_nodes + 1)
+    leg_max = float(np.max(inst.distance_m, initial=0.0)) / u_lo + float(np.max(inst.lane_loss, initial=0.0))
+    H = inst.horizon_s + 10 * T + leg_max * (inst.n_nodes + 1)
     if relax_windows:
         H *= 4
     ug = _tangent_points(u_lo, u_hi, n_tangents)
@@ -163,12 +166,12 @@ def build_speed_assignment(
                     chain.append((a, sg, float(s_node[node]), 0.0, mb.lo[a]))
                 else:
                     dist = float(fs.remaining_distance_m)
-                    dep = fs.time_s + 0.5 * leg_overhead_s
+                    dep = fs.time_s + float(fs.remaining_loss_s)
                     legs.append(_leg(mb, inst, v, -1, node, dist, None, a, dep, 0.0, speeds, lev, ug, u_lo, u_hi))
                     chain.append((a, sg, float(s_node[node]), 0.0, dep + (dist / u_hi if dist > 0 else 0.0)))
             else:
                 dist = float(inst.distance_m[prev_berth, L[node]])
-                oh = leg_overhead_s if dist > 0.0 else 0.0
+                oh = float(inst.lane_loss[prev_berth, L[node]]) if dist > 0.0 else 0.0
                 legs.append(_leg(mb, inst, v, prev_node if pos else v, node, dist, prev_sig, a, None, prev_s + oh, speeds, lev, ug, u_lo, u_hi))
                 chain.append((a, sg, float(s_node[node]), (dist / u_hi if dist > 0 else 0.0) + oh, None))
             entries.append(("node", node, a, sg, float(s_node[node])))
@@ -399,7 +402,6 @@ def assign_speeds(
     vessels: Sequence[int] | None = None,
     time_limit_s: float | None = 5.0,
     n_tangents: int = 12,
-    leg_overhead_s: float = 0.0,
     tighten: bool = True,
 ) -> ScheduleResult:
     """Solve (7.34)-(7.42) for fixed routes; see :func:`build_speed_assignment` for arguments.
@@ -411,7 +413,7 @@ def assign_speeds(
     w_max/d_max and the result says so in ``message`` (status stays "optimal"/"feasible").
     """
     t0 = time.perf_counter()
-    kw = dict(speeds=speeds, n_tangents=n_tangents, vessels=vessels, leg_overhead_s=leg_overhead_s)
+    kw = dict(speeds=speeds, n_tangents=n_tangents, vessels=vessels)
     model = sol = None
     if tighten and (inst.max_wait_s > 0 or inst.max_delay_s > 0):
         # exact window tightening as in solve_milp: (A) no wait / no delay gives UB; every
@@ -442,7 +444,6 @@ def assign_speeds(
     if sol.x is None and sol.status in ("infeasible", "no_solution"):
         model = build_speed_assignment(
             inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels, relax_windows=True,
-            leg_overhead_s=leg_overhead_s,
         )
         sol = _solve(model, time_limit_s)
         msg = "windows relaxed: the maximum wait or delay cannot be kept"
@@ -496,8 +497,10 @@ def planned_state(
             prev, cur = visits[k - 1], visits[k]
             if t_s < cur.arrival_s:  # on the leg prev -> cur
                 d = float(inst.distance_m[L[prev.node], L[cur.node]])
+                loss = float(inst.lane_loss[L[prev.node], L[cur.node]])
                 frac = (cur.arrival_s - t_s) / max(cur.arrival_s - prev.departure_s, 1e-9)
-                states.append(VesselState(time_s=t_s, remaining_distance_m=d * frac, load_teu=load))
+                states.append(VesselState(time_s=t_s, remaining_distance_m=d * frac, remaining_loss_s=loss * frac,
+                                          load_teu=load))
                 routes.append([v.node for v in visits[k:]])
                 vessels.append(vs.vessel)
                 break

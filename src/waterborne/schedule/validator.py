@@ -17,7 +17,8 @@ Rules checked (thesis constraint in brackets):
    wait before service is at most w_max; the service ends no later than due + d_max
    (with ``hard_windows=True``: no later than due) [(7.10)-(7.12)];
 5. service times: departure = service start + s_i [(7.9)];
-6. travel: arrival = previous departure + d_ij / u_ij with u_ij within the speed range
+6. travel: arrival = previous departure + d_ij / u_ij (+ the lane's time loss when the
+   instance carries one) with u_ij within the speed range
    (and, with ``discrete_speeds=True``, one of the speed levels); zero-length legs take
    no time [(7.9), (7.19), (7.22), (7.23)];
 7. berth intervals: at each berth, the stays [arrival, departure] of different vessels
@@ -26,6 +27,8 @@ Rules checked (thesis constraint in brackets):
 """
 
 from __future__ import annotations
+
+from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -44,13 +47,26 @@ def validate_schedule(
     hard_windows: bool = False,
     discrete_speeds: bool = False,
     tol_s: float = 1e-3,
+    states: Sequence | None = None,
+    nodes: Iterable[int] | None = None,
 ) -> list[str]:
     """Check ``schedule`` against every rule of the instance; return the violations.
 
     Returns an empty list when the schedule is valid. ``tol_s`` is the tolerance on times
     (seconds); loads are compared to within 1e-6 TEU, speeds to within 1e-6 relative.
+
+    A real-time schedule of (7.34)-(7.42) (from :func:`~waterborne.schedule.assign_speeds`
+    with vessel states) is checked with its ``states`` (one
+    :class:`~waterborne.schedule.speed_assignment.VesselState` or None per fleet vessel) and
+    ``nodes``, the request nodes still to be served: the first visit of a vessel with a state
+    stands for where it is at ``state.time_s`` (no berth stay), its load starts at
+    ``state.load_teu``, a leg under way takes remaining / u + ``remaining_loss_s``, and the
+    first node of a vessel already at that berth keeps its past arrival and service start.
+    Only the given nodes must be covered, and a delivery whose pickup is in the past is fine.
     """
     out: list[str] = []
+    states = list(states) if states is not None else [None] * inst.n_vessels
+    required = set(range(inst.n_vessels, inst.n_nodes)) if nodes is None else {int(i) for i in nodes}
     K, n = inst.n_vessels, inst.n_requests
     L = inst.node_berth
     q = inst.node_load
@@ -93,8 +109,10 @@ def validate_schedule(
     for r in range(n):
         rid = inst.request_ids[r]
         for node, what in ((inst.pickup(r), "picked up"), (inst.delivery(r), "delivered")):
-            if node not in seen:
+            if node not in seen and node in required:
                 out.append(f"request {rid} is never {what} (berth {berth[L[node]]})")
+            elif node in seen and node not in required:
+                out.append(f"{who(node)} is scheduled again although it was served already")
 
     # ---- rule 2: same vessel, pickup before delivery
     position: dict[int, tuple[int, int]] = {}
@@ -104,6 +122,8 @@ def validate_schedule(
     for r in range(n):
         rid = inst.request_ids[r]
         p, d = inst.pickup(r), inst.delivery(r)
+        if p not in position and d in position and p in required:
+            out.append(f"request {rid} is delivered by vessel {vname[position[d][0]]} but never picked up")
         if p in position and d in position:
             (vp, ip), (vd, id_) = position[p], position[d]
             if vp != vd:
@@ -123,9 +143,10 @@ def validate_schedule(
             continue
         name = vname[vs.vessel]
         visits = [v for v in vs.visits if 0 <= v.node < inst.n_nodes]
-        load = 0.0
+        st = states[vs.vessel] if vs.vessel < len(states) else None
+        load = 0.0 if st is None else float(st.load_teu)
         first = visits[0]
-        if vs.used and first.departure_s < inst.start_time_s - tol_s:
+        if st is None and vs.used and first.departure_s < inst.start_time_s - tol_s:
             out.append(
                 f"vessel {name} leaves its start berth {berth[L[first.node]]} at "
                 f"{_fmt(first.departure_s)}, before the planning start {_fmt(inst.start_time_s)}"
@@ -154,6 +175,8 @@ def validate_schedule(
                 load = load_after
             if kind == START:
                 continue
+            if k == 1 and st is not None and st.at_berth:
+                continue  # arrival (and maybe service start) happened before state.time_s
             # rule 4: windows
             rid = inst.request_ids[inst.node_request(node)]
             if v.service_start_s < v.arrival_s - tol_s:
@@ -185,11 +208,16 @@ def validate_schedule(
                     f"{here}: service lasts {_fmt(v.departure_s - v.service_start_s)}, expected the "
                     f"service time {_fmt(s[node])}"
                 )
-        if abs(load) > 1e-6 and vs.used:
+        if abs(load) > 1e-6 and vs.used and len(visits) > 1:
             out.append(f"vessel {name} ends its route with {load:g} TEU still on board")
         # rule 6: travel times and speeds
-        for prev, cur in zip(visits[:-1], visits[1:]):
+        for k, (prev, cur) in enumerate(zip(visits[:-1], visits[1:])):
             dij = float(inst.distance_m[L[prev.node], L[cur.node]])
+            loss = float(inst.lane_loss[L[prev.node], L[cur.node]])
+            if k == 0 and st is not None:
+                if st.at_berth:
+                    continue  # the vessel is at that berth already
+                dij, loss = float(st.remaining_distance_m), float(st.remaining_loss_s)
             leg = (
                 f"vessel {name} on the leg {who(prev.node)} (berth {berth[L[prev.node]]}) -> "
                 f"{who(cur.node)} (berth {berth[L[cur.node]]})"
@@ -212,10 +240,11 @@ def validate_schedule(
                 )
             elif discrete_speeds and np.min(np.abs(levels - u)) > 1e-6 * u:
                 out.append(f"{leg}: speed {u:.3f} m/s is not one of the levels {np.round(levels, 3).tolist()}")
-            expected = dij / u
+            expected = dij / u + loss
             if abs(travel - expected) > tol_s + 1e-9 * expected:
+                extra = f" (with the lane's time loss {_fmt(loss)})" if loss > 0 else ""
                 out.append(
-                    f"{leg}: {dij:.1f} m at {u:.3f} m/s takes {_fmt(expected)}, but the schedule "
+                    f"{leg}: {dij:.1f} m at {u:.3f} m/s takes {_fmt(expected)}{extra}, but the schedule "
                     f"allows {_fmt(travel)} (departure {_fmt(prev.departure_s)}, arrival "
                     f"{_fmt(cur.arrival_s)})"
                 )
@@ -226,8 +255,9 @@ def validate_schedule(
     for vs in schedule.vessels:
         if not (0 <= vs.vessel < K) or not vs.used:
             continue
+        st = states[vs.vessel] if vs.vessel < len(states) else None
         for k, v in enumerate(vs.visits):
-            if not (0 <= v.node < inst.n_nodes):
+            if not (0 <= v.node < inst.n_nodes) or (k == 0 and st is not None):
                 continue
             start = v.departure_s if k == 0 else v.arrival_s
             stays.setdefault(int(L[v.node]), []).append((start, v.departure_s, vs.vessel, v.node))

@@ -34,7 +34,7 @@ import numpy as np
 from waterborne.control.base import ControlOutput, Leg
 from waterborne.errors import WaterborneError
 from waterborne.sim.metrics import OVERSHOOT_WINDOW_M
-from waterborne.vessel.model import X, Y
+from waterborne.vessel.model import U, X, Y
 
 #: Phases of a vessel's mission.
 AT_START, SAILING, AT_BERTH, FINISHED = "at_start", "sailing", "at_berth", "finished"
@@ -67,6 +67,8 @@ class Mission:
     records: dict[int, NodeRecord] = field(default_factory=dict)
     start_departure_s: float | None = None
     stay_start_s: float | None = None  # berthing time of the current stay
+    leg_key: tuple[int, int] | None = None  # (from, to) berth indices of the current leg
+    leg_s: float = 0.0  # arc length along the current leg's reference profile
 
 
 @dataclass
@@ -82,6 +84,8 @@ class ITTOutcome:
     berth_log: list[tuple[str, str, float, float]]  # (berth, vessel, start, end)
     speed_times_ms: list[float]
     recoveries: int
+    rt_validated: int = 0  # real-time schedules checked by the validator
+    rt_violations: list = field(default_factory=list)  # (t, violations) of those that failed
 
 
 class ITTController:
@@ -90,7 +94,7 @@ class ITTController:
     name = "itt"
 
     def __init__(self, scenario, instance, initial, inner, mode: str = "closed", snapshot_times=(750.0,),
-                 leg_overhead_s: float | None = None):
+                 profiles: dict | None = None):
         if mode not in ("closed", "open"):
             raise WaterborneError(f"ITT mode {mode!r}: expected 'closed' or 'open'")
         self.scn, self.inst, self.initial, self.inner, self.mode = scenario, instance, initial, inner, mode
@@ -99,8 +103,18 @@ class ITTController:
         self.berth_log: list[tuple[str, str, float, float]] = []
         self.speed_times_ms: list[float] = []
         self.recoveries = 0
+        #: every real-time schedule is checked by the independent validator (ch. 7.3 rules)
+        self.validate = True
+        self.rt_validated = 0
+        self.rt_violations: list[tuple[float, list[str]]] = []
         self.current = initial.schedule
-        self.leg_overhead_s = leg_overhead_estimate(scenario, instance) if leg_overhead_s is None else float(leg_overhead_s)
+        # The real-time problem (7.34)-(7.42) reflects the lower level (ch. 7.4): its legs take
+        # d / u + the lane's time loss of the leg follower's reference profile, whatever travel
+        # model the initial schedule used; ``rt_instance`` is the instance its schedules
+        # are made for (and validated against).
+        self.profiles = profiles if profiles is not None else lane_profiles(scenario, instance, inner)
+        self.rt_instance = instance if instance.lane_loss_s is not None else instance.with_lane_loss(
+            lane_time_loss(instance, self.profiles))
         self._speed_of = self._speeds_by_node(initial.schedule)
         self._arrival_of = self._arrivals_by_node(initial.schedule)
 
@@ -218,6 +232,7 @@ class ITTController:
         dest = inst.berths[inst.node_berth[to_node]]
         route = self.scn.route_between(m.berth, dest)
         m.leg_route, m.leg_to = route, to_node
+        m.leg_key, m.leg_s = (inst.berths.index(m.berth), int(inst.node_berth[to_node])), 0.0
         speed = self._speed_of.get(to_node)
         self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=speed,
                                             preferred_arrival_s=self._arrival_of.get(to_node)))
@@ -240,12 +255,25 @@ class ITTController:
             elif m.phase == SAILING:
                 x = states[vid]
                 s, _, _ = m.leg_route.project((x[X], x[Y]))
-                vstates.append(VesselState(time_s=t, remaining_distance_m=max(m.leg_route.length - s, 0.0), load_teu=m.load_teu))
+                rem = max(m.leg_route.length - s, 0.0)
+                vstates.append(VesselState(time_s=t, remaining_distance_m=rem, remaining_loss_s=self._loss_ahead(m, x, rem),
+                                           load_teu=m.load_teu))
             else:
                 elapsed = 0.0 if m.service_start_s is None else t - m.service_start_s
                 # elapsed 0 (service starting now) reads as "waiting", service start >= now: the same
                 vstates.append(VesselState(time_s=t, at_berth=True, arrival_s=m.arrived_s, service_elapsed_s=elapsed, load_teu=m.load_teu))
         return routes, vstates
+
+    def _loss_ahead(self, m: Mission, x: np.ndarray, remaining_m: float) -> float:
+        """The lane time loss still ahead of a sailing vessel: its profile's time to go at the
+        top speed u_hi minus remaining / u_hi (0 in the thesis's model)."""
+        prof = self.profiles.get(m.leg_key)
+        if prof is None:
+            return 0.0
+        u_hi = float(self.rt_instance.speed_range_mps[1])
+        reach = max(float(x[U]), 1.0) * self.scn.sampling_time_s * 3.0 + 30.0
+        m.leg_s = max(prof.path.project(np.asarray(x[:2], float), m.leg_s - 5.0, m.leg_s + reach), m.leg_s - 5.0)
+        return max(0.0, prof.time_to_go(m.leg_s, max(float(x[U]), 0.0), u_hi) - remaining_m / u_hi)
 
     def _reassign(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
         from waterborne.schedule.speed_assignment import assign_speeds
@@ -253,10 +281,10 @@ class ITTController:
         routes, vstates = self._vessel_states(t, states)
         if not any(routes):
             return
-        inst_now = self.inst.with_settings(start_time_s=max(t, self.inst.start_time_s))
+        inst_now = self.rt_instance.with_settings(start_time_s=max(t, self.inst.start_time_s))
         c0 = time.perf_counter()
         try:
-            res = assign_speeds(inst_now, routes, vstates, leg_overhead_s=self.leg_overhead_s)
+            res = assign_speeds(inst_now, routes, vstates)
         except Exception as exc:  # a solver crash must not stop the run (recovery rule)
             res = None
             events.append(f"recovery: speed assignment failed at t={t:.0f}s ({exc}); previous speeds kept")
@@ -269,11 +297,24 @@ class ITTController:
             self.recoveries += 1
             return
         self.current = res.schedule
+        if self.validate:
+            from waterborne.schedule import validate_schedule
+
+            need = {n for r in routes for n in r}
+            viol = validate_schedule(inst_now, res.schedule, states=vstates, nodes=need)
+            self.rt_validated += 1
+            if viol:
+                self.rt_violations.append((t, viol))
+                events.append(f"real-time schedule at t={t:.0f}s fails the validator: {viol[0]}")
         self._speed_of.update(self._speeds_by_node(res.schedule))
         self._arrival_of.update(self._arrivals_by_node(res.schedule))
+        u_hi = float(self.inst.speed_range_mps[1])
         for vid, m in self.missions.items():
             if m.phase == SAILING and m.leg_to in self._speed_of:
-                self.inner.set_reference(vid, self._speed_of[m.leg_to], self._arrival_of.get(m.leg_to))
+                arrival = self._arrival_of.get(m.leg_to)
+                if self._speed_of[m.leg_to] >= u_hi * (1.0 - 1e-6):
+                    arrival = t  # the schedule's fastest is not fast enough: as fast as the vessel can
+                self.inner.set_reference(vid, self._speed_of[m.leg_to], arrival)
         if self.snapshot_times and t + 1e-9 >= self.snapshot_times[0]:
             self.snapshot_times.pop(0)
             self.schedules.append((t, res.schedule))
@@ -303,18 +344,41 @@ class ITTController:
         return out
 
 
-def leg_overhead_estimate(scn, inst) -> float:
-    """Time a leg takes beyond d/u: accelerating from rest and braking to rest at the berth.
+def lane_profiles(scn, inst, follower=None) -> dict[tuple[int, int], object]:
+    """The reference speed profile (:class:`~waterborne.control.fleet_legs.LaneProfile`) of
+    every lane between two different berths of ``inst``, keyed by berth indices: the one
+    ``follower`` tracks when it has ``lane_profile`` (the fleet-MPC leg follower), else the
+    fleet leg follower's default one (same turn-rate, acceleration and braking limits)."""
+    if follower is None or not hasattr(follower, "lane_profile"):
+        from waterborne.control.fleet_legs import FleetLegFollower
 
-    With the mean speed level ū and half the surge force limit available for speed changes
-    (the rest goes into resistance), a = τ_u,max / (2 m_u): each of the two transients
-    costs ū/(2a) against sailing the whole leg at ū, so t_oh = ū / a.
+        follower = FleetLegFollower(scn)
+    out = {}
+    for a, ba in enumerate(inst.berths):
+        for b, bb in enumerate(inst.berths):
+            if a != b:
+                out[a, b] = follower.lane_profile(scn.route_between(ba, bb).waypoints)
+    return out
+
+
+def lane_time_loss(inst, profiles) -> np.ndarray:
+    """(B, B) time loss of each lane: max over the speed range of T(u) − d/u, at least 0.
+
+    T(u) is the time the lane's reference profile takes from rest to rest with cruise speed u
+    (speeding up at a_a, slowing for the corners to r_turn·R, braking at a_b, rounded
+    corners), d the lane length the schedule uses. The maximum over the speed levels and
+    the range ends makes d/u + loss an upper bound of T(u) at every speed the schedule may
+    choose, so a vessel that tracks its profile is never later than planned.
     """
-    vt = scn.vessel_type
-    m_u = vt.params.m - vt.params.X_udot
-    a = 0.5 * float(vt.limits.tau_max[0]) / m_u
-    u_bar = float(np.mean(inst.speed_levels_mps))
-    return u_bar / a
+    B = len(inst.berths)
+    loss = np.zeros((B, B))
+    u_lo, u_hi = inst.speed_range_mps
+    speeds = sorted({float(u_lo), float(u_hi), *map(float, inst.speed_levels_mps)})
+    for (a, b), prof in profiles.items():
+        d = float(inst.distance_m[a, b])
+        if d > 0.0:
+            loss[a, b] = max(0.0, max(prof.time_to_go(0.0, 0.0, u) - d / u for u in speeds))
+    return loss
 
 
 def _leg_follower(scn, name: str):
@@ -330,6 +394,26 @@ def _leg_follower(scn, name: str):
     return FleetLegFollower(scn, variants[name])
 
 
+def itt_instance(scenario, travel_time_model: str | None = None):
+    """The scheduling instance of ``scenario`` and its lane profiles ({} for the thesis model).
+
+    ``travel_time_model`` (default: the scenario's ``[scheduling] travel_time_model``):
+    "thesis", a leg takes d / u (7.9); "lane-profile", d / u + :func:`lane_time_loss` of the
+    leg follower's reference profiles.
+    """
+    from waterborne.scenario.loader import TRAVEL_TIME_MODELS
+    from waterborne.schedule import ITTInstance
+
+    model = travel_time_model or getattr(scenario.scheduling, "travel_time_model", "thesis")
+    if model not in TRAVEL_TIME_MODELS:
+        raise WaterborneError(f"travel time model {model!r}: expected one of {', '.join(TRAVEL_TIME_MODELS)}")
+    inst = ITTInstance.from_scenario(scenario)
+    if model == "thesis":
+        return inst, {}
+    profiles = lane_profiles(scenario, inst)
+    return inst.with_lane_loss(lane_time_loss(inst, profiles)), profiles
+
+
 def run_itt(
     scenario,
     mode: str = "closed",
@@ -338,12 +422,18 @@ def run_itt(
     progress: bool = False,
     duration_s: float | None = None,
     time_limit_s: float | None = None,
+    instance=None,
+    travel_time_model: str | None = None,
 ) -> ITTOutcome:
-    """Schedule (unless ``initial`` is given) and execute ``scenario`` in ``mode`` ('closed'/'open')."""
-    from waterborne.schedule import ITTInstance, solve_milp
+    """Schedule (unless ``initial`` is given) and execute ``scenario`` in ``mode`` ('closed'/'open').
+
+    ``instance`` is the scheduling instance ``initial`` was solved on (default:
+    :func:`itt_instance` with ``travel_time_model``).
+    """
+    from waterborne.schedule import solve_milp
     from waterborne.sim.harness import simulate
 
-    inst = ITTInstance.from_scenario(scenario)
+    inst = instance if instance is not None else itt_instance(scenario, travel_time_model)[0]
     if initial is None:
         initial = solve_milp(inst, time_limit_s=time_limit_s)
     if not initial.ok:
@@ -354,6 +444,7 @@ def run_itt(
     return ITTOutcome(
         mode=mode, sim=res, instance=inst, initial=initial, missions=ctrl.missions, schedules=ctrl.schedules,
         berth_log=ctrl.berth_log, speed_times_ms=ctrl.speed_times_ms, recoveries=ctrl.recoveries,
+        rt_validated=ctrl.rt_validated, rt_violations=ctrl.rt_violations,
     )
 
 
@@ -437,6 +528,8 @@ def itt_metrics(out: ITTOutcome) -> dict:
         "max_load_teu": float(loads.max()) if loads.size else 0.0,
         "capacity_teu": float(out.instance.capacity_teu),
         "min_pairwise_distance_m": dmin if math.isfinite(dmin) else None,
+        "realtime_schedules": {"validated": out.rt_validated, "failing": len(out.rt_violations),
+                               "first_failure": (out.rt_violations[0][1][0] if out.rt_violations else None)},
         "speed_assignment_ms": {
             "median": float(np.median(out.speed_times_ms)) if out.speed_times_ms else None,
             "p99": float(np.percentile(out.speed_times_ms, 99)) if out.speed_times_ms else None,
@@ -449,7 +542,8 @@ def itt_metrics(out: ITTOutcome) -> dict:
 
 
 def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: str = "dppf-ata-fast",
-            time_limit_s: float | None = None, log: Callable[[str], None] = print) -> dict:
+            time_limit_s: float | None = None, log: Callable[[str], None] = print,
+            travel_time_model: str | None = None) -> dict:
     """The main job: schedule once, run the closed and the open loop, write the report folder.
 
     Folder layout: ``results.csv`` (closed loop), ``open_loop/results.csv``,
@@ -459,7 +553,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     """
     from waterborne.io import write_json
     from waterborne.report import itt as rep
-    from waterborne.schedule import ITTInstance, solve_milp, validate_schedule
+    from waterborne.schedule import solve_milp, validate_schedule
     from waterborne.schedule.figures import plot_berth_gantt, plot_cargo_on_board, plot_vessel_timeline
     from waterborne.sim.results import table_csv
     from waterborne.io import atomic_write_text
@@ -467,7 +561,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_job = time.perf_counter()
-    inst = ITTInstance.from_scenario(scenario)
+    inst, _ = itt_instance(scenario, travel_time_model)
     limit = time_limit_s if time_limit_s is not None else getattr(scenario.scheduling, "time_limit_s", None)
     log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (MILP, HiGHS) ...")
     t0 = time.perf_counter()
@@ -481,7 +575,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     for mode in ("closed", "open"):
         log(f"{mode}-loop simulation ...")
         t0 = time.perf_counter()
-        outcomes[mode] = run_itt(scenario, mode, initial=initial, controller=controller, progress=progress)
+        outcomes[mode] = run_itt(scenario, mode, initial=initial, controller=controller, progress=progress, instance=inst)
         timings[mode] = time.perf_counter() - t0
     closed, opened = outcomes["closed"], outcomes["open"]
     m_closed, m_open = itt_metrics(closed), itt_metrics(opened)
