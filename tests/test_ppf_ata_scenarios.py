@@ -75,14 +75,7 @@ def test_hull_centre_stays_outside_the_enlarged_obstacles(name):
         assert np.min(ob.inflated(d_s).signed_distance(pts)) >= 0.0
 
 
-@pytest.mark.parametrize(
-    "name",
-    [pytest.param("ch4_exp1", marks=pytest.mark.xfail(strict=True, reason=(
-        "measured: 4 steps with surge u down to -0.055 m/s (box u >= 0) while the vessel manoeuvres slowly "
-        "in front of obstacle 1 after 6 recovery steps; the linear prediction misses the low-speed "
-        "sway/yaw coupling (docs/ppf_ata.md)"))),
-     "ch4_exp2"],
-)
+@pytest.mark.parametrize("name", ["ch4_exp1", "ch4_exp2"])
 def test_no_limit_is_violated(name):
     """ν and the commanded τ stay in their boxes (3.3), (4.29e)–(4.29f) at every step."""
     scn, res, m = run(name)

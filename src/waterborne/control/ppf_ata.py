@@ -40,6 +40,7 @@ import numpy as np
 import osqp
 
 from waterborne.control.base import ControlOutput
+from waterborne.control.ppf_ata_dense import FAILED, OPTIMAL, CondensedStep, WarmStart, shift_active, single_threaded_blas
 from waterborne.control.ppf_ata_qp import MPCWeights, QPLayout, StepProblem
 from waterborne.errors import WaterborneError
 from waterborne.guidance.arrival import ArrivalPlanner, UpperLevelWeights
@@ -48,6 +49,11 @@ from waterborne.vessel.linearize import Linearizer, shift_inputs
 from waterborne.vessel.model import NU, PSI, U, V, X, Y
 
 _REL_TOL = 1e-7
+#: Objective cap of the heuristic incumbent QPs of the obstacle search,
+#: factor·|root cost| + offset (model-scale cost units): speed only, not exactness.
+_HEURISTIC_CAP_FACTOR = 50.0
+_HEURISTIC_CAP_OFFSET = 10000.0
+_BRANCH = "deepest"
 
 
 @dataclass(frozen=True)
@@ -69,7 +75,7 @@ class PPFATASettings:
     osqp_eps: float = 1e-5
     osqp_max_iter: int = 4000
     polish: bool = False
-    max_nodes: int = 120
+    max_nodes: int = 400
     max_obstacle_slots: int = 4
     trust_radius_m: float | None = None
     #: Linearisation margins: the plant (nonlinear) deviates from the linear prediction by
@@ -119,7 +125,7 @@ class PPFATASettings:
             raise WaterborneError(f"{where}.corner_margin: expected true or false, got {cm!r}")
         tol = raw.get("arrival_tolerance_m")
         tol = None if tol is None else num("arrival_tolerance_m", 0.0, positive=True)
-        max_nodes = raw.get("max_nodes", 120)
+        max_nodes = raw.get("max_nodes", 400)
         if isinstance(max_nodes, bool) or not isinstance(max_nodes, int) or max_nodes < 1:
             raise WaterborneError(f"{where}.max_nodes: expected a positive integer, got {max_nodes!r}")
         return cls(horizon=horizon, upper=upper, mpc=mpc, corner_margin=cm, arrival_tolerance_m=tol,
@@ -275,6 +281,8 @@ class PPFATAVessel:
         self.arrival_step: int | None = None
         self._warm = None
         self.last_iters = 0
+        self.last_fallbacks = 0
+        self._prev_faces: dict = {}
 
     # ------------------------------------------------------------------ problem data
     def _obstacle_slots(self, x: np.ndarray) -> list[int]:
@@ -371,16 +379,30 @@ class PPFATAVessel:
                 out[(s, int(i))] = f_along if (depth_along < depth_side and reach) else side
         return out
 
+    def _shifted_faces(self) -> dict:
+        """The previous step's obstacle faces one stage earlier, in this step's slots."""
+        prev = getattr(self, "_prev_faces", None)
+        if not prev:
+            return {}
+        slot_of = {ob: s for s, ob in enumerate(getattr(self, "_slots", []))}
+        return {(slot_of[ob], i - 1): f for (ob, i), f in prev.items() if i >= 1 and ob in slot_of}
+
     def _first_violation(self, prob: StepProblem, z: np.ndarray, faces: dict) -> tuple[int, int] | None:
-        """(slot, stage) of the deepest predicted position inside an enlarged obstacle, not yet branched."""
+        """(slot, stage) of a predicted position inside an enlarged obstacle, not yet branched.
+
+        Rule ``_BRANCH``: "deepest" inside, "earliest" or "latest" stage.
+        """
         lay = self.layout
         r = z[lay.o_dx : lay.o_sl].reshape(self.Np, 6)[:, [X, Y]] * lay.L + prob.seed_x[1:, :2]
-        worst, viol = 1e-6, None
+        best_key, viol = None, None
         for s, (Ah, bh) in enumerate(prob.obstacles[: self.n_slots]):
             depth = np.min(bh[None, :] - r @ Ah.T, axis=1)  # > 0 strictly inside
-            for i in np.flatnonzero(depth > worst):
-                if (s, int(i)) not in faces:
-                    worst, viol = float(depth[i]), (s, int(i))
+            for i in np.flatnonzero(depth > 1e-6):
+                if (s, int(i)) in faces:
+                    continue
+                key = {"deepest": -float(depth[i]), "earliest": int(i), "latest": -int(i)}[_BRANCH]
+                if best_key is None or key < best_key:
+                    best_key, viol = key, (s, int(i))
         return viol
 
     def solve_step(self, prob: StepProblem, candidates: list[int] | None = None, max_nodes: int | None = None) -> StepSolution | None:
@@ -389,15 +411,50 @@ class PPFATAVessel:
         Switching: exhaustive over the trust-region-admissible indices. Obstacles: an
         incumbent from passing each obstacle on either side, then best-first branch and
         bound over single-stage faces; exact unless the node limit stops it (reported in
-        ``node_limit_hit``).
+        ``node_limit_hit``). Every QP is solved on the condensed problem by the dual
+        active-set method of :mod:`waterborne.control.ppf_ata_dense`, warm-started from the
+        parent node and cut off once its objective reaches the incumbent (an exact prune);
+        OSQP is the fallback when the dense method fails.
         """
+        with single_threaded_blas():
+            return self._solve_step(prob, candidates, max_nodes)
+
+    def _qp(self, which: int, prob: StepProblem, m: int, faces: dict, warm: list[int] | None, cutoff: float):
+        """One binary choice: (cost, z, active ids) or None when infeasible or proven ≥ ``cutoff``.
+
+        ``which`` 0: the layout without obstacle rows (roots), 1: with them (nodes).
+        """
+        ctx = self._ctx
+        cs = ctx["cs"][which]
+        if cs is None:
+            lay = self.layout if which == 0 else self.layout_obs
+            cs = ctx["cs"][which] = CondensedStep(lay, prob, lay.assemble(prob))
+        status, cost, z, act = cs.solve(m, faces, warm, cutoff)
+        ctx["iters"] += cs.last_iter
+        ctx["qps"] += 1
+        if status == OPTIMAL:
+            return cost, z, act
+        if status != FAILED:
+            return None
+        # dense method failed (numerics, iteration limit): the sparse QP through OSQP
+        ctx["fallbacks"] += 1
+        solver = self.solver if which == 0 else self.solver_obs
+        if not ctx["osqp"][which]:
+            solver.load(prob)
+            ctx["osqp"][which] = True
+        sol = solver.solve(m, faces)
+        ctx["iters"] += solver.last_iter
+        if sol is None:
+            return None
+        return sol[0], sol[1], None
+
+    def _solve_step(self, prob: StepProblem, candidates: list[int] | None, max_nodes: int | None) -> StepSolution | None:
         st = self.settings
         node_cap = st.max_nodes if max_nodes is None else max_nodes
-        self.solver.load(prob)
-        obs_loaded = False
+        self._ctx = {"cs": [None, None], "osqp": [False, False], "iters": 0, "qps": 0, "fallbacks": 0}
         cands = self.switch_candidates(prob) if candidates is None else candidates
         best: StepSolution | None = None
-        qps = nodes = iters = 0
+        nodes = 0
         limit_hit = False
         has_obs = bool(prob.obstacles) and self.n_slots > 0
         warm = self._warm
@@ -405,67 +462,78 @@ class PPFATAVessel:
         def better(c: float) -> bool:
             return best is None or c < best.cost * (1 - _REL_TOL) - 1e-12
 
+        def cutoff() -> float:
+            return np.inf if best is None else best.cost * (1 - _REL_TOL) - 1e-12
+
         for m in cands:
             # root: no obstacle rows (a relaxation of every node below it)
-            sol = self.solver.solve(m, {}, warm)
-            iters += self.solver.last_iter
-            qps += 1
+            sol = self._qp(0, prob, m, {}, warm, cutoff())
             if sol is None or not better(sol[0]):
                 continue
-            cost, z = sol
+            cost, z, act = sol
+            if act is not None:
+                warm = act
             viol = self._first_violation(prob, z, {}) if has_obs else None
             if viol is None:
                 best = StepSolution(cost, z.copy(), m, {}, 0, 0)
-                warm = (best.z, self.solver.last_y.copy())
                 continue
-            if not obs_loaded:
-                self.solver_obs.load(prob)
-                obs_loaded = True
-            root_cost, root_z = cost, z
-            sob = self.solver_obs
-            # incumbents: pass on each side (faces refined until no stage is inside)
-            for side in (2, 3, 1):
-                faces: dict = {}
-                zz = root_z
+            root_cost, root_z, root_act = cost, z, act
+            # Incumbents (heuristic; their QPs are cut off at a generous cap, which only saves
+            # time: the branch and bound below is what proves optimality): the previous
+            # step's faces shifted by one stage (receding horizon), then passing each
+            # obstacle on the left / right / stopping in front, faces refined until no stage
+            # is inside.
+            hcap = _HEURISTIC_CAP_FACTOR * abs(root_cost) + _HEURISTIC_CAP_OFFSET
+
+            def hcut() -> float:
+                return min(cutoff(), hcap)
+
+            seeds: list[tuple[dict, int]] = []
+            shifted = self._shifted_faces()
+            if shifted:
+                sides = [f for f in shifted.values() if f in (2, 3)]
+                seeds.append((shifted, max(set(sides), key=sides.count) if sides else 2))
+            seeds += [({}, 2), ({}, 3), ({}, 1)]
+            for faces, side in seeds:
+                zz, ww = root_z, root_act
                 for _ in range(6):
                     faces = self._side_faces(prob, zz, faces, side, m)
-                    sol = sob.solve(m, faces)
-                    iters += sob.last_iter
-                    qps += 1
+                    sol = self._qp(1, prob, m, faces, ww, hcut())
                     if sol is None:
-                        # the side is out of reach for the first stages: keep the earliest one in front
+                        # infeasible or above the cut: when the side is out of reach for the
+                        # first stages, keep the earliest one in front
                         first_side = sorted(k for k, f in faces.items() if f == side)
-                        if side == 1 or not first_side:
+                        if side == 1 or not first_side or best is not None:
                             break
+                        faces = dict(faces)
                         faces[first_side[0]] = 1
                         continue
                     if self._first_violation(prob, sol[1], faces) is None:
                         if better(sol[0]):
                             best = StepSolution(sol[0], sol[1].copy(), m, dict(faces), 0, 0)
                         break
-                    zz = sol[1]
-            # exact search: best-first over the faces of violated stages
-            heap: list[tuple[float, int, dict]] = [(root_cost, 0, {})]
+                    zz, ww = sol[1], sol[2]
+            # exact search: best-first over the faces of violated stages; a node is cut off
+            # once its objective reaches the incumbent (a valid bound: it only grows below it)
+            heap: list[tuple[float, int, dict, list | None]] = [(root_cost, 0, {}, root_act)]
             counter = 1
             first = True
             while heap:
-                bound, _, faces = heapq.heappop(heap)
+                bound, _, faces, wact = heapq.heappop(heap)
                 if not better(bound):
                     continue
                 if first:
-                    cost, z = root_cost, root_z
+                    cost, z, act = root_cost, root_z, root_act
                     first = False
                 else:
                     if nodes >= node_cap:
                         limit_hit = True
                         break
-                    sol = sob.solve(m, faces)
-                    iters += sob.last_iter
-                    qps += 1
+                    sol = self._qp(1, prob, m, faces, wact, cutoff())
                     nodes += 1
                     if sol is None or not better(sol[0]):
                         continue
-                    cost, z = sol
+                    cost, z, act = sol
                 viol = self._first_violation(prob, z, faces)
                 if viol is None:
                     best = StepSolution(cost, z.copy(), m, dict(faces), 0, 0)
@@ -475,14 +543,16 @@ class PPFATAVessel:
                         continue
                     child = dict(faces)
                     child[viol] = f
-                    heapq.heappush(heap, (cost, counter, child))
+                    heapq.heappush(heap, (cost, counter, child, act))
                     counter += 1
-        self.last_iters = iters
+        ctx = self._ctx
+        self.last_iters = ctx["iters"]
+        self.last_fallbacks = ctx["fallbacks"]
         if best is None:
             return None
-        if not best.faces:
-            self._warm = warm
-        best.qps, best.nodes, best.node_limit_hit = qps, nodes, limit_hit
+        if warm is not None:
+            self._warm = shift_active(self.layout, warm.active if isinstance(warm, WarmStart) else list(warm))
+        best.qps, best.nodes, best.node_limit_hit = ctx["qps"], nodes, limit_hit
         return best
 
     # ------------------------------------------------------------------ control step
@@ -527,6 +597,7 @@ class PPFATAVessel:
             s_pl, v_pl = lay.lower_level(sol.z)
             self.plan = _Plan(np.clip(u_plan, self.limits.tau_min, self.limits.tau_max), x_plan, s_pl, v_pl, sol.faces)
             self.last = sol
+            self._prev_faces = {(self._slots[sl], i): f for (sl, i), f in sol.faces.items()}
             if sol.node_limit_hit:
                 events.append(f"obstacle search: vessel {self.id} step {k} node limit {self.settings.max_nodes} reached, best found applied")
         else:
@@ -563,7 +634,8 @@ class PPFATAVessel:
             "arrival_time_planned_s": float((plan_up.arrival_step + self.departure_step) * self.ts),
             "solve_ms": (time.perf_counter() - t0) * 1e3,
             "qps": float(sol.qps if sol else 0),
-            "osqp_iter": float(self.last_iters),
+            "osqp_iter": float(self.last_iters),  # active-set iterations (+ OSQP iterations of fallbacks)
+            "qp_fallbacks": float(self.last_fallbacks),
             "switch_index": float(sol.switch_index if sol else -1),
             "recovery": recovery,
         }
