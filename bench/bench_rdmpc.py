@@ -47,7 +47,7 @@ def robust_controller(scn, **over):
     return ctrl
 
 
-def one_run(scn, kind: str, solver: str = "central") -> dict:
+def one_run(scn, kind: str, solver: str = "central", tube_figure: str | None = None) -> dict:
     if kind == "rdmpc":
         ctrl = robust_controller(scn, solver=solver)
     elif kind == "nominal7":
@@ -61,6 +61,11 @@ def one_run(scn, kind: str, solver: str = "central") -> dict:
     row.update(kind=kind, seed=int(scn.seed), wall_s=wall, steps=res.steps, arrivals=res.arrival_time_s)
     recs = getattr(ctrl, "robust_records", [])
     coupled = [r for r in recs if len(r.members) > 1]
+    if tube_figure and coupled:
+        from waterborne.report.robust import plot_predicted_tubes
+
+        rec = min(coupled, key=lambda r: abs(r.t_s - 209.0))
+        plot_predicted_tubes(rec, scn.vessel_type.limits, tube_figure, scn.sampling_time_s, "V1")
     row["branchings_max"] = max((r.branchings for r in recs), default=0)
     row["branchings_coupled_max"] = max((r.branchings for r in coupled), default=0)
     row["branchings_mean"] = float(np.mean([r.branchings for r in recs])) if recs else 0.0
@@ -79,6 +84,7 @@ def main() -> None:
     ap.add_argument("--skip-timing", action="store_true")
     ap.add_argument("--json", default=None, help="write all rows here (JSON lines)")
     ap.add_argument("--no-append", action="store_true")
+    ap.add_argument("--tube-figure", default=None, help="write Figs. 6.12/6.13 (predicted tubes at the coupled step nearest 209 s) here")
     args = ap.parse_args()
     scn0 = load_scenario(SCENARIO)
     lines = []
@@ -88,7 +94,7 @@ def main() -> None:
                   "| controller | step ms median / p99 | subgraph B&B ms median / p99 | ADMM iterations per coupled step median / max | branchings per step max (coupled) | arrivals V1/V2/V3 s | min distance m | speed-box violations |",
                   "| --- | --- | --- | --- | --- | --- | ---: | ---: |"]  # fmt: skip
         for kind, solver in (("rdmpc", "admm"), ("rdmpc", "central"), ("nominal7", "central"), ("dppf", "")):
-            r = one_run(scn0, kind, solver)
+            r = one_run(scn0, kind, solver, args.tube_figure if (kind, solver) == ("rdmpc", "admm") else None)
             r["solver"] = solver
             rows.append(r)
             sm = stats_ms(np.asarray(r["step_ms"]) / 1e3)

@@ -343,6 +343,9 @@ class StepRecord:
     admm_iterations: int = 0
     tree: list = field(default_factory=list)
     buffers: dict = field(default_factory=dict)
+    #: per vessel: nominal plan over the horizon and its tube half-widths (Figs. 6.12/6.13):
+    #: x (Np+1, 6), u (Np, 3), x_width (Np+1, 6) = z√Σ‖e_jΘ(i)‖₁, u_width (Np, 3) = z√Σ‖e_jK(i)Θ(i)‖₁
+    plans: dict = field(default_factory=dict)
 
 
 class RobustFleetController(FleetController):
@@ -417,6 +420,17 @@ class RobustFleetController(FleetController):
             buffers={e: b * (z if level is not None else 0.0) for e, b in gp.buffers.items()},
         )  # fmt: skip
         self.robust_records.append(rec)
+        if res.x is not None:
+            zz = z if level is not None else 0.0
+            for vid in gp.members:
+                Q = qps[vid]
+                zv = res.x[gp.slices[vid]]
+                Np = Q.horizon
+                dx = zv[: NX * Np].reshape(Np, NX) * STATE_SCALE[None, :]
+                xs = Q.nominal.copy()
+                xs[1:] += dx
+                us = self.planners[vid].base._u_seed + zv[NX * Np : Q.n_z].reshape(Np, NU) * self.planners[vid].base.tau_scale
+                rec.plans[vid] = dict(x=xs, u=us, x_width=Q.tube.state * zz, u_width=Q.tube.input * zz)
         for vid in gp.members:
             Q = qps[vid]
             tw = Q.tube

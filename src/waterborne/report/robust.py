@@ -8,7 +8,9 @@
   with the realised disturbance b − b̄ of every step (Fig. 6.9);
 * ``robust_speeds.png`` — surge and sway speeds against their limits and the limits
   tightened by the horizon-end tube (Fig. 6.10);
-* ``robust_branchings.png`` — branchings and B&B nodes per step, solve time (ch. 6.5.4).
+* ``robust_branchings.png`` — branchings and B&B nodes per step, solve time (ch. 6.5.4);
+* :func:`plot_predicted_tubes` — one step's nominal speed and input plans over the horizon
+  with their tubes (Figs. 6.12/6.13), from a controller's :class:`StepRecord` (benches).
 """
 
 from __future__ import annotations
@@ -194,3 +196,43 @@ def plot_robust(result, out_dir: str | Path) -> list[Path]:
         plot_robust_speeds(result, out / "robust_speeds.png"),
         plot_robust_branchings(result, out / "robust_branchings.png"),
     ]
+
+
+def plot_predicted_tubes(record, limits, path: str | Path, time_step_s: float, vessel: str | None = None) -> Path:
+    """Figs. 6.12/6.13: nominal u, v and τ over the horizon at one step, tubes (6.14)/(6.15), limits (3.3).
+
+    ``record`` is a :class:`waterborne.control.rdmpc.StepRecord` with ``plans``; ``limits``
+    the vessel type's :class:`~waterborne.vessel.Limits`.
+    """
+    vid = vessel or next(iter(record.plans))
+    pl = record.plans[vid]
+    x, u, xw, uw = pl["x"], pl["u"], pl["x_width"], pl["u_width"]
+    Np = u.shape[0]
+    ti = record.t_s + time_step_s * np.arange(Np + 1)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    fig.subplots_adjust(wspace=0.35, hspace=0.25)
+    for j, (name, unit) in enumerate((("u", "m/s"), ("v", "m/s"), ("r", "rad/s"))):
+        ax = axes[0, j]
+        c = x[:, 3 + j]
+        ax.plot(ti, c, "o-", color="C0", lw=1.2, ms=3, label="nominal")
+        ax.fill_between(ti, c - xw[:, 3 + j], c + xw[:, 3 + j], color="C0", alpha=0.25, label="tube (6.14)")
+        ax.axhline(limits.nu_max[j], color="r", lw=1.0)
+        ax.axhline(limits.nu_min[j], color="r", lw=1.0)
+        ax.set_ylabel(f"{name} [{unit}]")
+        ax.grid(True, alpha=0.3)
+    for j, name in enumerate(("τ_u [kN]", "τ_v [kN]", "τ_r [MN·m]")):
+        ax = axes[1, j]
+        f = 1e-3 if j < 2 else 1e-6
+        c = u[:, j] * f
+        ax.step(ti[:-1], c, where="post", color="C1", lw=1.2, label="nominal")
+        lo, hi = (u[:, j] - uw[:, j]) * f, (u[:, j] + uw[:, j]) * f
+        ax.fill_between(ti[:-1], lo, hi, step="post", color="C1", alpha=0.25, label="tube (6.15)")
+        ax.axhline(limits.tau_max[j] * f, color="r", lw=1.0)
+        ax.axhline(limits.tau_min[j] * f, color="r", lw=1.0)
+        ax.set_ylabel(name)
+        ax.set_xlabel("predicted time [s]")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    axes[1, 0].legend(fontsize=7)
+    fig.suptitle(f"{vid} at t = {record.t_s:.0f} s: predicted speeds and inputs with tubes (z = {record.z:.1f}, p = {100 * record.p:.1f} %)")
+    return save_figure(fig, path, dpi=120)
