@@ -199,52 +199,33 @@ def _merge_collinear(w: np.ndarray, tol_rad: float = 1e-2) -> np.ndarray:
 class LaneProfile:
     """The admissible reference speed along one lane and the time it takes to sail.
 
-    v_lim(s) = min(u_cap, r_turn/|κ(s)|) on the rounded path, then propagated backwards from
-    v_f at the berth with the braking deceleration b(v), v_j ≤ √(v_{j+1}² + 2 b(v_{j+1}) Δs).
-    Speeding up follows dv/ds = a(v)/v from the measured (s0, u0): with S(v) = ∫₀^v w/a(w) dw
-    the distance from rest to v, the speed at s is V(S(u0) + s − s0). A cruise speed v_c then
-    gives the profile min(v_c, v_lim(s), V(S(u0) + s − s0)) and its time to go ∫ ds / v
-    (trapezoidal in 1/v). ``accel`` and ``brake`` are m/s², constants or functions of v
-    (:meth:`FleetLegFollower.surge_ramps` gives the hull's own, with the resistance). The
-    leg follower tracks this profile; the schedule reads its time loss against d / v_c
-    (:func:`waterborne.sim.itt.lane_time_loss`).
+    v_lim(s) = min(u_cap, r_turn/|κ(s)|, √(v_f² + 2 a_b (L − s)), …) on the rounded path,
+    propagated backwards with the braking deceleration a_b from v_f at the berth; a cruise
+    speed v_c and a start (s0, u0) give the profile min(v_c, v_lim(s), √(u0² + 2 a_a (s − s0)))
+    and its time to go ∫ ds / v (trapezoidal in 1/v). The leg follower tracks this profile;
+    the schedule reads its time loss against d / v_c (:func:`waterborne.sim.itt.lane_time_loss`).
     """
 
-    def __init__(self, waypoints: np.ndarray, *, speed_cap_mps: float, brake_mps2, accel_mps2,
+    def __init__(self, waypoints: np.ndarray, *, speed_cap_mps: float, brake_mps2: float, accel_mps2: float,
                  turn_rate_radps: float, corner_radius_m: float, keep_right_m: float = 0.0,
                  final_speed_mps: float = 0.3) -> None:
         self.path = RoundedPath(waypoints, corner_radius_m, keep_right_m)
-        self.speed_cap, self.turn_rate, self.v_final = float(speed_cap_mps), float(turn_rate_radps), float(final_speed_mps)
-        self.accel = _as_function(accel_mps2)
-        self.brake = _as_function(brake_mps2)
+        self.speed_cap, self.brake, self.accel = float(speed_cap_mps), float(brake_mps2), float(accel_mps2)
+        self.turn_rate, self.v_final = float(turn_rate_radps), float(final_speed_mps)
         kap = np.abs(self.path.curvature)
         v = np.minimum(self.speed_cap, np.where(kap > 1e-9, self.turn_rate / np.maximum(kap, 1e-9), np.inf))
         v[-1] = min(v[-1], self.v_final)
         ds = np.diff(self.path.s)
         for j in range(len(v) - 2, -1, -1):
-            v[j] = min(v[j], math.sqrt(v[j + 1] ** 2 + 2.0 * float(self.brake(v[j + 1])) * ds[j]))
+            v[j] = min(v[j], math.sqrt(v[j + 1] ** 2 + 2.0 * self.brake * ds[j]))
         self.v_lim = v
-        # distance from rest S(v) on a speed grid (for the forward ramp)
-        self._v_grid = np.linspace(0.0, self.speed_cap, 241)
-        a = np.maximum(np.asarray(self.accel(self._v_grid), float), 1e-3)
-        f = self._v_grid / a
-        self._S = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(self._v_grid))])
-
-    def ramp_speed(self, u0: float, dist_m) -> np.ndarray:
-        """Speed after speeding up over ``dist_m`` from u0 (capped at u_cap)."""
-        s_start = float(np.interp(max(u0, 0.0), self._v_grid, self._S))
-        return np.interp(s_start + np.asarray(dist_m, float), self._S, self._v_grid, right=self.speed_cap)
-
-    def step_speed(self, v: float, dt: float) -> float:
-        """Speed one time step dt later when speeding up from v: v + a(v) dt."""
-        return float(v + float(self.accel(v)) * dt)
 
     def speeds(self, s0: float, u0: float, v_c: float) -> tuple[np.ndarray, np.ndarray]:
-        """Speeds on the samples from s0 on: min(v_c, v_lim, V(S(u0) + s − s0))."""
+        """Speeds on the samples from s0 on: min(v_c, v_lim, √(u0² + 2 a_a (s − s0)))."""
         j0 = int(np.searchsorted(self.path.s, s0, side="right"))
         s = np.concatenate([[s0], self.path.s[j0:]])
         vl = np.concatenate([[np.interp(s0, self.path.s, self.v_lim)], self.v_lim[j0:]])
-        acc = self.ramp_speed(u0, s - s0)
+        acc = np.sqrt(max(u0, 0.0) ** 2 + 2.0 * self.accel * (s - s0))
         return s, np.minimum(np.minimum(vl, v_c), acc)
 
     def time_to_go(self, s0: float, u0: float, v_c: float) -> float:
@@ -254,24 +235,6 @@ class LaneProfile:
             return 0.0
         vm = np.maximum(0.5 * (v[1:] + v[:-1]), 0.05)
         return float(np.sum(np.diff(s) / vm))
-
-
-def _constant_brake(brake, brake_const: float | None) -> float:
-    """The constant deceleration the ch. 5 base planner keeps (its own reference is not used
-    here): ``brake_const`` if given, else ``brake`` itself, which must then be a number."""
-    if brake_const is not None:
-        return float(brake_const)
-    if callable(brake):
-        raise WaterborneError("leg planner: a speed-dependent brake needs brake_const_mps2 for the base planner")
-    return float(brake)
-
-
-def _as_function(a):
-    """A constant (m/s²) or a function of the speed, as a function of the speed."""
-    if callable(a):
-        return a
-    c = float(a)
-    return lambda v: np.full(np.shape(v), c) if np.ndim(v) else c
 
 
 class LegPlanner(TrackingPlanner):
@@ -286,8 +249,7 @@ class LegPlanner(TrackingPlanner):
                  arrival_s, arrival_tolerance_m, weights: TrackingWeights, *, speed_cap_mps: float,
                  brake_mps2: float, accel_mps2: float, turn_rate_radps: float, corner_radius_m: float, keep_right_m: float = 0.0,
                  u_low_mps: float = 0.05, speed_box_fraction: float = 0.98, final_speed_mps: float = 0.3,
-                 sway_margin: float = 0.97, brake_const_mps2: float | None = None,
-                 ref_speed_lead_mps: float | None = None) -> None:
+                 sway_margin: float = 0.97) -> None:
         f = speed_box_fraction
         lo, hi = float(u_low_mps), f * float(limits.nu_max[0])
         # (3.3) planned as mid ± f·half of the box: choose the surge range so that the planned
@@ -300,9 +262,10 @@ class LegPlanner(TrackingPlanner):
         planned = Limits(nu_min, nu_max, limits.tau_min.copy(), limits.tau_max.copy())
         super().__init__(vessel_id, params, planned, env, sampling_time_s, horizon, waypoints, departure_s,
                          arrival_s, arrival_tolerance_m, weights, speed_cap_mps=speed_cap_mps,
-                         brake_mps2=_constant_brake(brake_mps2, brake_const_mps2), speed_box_fraction=f)
+                         brake_mps2=brake_mps2, speed_box_fraction=f)
         self.true_limits = limits
         self.u_max = float(limits.nu_max[0])  # weight scaling as in the ch. 5 planner
+        self.accel = float(accel_mps2)
         self.turn_rate = float(turn_rate_radps)
         self.profile = LaneProfile(waypoints, speed_cap_mps=self.speed_cap, brake_mps2=brake_mps2,
                                    accel_mps2=accel_mps2, turn_rate_radps=self.turn_rate,
@@ -311,9 +274,6 @@ class LegPlanner(TrackingPlanner):
         self.path, self.v_lim = self.profile.path, self.profile.v_lim
         self._s_prev = 0.0
         self.last_cruise_mps = math.nan
-        #: the reference speed may run this far ahead of (or behind) the measured surge speed
-        self.ref_speed_lead_mps = None if ref_speed_lead_mps is None else float(ref_speed_lead_mps)
-        self._v_ref, self._v_ref_next, self._v_ref_t = 0.0, 0.0, math.nan
         self._box_mid = 0.5 * (planned.nu_max + planned.nu_min)
         self._box_half = 0.5 * (planned.nu_max - planned.nu_min) * f
         self._integrator = Integrator(params, env, self.Ts)
@@ -359,10 +319,10 @@ class LegPlanner(TrackingPlanner):
         self.last_cruise_mps = v_c
         s = np.empty(self.Np)
         u_ref = np.empty(self.Np)
-        cur, v_prev = s0, self._reference_speed(t_s, u0)
+        cur, v_prev = s0, u0
         for i in range(self.Np):
             vl = float(np.interp(cur, self.path.s, self.v_lim))
-            vi = min(v_c, vl, self.profile.step_speed(v_prev, self.Ts))
+            vi = min(v_c, vl, v_prev + self.accel * self.Ts)
             # advance with the mean of the two speeds, then respect the limit ahead
             nxt = min(self.path.length, cur + 0.5 * (v_prev + vi) * self.Ts)
             vi = min(vi, float(np.interp(nxt, self.path.s, self.v_lim)))
@@ -372,21 +332,7 @@ class LegPlanner(TrackingPlanner):
             v_prev = vi
         pts, hdg = self.path.at(s)
         self.last_u_ref = float(u_ref[0])
-        if self._v_ref_t != t_s:
-            self._v_ref_t, self._v_ref_next = t_s, float(u_ref[0])
         return pts, hdg, u_ref
-
-    def _reference_speed(self, t_s: float, u0: float) -> float:
-        """Start speed of the reference ramp: the reference's own speed of the last step
-        (a virtual vessel, as the lower level of (4.6)–(4.17)), within ±lead of the measured
-        u0. Starting from u0 itself made the reference ramp only a(u0)·T_s above a hull that
-        lagged it, so the hull never reached the cruise speed."""
-        if self.ref_speed_lead_mps is None:
-            return u0
-        if self._v_ref_t != t_s:
-            self._v_ref = self._v_ref_next
-        lead = self.ref_speed_lead_mps
-        return min(max(self._v_ref, u0 - lead), u0 + lead)
 
     # ----- seed safeguard -----
     def _seed_outside_box(self, xs: np.ndarray) -> bool:
@@ -515,12 +461,12 @@ class FleetLegFollower(FleetController):
         a_max = float(vt.limits.tau_max[0]) / m_u
         # braking and accelerating ramps of the reference: 60 % / 75 % of what the surge force
         # limit gives the empty hull. Near top speed the hull cannot accelerate at 75 % (the
-        # resistance takes most of the force, :meth:`surge_ramps`), but a reference that runs
-        # ahead of it makes the MPC push harder: with the hull's own ramps every ch. 7 leg
-        # took 5-40 s longer (measured on the closed loop of ch7_itt)
+        # resistance −(X_u + X_|u|u|u| + X_uuu u²)u takes most of the force), but a reference
+        # that runs ahead of it makes the MPC push harder: with ramps from the resistance
+        # (0.85 τ_max − R(u), 0.5 τ_max + R(u)) every ch. 7 leg took 5-40 s longer (measured
+        # on the closed loop of ch7_itt)
         self.brake_mps2 = float(brake_mps2) if brake_mps2 is not None else 0.6 * a_max
         self.accel_mps2 = float(accel_mps2) if accel_mps2 is not None else 0.75 * a_max
-        self.brake_const_mps2 = self.brake_mps2
         self.turn_rate = turn_rate_fraction * float(vt.limits.nu_max[2])
         self.corner_radius_m = float(corner_radius_m)
         # starboard offset of the lanes: 0.6 D_s each, head-on pairs pass 1.2 D_s apart
@@ -528,30 +474,6 @@ class FleetLegFollower(FleetController):
         self._weights = weights
         self.final_speed_mps = float(final_speed_mps)
         self.speed_cap_mps = 0.97 * float(vt.limits.nu_max[0])
-
-    @staticmethod
-    def surge_ramps(params, tau_max_N: float, accel_fraction: float = 0.85, brake_fraction: float = 0.5):
-        """Acceleration a(u) and deceleration b(u) of the reference, from the surge equation of
-        (3.5) with the hull's resistance R(u) = −(X_u + X_|u|u |u| + X_uuu u²) u:
-        a(u) = (f_a τ_u,max − R(u)) / m_u and b(u) = (f_b τ_u,max + R(u)) / m_u, m_u = m − X_u̇
-        (empty hull). The fractions f_a = 0.85, f_b = 0.5 leave the MPC force to correct
-        errors, to turn and for the cargo's mass; a(u) falls to zero near top speed, which the
-        constant ramp of the ch. 5 planner ignored (it made the reference run ahead of the
-        hull and every leg late)."""
-        p = params
-        m_u = p.m - p.X_udot
-
-        def resistance(u):
-            u = np.asarray(u, float)
-            return -(p.X_u + p.X_absu_u * np.abs(u) + p.X_uuu * u * u) * u
-
-        def accel(u):
-            return (accel_fraction * tau_max_N - resistance(u)) / m_u
-
-        def brake(u):
-            return (brake_fraction * tau_max_N + resistance(u)) / m_u
-
-        return accel, brake
 
     def lane_profile(self, waypoints) -> LaneProfile:
         """The reference speed profile this follower would track on a lane (from rest to rest)."""
@@ -582,7 +504,7 @@ class FleetLegFollower(FleetController):
         return LegPlanner(
             vid, pb.params, pb.limits, pb.environment, pb.sampling_time_s, pb.horizon,
             np.asarray(waypoints, float), departure_s, arrival_s, pb.arrival_tolerance_m, pb.weights,
-            speed_cap_mps=self.speed_cap_mps, brake_mps2=self.brake_mps2, brake_const_mps2=self.brake_const_mps2,
+            speed_cap_mps=self.speed_cap_mps, brake_mps2=self.brake_mps2,
             accel_mps2=self.accel_mps2, turn_rate_radps=self.turn_rate, corner_radius_m=self.corner_radius_m,
             keep_right_m=self.keep_right_m, final_speed_mps=self.final_speed_mps,
         )  # fmt: skip
