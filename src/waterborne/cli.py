@@ -48,6 +48,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="out/run", help="report folder (default: out/run)")
     r.add_argument("--controller", default="dppf-ata-fast",
                    help="leg follower: dppf-ata-fast (default: fast-ADMM fleet MPC, collision-free), central, los")
+    r.add_argument("--travel-time", choices=("thesis", "lane-profile"), default=None,
+                   help="travel times of the initial schedule: d/u (thesis) or d/u + each lane's time loss "
+                        "(default: the scenario's [scheduling] travel_time_model)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
 
     d = sub.add_parser("pdptw", help="solve a Li & Lim PDPTW instance; last line is a JSON summary")

@@ -585,6 +585,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     metrics = dict(m_closed)
     metrics.update({
         "leg_follower": controller,
+        "travel_time_model": "thesis" if inst.lane_loss_s is None else "lane-profile",
         "scheduling": {"status": initial.status, "objective": initial.objective, "solve_time_s": t_sched,
                        "mip_gap": initial.mip_gap, "vessels_used": initial.schedule.vessels_used,
                        "validator_ok": not violations, "violations": violations},
@@ -618,6 +619,8 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         ("Velocities and forces (Figures 7.7–7.8)", rep.plot_fleet_states(closed, out / "states.png")),
     ]
     write_json(out / "metrics.json", metrics)
+    rt = m_closed["realtime_schedules"]
+    travel = "d / u (thesis)" if inst.lane_loss_s is None else "d / u + lane time loss"
     summary = [
         {"figure": "non-performance rate", "closed loop": f"{100 * m_closed['non_performance_rate']:.2f} %",
          "open loop": f"{100 * m_open['non_performance_rate']:.2f} %", "thesis": "0 % / 41.67 %"},
@@ -632,6 +635,10 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         {"figure": "wall time / real-time factor", "closed loop": f"{timings['closed']:.1f} s / {metrics['real_time_factor_closed']:.0f}",
          "open loop": f"{timings['open']:.1f} s", "thesis": "–"},
         {"figure": "leg follower", "closed loop": controller, "open loop": controller, "thesis": "fast ADMM (ch. 5)"},
+        {"figure": "real-time schedules passing the validator",
+         "closed loop": f"{rt['validated'] - rt['failing']} of {rt['validated']}", "open loop": "none made", "thesis": "–"},
+        {"figure": "travel time model of the initial schedule", "closed loop": travel, "open loop": travel,
+         "thesis": "d / u"},
     ]
     sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
     rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
@@ -660,7 +667,8 @@ def run_cli(args) -> int:
         _, metrics = run_simulation(scn, "los", out_dir=args.out, progress=not args.quiet)
         print(f"outputs in {Path(args.out).resolve()}")
         return 0
-    metrics = run_job(scn, args.out, progress=not args.quiet, controller=getattr(args, "controller", "dppf-ata-fast"))
+    metrics = run_job(scn, args.out, progress=not args.quiet, controller=getattr(args, "controller", "dppf-ata-fast"),
+                      travel_time_model=getattr(args, "travel_time", None))
     print(f"non-performance: closed loop {100 * metrics['non_performance_rate']:.2f} %, "
           f"open loop {100 * metrics['open_loop']['non_performance_rate']:.2f} % (thesis: 0 % vs 41.67 %)")
     print(f"total {metrics['timing_s']['total']:.1f} s wall; report: {(Path(args.out) / 'report.html').resolve()}")
