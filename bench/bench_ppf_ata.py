@@ -5,11 +5,20 @@ same MPC step built through a general modelling layer (CVXPY, same OSQP solver) 
 problems recorded from the run, against the hand-built matrices of ppf_ata_qp.
 
 Usage: python bench/bench_ppf_ata.py [--scenarios ch4_exp1 ch4_exp2 ch4_route] [--cvxpy-steps 60] [--no-append]
+       [--repeats R] [--baseline-src DIR]
+
+``--repeats`` runs every closed loop R times and reports medians (wall, CPU, step median, step
+p99). ``--baseline-src DIR`` (a ``src`` folder of an earlier commit, e.g. made by
+``git archive <rev> src | tar -x -C /tmp/base``) times the same closed loops with that code in a
+subprocess and prints both side by side with the ratio baseline / current.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -51,6 +60,28 @@ def run_experiment(name: str, record: list | None = None):
     return scn, res, time.perf_counter() - t0
 
 
+def time_loops(names: list[str], repeats: int) -> dict:
+    """{scenario: {wall_s, cpu_s, step_median_ms, step_p99_ms, step_max_ms, steps}} as medians over repeats."""
+    out = {}
+    for name in names:
+        runs = []
+        for _ in range(repeats):
+            c0 = time.process_time()
+            scn, res, wall = run_experiment(name)
+            cpu = time.process_time() - c0
+            st = np.asarray(res.step_times_ms)
+            rows = res.vessel(scn.vessels[0].id)
+            sc = np.asarray(rows["solve_cpu_ms"]) if "solve_cpu_ms" in rows else np.full(1, np.nan)
+            runs.append((wall, cpu, float(np.median(st)), float(np.percentile(st, 99)), float(st.max()), res.steps,
+                         float(np.median(sc)), float(np.percentile(sc, 99)), float(np.max(sc))))
+        a = np.median(np.array(runs), axis=0)
+        keys = ("wall_s", "cpu_s", "step_median_ms", "step_p99_ms", "step_max_ms", "steps",
+                "step_cpu_median_ms", "step_cpu_p99_ms", "step_cpu_max_ms")
+        out[name] = dict(zip(keys, map(float, a)))
+        print(name, out[name], flush=True)
+    return out
+
+
 def time_hand_built(problems) -> list[float]:
     """assemble + OSQP update + warm solve of the root QP, per recorded problem."""
     out = []
@@ -60,6 +91,19 @@ def time_hand_built(problems) -> list[float]:
         ves.solver.load(prob)
         ves.solver.solve(m, {})
         out.append(time.perf_counter() - t0)
+    return out
+
+
+def time_condensed(problems) -> list[float]:
+    """assemble + condense + dual active-set solve of the root QP (what the controller runs), per problem."""
+    from waterborne.control.ppf_ata_dense import CondensedStep, single_threaded_blas
+
+    out = []
+    with single_threaded_blas():
+        for ves, prob in problems:
+            t0 = time.perf_counter()
+            CondensedStep(ves.layout, prob).solve(ves.Np, {})
+            out.append(time.perf_counter() - t0)
     return out
 
 
@@ -96,7 +140,42 @@ def main() -> None:
     ap.add_argument("--cvxpy-steps", type=int, default=60)
     ap.add_argument("--los", action="store_true", help="also run the LOS baseline and append the comparison table")
     ap.add_argument("--no-append", action="store_true")
+    ap.add_argument("--repeats", type=int, default=1, help="closed loops per scenario for the median timing table")
+    ap.add_argument("--baseline-src", default=None, help="src folder of the baseline code: timed side by side")
+    ap.add_argument("--baseline-repeats", type=int, default=1, help="closed loops per scenario with the baseline code")
+    ap.add_argument("--loops-json", default=None, help=argparse.SUPPRESS)  # internal: baseline subprocess
     a = ap.parse_args()
+    if a.loops_json:
+        Path(a.loops_json).write_text(json.dumps(time_loops(a.scenarios, a.repeats)))
+        return
+    compare_lines: list[str] = []
+    if a.baseline_src or a.repeats > 1:
+        cur = time_loops(a.scenarios, a.repeats)
+        base = None
+        if a.baseline_src:
+            tmp = ROOT / ".bench_ppf_ata_baseline.json"
+            env = dict(os.environ, PYTHONPATH=str(Path(a.baseline_src).resolve()))
+            subprocess.run([sys.executable, __file__, "--scenarios", *a.scenarios, "--repeats", str(a.baseline_repeats),
+                            "--loops-json", str(tmp)], env=env, check=True)
+            base = json.loads(tmp.read_text())
+            tmp.unlink()
+        compare_lines = [f"Closed loops, medians over {a.repeats} run(s) each" + (f"; baseline = code in `{a.baseline_src}`, "
+                         f"{a.baseline_repeats} run(s)" if base else "") + f"; load average at the end {os.getloadavg()[0]:.1f}:", "",
+                         "| scenario | what | " + ("baseline | current | baseline / current |" if base else "current |"),
+                         "| --- | --- | " + ("---: | ---: | ---: |" if base else "---: |")]
+        for name in a.scenarios:
+            for key, label in (("wall_s", "whole experiment wall s"), ("cpu_s", "whole experiment CPU s"),
+                               ("step_median_ms", "step median ms (harness wall)"), ("step_p99_ms", "step p99 ms (harness wall)"),
+                               ("step_max_ms", "step max ms (harness wall)"), ("step_cpu_median_ms", "controller step median CPU ms"),
+                               ("step_cpu_p99_ms", "controller step p99 CPU ms"), ("step_cpu_max_ms", "controller step max CPU ms")):
+                c = cur[name][key]
+                if base:
+                    b = base[name].get(key, float("nan"))
+                    ratio = f"{b / c:.1f}x" if np.isfinite(b) else "-"
+                    compare_lines.append(f"| {name} | {label} | {'-' if not np.isfinite(b) else f'{b:.1f}'} | {c:.1f} | {ratio} |")
+                else:
+                    compare_lines.append(f"| {name} | {label} | {c:.1f} |")
+        compare_lines.append("")
     metrics: dict = {}
     lines = ["| scenario | steps | wall s | step median ms | step p99 ms | step max ms | median / T_s | arrival s | recoveries |",
              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
@@ -116,7 +195,9 @@ def main() -> None:
     lines += ["", "MPC root QP of the first %d steps of %s (same OSQP tolerances):" % (len(probs), a.scenarios[0]), "",
               "| build + solve | median ms | p99 ms |", "| --- | ---: | ---: |"]
     sm = stats_ms(mine)
-    lines.append(f"| hand-built matrices (assemble, update values, warm solve) | {sm['median']:.2f} | {sm['p99']:.1f} |")
+    lines.append(f"| hand-built matrices (assemble, update values, warm OSQP solve) | {sm['median']:.2f} | {sm['p99']:.1f} |")
+    sd = stats_ms(time_condensed(probs))
+    lines.append(f"| hand-built, condensed + dual active set (the controller's path) | {sd['median']:.2f} | {sd['p99']:.1f} |")
     try:
         cv, cv_build, rel = time_cvxpy(probs)
         sc, sb = stats_ms(cv), stats_ms(cv_build)
@@ -127,6 +208,7 @@ def main() -> None:
     except ImportError:
         lines.append("| CVXPY | not installed (`pip install waterborne[bench]`) | |")
     lines.append("")
+    lines += compare_lines
     lines.append("Goals: step median <= 10 ms, p99 <= 100 ms, whole experiment < 60 s. Full-scale T_s = 8.367 s.")
     if a.los:
         from waterborne.control.los import LOSController

@@ -559,6 +559,7 @@ class PPFATAVessel:
     def step(self, k: int, x: np.ndarray) -> tuple[np.ndarray, dict[str, float], list[str]]:
         events: list[str] = []
         t0 = time.perf_counter()
+        c0 = time.process_time()
         fr = self.frames
         x = np.asarray(x, float)
         if k < self.departure_step:
@@ -633,6 +634,7 @@ class PPFATAVessel:
             "arrival_step_planned": float(plan_up.arrival_step + self.departure_step),
             "arrival_time_planned_s": float((plan_up.arrival_step + self.departure_step) * self.ts),
             "solve_ms": (time.perf_counter() - t0) * 1e3,
+            "solve_cpu_ms": (time.process_time() - c0) * 1e3,  # the same step in CPU time (load-independent)
             "qps": float(sol.qps if sol else 0),
             "osqp_iter": float(self.last_iters),  # active-set iterations (+ OSQP iterations of fallbacks)
             "qp_fallbacks": float(self.last_fallbacks),
