@@ -83,6 +83,19 @@ def test_no_limit_is_violated(name):
 
 
 @pytest.mark.parametrize("name", ["ch4_exp1", "ch4_exp2"])
+def test_every_step_is_solved_exactly(name):
+    """No step ends in recovery or at the obstacle search's node limit, and none falls back to OSQP:
+    every applied plan is the proven optimum of its step's MIQP (issue item 5)."""
+    scn, res, m = run(name)
+    texts = [e for _, e in res.events]
+    assert res.recoveries == 0
+    assert not any("node limit" in e for e in texts)
+    rows = res.vessel("V1")
+    assert np.all(rows["qp_fallbacks"] == 0)
+    assert np.max(rows["qps"]) > 20  # the obstacle search did branch (the runs pass two obstacles)
+
+
+@pytest.mark.parametrize("name", ["ch4_exp1", "ch4_exp2"])
 def test_berthing_heading_is_reached(name):
     """At arrival the heading is the last segment's (waypoint 3 → Euromax) within 2°, and the vessel is slow."""
     scn, res, m = run(name)
