@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import replace
@@ -87,6 +88,7 @@ def main() -> None:
     ap.add_argument("--tube-figure", default=None, help="write Figs. 6.12/6.13 (predicted tubes at the coupled step nearest 209 s) here")
     args = ap.parse_args()
     scn0 = load_scenario(SCENARIO)
+    load0 = os.getloadavg()[0]
     lines = []
     rows = []
     if not args.skip_timing:
@@ -150,6 +152,7 @@ def main() -> None:
                 r.pop("step_ms", None)
                 fh.write(json.dumps(r, default=float) + "\n")
     lines.append("Thesis (ch. 6.5): arrivals 397/401/401 s, robustness levels > 95 %, at most 2 branchings per step.")
+    lines.append(f"Load average (1 min) at start / end: {load0:.1f} / {os.getloadavg()[0]:.1f} on 2 shared cores.")
     cmd = "python bench/bench_rdmpc.py " + " ".join(sys.argv[1:])
     print("\n".join(lines))
     if not args.no_append:
