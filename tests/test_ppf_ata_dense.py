@@ -163,3 +163,18 @@ def test_resuming_a_parent_state_gives_the_cold_optimum(ves):
                 assert c_w >= c0 - 1e-9  # a child's cost bounds its parent's from above
                 checked += 1
     assert checked >= 10
+
+
+def test_single_threaded_blas_sets_and_restores_the_thread_count():
+    """Inside (nested too) every loaded OpenBLAS runs one thread; afterwards its previous count is back."""
+    from waterborne.control.ppf_ata_dense import _BlasThreads, single_threaded_blas
+
+    funcs = _BlasThreads._find()
+    if not funcs:
+        pytest.skip("no OpenBLAS with a thread-count API loaded")
+    before = [g() for g, _ in funcs]
+    with single_threaded_blas():
+        with single_threaded_blas():
+            assert [g() for g, _ in funcs] == [1] * len(funcs)
+        assert [g() for g, _ in funcs] == [1] * len(funcs)
+    assert [g() for g, _ in funcs] == before

@@ -118,8 +118,10 @@ def outside_overshoots(scn, rows) -> list[float]:
     return out
 
 
-@pytest.mark.xfail(strict=True, reason="measured: outside overshoot 1.3 m at waypoint 1 of ch4_route exceeds the "
-                   "run's mean cross-track error 0.7 m (docs/ppf_ata.md); the predictive switch cuts corners instead")
+@pytest.mark.xfail(strict=True, reason="measured: outside overshoot 1.37 m at waypoint 1 of ch4_route exceeds the "
+                   "run's mean cross-track error 0.72 m: the optimum of (4.28) with the weights (4.31) splits the heading "
+                   "change evenly around the predicted switch, so the vessel is half-way through the turn at the waypoint "
+                   "(docs/ppf_ata.md, Known weaknesses)")
 def test_no_overshoot_larger_than_the_mean_cross_track_error():
     """The issue's criterion read literally: outside overshoot at every switch ≤ the run's mean |cross-track|."""
     scn, res, m = run("ch4_route")

@@ -31,6 +31,7 @@ satisfy). A child node costs a few active-set iterations instead of a cold OSQP 
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -139,48 +140,63 @@ def dual_active_set(
         if not act:
             x, lam, Rf = x_free.copy(), np.zeros(0), np.zeros((0, 0))
 
+    # working storage of fixed size (at most n independent active constraints)
     a = len(act)
-    Mg = Nt[:a] @ Nt[:a].T  # Gram matrix ÑᵀÑ of the active normals (RᵀR)
+    Mg = np.zeros((n, n))  # Gram matrix ÑᵀÑ of the active normals (= RᵀR), leading a×a block
+    Mg[:a, :a] = Nt[:a] @ Nt[:a].T
+    Rb = np.zeros((n, n), order="F")  # its upper Cholesky factor R, leading a×a block
+    Rb[:a, :a] = Rf
+    lamb = np.zeros(n)
+    lamb[:a] = lam
+    ids = np.zeros(n, dtype=np.int64)
+    ids[:a] = act
     it = 0
+
+    def result(status: str, with_state: bool = False) -> DASResult:
+        act_l = [int(c) for c in ids[:a]]
+        lam_a = lamb[:a].copy()
+        st = (x, tuple(act_l), lam_a, Rb[:a, :a].copy(order="F"), Nt[:a].copy(), b_act[:a].copy()) if with_state else None
+        return DASResult(status, x if status == OPTIMAL else None, act_l, lam_a, it, st)
+
     if check:
         d = x - x_free
         fval = 0.5 * float(d @ (H @ d))  # objective above the unconstrained minimum
         if fval >= cutoff:
-            return DASResult(CUTOFF, None, act, lam, it)
-    act_arr = np.array(act, dtype=np.int64)
+            return result(CUTOFF)
     while it < max_iter:
         Cx = C @ x
         s_lo = Cx - lo
         s_hi = hi - Cx
-        if act:
-            ka = act_arr >> 1
-            lo_side = (act_arr & 1) == 0
+        if a:
+            ka = ids[:a] >> 1
+            lo_side = (ids[:a] & 1) == 0
             s_lo[ka[lo_side]] = np.inf
             s_hi[ka[~lo_side]] = np.inf
-        j_lo = int(np.argmin(s_lo))
-        j_hi = int(np.argmin(s_hi))
-        p = 2 * j_lo if s_lo[j_lo] <= s_hi[j_hi] else 2 * j_hi + 1
-        if not min(s_lo[j_lo], s_hi[j_hi]) < -tol:
-            a = len(act)
-            return DASResult(OPTIMAL, x, act, lam, it, (x, tuple(act), lam, Rf, Nt[:a].copy(), b_act[:a].copy()))
-        kp, sgp, b_p = sgn_row(p)
-        nt = sgp * CL[kp]
-        n_p = sgp * C[kp]
+        j_lo = int(s_lo.argmin())
+        j_hi = int(s_hi.argmin())
+        v_lo, v_hi = s_lo[j_lo], s_hi[j_hi]
+        if not min(v_lo, v_hi) < -tol:
+            return result(OPTIMAL, True)
+        if v_lo <= v_hi:
+            p, kp, b_p = 2 * j_lo, j_lo, lo[j_lo]
+            nt, n_p = CL[kp], C[kp]
+        else:
+            p, kp, b_p = 2 * j_hi + 1, j_hi, -hi[j_hi]
+            nt, n_p = -CL[kp], -C[kp]
         nn = float(nt @ nt)
         lam_p = 0.0
         while True:
             it += 1
             if it > max_iter:
-                return DASResult(FAILED, None, act, lam, it)
-            a = len(act)
+                return result(FAILED)
             if a:
                 v = Nt[:a] @ nt
-                rho, _ = dtrtrs(Rf, v, lower=0, trans=1)
-                r, _ = dtrtrs(Rf, rho, lower=0)
-                zt = nt - Nt[:a].T @ r
+                R = Rb[:a, :a]
+                rho, _ = dtrtrs(R, v, lower=0, trans=1)
+                r, _ = dtrtrs(R, rho, lower=0)
+                zt = nt - r @ Nt[:a]
                 zn = float(zt @ zt)
             else:
-                rho = r = np.zeros(0)
                 zt, zn = nt, nn
             slack = float(n_p @ x - b_p)
             t2 = -slack / zn if (zn > 1e-12 * nn and a < n) else np.inf
@@ -188,59 +204,56 @@ def dual_active_set(
             if a:
                 pos = np.flatnonzero(r > 1e-12)
                 if pos.size:
-                    ratios = np.maximum(lam[pos], 0.0) / r[pos]
-                    j = int(np.argmin(ratios))
+                    ratios = np.maximum(lamb[pos], 0.0) / r[pos]
+                    j = int(ratios.argmin())
                     t1, k_drop = float(ratios[j]), int(pos[j])
-            if not np.isfinite(t1) and not np.isfinite(t2):
-                return DASResult(INFEASIBLE, None, act, lam, it)
+            if t1 == np.inf and t2 == np.inf:
+                return result(INFEASIBLE)
             if t2 <= t1:
                 x = x + t2 * (LinvT @ zt)
-                lam = np.append(lam - t2 * r, lam_p + t2)
-                # extend the Cholesky factor of ÑᵀÑ by the new row: [[R, ρ], [0, √zn]]
-                Rn = np.zeros((a + 1, a + 1))
-                Rn[:a, :a] = Rf
-                Rn[:a, a] = rho
-                Rn[a, a] = np.sqrt(zn)
-                Rf = Rn
-                Mn = np.empty((a + 1, a + 1))
-                Mn[:a, :a] = Mg
                 if a:
-                    Mn[:a, a] = v
-                    Mn[a, :a] = v
-                Mn[a, a] = nn
-                Mg = Mn
+                    lamb[:a] -= t2 * r
+                    # extend the Cholesky factor of ÑᵀÑ by the new row: [[R, ρ], [0, √zn]]
+                    Rb[:a, a] = rho
+                    Mg[:a, a] = v
+                    Mg[a, :a] = v
+                Rb[a, a] = np.sqrt(zn)
+                Rb[a, :a] = 0.0
+                Mg[a, a] = nn
+                lamb[a] = lam_p + t2
                 Nt[a] = nt
                 b_act[a] = b_p
-                act.append(p)
-                act_arr = np.array(act, dtype=np.int64)
+                ids[a] = p
+                a += 1
                 if check:
                     # Goldfarb–Idnani: f grows by t zᵀn_p (t/2 + u_p) along a primal step
                     fval += t2 * zn * (0.5 * t2 + lam_p)
                     if fval >= cutoff:
-                        return DASResult(CUTOFF, None, act, lam, it)
+                        return result(CUTOFF)
                 break
-            if np.isfinite(t2):
+            if t2 != np.inf:
                 x = x + t1 * (LinvT @ zt)
                 if check:
                     fval += t1 * zn * (0.5 * t1 + lam_p)
                     if fval >= cutoff:
-                        return DASResult(CUTOFF, None, act, lam, it)
-            lam = lam - t1 * r
+                        return result(CUTOFF)
+            lamb[:a] -= t1 * r
             lam_p += t1
-            lam = np.delete(lam, k_drop)
-            act.pop(k_drop)
-            act_arr = np.array(act, dtype=np.int64)
-            Nt[k_drop : a - 1] = Nt[k_drop + 1 : a]
-            b_act[k_drop : a - 1] = b_act[k_drop + 1 : a]
+            # drop constraint k: shift the working storage, refactorise the Gram block
+            k = k_drop
+            lamb[k : a - 1] = lamb[k + 1 : a]
+            ids[k : a - 1] = ids[k + 1 : a]
+            Nt[k : a - 1] = Nt[k + 1 : a]
+            b_act[k : a - 1] = b_act[k + 1 : a]
+            Mg[k : a - 1, :a] = Mg[k + 1 : a, :a]
+            Mg[:a, k : a - 1] = Mg[:a, k + 1 : a]
             a -= 1
-            Mg = np.delete(np.delete(Mg, k_drop, axis=0), k_drop, axis=1)
             if a:
-                Rf, info = dpotrf(Mg, lower=0, clean=1)
+                Rf, info = dpotrf(Mg[:a, :a], lower=0, clean=1)
                 if info != 0:
-                    return DASResult(FAILED, None, act, lam, it)
-            else:
-                Rf = np.zeros((0, 0))
-    return DASResult(FAILED, None, act, lam, it)
+                    return result(FAILED)
+                Rb[:a, :a] = Rf
+    return result(FAILED)
 
 
 @dataclass
@@ -522,23 +535,33 @@ class _BlasThreads:
         cls._funcs = found
         return found
 
+    _lock = threading.Lock()
+    _depth = 0
+    _saved: list[int] = []
+
     def __init__(self, n: int = 1) -> None:
         self.n = n
-        self._saved: list[int] = []
 
     def __enter__(self) -> "_BlasThreads":
-        self._saved = []
-        for getter, setter in self._find():
-            cur = int(getter())
-            self._saved.append(cur)
-            if cur != self.n:
-                setter(self.n)
+        # re-entrant and thread safe: the first entrant saves and sets, the last one out restores
+        with _BlasThreads._lock:
+            if _BlasThreads._depth == 0:
+                _BlasThreads._saved = []
+                for getter, setter in self._find():
+                    cur = int(getter())
+                    _BlasThreads._saved.append(cur)
+                    if cur != self.n:
+                        setter(self.n)
+            _BlasThreads._depth += 1
         return self
 
     def __exit__(self, *exc) -> None:
-        for (getter, setter), cur in zip(self._find(), self._saved):
-            if cur != self.n:
-                setter(cur)
+        with _BlasThreads._lock:
+            _BlasThreads._depth -= 1
+            if _BlasThreads._depth == 0:
+                for (getter, setter), cur in zip(self._find(), _BlasThreads._saved):
+                    if cur != self.n:
+                        setter(cur)
 
 
 def single_threaded_blas() -> _BlasThreads:
