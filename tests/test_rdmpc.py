@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from waterborne.control import rdmpc
 from waterborne.control.bnb import QPRelaxation, solve_sos1, solve_with_scip
@@ -151,18 +150,18 @@ def test_plan_keeps_the_tightened_distance(captured):
 
 
 def test_distributed_bnb_matches_central(captured, scn):
-    """Algorithm 6.3 (B&B with ADMM node relaxations) selects the central optimum's level, cost within 1e-4."""
+    """Algorithm 6.3 (B&B with ADMM node relaxations) selects the central optimum's level, cost within 1e-4, in ≤ 2 branchings."""
     ctrl, got = captured
     t, qps, edges = next(g for g in reversed(got) if len(g[1]) == 3)
     gp = group(ctrl, qps, edges)
-    central = solve_sos1(gp.miqp, QPRelaxation(gp.miqp), order="right")
+    central = solve_sos1(gp.miqp, QPRelaxation(gp.miqp))
     admm = RobustADMM(ctrl.settings, scn.scale)
     relax = admm.relaxation(gp, qps)
-    dist = solve_sos1(gp.miqp, relax, order="right")
+    dist = solve_sos1(gp.miqp, relax)
     assert dist.status == "optimal"
     assert dist.selection == central.selection
     assert dist.obj == pytest.approx(central.obj, rel=1e-4)
-    assert dist.branchings <= 3 and relax.iterations > 0
+    assert dist.branchings <= 2 and relax.iterations > 0
 
 
 def test_one_step_tube_contains_the_plant(captured, scn):

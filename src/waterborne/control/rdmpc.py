@@ -79,7 +79,7 @@ class RobustSettings:
     j_frac: int = 20
     j_max: int = 400
     rho0: float = 0.1
-    order: str = "right"
+    order: str = "left"
     branch_on: str = "coordinator"
     w1: tuple = (100.0, 50.0, 10.0)
     w2: tuple = (1.0, 1.0, 1.0)

@@ -45,14 +45,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .bnb import ConicForm, QPRelaxation, RelaxResult, solve_qp_clarabel
-from .fleet_qp import WarmQP
 
-#: OSQP settings of the robust local and coordinator QPs: tighter than the ch. 5 QPs so that
-#: the vertex of the bound selection is recognised (polish gives the active-set solution).
-ROBUST_OSQP: dict = dict(
-    verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=20000, polish=True, warm_starting=True,
-    adaptive_rho=True, check_termination=10,
-)  # fmt: skip
 #: â_p counts as the vertex e_i when â_p,i ≥ 1 − AGREE_TOL
 AGREE_TOL = 1e-3
 #: metres per unit of a in the residuals (6.50)–(6.51), so that a and positions are summed alike
@@ -69,17 +62,13 @@ class _Res:
 
 
 class RobustADMM:
-    """Settings and warm QP workspaces shared by the node relaxations of a controller."""
+    """Settings shared by the node relaxations of a controller (and the thread pool for Step 1)."""
 
     def __init__(self, settings, scale, pool: ThreadPoolExecutor | None = None) -> None:
         self.settings = settings
         self.eps_abs_m = float(scale.to_full(settings.eps_abs, "length"))
         self.eps_rel = float(settings.eps_rel)
         self.pool = pool
-        self._ws: dict[tuple, WarmQP] = {}
-
-    def workspace(self, key: tuple) -> WarmQP:
-        return self._ws.setdefault(key, WarmQP(ROBUST_OSQP))
 
     def relaxation(self, gp, qps) -> "ADMMRelaxation":
         return ADMMRelaxation(self, gp, qps)
@@ -105,6 +94,7 @@ class ADMMRelaxation:
         self.sa = math.sqrt(self.rho_a)  # ã = sa·â: unit curvature of the a block
         self.iterations = 0
         self.nodes = 0
+        #: Σ over iterations of the slowest vessel's Step 1 + the coordinator's Step 2 (ch. 5.5.2 timing)
         self.thesis_time_s = 0.0
         # per vessel: fixed blocks
         self.loc = {}
@@ -216,26 +206,28 @@ class ADMMRelaxation:
         # rigorous lower bound: uncoupled local minima (dual function at λ = μ = 0), solved
         # exactly (Clarabel) — an LP in â that first-order methods handle poorly
         lower = 0.0
-        zlb = {}
+        zlb, alb = {}, {}
         for p in members:
             rel = self._lb_relax.get(p)
             if rel is None:
                 from .rdmpc import build_group_problem
 
                 lb = build_group_problem({p: self.qps[p]}, [], 0.0, self.c)
-                rel = self._lb_relax[p] = (QPRelaxation(lb.miqp), lb.slices[p])
+                rel = self._lb_relax[p] = (QPRelaxation(lb.miqp), lb.slices[p], lb.a_slice)
             res = rel[0](ub)
             if res.status == "infeasible":
                 return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"reason": f"{p} local"})
             if res.status != "optimal":
                 return RelaxResult("failed", math.nan, None, info={"reason": f"{p} local {res.info}"})
             zlb[p] = res.x[rel[1]]
+            alb[p] = np.clip(res.x[rel[2]], 0.0, 1.0)
             lower += res.obj
         if self.nv == 1 or not self.gp.C:
             raise RuntimeError("ADMMRelaxation needs a coupled subgraph")
         allowed = np.flatnonzero(ub > 0.5)
-        a = np.zeros(self.nb)
-        a[allowed] = 1.0 / allowed.size
+        # a⁰: the mean of the vessels' uncoupled choices (a vertex each, typically), in the node
+        a = np.mean([alb[p] for p in members], axis=0) * (ub > 0.5)
+        a = a / a.sum() if a.sum() > 0 else (ub > 0.5) / allowed.size
         fixed = None
         root = math.sqrt(2 * self.nv * self.Np + self.nb) * self.admm.eps_abs_m
         z = {p: zlb[p] for p in members}
