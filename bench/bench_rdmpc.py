@@ -85,9 +85,15 @@ def main() -> None:
     ap.add_argument("--skip-timing", action="store_true")
     ap.add_argument("--json", default=None, help="write all rows here (JSON lines)")
     ap.add_argument("--no-append", action="store_true")
+    ap.add_argument("--fleet-local", default=None,
+                    help='JSON object of [controller.fleet_local] weights for every controller, e.g. \'{"surge": 150}\'')
     ap.add_argument("--tube-figure", default=None, help="write Figs. 6.12/6.13 (predicted tubes at the coupled step nearest 209 s) here")
     args = ap.parse_args()
     scn0 = load_scenario(SCENARIO)
+    if args.fleet_local:
+        ctl = dict(scn0.controller)
+        ctl["fleet_local"] = {**dict(ctl.get("fleet_local", {}) or {}), **json.loads(args.fleet_local)}
+        scn0 = replace(scn0, controller=ctl)
     load0 = os.getloadavg()[0]
     lines = []
     rows = []
@@ -152,6 +158,8 @@ def main() -> None:
                 r.pop("step_ms", None)
                 fh.write(json.dumps(r, default=float) + "\n")
     lines.append("Thesis (ch. 6.5): arrivals 397/401/401 s, robustness levels > 95 %, at most 2 branchings per step.")
+    if args.fleet_local:
+        lines.append(f"Local tracking weights overridden for every controller: [controller.fleet_local] = {args.fleet_local}.")
     lines.append(f"Load average (1 min) at start / end: {load0:.1f} / {os.getloadavg()[0]:.1f} on 2 shared cores.")
     cmd = "python bench/bench_rdmpc.py " + " ".join(sys.argv[1:])
     print("\n".join(lines))
