@@ -10,8 +10,9 @@ of the three coupled vessels V1, V2, V3 at that step, and solves that one step r
 
 Per variant: iterations, the thesis's timing (Σ_j of the slowest vessel's solve plus the
 coordinator), the wall time with the thread pool and with the local solves run inline
-(sequential), the part of it spent setting the step up, the cost gap to the centralized
-optimum.
+(sequential), the process CPU time of the sequential run (what the step costs to compute
+whatever else the shared machine runs), the part of the pool run spent setting the step
+up (linearising (3.19), loading the QPs), the cost gap to the centralized optimum.
 Medians over ``--repeats``. Writes the convergence figure (Fig. 5.7) and appends the table
 to BENCHMARKS.md.
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
@@ -65,9 +67,11 @@ def main(argv=None) -> int:
     Dplan = pb.safety_distance_m + pb.safety_margin_m
     base = replace(pb.admm, parallel=True)
     central = CentralSolver(Dplan, base.pass_bias_rad)
-    c_times, c_cost = [], None
+    c_times, c_cpu, c_cost = [], [], None
     for _ in range(args.repeats):
+        t_cpu = time.process_time()
         r = central.solve(qps, edges)
+        c_cpu.append(time.process_time() - t_cpu)
         c_times.append(r.solve_time_s)
         c_cost = r.cost
     variants = {
@@ -88,7 +92,7 @@ def main(argv=None) -> int:
                 st = replace(settings, parallel=par)
                 agents = {p: VesselAgent(p, Dplan, st.fast_relax_m, st.fast_slack_weight) for p in qps}
                 runs[par] = (agents, Coordinator(st, Dplan, pb.safety_distance_m))
-            th, wa, ws, su, its, gap = [], [], [], [], [], []
+            th, wa, ws, su, its, gap, cpu = [], [], [], [], [], [], []
             for _ in range(args.repeats):
                 for par, (agents, coord) in runs.items():
                     tr = run_admm(agents, coord, qps, edges, fast=fast, pool=pool, warm_duals=warm).trace
@@ -100,10 +104,11 @@ def main(argv=None) -> int:
                         gap.append((tr.cost[-1] - c_cost) / abs(c_cost) * 100)
                     else:
                         ws.append(tr.wall_time_s)
+                        cpu.append(tr.cpu_time_s)
             traces[label] = tr
             rows.append(
                 (label, int(np.median(its)), np.median(th) * 1e3, np.median(wa) * 1e3, np.median(ws) * 1e3,
-                 np.median(su) * 1e3, float(np.median(gap)), tr.converged)
+                 np.median(cpu) * 1e3, np.median(su) * 1e3, float(np.median(gap)), tr.converged)
             )  # fmt: skip
     lines = [
         f"Step t = {cap['t_s']:.1f} s of ch5_five_vessels, subgraph {cap['members']}, edges {len(edges)}; "
@@ -111,12 +116,12 @@ def main(argv=None) -> int:
         f"D_s = {pb.safety_distance_m:g} m (+{pb.safety_margin_m:g} m planning margin), alpha = {pb.comm_margin_m:g} m. "
         f"Centralized cost {c_cost:.2f}.",
         "",
-        "| solver | iterations | thesis timing ms | wall ms (thread pool) | wall ms (sequential) | of which set-up ms | cost gap to central % | converged |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
-        f"| centralized QP (OSQP) | 1 | {np.median(c_times) * 1e3:.2f} | {np.median(c_times) * 1e3:.2f} | | | 0 | yes |",
+        "| solver | iterations | thesis timing ms | wall ms (thread pool) | wall ms (sequential) | CPU ms (sequential) | set-up ms (pool run) | cost gap to central % | converged |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
+        f"| centralized QP (OSQP) | 1 | {np.median(c_times) * 1e3:.2f} | {np.median(c_times) * 1e3:.2f} | | {np.median(c_cpu) * 1e3:.2f} | | 0 | yes |",
     ]
-    for label, it, th, wa, ws, su, gap, conv in rows:
-        lines.append(f"| {label} | {it} | {th:.2f} | {wa:.2f} | {ws:.2f} | {su:.2f} | {gap:+.2f} | {'yes' if conv else 'no'} |")
+    for label, it, th, wa, ws, cp, su, gap, conv in rows:
+        lines.append(f"| {label} | {it} | {th:.2f} | {wa:.2f} | {ws:.2f} | {cp:.2f} | {su:.2f} | {gap:+.2f} | {'yes' if conv else 'no'} |")
     lines += [
         "",
         "Thesis (MATLAB + CPLEX, Xeon E5-1620): ADMM 108 iterations / 4.65 s, fast ADMM 6 / 0.27 s.",

@@ -130,8 +130,15 @@ def write_scenarios(sizes) -> list[Path]:
     return out
 
 
-def run_one(n: int, variant: str, duration_s: float | None = None) -> dict:
-    """One closed-loop run of scale_N under ``variant``; the figures of the table."""
+def run_one(
+    n: int, variant: str, duration_s: float | None = None, progress: bool = False,
+    capture_s: list[float] | None = None, capture_path: Path | None = None,
+) -> dict:
+    """One closed-loop run of scale_N under ``variant``; the figures of the table.
+
+    ``capture_s``: the largest coupled subgraph's local QPs at the steps nearest these
+    times are pickled to ``capture_path`` (for :func:`central_at`).
+    """
     from waterborne.control.fleet import make_controller
     from waterborne.scenario import load_scenario
     from waterborne.sim.harness import simulate
@@ -139,8 +146,20 @@ def run_one(n: int, variant: str, duration_s: float | None = None) -> dict:
 
     scn = load_scenario(ROOT / "scenarios" / f"scale_{n}.toml")
     ctrl = make_controller(scn, variant)
+    ctrl.capture_times = list(capture_s or [])
     t0 = time.perf_counter()
-    res = simulate(scn, ctrl, duration_s=duration_s)
+    res = simulate(scn, ctrl, duration_s=duration_s, progress=progress)
+    if capture_s and capture_path is not None:
+        import pickle
+
+        keep = {}
+        for c in ctrl.captured:  # per capture time, the largest subgraph
+            k = min(capture_s, key=lambda t: abs(t - c["t_s"]))
+            if k not in keep or len(c["members"]) > len(keep[k]["members"]):
+                keep[k] = dict(t_s=c["t_s"], members=c["members"], edges=c["edges"], qps=c["qps"])
+        pb = ctrl.problem
+        blob = dict(n=n, Ds=pb.safety_distance_m + pb.safety_margin_m, bias=pb.admm.pass_bias_rad, steps=list(keep.values()))
+        Path(capture_path).write_bytes(pickle.dumps(blob))
     wall = time.perf_counter() - t0
     ctrl.close()
     res.controller = variant
@@ -175,6 +194,29 @@ def run_one(n: int, variant: str, duration_s: float | None = None) -> dict:
         simulated_s=float(res.steps * res.sampling_time_s),
         truncated=duration_s is not None,
     )
+
+
+def central_at(capture_path: Path, repeats: int = 1) -> list[dict]:
+    """The centralized QP (5.1)–(5.5) solved on captured coupled steps: build + solve time.
+
+    For sizes where a whole centralized closed loop is impractical, the per-step time of
+    the centralized baseline on the subgraphs an ADMM run actually met.
+    """
+    import pickle
+
+    from waterborne.control.central import CentralSolver
+
+    blob = pickle.loads(Path(capture_path).read_bytes())
+    out = []
+    for st in blob["steps"]:
+        times = []
+        for _ in range(repeats):
+            r = CentralSolver(blob["Ds"], blob["bias"]).solve(st["qps"], st["edges"])
+            times.append(r.solve_time_s)
+        out.append(dict(n=blob["n"], t_s=st["t_s"], vessels=len(st["members"]), edges=len(st["edges"]),
+                        variables=int(sum(q.n for q in st["qps"].values())), ok=bool(r.ok), status=r.status,
+                        central_s=float(np.median(times))))  # fmt: skip
+    return out
 
 
 def plot(rows: list[dict], path: Path) -> Path:
@@ -231,11 +273,26 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="simulate only this long (s): a partial run")
     ap.add_argument("--from-json", nargs="+", help="build table and figure from rows saved by earlier runs")
     ap.add_argument("--figure", default=str(ROOT / "docs" / "figures" / "fleet_scale.png"))
+    ap.add_argument("--progress", action="store_true", help="a progress bar (simulated seconds) on stderr")
+    ap.add_argument("--capture", type=float, nargs="+", help="pickle the largest subgraph's QPs at these times (s)")
+    ap.add_argument("--capture-file", default=None, help="where --capture writes (default: next to --json)")
+    ap.add_argument("--central-at", nargs="+", help="time the centralized QP on steps pickled by --capture")
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args(argv)
     if args.write_scenarios:
         for p in write_scenarios(args.sizes):
             print("wrote", p.relative_to(ROOT))
+        return 0
+    if args.central_at:
+        res = [r for f in args.central_at for r in central_at(Path(f))]
+        lines = ["| N | t s | vessels in subgraph | edges | variables | centralized build + solve s | status |",
+                 "| ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+        lines += [f"| {r['n']} | {r['t_s']:.0f} | {r['vessels']} | {r['edges']} | {r['variables']} | {r['central_s']:.2f} | {r['status']} |"
+                  for r in res]  # fmt: skip
+        print("\n".join(lines))
+        if not args.no_append:
+            cmd = "python bench/bench_scale.py" + "".join(f" {a}" for a in (argv if argv is not None else sys.argv[1:]))
+            append_benchmarks("Fleet MPC at scale: the centralized QP on captured coupled steps", cmd, lines)
         return 0
     rows = []
     if args.from_json:
@@ -249,7 +306,8 @@ def main(argv=None) -> int:
         rows.sort(key=lambda r: (r["n"], ["central", "admm", "fast"].index(r["variant"])))
     for n in [] if args.from_json else args.sizes:
         for v in args.variants:
-            r = run_one(n, v, args.duration)
+            cap = args.capture_file or str(Path(args.json).with_name(f"capture_{n}_{v}.pkl"))
+            r = run_one(n, v, args.duration, args.progress, args.capture, Path(cap) if args.capture else None)
             rows.append(r)
             print(json.dumps(r), flush=True)
     jp = Path(args.json)
@@ -258,8 +316,8 @@ def main(argv=None) -> int:
     fig = plot(rows, Path(args.figure).resolve())
     lines = [
         "| N | controller | coupled steps | largest subgraph | iterations median / max | thesis timing ms median / max | "
-        "wall ms median / max | controller step ms (median) | min distance m | delay s median / max | arrived | recoveries |",
-        "| ---: | --- | ---: | ---: | --- | --- | --- | ---: | ---: | --- | --- | ---: |",
+        "wall ms median / max | controller step ms (median) | min distance m | delay s median / max | arrived | recoveries | run wall s |",
+        "| ---: | --- | ---: | ---: | --- | --- | --- | ---: | ---: | --- | --- | ---: | ---: |",
     ]
     for r in rows:
         lines.append(
@@ -267,7 +325,7 @@ def main(argv=None) -> int:
             f"{r['thesis_ms_median']:.1f} / {r['thesis_ms_max']:.1f} | {r['wall_ms_median']:.1f} / {r['wall_ms_max']:.1f} | "
             f"{r['step_ms_median']:.0f} | {r['min_dist']:.1f} | "
             + (f"(first {r.get('simulated_s', 0):.0f} s only) | " if r.get("truncated") else f"{r['delay_median']:.0f} / {r['delay_max']:.0f} | ")
-            + f"{r['arrived']}/{r['n']} | {r['recoveries']} |"
+            + f"{r['arrived']}/{r['n']} | {r['recoveries']} | {r.get('run_wall_s', float('nan')):.0f} |"
         )
     lines += ["", f"D_s = 100 m, alpha = 50 m, planning margin 3 m; preferred arrival 2R/{SPEED_NOMINAL} m/s. "
               f"Figure: `{fig.relative_to(ROOT) if fig.is_relative_to(ROOT) else fig}`."]

@@ -81,3 +81,18 @@ def test_factory_rejects_unknown_variant():
     """make_controller with a variant other than central/admm/fast is a user error."""
     with pytest.raises(WaterborneError, match="variant"):
         make_controller(None, "gossip")
+
+
+def test_projection_and_slack_keys_are_read_and_checked():
+    """[controller.fast_admm] projection / fast_slack_weight reach ADMMSettings; a bad value names the section."""
+    from dataclasses import replace
+
+    from waterborne.scenario import load_scenario
+
+    scn = load_scenario("scenarios/ch5_five_vessels.toml")
+    fast = {**scn.controller["fast_admm"], "projection": "osqp", "fast_slack_weight": 0.0}
+    pb = problem_from_scenario(replace(scn, controller={**scn.controller, "fast_admm": fast}), "fast")
+    assert pb.admm.projection == "osqp" and pb.admm.fast_slack_weight == 0.0
+    bad = replace(scn, controller={**scn.controller, "fast_admm": {**fast, "projection": "dual"}})
+    with pytest.raises(WaterborneError, match=r"controller\.fast_admm.*projection"):
+        problem_from_scenario(bad, "fast")

@@ -469,17 +469,18 @@ class Coordinator:
 
     def neighbours_of(self, p: str) -> list[tuple[str, np.ndarray]]:
         """(q, C oriented q → p) for every q adjacent to p in E_s (within D_c)."""
-        out = []
-        for (a, b), C in self.C.items():
-            if a == p:
-                out.append((b, C))
-            elif b == p:
-                out.append((a, -C))
-        return out
+        nb = getattr(self, "_nb", None)
+        if nb is None or nb[0] is not self.C:
+            lists: dict[str, list[tuple[str, np.ndarray]]] = {v: [] for v in self.members}
+            for (a, b), C in self.C.items():
+                lists[a].append((b, C))
+                lists[b].append((a, -C))
+            self._nb = nb = (self.C, lists)
+        return nb[1].get(p, [])
 
     def _neighbour_info(self) -> dict[str, list[NeighbourInfo]]:
         return {
-            p: [NeighbourInfo(q, C, self.r_hat[q].copy()) for q, C in self.neighbours_of(p)] for p in self.members
+            p: [NeighbourInfo(q, C, self.r_hat[q]) for q, C in self.neighbours_of(p)] for p in self.members
         }
 
     def coordinate(self, updates: dict[str, LocalUpdate]) -> tuple[CoordinatorBroadcast, dict[str, float]]:
@@ -491,6 +492,8 @@ class Coordinator:
             new_hat = {p: self.r_hat[p].copy() for p in self.members}
         else:
             new_hat = {p: X[:, k, :].copy() for p, k in self.idx.items()}
+        for h in new_hat.values():  # the copies go out in messages by reference: read-only
+            h.flags.writeable = False
         r_pri = sum(np.linalg.norm(updates[p].positions - new_hat[p]) for p in self.members)
         s_dual = sum(np.linalg.norm(new_hat[p] - self.r_hat[p]) for p in self.members)
         if self.settings.dual_residual == "scaled":
@@ -554,6 +557,7 @@ def run_admm(
     settings = coordinator.settings
     trace = ADMMTrace(members=members, variant="fast" if fast else "admm")
     t_wall = time.perf_counter()
+    t_cpu = time.process_time()
     # j = 0: every vessel sends its seed, the coordinator linearises and initialises
     seeds = {p: SeedMessage(p, qps[p].seed_positions.copy()) for p in members}
     msg0 = coordinator.begin(members, edges, seeds, fast)
@@ -587,6 +591,7 @@ def run_admm(
     trace.iterations = coordinator.iteration
     trace.thesis_time_s = thesis_t
     trace.wall_time_s = time.perf_counter() - t_wall
+    trace.cpu_time_s = time.process_time() - t_cpu
     return ADMMOutcome(
         z={p: agents[p].z.copy() for p in members},
         trace=trace,

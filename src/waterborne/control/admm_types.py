@@ -202,4 +202,7 @@ class ADMMTrace:
     wall_time_s: float = 0.0
     #: part of ``wall_time_s`` before the first iteration: linearising (3.19), loading the QPs
     setup_time_s: float = 0.0
+    #: CPU time of the process over the exchange (all threads): what the step costs to
+    #: compute, whatever else the machine runs; with Step 1 inline ≈ the wall time on an idle core
+    cpu_time_s: float = 0.0
     recovery: str | None = None

@@ -96,6 +96,8 @@ _ADMM_KEYS = {
     "recovery": "recovery",
     "safety_margin_m": None,
     "fast_relax_m": "fast_relax_m",
+    "fast_slack_weight": "fast_slack_weight",
+    "projection": "projection",
     "pass_bias_rad": "pass_bias_rad",
     "local": None,
 }
@@ -108,7 +110,8 @@ def problem_from_scenario(scn, variant: str) -> FleetProblem:
     ``[controller.central]``: ``horizon``, ``max_iterations`` (j_max), ``eps_abs`` (the
     thesis's model-scale metres, converted with the scenario's Froude scale) or
     ``eps_abs_m`` (full scale), ``eps_rel``, ``rho0``, ``adaptive_rho``, ``parallel``,
-    ``recovery``, ``safety_margin_m``; and ``[controller.fleet_local]`` weights
+    ``recovery``, ``safety_margin_m``, ``fast_relax_m`` (β), ``fast_slack_weight``,
+    ``projection`` (``exact`` / ``osqp``), ``pass_bias_rad``; and ``[controller.fleet_local]`` weights
     (fields of :class:`~waterborne.control.fleet_local.TrackingWeights`).
     """
     src = getattr(scn, "source", None) or scn.name
