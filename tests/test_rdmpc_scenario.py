@@ -55,8 +55,6 @@ def test_v1_v3_arrive_within_tolerance(run):
             assert res.arrival_time_s[t.vessel] <= t.preferred_arrival_s + t.delay_tolerance_s
 
 
-@pytest.mark.xfail(strict=True, reason="measured: V2 arrives at 472 s (+71 s) — it yields in the conflict area and the "
-                   "tightened surge thrust/speed cap it at ~1.5 m/s afterwards; the price of robustness (docs/robust_mpc.md)")
 def test_v2_arrives_within_tolerance(run):
     """V2 arrives within N_p·T_s = 35 s of 401 s (thesis: 401 s)."""
     scn, _, res, _ = run

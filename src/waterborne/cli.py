@@ -32,7 +32,7 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="simulate a scenario under one controller; writes results.csv, metrics.json, PNGs")
     s.add_argument("scenario", help="scenario TOML file")
     s.add_argument("--controller", default="los",
-                   help="los | replay | ppf-ata | central | dppf-ata-admm | dppf-ata-fast (default: los)")
+                   help="los | replay | ppf-ata | central | dppf-ata-admm | dppf-ata-fast | rdmpc (default: los)")
     s.add_argument("--out", default="out/simulate", help="output folder (default: out/simulate)")
     s.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
