@@ -262,15 +262,19 @@ class FleetController:
             self._pool = ThreadPoolExecutor(max_workers=max(2, min(8, len(self.ids))))
 
     # ----- controller protocol -----
+    def scenario_problem(self, scenario) -> FleetProblem:
+        """The fleet problem of a scenario (subclasses build their own variant of it)."""
+        return problem_from_scenario(scenario, self.variant)
+
     def reset(self, scenario, vessel_ids: list[str]) -> None:
         """Prepare for a run; a scenario given here replaces the problem."""
         if scenario is not None:
-            self._setup(problem_from_scenario(scenario, self.variant))
+            self._setup(self.scenario_problem(scenario))
         elif self.problem is not None:
             self._setup(self.problem)
         missing = [v for v in vessel_ids if v not in self.planners]
         if missing:
-            raise WaterborneError(f"fleet controller has no task for vessel(s) {', '.join(missing)}")
+            raise WaterborneError(f"{self.name}: no task for vessel(s) {', '.join(missing)}")
 
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
         """One control step (module docstring)."""

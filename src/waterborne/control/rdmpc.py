@@ -375,14 +375,9 @@ class RobustFleetController(FleetController):
 
             self._admm = RobustADMM(self.settings, self.scale, pool=self._pool)
 
-    def reset(self, scenario, vessel_ids: list[str]) -> None:
-        if scenario is not None:
-            self._setup(robust_problem(scenario, self.settings))
-        elif self.problem is not None:
-            self._setup(self.problem)
-        missing = [v for v in vessel_ids if v not in self.planners]
-        if missing:
-            raise WaterborneError(f"rdmpc: no task for vessel(s) {', '.join(missing)}")
+    def scenario_problem(self, scenario):
+        """The tightened fleet problem of the scenario (:func:`robust_problem`)."""
+        return robust_problem(scenario, self.settings)
 
     # ----- the step -----
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
