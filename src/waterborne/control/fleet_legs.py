@@ -265,7 +265,6 @@ class LegPlanner(TrackingPlanner):
                          brake_mps2=brake_mps2, speed_box_fraction=f)
         self.true_limits = limits
         self.u_max = float(limits.nu_max[0])  # weight scaling as in the ch. 5 planner
-        self.accel = float(accel_mps2)
         self.turn_rate = float(turn_rate_radps)
         self.profile = LaneProfile(waypoints, speed_cap_mps=self.speed_cap, brake_mps2=brake_mps2,
                                    accel_mps2=accel_mps2, turn_rate_radps=self.turn_rate,
@@ -322,7 +321,7 @@ class LegPlanner(TrackingPlanner):
         cur, v_prev = s0, u0
         for i in range(self.Np):
             vl = float(np.interp(cur, self.path.s, self.v_lim))
-            vi = min(v_c, vl, v_prev + self.accel * self.Ts)
+            vi = min(v_c, vl, v_prev + self.profile.accel * self.Ts)
             # advance with the mean of the two speeds, then respect the limit ahead
             nxt = min(self.path.length, cur + 0.5 * (v_prev + vi) * self.Ts)
             vi = min(vi, float(np.interp(nxt, self.path.s, self.v_lim)))

@@ -452,11 +452,6 @@ class ITTInstance:
         L = self.node_berth
         return self.lane_loss[np.ix_(L, L)]
 
-    def travel_time(self, b_from: int, b_to: int, u: float) -> float:
-        """Time of a leg between berth indices at cruise speed u: d / u + loss (0 at one berth)."""
-        d = float(self.distance_m[b_from, b_to])
-        return 0.0 if d == 0.0 else d / u + float(self.lane_loss[b_from, b_to])
-
     def with_lane_loss(self, loss_s: Any) -> "ITTInstance":
         """A copy whose legs take d / u + loss_s[a, b] (a (B, B) matrix, seconds, >= 0)."""
         loss = np.asarray(loss_s, dtype=float)

@@ -175,9 +175,9 @@ def validate_schedule(
                 load = load_after
             if kind == START:
                 continue
-            if k == 1 and st is not None and st.at_berth:
-                continue  # arrival (and maybe service start) happened before state.time_s
-            # rule 4: windows
+            # rule 4: windows (a vessel already at this berth waited before state.time_s: the
+            # real-time problem does not re-decide that wait, so w_max is not checked there)
+            waited_already = k == 1 and st is not None and st.at_berth
             rid = inst.request_ids[inst.node_request(node)]
             if v.service_start_s < v.arrival_s - tol_s:
                 out.append(
@@ -190,7 +190,7 @@ def validate_schedule(
                     f"request {rid} at {_fmt(rel[node])}"
                 )
             wait = v.service_start_s - v.arrival_s
-            if wait > inst.max_wait_s + tol_s:
+            if wait > inst.max_wait_s + tol_s and not waited_already:
                 out.append(
                     f"{here}: waits {_fmt(wait)} before service, more than the maximum wait "
                     f"{_fmt(inst.max_wait_s)}"

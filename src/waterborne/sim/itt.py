@@ -112,8 +112,10 @@ class ITTController:
         # d / u + the lane's time loss of the leg follower's reference profile, whatever travel
         # model the initial schedule used; ``rt_instance`` is the instance its schedules
         # are made for (and validated against).
-        self.profiles = profiles if profiles is not None else lane_profiles(scenario, instance, inner)
-        self.rt_instance = instance if instance.lane_loss_s is not None else instance.with_lane_loss(
+        # (the open loop never re-schedules: no profiles, no real-time instance)
+        self.profiles = {} if mode == "open" else (
+            profiles if profiles is not None else lane_profiles(scenario, instance, inner))
+        self.rt_instance = instance if mode == "open" or instance.lane_loss_s is not None else instance.with_lane_loss(
             lane_time_loss(instance, self.profiles))
         self._speed_of = self._speeds_by_node(initial.schedule)
         self._arrival_of = self._arrivals_by_node(initial.schedule)
@@ -270,7 +272,7 @@ class ITTController:
         prof = self.profiles.get(m.leg_key)
         if prof is None:
             return 0.0
-        u_hi = float(self.rt_instance.speed_range_mps[1])
+        u_hi = float(self.inst.speed_range_mps[1])
         reach = max(float(x[U]), 1.0) * self.scn.sampling_time_s * 3.0 + 30.0
         m.leg_s = max(prof.path.project(np.asarray(x[:2], float), m.leg_s - 5.0, m.leg_s + reach), m.leg_s - 5.0)
         return max(0.0, prof.time_to_go(m.leg_s, max(float(x[U]), 0.0), u_hi) - remaining_m / u_hi)
@@ -395,7 +397,8 @@ def _leg_follower(scn, name: str):
 
 
 def itt_instance(scenario, travel_time_model: str | None = None):
-    """The scheduling instance of ``scenario`` and its lane profiles ({} for the thesis model).
+    """The scheduling instance of ``scenario`` and the lane profiles of the default leg
+    follower (:func:`lane_profiles`; the closed loop's real-time problem needs them either way).
 
     ``travel_time_model`` (default: the scenario's ``[scheduling] travel_time_model``):
     "thesis", a leg takes d / u (7.9); "lane-profile", d / u + :func:`lane_time_loss` of the
@@ -408,9 +411,9 @@ def itt_instance(scenario, travel_time_model: str | None = None):
     if model not in TRAVEL_TIME_MODELS:
         raise WaterborneError(f"travel time model {model!r}: expected one of {', '.join(TRAVEL_TIME_MODELS)}")
     inst = ITTInstance.from_scenario(scenario)
-    if model == "thesis":
-        return inst, {}
     profiles = lane_profiles(scenario, inst)
+    if model == "thesis":
+        return inst, profiles
     return inst.with_lane_loss(lane_time_loss(inst, profiles)), profiles
 
 
@@ -424,21 +427,26 @@ def run_itt(
     time_limit_s: float | None = None,
     instance=None,
     travel_time_model: str | None = None,
+    profiles: dict | None = None,
 ) -> ITTOutcome:
     """Schedule (unless ``initial`` is given) and execute ``scenario`` in ``mode`` ('closed'/'open').
 
     ``instance`` is the scheduling instance ``initial`` was solved on (default:
-    :func:`itt_instance` with ``travel_time_model``).
+    :func:`itt_instance` with ``travel_time_model``); ``profiles`` its lane profiles
+    (default: those of the leg follower).
     """
     from waterborne.schedule import solve_milp
     from waterborne.sim.harness import simulate
 
-    inst = instance if instance is not None else itt_instance(scenario, travel_time_model)[0]
+    if instance is None:
+        instance, built = itt_instance(scenario, travel_time_model)
+        profiles = built if profiles is None else profiles
+    inst = instance
     if initial is None:
         initial = solve_milp(inst, time_limit_s=time_limit_s)
     if not initial.ok:
         raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")
-    ctrl = ITTController(scenario, inst, initial, _leg_follower(scenario, controller), mode=mode)
+    ctrl = ITTController(scenario, inst, initial, _leg_follower(scenario, controller), mode=mode, profiles=profiles)
     res = simulate(scenario, ctrl, progress=progress, duration_s=duration_s, mass_fn=ctrl.mass)
     res.controller = f"itt-{mode}-{controller}"
     return ITTOutcome(
@@ -561,7 +569,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_job = time.perf_counter()
-    inst, _ = itt_instance(scenario, travel_time_model)
+    inst, profiles = itt_instance(scenario, travel_time_model)
     limit = time_limit_s if time_limit_s is not None else getattr(scenario.scheduling, "time_limit_s", None)
     log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (MILP, HiGHS) ...")
     t0 = time.perf_counter()
@@ -575,7 +583,8 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     for mode in ("closed", "open"):
         log(f"{mode}-loop simulation ...")
         t0 = time.perf_counter()
-        outcomes[mode] = run_itt(scenario, mode, initial=initial, controller=controller, progress=progress, instance=inst)
+        outcomes[mode] = run_itt(scenario, mode, initial=initial, controller=controller, progress=progress,
+                                 instance=inst, profiles=profiles)
         timings[mode] = time.perf_counter() - t0
     closed, opened = outcomes["closed"], outcomes["open"]
     m_closed, m_open = itt_metrics(closed), itt_metrics(opened)
