@@ -38,16 +38,20 @@ def _compare(ves, kind, n, seed):
 
 
 def test_switching_binaries_are_exact_on_50_sampled_problems(ves):
-    """Enumerating the trust-region-admissible switch indices gives SCIP's MIQP optimum (rel 1e-6)."""
+    """Enumerating the trust-region-admissible switch indices gives SCIP's MIQP optimum (rel 1e-6),
+    also where the outside-excursion rows bind (σ > 0)."""
     rows = _compare(ves, "switch", 50, seed=20)
     assert len(rows) == 50
     switched = 0
+    binding = 0
     for ours, oracle, polished in rows:
         assert ours is not None and np.isfinite(oracle.cost)
         assert ours.cost == pytest.approx(polished, rel=1e-6)
         assert ours.cost <= oracle.cost * (1 + 1e-5)  # never worse than SCIP's own (feastol-accurate) point
         switched += ours.switch_index < ves.Np
+        binding += ves.layout.outside_excursion(ours.z) > 1e-6
     assert switched >= 15  # the sample really exercises the switch (not only m = Np)
+    assert binding >= 10  # ... and the outside rows (16 of 50 bind)
 
 
 def test_obstacle_binaries_are_exact_on_sampled_near_obstacle_problems(ves):

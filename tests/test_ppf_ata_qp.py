@@ -38,7 +38,7 @@ def _consistent_z(ves, prob, rng):
     z[lay.o_sl : lay.o_vl] = sl / lay.L
     z[lay.o_vl : lay.o_al] = vl / lay.V
     z[lay.o_al : lay.o_e] = a
-    z[lay.o_e :] = (e / np.array([lay.L, lay.L, 1.0])).ravel()
+    z[lay.o_e : lay.o_sg] = (e / np.array([lay.L, lay.L, 1.0])).ravel()
     return z, du, dx, sl, e
 
 

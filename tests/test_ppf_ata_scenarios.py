@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from waterborne.control.los import LOSController
-from waterborne.control.ppf_ata import corner_margin, make_controller
+from waterborne.control.ppf_ata import PPFATAController, PPFATASettings, corner_margin, make_controller
 from waterborne.guidance.arrival import earliest_arrival_steps
 from waterborne.guidance.path import PathFrames, wrap_angle
 from waterborne.scenario import load_scenario
@@ -118,14 +118,26 @@ def outside_overshoots(scn, rows) -> list[float]:
     return out
 
 
-@pytest.mark.xfail(strict=True, reason="measured: outside overshoot 1.37 m at waypoint 1 of ch4_route exceeds the "
-                   "run's mean cross-track error 0.72 m: the optimum of (4.28) with the weights (4.31) splits the heading "
-                   "change evenly around the predicted switch, so the vessel is half-way through the turn at the waypoint "
-                   "(docs/ppf_ata.md, Known weaknesses)")
-def test_no_overshoot_larger_than_the_mean_cross_track_error():
-    """The issue's criterion read literally: outside overshoot at every switch ≤ the run's mean |cross-track|."""
-    scn, res, m = run("ch4_route")
-    assert max(outside_overshoots(scn, res.vessel("V1"))) <= m["vessels"]["V1"]["mean_cross_track_m"]
+@pytest.mark.parametrize("name", ["ch4_route", "ch4_exp1", "ch4_exp2"])
+def test_no_overshoot_at_the_switches(name):
+    """Outside overshoot within 100 m after each of the three waypoints ≤ the run's mean |cross-track|
+    and ≤ 5 cm (measured 0–1 cm; 1.4–3.4 m without the outside-excursion rows)."""
+    scn, res, m = run(name)
+    over = outside_overshoots(scn, res.vessel("V1"))
+    assert len(over) == 3 and not any(np.isnan(over))
+    assert max(over) <= m["vessels"]["V1"]["mean_cross_track_m"]
+    assert max(over) <= 0.05
+
+
+def test_without_the_outside_rows_the_printed_formulation_overshoots():
+    """With overshoot_window_m = 0 ((4.27)–(4.29) as printed) the vessel crosses to the outside of the
+    59° turn at waypoint 1 by more than a metre: the rows, not the weights, remove the overshoot."""
+    scn = load_scenario(ROOT / "scenarios" / "ch4_route.toml")
+    raw = dict(scn.controller.get("ppf_ata") or {}, overshoot_window_m=0.0)
+    ctrl = PPFATAController(PPFATASettings.from_dict(raw, "test"))
+    res = simulate(scn, ctrl)
+    over = outside_overshoots(scn, res.vessel("V1"))
+    assert over[0] > 1.0
 
 
 def test_ppf_ata_beats_los_on_overshoot_and_arrival():

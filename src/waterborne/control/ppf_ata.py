@@ -44,7 +44,7 @@ from waterborne.control.ppf_ata_dense import FAILED, OPTIMAL, CondensedStep, War
 from waterborne.control.ppf_ata_qp import MPCWeights, QPLayout, StepProblem
 from waterborne.errors import WaterborneError
 from waterborne.guidance.arrival import ArrivalPlanner, UpperLevelWeights
-from waterborne.guidance.path import PathFrames
+from waterborne.guidance.path import OVERSHOOT_WINDOW_M, PathFrames, wrap_angle
 from waterborne.vessel.linearize import Linearizer, shift_inputs
 from waterborne.vessel.model import NU, PSI, U, V, X, Y
 
@@ -83,14 +83,19 @@ class PPFATASettings:
     #: width inside its limits and obstacles this far beyond their d_s-enlarged outline.
     nu_margin_frac: float = 0.005
     obstacle_buffer_m: float = 0.25
+    #: Along-track window after each intermediate waypoint in which the planned excursion
+    #: to the outside of the turn is bounded by the slack σ (weight ``mpc.w_overshoot``);
+    #: 0 switches the rows off (the thesis's (4.27)–(4.29) as printed).
+    overshoot_window_m: float = OVERSHOOT_WINDOW_M
 
     @classmethod
     def from_dict(cls, raw: dict[str, Any] | None, source: str = "scenario") -> "PPFATASettings":
         """Read ``[controller.ppf_ata]``; unknown keys or bad values raise WaterborneError."""
         raw = dict(raw or {})
         where = f"{source}: [controller.ppf_ata]"
-        known = {"horizon", "w1", "w2", "w3", "w4", "w5", "w6", "w7", "corner_margin", "arrival_tolerance_m",
-                 "arrival_speed_mps", "osqp_eps", "max_nodes", "trust_radius_m"}
+        known = {"horizon", "w1", "w2", "w3", "w4", "w5", "w6", "w7", "w_overshoot", "corner_margin",
+                 "arrival_tolerance_m", "arrival_speed_mps", "osqp_eps", "max_nodes", "trust_radius_m",
+                 "overshoot_window_m"}
         bad = sorted(set(raw) - known)
         if bad:
             raise WaterborneError(f"{where}: unknown key(s) {bad}; expected some of {sorted(known)}")
@@ -119,7 +124,8 @@ class PPFATASettings:
             raise WaterborneError(f"{where}.w2: the position weight (first entry) must be 0 as in (4.31); got {w2[0]}")
         upper = UpperLevelWeights(w1=num("w1", 1.0), w2_v=w2[1], w3=num("w3", 1000.0))
         mpc = MPCWeights(w4=vec("w4", (1000.0, 1000.0, 100.0), 3), w5=vec("w5", (1.0, 1.0, 1.0), 3),
-                         w6=vec("w6", (1.0, 1.0, 1.0), 3), w7=num("w7", 100.0))
+                         w6=vec("w6", (1.0, 1.0, 1.0), 3), w7=num("w7", 100.0),
+                         w_overshoot=num("w_overshoot", 1.0e6, positive=True))
         cm = raw.get("corner_margin", True)
         if not isinstance(cm, bool):
             raise WaterborneError(f"{where}.corner_margin: expected true or false, got {cm!r}")
@@ -131,7 +137,8 @@ class PPFATASettings:
         return cls(horizon=horizon, upper=upper, mpc=mpc, corner_margin=cm, arrival_tolerance_m=tol,
                    arrival_speed_mps=num("arrival_speed_mps", 0.2, positive=True),
                    osqp_eps=num("osqp_eps", 1e-5, positive=True), max_nodes=max_nodes,
-                   trust_radius_m=None if raw.get("trust_radius_m") is None else num("trust_radius_m", 1.0, positive=True))
+                   trust_radius_m=None if raw.get("trust_radius_m") is None else num("trust_radius_m", 1.0, positive=True),
+                   overshoot_window_m=num("overshoot_window_m", OVERSHOOT_WINDOW_M))
 
 
 def corner_margin(u_max: float, ts: float) -> float:
@@ -309,10 +316,36 @@ class PPFATAVessel:
         # pad unused slots with the first obstacle (their rows stay free)
         while obstacles and len(obstacles) < self.n_slots:
             obstacles.append(obstacles[0])
+        r_seed = seed.x[1:, :2]
+        outside = (self.outside_rows(j, r_seed), self.outside_rows(j + 1, r_seed) if frame_b is not None else None)
         prob = StepProblem(seed.x, seed.u, seed.A, seed.B, float(self.s_l), float(self.v_l), np.asarray(s_ref),
-                           frame_a, frame_b, switch_row, obstacles)
+                           frame_a, frame_b, switch_row, obstacles, outside)
         self._slots = slots
         return prob, seed
+
+    def outside_rows(self, j: int, r_seed: np.ndarray) -> tuple[np.ndarray, float, np.ndarray] | None:
+        """(o, c, window) of the outside-excursion rows of frame j (:mod:`~waterborne.control.ppf_ata_qp`).
+
+        The cross-track error y_pj = −sin ψ_j (x − x_j) + cos ψ_j (y − y_j) of (4.5) is
+        positive to the left; towards the outside of the turn from segment j−1 into j it is
+        o·r + c = −sgn(ψ_j − ψ_j−1)·y_pj. ``window``: stages whose seed lies at most
+        ``overshoot_window_m`` along segment j. None on the first segment, for a straight
+        continuation, or when the window is 0.
+        """
+        fr = self.frames
+        L_o = self.settings.overshoot_window_m
+        if j < 1 or L_o <= 0.0:
+            return None
+        turn = wrap_angle(float(fr.headings[j] - fr.headings[j - 1]))
+        if abs(turn) < 1e-9:
+            return None
+        sg = math.copysign(1.0, turn)
+        c, s = math.cos(fr.headings[j]), math.sin(fr.headings[j])
+        wx, wy = fr.waypoints[j]
+        o = -sg * np.array([-s, c])
+        c0 = -sg * (s * wx - c * wy)
+        window = fr.to_frame(r_seed, j)[:, 0] <= L_o
+        return o, float(c0), window
 
     def switch_candidates(self, prob: StepProblem) -> list[int]:
         """Every switch index m the problem admits, the seed's first, then by distance from it.

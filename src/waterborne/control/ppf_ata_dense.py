@@ -1,8 +1,8 @@
 """Condensed PPF-ATA QP and an exact dual active-set solver for its binary search.
 
 The QP of one step with fixed binaries, (4.27)–(4.29) in the OSQP form of
-:mod:`waterborne.control.ppf_ata_qp`, has the decision vector z = (Δu, Δx, s_l, v_l, a_l, e).
-Its equality rows determine everything but w = (Δu, a_l):
+:mod:`waterborne.control.ppf_ata_qp`, has the decision vector z = (Δu, Δx, s_l, v_l, a_l, e, σ).
+Its equality rows determine everything but w = (Δu, a_l, σ):
 
 * dynamics (3.18) with Δx(0) = 0 and the lower level (4.7) from x_s,l(k) give
   (Δx, s_l, v_l) as an affine function of w (a square, invertible block: one row per state);
@@ -14,10 +14,10 @@ step's problem for one binary choice is the dense strictly convex QP
     min ½ wᵀ H_m w + g_mᵀ w + c_m   s.t.  lo ≤ C w ≤ hi,
     H_m = Z_mᵀ P Z_m,  g_m = Z_mᵀ (P z_m + q),  c_m = ½ z_mᵀ P z_m + qᵀ z_m + const,
 
-with C the τ, ν, v_l, switch/trust-region and obstacle-face rows of A mapped through Z (those
-rows do not involve e, so C is the same for every m). w has 4 N_p entries (80 for N_p = 20).
-H_m is positive definite when w5 > 0 and w7 > 0 (Δu is penalised directly; s_l = S a_l + …
-with S invertible).
+with C the τ, ν, v_l, switch/trust-region, outside-excursion and obstacle-face rows of A
+mapped through Z (those rows do not involve e, so C is the same for every m). w has
+4 N_p + 1 entries (81 for N_p = 20). H_m is positive definite when w5, w7 and w_o are
+positive (Δu and σ are penalised directly; s_l = S a_l + … with S invertible).
 
 A binary choice changes only ``lo``/``hi`` (and the switch index H_m), so the branch and
 bound of :mod:`waterborne.control.ppf_ata` solves each node with the dual active-set method
@@ -272,8 +272,8 @@ class WarmStart:
 def shift_active(layout: QPLayout, ids: list[int]) -> list[int]:
     """Constraint ids of one step moved one stage earlier for the next step (receding horizon).
 
-    Rows from ``r_tau`` on are stage blocks: τ and ν (3 rows per stage), v_l, switch and every
-    obstacle face (1 row per stage); a stage-0 row is dropped.
+    Rows from ``r_tau`` on are stage blocks: τ and ν (3 rows per stage), v_l, switch, the two
+    outside-excursion blocks and every obstacle face (1 row per stage); a stage-0 row is dropped.
     """
     Np = layout.Np
     out = []
@@ -300,7 +300,7 @@ def _full_hessian(layout: QPLayout) -> sp.csr_matrix:
 
 
 class CondensedStep:
-    """One step's QP condensed onto w = (Δu, a_l); every binary choice solved exactly.
+    """One step's QP condensed onto w = (Δu, a_l, σ); every binary choice solved exactly.
 
     Built from the layout's assembled values (``layout.assemble(prob)``) and the same
     scaled Jacobians, so the problem is the one OSQP solves in
@@ -324,7 +324,8 @@ class CondensedStep:
         self.l0, self.u0, self.q, self.const = l0, u0, q, const
         Np, nz = lay.Np, lay.nz
         nu_ = 3 * Np
-        n = self.n = 4 * Np
+        n = self.n = 4 * Np + 1
+        isg = n - 1  # σ
         Am, Bm = lay.scaled_jacobians(prob.A, prob.B)
         G = np.zeros((Np, 6, nu_))
         for i in range(Np):
@@ -341,9 +342,10 @@ class CondensedStep:
         zc = np.zeros(nz)
         Z[lay.o_du : lay.o_dx, :nu_] = np.eye(nu_)
         Z[lay.o_dx : lay.o_sl, :nu_] = G.reshape(6 * Np, nu_)
-        Z[lay.o_sl : lay.o_vl, nu_:] = S
-        Z[lay.o_vl : lay.o_al, nu_:] = V
-        Z[lay.o_al : lay.o_e, nu_:] = np.eye(Np)
+        Z[lay.o_sl : lay.o_vl, nu_:isg] = S
+        Z[lay.o_vl : lay.o_al, nu_:isg] = V
+        Z[lay.o_al : lay.o_e, nu_:isg] = np.eye(Np)
+        Z[lay.o_sg, isg] = 1.0
         zc[lay.o_sl : lay.o_vl] = s0 + (np.arange(Np) + 1) * ts * v0
         zc[lay.o_vl : lay.o_al] = v0
         # error rows of each frame: Ze w + ze (the rhs G pose⁰ + h comes from assemble)
@@ -356,20 +358,27 @@ class CondensedStep:
             Gf = fr[0]
             Ze = np.zeros((Np, 3, n))
             Ze[:, 0, :nu_] = Gf[0, 0] * Gx + Gf[0, 1] * Gy
-            Ze[:, 0, nu_:] = -S
+            Ze[:, 0, nu_:isg] = -S
             Ze[:, 1, :nu_] = Gf[1, 0] * Gx + Gf[1, 1] * Gy
             Ze[:, 2, :nu_] = Gp
             ze = rhs.reshape(Np, 3).copy()
             ze[:, 0] -= zc[lay.o_sl : lay.o_vl]
             self._frames.append((Ze.reshape(3 * Np, n), ze.ravel()))
         self.Z, self.zc = Z, zc
-        # inequality rows r_tau…: τ (Δu), ν (Δν), v_l, switch/trust region (t·Δr), faces (A_f Δr)
+        # inequality rows r_tau…: τ (Δu), ν (Δν), v_l, switch/trust region (t·Δr),
+        # outside excursions (o·Δr − σ, frames j and j+1), faces (A_f Δr)
         t = prob.switch_row[0]
         rows = [np.eye(nu_, n), np.zeros((3 * Np, n)), np.zeros((Np, n)), np.zeros((Np, n))]
         rows[1][:, :nu_] = G[:, 3:6, :].reshape(3 * Np, nu_)
-        rows[2][:, nu_:] = V
+        rows[2][:, nu_:isg] = V
         rows[3][:, :nu_] = t[0] * Gx + t[1] * Gy
-        c0 = np.zeros(8 * Np + 4 * lay.n_slots * Np)
+        for od in prob.outside:
+            blk = np.zeros((Np, n))
+            if od is not None:
+                blk[:, :nu_] = od[0][0] * Gx + od[0][1] * Gy
+            blk[:, isg] = -1.0
+            rows.append(blk)
+        c0 = np.zeros(10 * Np + 4 * lay.n_slots * Np)
         c0[6 * Np : 7 * Np] = v0
         for Ah, _bh in prob.obstacles[: lay.n_slots]:
             for f in range(4):
@@ -397,8 +406,9 @@ class CondensedStep:
         e0 = lay.o_e
         fa, fb = self._frames
         stage_a = np.repeat(np.arange(Np) < (m if fb is not None else Np), 3)
-        Z[e0:] = np.where(stage_a[:, None], fa[0], fb[0] if fb is not None else 0.0)
-        zc[e0:] = np.where(stage_a, fa[1], fb[1] if fb is not None else 0.0)
+        e1 = e0 + 3 * Np
+        Z[e0:e1] = np.where(stage_a[:, None], fa[0], fb[0] if fb is not None else 0.0)
+        zc[e0:e1] = np.where(stage_a, fa[1], fb[1] if fb is not None else 0.0)
         PZ = self.Pfull @ Z
         H = Z.T @ PZ
         H = 0.5 * (H + H.T)

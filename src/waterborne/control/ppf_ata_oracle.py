@@ -9,7 +9,9 @@ controller's structured search uses:
   j+1 where b_p = 0; when a switch is planned (b_p(Np) = 0) the along-track trust region
   |t_j·Δr(i)| ≤ R_tr holds;
 * obstacles (4.29g)–(4.29k): per slot and stage four face binaries c_f with Σ_f c_f ≥ 1
-  (the thesis's Σ b_obs ≤ 3 with b_obs = 1 − c) and A_f r ≥ b_f − M(1 − c_f).
+  (the thesis's Σ b_obs ≤ 3 with b_obs = 1 − c) and A_f r ≥ b_f − M(1 − c_f);
+* the outside-excursion rows of :mod:`~waterborne.control.ppf_ata_qp` hold for the stages of
+  their frame (b_p = 1 for frame j, b_p = 0 for frame j+1) inside the window.
 
 Not used in the control loop (DESIGN.md: SCIP is an oracle, about 40 ms and more per QP).
 """
@@ -94,6 +96,14 @@ def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0)
             R = lay.trust_radius
             mdl.addCons(s_row <= R + BIG_M * bp[Np - 1])
             mdl.addCons(s_row >= -R - BIG_M * bp[Np - 1])
+    # outside excursions past a switch: frame j rows where b_p = 1, frame j+1 rows where b_p = 0
+    for f in range(2):
+        rhs, window = lay._ov_rhs[f], lay._ov_window[f]
+        if rhs is None:
+            continue
+        for i in np.flatnonzero(window):
+            slack = BIG_M * ((1 - bp[i]) if f == 0 else bp[i])
+            mdl.addCons(row_expr(lay.r_ov[f] + int(i)) <= float(rhs[i]) + slack)
     # obstacle binaries
     cvars: dict[tuple[int, int, int], object] = {}
     for s in range(lay.n_slots):

@@ -11,8 +11,11 @@ Decision vector z, per prediction stage (i = 0 … Np−1 for inputs, i+1 for st
     Δx(i+1) (6)    state deviation from the seed, x = x⁰ + Δx (3.13)
     s_l(i+1), v_l(i+1), a_l(i)   the lower-level double integrator (4.7)
     e(i+1) (3)     the tracking error vector (4.20) in the frame the switch selects (4.22)
+    σ (1, last)    the largest planned excursion to the outside of a turn just past its
+                   waypoint (our addition, below)
 
-Cost (4.28): ‖e‖²_{w4} + ‖Δu‖²_{w5} + ‖ν‖²_{w6 M/2} + ‖s_l − s^r‖²_{w7}, with ν = ν⁰ + Δν.
+Cost (4.28): ‖e‖²_{w4} + ‖Δu‖²_{w5} + ‖ν‖²_{w6 M/2} + ‖s_l − s^r‖²_{w7}, with ν = ν⁰ + Δν,
+plus w_o σ².
 ``Δu`` is the argmin variable of (4.27): the deviation from the seed, i.e. from the shifted
 previous plan, which is how the thesis penalises changes of the input sequence.
 
@@ -28,7 +31,20 @@ Constraint rows (in this order):
     switch     x_pj(i) ≤ l_j (stages in frame j) or ≥ l_j (in j+1)   (4.21), and, when a
                switch is planned inside the horizon (m < Np), the along-track trust region
                |t_j·Δr(i)| ≤ R_tr of the linearisation (same row)
+    outside a  o_j·r(i) + c_j ≤ σ for stages in frame j within the overshoot window of its
+               first waypoint (the turn from segment j−1 into j)
+    outside b  o_j+1·r(i) + c_j+1 ≤ σ for stages in frame j+1 within its window
     obstacles  4 rows per obstacle slot per stage, a_f·r(i) ≥ b_f + d_s for the chosen face (4.29g–k)
+
+The "outside" rows are our addition to (4.27)–(4.29). With the symmetric cost ‖e_y‖² the
+optimum of (4.28) spreads a turn around the predicted switch: the vessel swings wide before
+the waypoint, cuts inside, and crosses the new segment to the outside of the turn (measured
+1.4 m on the Table 4.1 route). o·r + c is the cross-track error y_pj towards the outside of
+the turn into segment j (o = −sgn(ψ_j − ψ_j−1)·(−sin ψ_j, cos ψ_j)); bounding it by the
+heavily weighted slack σ (σ ≥ 0 needs no row: a negative σ only tightens the rows and
+costs w_o σ²) makes the planned trajectory approach each new segment from the inside, as
+Figure 4.5c intends, while the QP stays feasible when the plant is already outside. The
+window is the seed's along-track position x_pj ≤ L_o (``overshoot_window_m``).
 
 A binary choice only moves bounds: the "errors a/b" rows of a stage are equalities for the
 frame the switch selects and free (±∞) for the other; a face row is active or free. So the
@@ -65,6 +81,9 @@ class MPCWeights:
     w5: tuple[float, float, float] = (1.0, 1.0, 1.0)
     w6: tuple[float, float, float] = (1.0, 1.0, 1.0)
     w7: float = 100.0
+    #: Weight of σ², the planned outside excursion past a switch (our addition; model-scale
+    #: units, 1000× the cross-track weight: σ acts as a soft constraint).
+    w_overshoot: float = 1.0e6
 
 
 @dataclass
@@ -75,6 +94,9 @@ class StepProblem:
     j+1 (``frame_b`` None on the last segment); ``switch_row``: (t (2,), l_j − t·w_j) so
     that x_pj(i) − l_j = t·r(i) − bound; ``obstacles``: list of (A (4,2), b (4,)) half-planes
     of the enlarged rectangles (inside ⇔ A r < b) in the slots of the layout.
+    ``outside``: per frame (j, j+1) None or (o (2,), c, window (Np,) bool): the outside
+    excursion o·r + c of stage i+1 is bounded by σ where ``window[i]`` (and the stage is in
+    that frame).
     """
 
     seed_x: np.ndarray  # (Np+1, 6)
@@ -88,6 +110,7 @@ class StepProblem:
     frame_b: tuple[np.ndarray, np.ndarray] | None
     switch_row: tuple[np.ndarray, float]
     obstacles: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    outside: tuple = (None, None)
 
 
 @dataclass
@@ -159,12 +182,14 @@ class QPLayout:
         self.o_du, self.o_dx = 0, 3 * Np
         self.o_sl, self.o_vl, self.o_al = 9 * Np, 10 * Np, 11 * Np
         self.o_e = 12 * Np
-        self.nz = 15 * Np
+        self.o_sg = 15 * Np
+        self.nz = 15 * Np + 1
         # row offsets
         self.r_dyn, self.r_di, self.r_ea, self.r_eb = 0, 6 * Np, 8 * Np, 11 * Np
         self.r_tau, self.r_nu, self.r_vl, self.r_sw = 14 * Np, 17 * Np, 20 * Np, 21 * Np
-        self.r_obs = 22 * Np
-        self.nrows = 22 * Np + 4 * self.n_slots * Np
+        self.r_ov = (22 * Np, 23 * Np)
+        self.r_obs = 24 * Np
+        self.nrows = 24 * Np + 4 * self.n_slots * Np
         self._build_pattern()
         self._build_cost()
 
@@ -185,7 +210,8 @@ class QPLayout:
         zs[self.o_sl : self.o_vl] = self.L
         zs[self.o_vl : self.o_al] = self.V
         zs[self.o_al : self.o_e] = self.scale.factor("acceleration")
-        zs[self.o_e : self.nz] = np.tile([self.L, self.L, 1.0], Np)
+        zs[self.o_e : self.o_sg] = np.tile([self.L, self.L, 1.0], Np)
+        zs[self.o_sg] = self.L
         return zs
 
     # ------------------------------------------------------------------ pattern
@@ -231,6 +257,10 @@ class QPLayout:
         # switch rows and obstacle face rows: coefficients on Δr(i)
         rows.append(np.repeat(self.r_sw + ar(Np), 2))
         cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
+        # outside rows (frame j, frame j+1): o·Δr(i) − σ
+        for base in self.r_ov:
+            rows.append(np.repeat(base + ar(Np), 3))
+            cols.append(np.array([k for i in range(Np) for k in (self.dx(i, X), self.dx(i, Y), self.o_sg)]))
         for s in range(self.n_slots):
             for f in range(4):
                 base = self.r_obs + (4 * s + f) * Np
@@ -282,6 +312,11 @@ class QPLayout:
         pos += Np
         self._k_sw = pos
         pos += 2 * Np
+        self._k_ov = []
+        for _f in range(2):
+            self._k_ov.append(pos)
+            vals[pos + 2 : pos + 3 * Np : 3] = -1.0
+            pos += 3 * Np
         self._k_obs = []
         for _s in range(self.n_slots):
             for _f in range(4):
@@ -305,6 +340,7 @@ class QPLayout:
                     if w6M[a, b] != 0.0:
                         P[self.dx(i, U + a), self.dx(i, U + b)] = w6M[a, b]
             P[self.o_sl + i, self.o_sl + i] = 2.0 * w.w7
+        P[self.o_sg, self.o_sg] = 2.0 * w.w_overshoot
         self.P = sp.csc_matrix(P)
 
     # ------------------------------------------------------------------ values
@@ -343,6 +379,17 @@ class QPLayout:
                 k0 = self._k_obs[4 * s + f]
                 # outside through face f ⇔ A_f r ≥ b_f (the row reversed): row −A_f r ≤ −b_f
                 vals[k0 : k0 + 2 * Np] = np.tile(Ah[f], Np)
+        self._ov_rhs, self._ov_window = [None, None], [None, None]
+        for f, od in enumerate(prob.outside):
+            if od is None:
+                continue
+            o, c, window = od
+            k0 = self._k_ov[f]
+            vals[k0 : k0 + 3 * Np : 3] = o[0]
+            vals[k0 + 1 : k0 + 3 * Np : 3] = o[1]
+            # o·(r⁰ + L Δr) + c ≤ L σ  ⇔  o·Δr − σ ≤ −(o·r⁰ + c)/L
+            self._ov_rhs[f] = -(prob.seed_x[1:, :2] @ o + c) / L
+            self._ov_window[f] = np.asarray(window, bool)
         data = vals[self._order]
 
         # linear cost and the seed quantities in model units
@@ -423,6 +470,13 @@ class QPLayout:
                     hi = np.minimum(hi, self.trust_radius)
             l[self.r_sw : self.r_sw + Np] = lo
             u[self.r_sw : self.r_sw + Np] = hi
+        for f, (i0, i1) in enumerate(((0, m), (m, Np))):
+            rhs, window = self._ov_rhs[f], self._ov_window[f]
+            if rhs is None:
+                continue
+            idx = np.arange(i0, i1)
+            idx = idx[window[idx]]
+            u[self.r_ov[f] + idx] = rhs[idx]
         for (s, i), f in faces.items():
             r = self.r_obs + (4 * s + f) * Np + i
             l[r] = self._obs_rhs[s][i, f]
@@ -455,7 +509,11 @@ class QPLayout:
 
     def errors(self, z: np.ndarray) -> np.ndarray:
         """e(i|k), i = 1..Np, full scale (m, m, rad)."""
-        return z[self.o_e : self.nz].reshape(self.Np, 3) * np.array([self.L, self.L, 1.0])
+        return z[self.o_e : self.o_sg].reshape(self.Np, 3) * np.array([self.L, self.L, 1.0])
+
+    def outside_excursion(self, z: np.ndarray) -> float:
+        """σ full scale (m): the largest planned outside excursion past a switch."""
+        return float(z[self.o_sg] * self.L)
 
 
 def build_local_qp(

@@ -22,9 +22,9 @@ from itertools import combinations
 
 import numpy as np
 
+from waterborne.guidance.path import OVERSHOOT_WINDOW_M  # noqa: F401  (re-exported for sim.itt)
 from waterborne.vessel.model import INPUT_NAMES, kinetic_energy
 
-OVERSHOOT_WINDOW_M = 100.0
 #: A step violates (3.3) when ν or the commanded τ leaves its box by more than this
 #: fraction of the box's width (7 mm/s on a 0–7 m/s surge box): numerical noise and a
 #: moored hull drifting with the current at a few mm/s are not violations.
