@@ -5,6 +5,7 @@
     waterborne schedule SCENARIO                     solve the ITT scheduling problem
     waterborne run [SCENARIO]                        the main job: schedule + closed loop + report
     waterborne pdptw INSTANCE --time-limit S         solve a Li & Lim PDPTW instance
+    waterborne sweep SCENARIO --set KEY=VALUES       run many variants of a scenario in parallel
 """
 
 from __future__ import annotations
@@ -53,6 +54,20 @@ def _parser() -> argparse.ArgumentParser:
                         "(default: the scenario's [scheduling] travel_time_model)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    w = sub.add_parser("sweep", help="run many variants of a scenario (--set KEY=VALUES) in parallel; writes sweep.csv, sweep.png")
+    w.add_argument("scenario", help="scenario TOML file")
+    w.add_argument("--set", action="append", metavar="KEY=VALUES",
+                   help="a dotted scenario key and its values: comma list of TOML literals, a:b (integers) or "
+                        "a:b:n (n floats); repeat for a Cartesian product, e.g. --set meta.seed=1:5 "
+                        "--set environment.force_std_N=0,2e5")
+    w.add_argument("--job", choices=("simulate", "run"), default="simulate",
+                   help="simulate: one controller per variant; run: the main job (schedule, closed and open loop)")
+    w.add_argument("--controller", default=None,
+                   help="simulate: the controller (default los); run: the leg follower (default dppf-ata-fast)")
+    w.add_argument("--jobs", type=int, default=None, help="worker processes (default: min(2, CPUs))")
+    w.add_argument("--out", default="out/sweep", help="output folder (default: out/sweep)")
+    w.add_argument("--summary-only", action="store_true", help="write only the sweep table and figure, not each variant's outputs")
+
     d = sub.add_parser("pdptw", help="solve a Li & Lim PDPTW instance; last line is a JSON summary")
     d.add_argument("instance", help="instance file in the Li & Lim format")
     d.add_argument("--time-limit", type=float, default=60.0, help="seconds (default 60)")
@@ -82,6 +97,10 @@ def main(argv: list[str] | None = None) -> int:
             from waterborne.sim.itt import run_cli
 
             return run_cli(args)
+        if args.command == "sweep":
+            from waterborne.sim.sweep import sweep_cli
+
+            return sweep_cli(args)
         if args.command == "pdptw":
             from waterborne.schedule.pdptw import pdptw_cli
 
