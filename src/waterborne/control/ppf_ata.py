@@ -340,12 +340,9 @@ class PPFATAVessel:
         if abs(turn) < 1e-9:
             return None
         sg = math.copysign(1.0, turn)
-        c, s = math.cos(fr.headings[j]), math.sin(fr.headings[j])
-        wx, wy = fr.waypoints[j]
-        o = -sg * np.array([-s, c])
-        c0 = -sg * (s * wx - c * wy)
+        G, h = fr.error_map(j, 0.0)  # row 1: y_pj = G[1]·(x, y, ψ) + h[1], independent of ψ
         window = fr.to_frame(r_seed, j)[:, 0] <= L_o
-        return o, float(c0), window
+        return -sg * G[1, :2], float(-sg * h[1]), window
 
     def switch_candidates(self, prob: StepProblem) -> list[int]:
         """Every switch index m the problem admits, the seed's first, then by distance from it.
