@@ -156,6 +156,25 @@ def test_window_tightening_is_exact(seed, c56):
     assert a.objective == pytest.approx(b.objective, rel=1e-6)
 
 
+@pytest.mark.parametrize("due_r2, delay_s, cap", [(1250, 50.0, "60"), (1100, 200.0, "300")])
+def test_window_tightening_is_exact_when_a_delay_is_unavoidable(due_r2, delay_s, cap):
+    """One vessel, two requests: r2 must end late. Stage A (no wait, no delay) is infeasible, the capped
+    stage A gives the bound, and the tightened optimum equals the untightened one (delay included)."""
+    reqs = [
+        {"id": "r1", "origin": "A", "destination": "B", "volume_teu": 2, "release_s": 100, "due_s": 900},
+        {"id": "r2", "origin": "A", "destination": "C", "volume_teu": 1, "release_s": 100, "due_s": due_r2},
+    ]
+    inst = three_berth_instance(requests=reqs, capacity_teu=2, vessel_ids=["V1"], start_berth=["A"])
+    inst = inst.with_settings(max_wait_s=600, max_delay_s=600)
+    a = solve_milp(inst, time_limit_s=60)
+    b = solve_milp(inst, time_limit_s=60, tighten=False)
+    assert a.status == b.status == "optimal"
+    assert a.objective == pytest.approx(b.objective, rel=1e-9)
+    assert a.cost_terms["c6"] == pytest.approx(inst.weights.c6 * delay_s, rel=1e-6)
+    assert "stage A (no wait, no delay): infeasible" in a.message
+    assert f"stage A (wait, delay <= {cap} s): optimal" in a.message
+
+
 def test_conflicting_pair_is_named():
     """One vessel cannot serve two tight requests: the diagnosis names the pair."""
     from waterborne.schedule.diagnose import diagnose_conflicts

@@ -5,9 +5,11 @@ infeasible input before any solver runs.
 
 For node i: ``earliest_start[i]`` is a lower bound on the service start max(a_i, t_i,min),
 ``latest_start[i]`` an upper bound (service must end by due + d_max, (7.10), (7.12)),
-``earliest_arrival[i]`` a lower bound on a_i. Travel times use the shortest-path distance
-(Floyd-Warshall over the berth distances) at the fastest speed, so the bounds stay valid
-when the distance matrix does not obey the triangle inequality.
+``earliest_arrival[i]`` a lower bound on a_i. Travel times are the shortest paths
+(Floyd-Warshall) over the lane times d_ab / u + loss_ab at the fastest speed u, so the bounds
+stay valid when the distances or the lane time losses (``ITTInstance.lane_loss``) do not obey
+the triangle inequality; with the losses the windows propagate tighter, which tightens every
+big-M of the MILP built from these bounds.
 """
 
 from __future__ import annotations
@@ -41,7 +43,8 @@ def node_bounds(inst: ITTInstance, u_fast: float | None = None) -> NodeBounds:
     """Bounds of ch. 7.3 windows propagated along pickup -> delivery at speed ``u_fast``."""
     K, n = inst.n_vessels, inst.n_requests
     u = float(u_fast if u_fast is not None else inst.speed_levels_mps[-1])
-    spd = shortest_paths(inst.distance_m)
+    # fastest lane times (a leg takes d / u + loss, zero between nodes at one berth)
+    tt = shortest_paths(np.asarray(inst.distance_m, float) / u + inst.lane_loss)
     s = inst.service_s
     wmax, dmax = inst.max_wait_s, inst.max_delay_s
     es = np.zeros(K + 2 * n)
@@ -53,15 +56,15 @@ def node_bounds(inst: ITTInstance, u_fast: float | None = None) -> NodeBounds:
     for r in range(n):
         p, d = inst.pickup(r), inst.delivery(r)
         o, e = inst.origin[r], inst.destination[r]
-        reach = t0 + min(spd[b, o] for b in inst.start_berth) / u
+        reach = t0 + min(tt[b, o] for b in inst.start_berth)
         ea[p] = max(reach, inst.release_s[r] - wmax)
         es[p] = max(inst.release_s[r], ea[p])
-        ea[d] = max(es[p] + s[r] + spd[o, e] / u, inst.release_s[r] - wmax)
+        ea[d] = max(es[p] + s[r] + tt[o, e], inst.release_s[r] - wmax)
         es[d] = max(inst.release_s[r], ea[d])
         ls[d] = inst.due_s[r] + dmax - s[r]
-        ls[p] = min(inst.due_s[r] + dmax - s[r], ls[d] - s[r] - spd[o, e] / u)
+        ls[p] = min(inst.due_s[r] + dmax - s[r], ls[d] - s[r] - tt[o, e])
     for v in range(K):
         b = inst.start_berth[v]
-        cand = [ls[inst.pickup(r)] - spd[b, inst.origin[r]] / u for r in range(n)]
+        cand = [ls[inst.pickup(r)] - tt[b, inst.origin[r]] for r in range(n)]
         ls[v] = max(max(cand) if cand else t0, t0)
     return NodeBounds(es, ls, ea, u)

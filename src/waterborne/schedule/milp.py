@@ -634,6 +634,12 @@ def _solve_once(inst, time_limit_s, mip_gap, backend, formulation, warm_start):
     return model, sol, time.perf_counter() - t0
 
 
+#: Wait/delay caps (s) of the stage-A solves of :func:`solve_milp`'s bound tightening, tried in
+#: turn until one is feasible: 0 is the original stage A; the others give an upper bound when
+#: some wait or delay cannot be avoided.
+STAGE_A_CAPS_S = (0.0, 60.0, 300.0)
+
+
 def solve_milp(
     inst: ITTInstance,
     time_limit_s: float | None = None,
@@ -657,7 +663,10 @@ def solve_milp(
     c5 w_i <= UB - LB and c6 d_i <= UB - LB, where LB is the LP relaxation of the model
     with c5 = c6 = 0 (a lower bound on the other terms). (B) If those bounds exceed what
     (A) allowed, solve again with w_max, d_max cut to them, warm-started from (A). The
-    optimum of (B) is the optimum of the original problem.
+    optimum of (B) is the optimum of the original problem. When (A) is infeasible (some
+    delay or wait is unavoidable, e.g. with lane time losses), (A) is retried with w_max and
+    d_max capped at each of :data:`STAGE_A_CAPS_S` in turn: the first optimum is a feasible
+    schedule of the original problem, so its cost is a valid UB for the same argument.
     """
     from waterborne.schedule.diagnose import diagnose_instance
 
@@ -669,10 +678,21 @@ def solve_milp(
     target = inst
     warm = warm_start
     if tighten and formulation == "strong" and (inst.max_wait_s > 0 or inst.max_delay_s > 0):
-        stage_a = inst.with_settings(max_wait_s=0.0, max_delay_s=0.0)
-        if not diagnose_instance(stage_a):
-            model_a, sol_a, ta = _solve_once(stage_a, time_limit_s, mip_gap, backend, formulation, None)
-            notes.append(f"stage A (no wait, no delay): {sol_a.status} in {ta:.2f} s")
+        sol_a = None
+        for cap in STAGE_A_CAPS_S:
+            wcap0, dcap0 = min(cap, inst.max_wait_s), min(cap, inst.max_delay_s)
+            if cap > 0 and wcap0 >= inst.max_wait_s and dcap0 >= inst.max_delay_s:
+                break  # the cap no longer restricts anything: solve the problem itself
+            stage_a = inst.with_settings(max_wait_s=wcap0, max_delay_s=dcap0)
+            if diagnose_instance(stage_a):
+                continue
+            left = None if time_limit_s is None else max(time_limit_s - (time.perf_counter() - t_start), 1.0)
+            model_a, sol_a, ta = _solve_once(stage_a, left, mip_gap, backend, formulation, None)
+            what = "no wait, no delay" if cap == 0 else f"wait, delay <= {cap:g} s"
+            notes.append(f"stage A ({what}): {sol_a.status} in {ta:.2f} s")
+            if sol_a.status != "infeasible":
+                break
+        if sol_a is not None:
             lb = rest_lower_bound(inst, backend) if sol_a.status == "optimal" else None
             if sol_a.status == "optimal" and lb is not None:
                 ub = float(sol_a.objective)
@@ -681,8 +701,9 @@ def solve_milp(
                 dcap = inst.max_delay_s if w.c6 <= 0 else min(inst.max_delay_s, max(ub - lb, 0.0) / w.c6)
                 notes.append(f"UB {ub:.10g}, LB without c5/c6 {lb:.10g}: w_max -> {wcap:.3f} s, d_max -> {dcap:.3f} s")
                 warm = decode(stage_a, model_a, sol_a.x)
-                if wcap <= 1e-9 and dcap <= 1e-9:
-                    target = None  # (A) is already proven optimal for the original problem
+                if wcap <= wcap0 + 1e-9 and dcap <= dcap0 + 1e-9:
+                    # every schedule cheaper than (A)'s optimum is feasible for (A): it is optimal
+                    target = None
                     final = (model_a, sol_a, stage_a)
                 else:
                     target = inst.with_settings(max_wait_s=wcap, max_delay_s=dcap)
