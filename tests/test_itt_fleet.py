@@ -100,10 +100,82 @@ def test_ch7_fast_admm_delivers_safely(scn, fleet_runs, mode):
 
 @pytest.mark.slow
 def test_ch7_fast_admm_closed_loop_no_worse(scn, fleet_runs):
-    """Closed-loop non-performance is no worse than the open loop and <= the LOS open loop (5/12).
+    """Closed-loop non-performance is no worse than the open loop and <= 3/12 TEU (requests 6 and 7;
+    the ch. 5 tracking weights gave 5/12, requests 5, 6 and 7, docs/fleet_legs.md).
 
     (Its speed, real-time factor >= 10, is measured by bench/bench_run.py, not here.)"""
     _, runs = fleet_runs
     (out, closed, wall), (_, opened, _) = runs["closed"], runs["open"]
     assert closed["non_performance_rate"] <= opened["non_performance_rate"] + 1e-12
-    assert closed["non_performance_rate"] <= 5.0 / 12.0 + 1e-9
+    assert closed["non_performance_rate"] <= 3.0 / 12.0 + 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the thesis schedule's legs take d/u, 25-30 s less than the reference profile "
+                   "on the short cornered lanes 6->2 and 2->3: closed loop 25 % (request 6 ~65-70 s late, request 7 "
+                   "~10-20 s), open loop 25 %; docs/fleet_legs.md")
+def test_ch7_fast_admm_closed_loop_meets_every_window(fleet_runs):
+    """Thesis 7.5.2: 0 % non-performance in closed loop with the fast-ADMM leg follower."""
+    _, runs = fleet_runs
+    assert runs["closed"][1]["non_performance_rate"] == 0.0
+
+
+def _sail_one_leg(scn, a: str, b: str):
+    """One vessel sails lane a -> b from rest as fast as it can (arrival time 'now'), the other two
+    moored far away; returns the sailing time, the reference profile's time and the plant trace."""
+    from waterborne.control.base import Leg
+    from waterborne.control.fleet_legs import FleetLegFollower
+
+    f = FleetLegFollower(scn, "fast")
+    ids = [v.id for v in scn.vessels]
+    f.reset(scn, ids)
+    route = scn.route_between(a, b)
+    states = {}
+    x = np.zeros(6)
+    x[:2], x[2] = scn.berths[a].position, route.headings[0]
+    states[ids[0]] = x
+    for j, vid in enumerate(ids[1:]):
+        states[vid] = np.array([5000.0 + 500.0 * j, 5000.0, 0.0, 0.0, 0.0, 0.0])
+        f.hold(vid, states[vid][:2], 0.0)
+    f.assign_leg(ids[0], Leg(route=route, departure_s=0.0, preferred_arrival_s=0.0))
+    plant = Integrator(scn.vessel_type.params, scn.environment, scn.sampling_time_s)
+    t, trace = 0.0, []
+    try:
+        while t < 400.0:
+            out = f.step(t, states)
+            if t > 0.0 and out.done[ids[0]]:
+                break
+            trace.append((states[ids[0]].copy(), out.tau[ids[0]].copy()))
+            states = {vid: plant.step(states[vid], out.tau[vid]) for vid in ids}
+            t += scn.sampling_time_s
+    finally:
+        f.close()
+    t_ref = f.lane_profile(route.waypoints).time_to_go(0.0, 0.0, f.speed_cap_mps)
+    return t, t_ref, states[ids[0]], trace
+
+
+@pytest.mark.parametrize("lane", [("6", "2"), ("2", "3")])
+def test_leg_follower_keeps_to_its_profile_on_short_cornered_legs(scn, lane):
+    """A hull sailing a short cornered lane from rest arrives (3.7) within 12 s of its reference
+    profile's time (the ch. 5 weights lost 34 and 42 s here), within the ν/τ box, and slow (< 1.7 m/s)."""
+    t, t_ref, x_end, trace = _sail_one_leg(scn, *lane)
+    assert t <= t_ref + 12.0, (t, t_ref)
+    lim = scn.vessel_type.limits
+    assert all(lim.violations(xk[3:6], tau, rtol=1e-3) == 0 for xk, tau in trace)
+    assert np.hypot(*(x_end[:2] - scn.berths[lane[1]].position)) < scn.fleet.arrival_tolerance_m
+    assert np.hypot(x_end[3], x_end[4]) < 1.7
+
+
+def test_station_keeper_stops_a_hull_arriving_sideways_without_going_astern(scn):
+    """A hull reaching its berth at u = 0.3, v = 0.7 m/s while turning (as the ch. 7 closed loop
+    delivers it) is stopped by the station keeper with u >= 0 (the coupling m_v v r is cancelled at
+    its mean over the step, not at its start value)."""
+    vt = scn.vessel_type
+    keep = StationKeeper(vt.params, vt.limits, scn.sampling_time_s, current_xy=scn.environment.current_xy)
+    integ = Integrator(vt.params, scn.environment, scn.sampling_time_s)
+    x = np.array([538.3, 195.6, math.radians(-83.8), 0.324, 0.686, 0.039])
+    pos = np.array([545.0, 195.0])
+    for _ in range(60):
+        x = integ.step(x, keep.force(x, pos, math.radians(-71.7)))
+        assert x[3] >= 0.0
+    assert np.hypot(*(x[:2] - pos)) < 10.0

@@ -46,11 +46,23 @@ from waterborne.control.base import ControlOutput, Leg
 from waterborne.control.fleet import FleetController, FleetProblem, problem_from_scenario
 from waterborne.control.fleet_local import TrackingPlanner, TrackingWeights
 from waterborne.errors import WaterborneError
-from waterborne.vessel import NU, U, Integrator, Limits
+from waterborne.vessel import NU, U, Environment, Integrator, Limits
 from waterborne.vessel.linearize import shift_inputs
 
 #: sample spacing of the rounded reference path (metres)
 PATH_DS_M = 2.0
+
+#: The local cost weights of the ch. 7 leg planner: those of the ch. 5 tracking MPC with
+#: the heading weight w_ψ 0.5 → 0.03 and the input-rate weight w_Δ 20 → 5. On the ch. 7 lanes
+#: (rounded corners, the keep-to-starboard S-bend, a corner at the end of a 60–160 m berth
+#: spur) a heading pinned to the path tangent made the MPC follow the lateral offsets with
+#: the sway force (τ_v at its limit for ~80 s of the 1 → 4 leg, v near its box, which the
+#: u·r coupling of (3.5) then relieved by slowing the surge 1–1.5 m/s below the profile) and
+#: drift 15–20 m outside the last corner, then creep into the 10 m arrival circle (3.7).
+#: With the bow free to lead the turn the hull steers by yaw; on a single leg from rest the
+#: five short cornered legs lost 147 s against their profiles with the ch. 5 weights, 30 s with
+#: these (``bench/bench_leg_lag.py``, docs/fleet_legs.md).
+LEG_WEIGHTS = TrackingWeights(heading=0.03, input_rate=5.0)
 
 
 class _SeedOnce:
@@ -249,7 +261,7 @@ class LegPlanner(TrackingPlanner):
                  arrival_s, arrival_tolerance_m, weights: TrackingWeights, *, speed_cap_mps: float,
                  brake_mps2: float, accel_mps2: float, turn_rate_radps: float, corner_radius_m: float, keep_right_m: float = 0.0,
                  u_low_mps: float = 0.05, speed_box_fraction: float = 0.98, final_speed_mps: float = 0.3,
-                 sway_margin: float = 0.97) -> None:
+                 sway_margin: float = 0.93) -> None:
         f = speed_box_fraction
         lo, hi = float(u_low_mps), f * float(limits.nu_max[0])
         # (3.3) planned as mid ± f·half of the box: choose the surge range so that the planned
@@ -405,20 +417,33 @@ class StationKeeper:
     Body-frame position errors (e_u, e_v) become speed demands u_d = clip(e_u / T_p, u_f, u_h),
     v_d = clip(e_v / T_p, ±v_h) with T_p = 8 T_s; the surge floor u_f > 0 keeps the box
     u ≥ 0 of (3.3) (a vessel ahead of its point creeps at u_f instead of backing). The heading
-    turns to ψ_d at |r_d| ≤ 0.3 r_max, r_d = wrap(ψ_d − ψ)/(4 T_s). Each rate follows its demand
+    turns to ψ_d at |r_d| ≤ 0.6 r_max, r_d = wrap(ψ_d − ψ)/(4 T_s) (a 180° turn to the next
+    departure in 84 s, within the 120 s service; at 0.3 r_max a hull that turned round at berth 6
+    or 2 left 40–45° off its lane and lost 20 s at the departure). Each rate follows its demand
     through the model's own damping at the velocity relative to the known current (3.4)
-    plus a proportional term: for surge τ_u = −X(u_d − u_c) + m_u (u_d − u)/T_s, likewise
-    sway (m_v) and yaw (m_r), clipped to the τ limits.
+    plus a proportional term: for surge τ_u = −X(ū − u_c) + m_u (u_d − u)/T_s with
+    ū = max(u_d, u) (a hull arriving under way is not braked past u_d by its own drag), likewise
+    sway (m_v, at v_d) and yaw (m_r, at r_d), clipped to the τ limits; the surge also cancels the
+    coupling m_v v r at its mean over the step. τ_u is then raised until the surge that the
+    nominal model (``env``, default: the known current) reaches one step ahead stays ≥ u_f / 2
+    (the guard against going astern).
     """
 
-    def __init__(self, params, limits: Limits, ts: float, u_floor_mps: float = 0.005, current_xy=(0.0, 0.0)) -> None:
+    def __init__(self, params, limits: Limits, ts: float, u_floor_mps: float = 0.005, current_xy=(0.0, 0.0),
+                 env=None) -> None:
         self.p, self.limits, self.ts = params, limits, float(ts)
         self.current_xy = np.asarray(current_xy, float)
         self.m_u = params.m - params.X_udot
         self.m_v = params.m - params.Y_vdot
         self.m_r = params.I_z - params.N_rdot
         self.u_floor = float(u_floor_mps)
-        self.r_hold = 0.3 * float(limits.nu_max[2])
+        self.r_hold = 0.6 * float(limits.nu_max[2])
+        # the nominal model (3.5) one step ahead: the surge guard of :meth:`force` (without
+        # ``env``: the known current only)
+        if env is None:
+            cx, cy = (float(c) for c in self.current_xy)
+            env = Environment(current_speed_mps=math.hypot(cx, cy), current_direction_rad=math.atan2(cy, cx))
+        self._integ = Integrator(params, env, self.ts)
 
     def force(self, x: np.ndarray, pos: np.ndarray, heading_rad: float | None) -> np.ndarray:
         """τ that holds the vessel at ``pos`` (and turns it to ``heading_rad``), full scale."""
@@ -438,11 +463,27 @@ class StationKeeper:
         uc = c * self.current_xy[0] + s * self.current_xy[1]
         vc = -s * self.current_xy[0] + c * self.current_xy[1]
         ur, vr = u_d - uc, v_d - vc
+        # slowing down (u > u_d, a hull that reaches its berth under way): the damping is fed
+        # forward at the measured speed, so that the proportional term alone brakes it to u_d in
+        # one step; fed forward at u_d, the hull's own larger drag braked it past u_d to astern
+        ur = max(ur, u - uc)
+        # cancels the sway-yaw coupling m_v v r of (3.5) while turning at the berth, at its mean
+        # over the step in which v and r ramp to v_d and r_d (at its start value it over-braked a
+        # hull that arrived sliding sideways, to astern)
+        vr_mean = (2.0 * v * r + v * r_d + v_d * r + 2.0 * v_d * r_d) / 6.0
         tau_u = (-(p.X_u + p.X_absu_u * abs(ur) + p.X_uuu * ur * ur) * ur + self.m_u * (u_d - u) / ts
-                 - self.m_v * v * r)  # cancels the sway-yaw coupling of (3.5) while turning at the berth
+                 - self.m_v * vr_mean)
         tau_v = -(p.Y_v + p.Y_absv_v * abs(vr)) * vr + self.m_v * (v_d - v) / ts
         tau_r = -(p.N_r + p.N_absr_r * abs(r_d)) * r_d + self.m_r * (r_d - r) / ts
-        return np.clip(np.array([tau_u, tau_v, tau_r]), self.limits.tau_min, self.limits.tau_max)
+        tau = np.clip(np.array([tau_u, tau_v, tau_r]), self.limits.tau_min, self.limits.tau_max)
+        # guard: the surge the nominal model reaches in one step stays >= u_f / 2 (the
+        # sway-yaw coupling of a hull turning at its berth otherwise pushed it astern)
+        for _ in range(2):
+            u_next = float(self._integ.step(np.asarray(x, float), tau)[U])
+            if u_next >= 0.5 * self.u_floor:
+                break
+            tau[0] = min(tau[0] + self.m_u * (self.u_floor - u_next) / ts, float(self.limits.tau_max[0]))
+        return tau
 
 
 class FleetLegFollower(FleetController):
@@ -470,7 +511,7 @@ class FleetLegFollower(FleetController):
         self.corner_radius_m = float(corner_radius_m)
         # starboard offset of the lanes: 0.6 D_s each, head-on pairs pass 1.2 D_s apart
         self.keep_right_m = 0.6 * float(scenario.fleet.safety_distance_m) if keep_right_m is None else float(keep_right_m)
-        self._weights = weights
+        self._weights = LEG_WEIGHTS if weights is None else weights
         self.final_speed_mps = float(final_speed_mps)
         self.speed_cap_mps = 0.97 * float(vt.limits.nu_max[0])
 
@@ -491,7 +532,7 @@ class FleetLegFollower(FleetController):
             self.problem = replace(self.problem, weights=self._weights)
         vt = scenario.vessel_type
         self._keeper = StationKeeper(vt.params, vt.limits, float(scenario.sampling_time_s),
-                                     current_xy=scenario.environment.current_xy)
+                                     current_xy=scenario.environment.current_xy, env=scenario.environment)
         self.held: dict[str, tuple[np.ndarray, float | None]] = {}
         self.last_hold_tau = {vid: np.zeros(NU) for vid in self.ids}
         for vid in self.ids:
