@@ -13,7 +13,7 @@ the hull's surge resistance to speed up, full reverse thrust plus resistance to 
 a(u) = (τ_u,max − R(u))/m_u, b(u) = (τ_u,max + R(u))/m_u, R(u) = −(X_u u + X_|u|u |u|u + X_uuu u³),
 and the yaw-rate bound r_max/|κ| on the arcs. Its optimum tells whether Table 7.1 can be met
 at all by a hull of our limits on our lanes (no delay), against the leg follower's own, more
-cautious profile (0.75 / 0.6 of τ_u,max/m_u, 0.9 r_max, lanes offset to starboard).
+cautious profile (0.75 / 0.9 of τ_u,max/m_u, 0.9 r_max, lanes offset to starboard).
 """
 
 from __future__ import annotations

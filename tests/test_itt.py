@@ -40,7 +40,7 @@ def test_every_realtime_schedule_passes_the_validator(runs):
 
 def test_lane_loss_bounds_the_reference_profile_time(runs):
     """lane_time_loss: d/u + loss >= the reference profile's rest-to-rest time at every speed level
-    and the range ends, loss >= 0, and the compact ch. 7 lanes lose > 20 s on every lane."""
+    and the range ends, loss >= 0, and the compact ch. 7 lanes lose > 15 s on every lane."""
     from waterborne.sim.itt import lane_profiles, lane_time_loss
 
     scn, inst, _, _, _ = runs
@@ -53,7 +53,7 @@ def test_lane_loss_bounds_the_reference_profile_time(runs):
         for u in speeds:
             assert p.time_to_go(0.0, 0.0, u) <= d / u + loss[a, b] + 1e-9
     off = ~np.eye(len(inst.berths), dtype=bool)
-    assert np.all(loss[off] > 20.0)
+    assert np.all(loss[off] > 15.0)
 
 
 def test_initial_schedule_is_optimal_and_valid(runs):

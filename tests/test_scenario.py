@@ -359,3 +359,12 @@ def test_travel_time_model_is_checked(tmp_path):
     assert load_scenario(write(tmp_path, text)).scheduling.travel_time_model == "lane-profile"
     msg = only_problem(tmp_path, BASE.replace("[scheduling]\n", '[scheduling]\ntravel_time_model = "fast"\n'))
     assert "scheduling.travel_time_model" in msg and "'lane-profile'" in msg
+
+
+def test_scheduling_solver_is_checked(tmp_path):
+    """[scheduling] solver takes "milp" (default) or "heuristic"; anything else is named."""
+    assert load_scenario(write(tmp_path, BASE)).scheduling.solver == "milp"
+    text = BASE.replace("[scheduling]\n", '[scheduling]\nsolver = "heuristic"\n')
+    assert load_scenario(write(tmp_path, text)).scheduling.solver == "heuristic"
+    msg = only_problem(tmp_path, BASE.replace("[scheduling]\n", '[scheduling]\nsolver = "cplex"\n'))
+    assert "scheduling.solver" in msg and "'heuristic'" in msg and "cplex" in msg

@@ -510,12 +510,15 @@ class Coordinator:
         worst = float(np.min(np.einsum("eik,eik->ei", self._Cst, P[self._pe] - P[self._qe])))
         self.iteration += 1
         converged = r_pri <= eps_pri and s_dual <= eps_dual and worst >= self.required_distance_m
-        stop = converged or self.iteration >= self.settings.j_max
+        # a non-finite residual (a local QP or the projection blew up) ends the exchange
+        # without consensus: the caller's recovery rule takes over
+        diverged = not (math.isfinite(r_pri) and math.isfinite(s_dual))
+        stop = converged or diverged or self.iteration >= self.settings.j_max
         if self.settings.adaptive_rho and not stop:
             if r_pri > self.settings.rho_balance * s_dual:
-                self.rho = rho * self.settings.rho_factor
+                self.rho = min(rho * self.settings.rho_factor, self.settings.rho_max)
             elif s_dual > self.settings.rho_balance * r_pri:
-                self.rho = rho / self.settings.rho_factor
+                self.rho = max(rho / self.settings.rho_factor, self.settings.rho_min)
         self.r_hat = new_hat
         msg = CoordinatorBroadcast(
             iteration=self.iteration,

@@ -97,6 +97,12 @@ class ADMMSettings:
     adaptive_rho: bool = True
     rho_factor: float = 2.0
     rho_balance: float = 10.0
+    #: bounds of the adaptive ρ (5.17). When the local plans cannot meet the coupling (the
+    #: subgraph's problem is infeasible, e.g. a hull pushed off its plan by a disturbance)
+    #: r_pri never falls and (5.17) doubles ρ every iteration: unbounded, ρ and λ overflow
+    #: within 1000 iterations (measured on the disturbed ch. 7 open loop)
+    rho_min: float = 1e-6
+    rho_max: float = 1e4
     parallel: bool = True
     #: recovery when j_max is reached without consensus: "central" or "projected"
     recovery: str = "central"
@@ -126,6 +132,8 @@ class ADMMSettings:
             raise ValueError(f"ADMMSettings.j_max must be >= 1, got {self.j_max}")
         if not (self.eps_abs_m > 0 and self.eps_rel >= 0 and self.rho0 > 0):
             raise ValueError("ADMMSettings: eps_abs_m and rho0 must be positive, eps_rel non-negative")
+        if not (0 < self.rho_min <= self.rho0 <= self.rho_max):
+            raise ValueError(f"ADMMSettings: expected 0 < rho_min <= rho0 <= rho_max, got {self.rho_min}, {self.rho0}, {self.rho_max}")
         if self.dual_residual not in ("thesis", "scaled"):
             raise ValueError(f"ADMMSettings.dual_residual must be 'thesis' or 'scaled', got {self.dual_residual!r}")
         if self.projection not in ("exact", "osqp"):

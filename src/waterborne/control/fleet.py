@@ -377,8 +377,12 @@ class FleetController:
                 self.agents, self.coordinators[members[0]], qps, edges, fast=self.variant == "fast",
                 pool=self._pool, warm_duals=warm,
             )  # fmt: skip
-            self._next_duals.update({p: self.agents[p].shifted_dual() for p in members})
             trace = out.trace
+            if trace.converged:
+                self._next_duals.update({p: self.agents[p].shifted_dual() for p in members})
+            else:  # the multipliers of an exchange without consensus grew without bound: start afresh
+                for p in members:
+                    self._next_duals.pop(p, None)
             z = out.z
             if self.compare_central or self.problem.compare_central or not trace.converged:
                 cr = self.central.solve(qps, edges)

@@ -492,20 +492,24 @@ class FleetLegFollower(FleetController):
     def __init__(self, scenario, variant: str = "fast", brake_mps2: float | None = None,
                  accel_mps2: float | None = None, turn_rate_fraction: float = 0.9,
                  corner_radius_m: float = 150.0, keep_right_m: float | None = None,
-                 final_speed_mps: float = 0.3, weights: TrackingWeights | None = None) -> None:
+                 final_speed_mps: float = 0.3, weights: TrackingWeights | None = None,
+                 arrival_margin_s: float | None = None) -> None:
         super().__init__(None, variant)
         self.name = f"{self.name}-legs"
         self._scenario = scenario
         vt = scenario.vessel_type
         m_u = vt.params.m - vt.params.X_udot
         a_max = float(vt.limits.tau_max[0]) / m_u
-        # braking and accelerating ramps of the reference: 60 % / 75 % of what the surge force
-        # limit gives the empty hull. Near top speed the hull cannot accelerate at 75 % (the
-        # resistance −(X_u + X_|u|u|u| + X_uuu u²)u takes most of the force), but a reference
-        # that runs ahead of it makes the MPC push harder: with ramps from the resistance
-        # (0.85 τ_max − R(u), 0.5 τ_max + R(u)) every ch. 7 leg took 5-40 s longer (measured
-        # on the closed loop of ch7_itt)
-        self.brake_mps2 = float(brake_mps2) if brake_mps2 is not None else 0.6 * a_max
+        # braking and accelerating ramps of the reference: 90 % / 75 % of what the surge force
+        # limit gives the empty hull. Braking has the resistance R(u) = −(X_u + X_|u|u|u| +
+        # X_uuu u²)u on its side, so full astern force decelerates by (τ_max + R(u)) / m_u > a_max
+        # even with 4 TEU (+1.2 % mass) on board; 0.9 a_max leaves the MPC 10 % to correct
+        # (with 0.6 a_max the lane-profile MILP of Table 7.1 has no schedule without delay,
+        # request 7 is 6.3 s late: bench/bench_milp_lanes.py). Near top speed the hull cannot accelerate at 75 %
+        # (R(u) takes most of the force), but a reference that runs ahead of it makes the MPC
+        # push harder: with ramps from the resistance (0.85 τ_max − R(u), 0.5 τ_max + R(u))
+        # every ch. 7 leg took 5-40 s longer (measured on the closed loop of ch7_itt)
+        self.brake_mps2 = float(brake_mps2) if brake_mps2 is not None else 0.9 * a_max
         self.accel_mps2 = float(accel_mps2) if accel_mps2 is not None else 0.75 * a_max
         self.turn_rate = turn_rate_fraction * float(vt.limits.nu_max[2])
         self.corner_radius_m = float(corner_radius_m)
@@ -513,6 +517,11 @@ class FleetLegFollower(FleetController):
         self.keep_right_m = 0.6 * float(scenario.fleet.safety_distance_m) if keep_right_m is None else float(keep_right_m)
         self._weights = LEG_WEIGHTS if weights is None else weights
         self.final_speed_mps = float(final_speed_mps)
+        # punctuality margin: every leg is planned to end this long before the schedule's arrival
+        # (the schedule plans zero slack, so any lag of the hull would otherwise be lateness)
+        if arrival_margin_s is None:
+            arrival_margin_s = getattr(scenario.fleet, "arrival_margin_s", 0.0)
+        self.arrival_margin_s = float(arrival_margin_s)
         self.speed_cap_mps = 0.97 * float(vt.limits.nu_max[0])
 
     def lane_profile(self, waypoints) -> LaneProfile:
@@ -557,7 +566,8 @@ class FleetLegFollower(FleetController):
             self.done[vessel] = True
             self.departures[i] = math.inf
             return
-        new = self._planner(vessel, leg.route.waypoints, leg.departure_s, leg.preferred_arrival_s)
+        arr = None if leg.preferred_arrival_s is None else float(leg.preferred_arrival_s) - self.arrival_margin_s
+        new = self._planner(vessel, leg.route.waypoints, leg.departure_s, arr)
         # seed (3.11)-(3.12) from the force that held the vessel at the berth
         tau0 = self.last_hold_tau.get(vessel, np.zeros(NU))
         new.u_plan = np.tile(tau0, (new.Np, 1))
@@ -570,7 +580,7 @@ class FleetLegFollower(FleetController):
 
     def set_reference(self, vessel: str, speed_mps: float | None = None, arrival_s: float | None = None) -> None:
         if arrival_s is not None and vessel not in self.held:
-            self.planners[vessel].arrival_s = float(arrival_s)
+            self.planners[vessel].arrival_s = float(arrival_s) - self.arrival_margin_s
 
     def hold(self, vessel: str, position, heading_rad: float | None = None) -> None:
         """Moored: out of the working set (3.7), PD station keeping at ``position`` (turning to

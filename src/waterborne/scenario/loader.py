@@ -82,16 +82,19 @@ KEYS: dict[str, tuple[str, ...]] = {
     "scheduling": (
         "speed_min_mps", "speed_max_mps", "speed_levels", "speed_levels_mps", "capacity_teu", "service_time_s",
         "berth_interval_s", "weights", "max_wait_s", "max_delay_s", "time_limit_s", "mip_gap",
-        "travel_time_model",
+        "travel_time_model", "solver",
     ),
     "weights": tuple(THESIS_WEIGHTS),
-    "fleet": ("safety_distance_m", "comm_margin_m", "arrival_tolerance_m"),
+    "fleet": ("safety_distance_m", "comm_margin_m", "arrival_tolerance_m", "arrival_margin_s"),
     "replay": ("csv",),
 }  # fmt: skip
 
 #: [scheduling] travel_time_model: "thesis" = d / u (7.9); "lane-profile" = d / u + the
 #: lane's time loss (speeding up, corners, braking) from the leg follower's speed profile
 TRAVEL_TIME_MODELS = ("thesis", "lane-profile")
+#: [scheduling] solver of the main job's initial schedule: the exact MILP (7.1)-(7.29), or the
+#: large-neighbourhood heuristic for many requests (``waterborne.schedule.heuristic``)
+SCHEDULING_SOLVERS = ("milp", "heuristic")
 
 _MISSING = object()
 
@@ -678,6 +681,7 @@ def _build(data: dict, path: Path) -> Scenario:
         safety_distance_m=rd.number(fl, "safety_distance_m", "fleet", default=defaults.safety_distance_m, positive=True) or defaults.safety_distance_m,
         comm_margin_m=_or(rd.number(fl, "comm_margin_m", "fleet", default=defaults.comm_margin_m, minimum=0.0), defaults.comm_margin_m),
         arrival_tolerance_m=rd.number(fl, "arrival_tolerance_m", "fleet", default=defaults.arrival_tolerance_m, positive=True) or defaults.arrival_tolerance_m,
+        arrival_margin_s=_or(rd.number(fl, "arrival_margin_s", "fleet", default=defaults.arrival_margin_s, minimum=0.0), defaults.arrival_margin_s),
     )  # fmt: skip
 
     # --- controller settings (raw, validated by each controller)
@@ -893,6 +897,10 @@ def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float |
     if travel not in TRAVEL_TIME_MODELS:
         rd.problem(f"{where}.travel_time_model", f"expected one of {', '.join(repr(m) for m in TRAVEL_TIME_MODELS)}, got {_describe(travel)}")
         travel = "thesis"
+    solver = st.get("solver", "milp")
+    if solver not in SCHEDULING_SOLVERS:
+        rd.problem(f"{where}.solver", f"expected one of {', '.join(repr(m) for m in SCHEDULING_SOLVERS)}, got {_describe(solver)}")
+        solver = "milp"
     weights = dict(THESIS_WEIGHTS)
     wt = rd.table(st, "weights", where)
     if wt is not None:
@@ -917,4 +925,5 @@ def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float |
         speed_min_mps=umin if umin is not None else levels[0],
         speed_max_mps=umax if umax is not None else levels[-1],
         travel_time_model=travel,
+        solver=solver,
     )

@@ -96,15 +96,19 @@ class SchedulingSettings:
     speed_max_mps: float | None = None
     #: "thesis": a leg takes d / u (7.9); "lane-profile": d / u + the lane's time loss
     travel_time_model: str = "thesis"
+    #: initial schedule of the main job: "milp" (exact, (7.1)-(7.29)) or "heuristic" (many requests)
+    solver: str = "milp"
 
 
 @dataclass(frozen=True)
 class FleetSettings:
-    """Coupling of ch. 3.1.2: safety distance D_s (3.8), margin alpha of D_c, arrival tolerance d_tol (3.7)."""
+    """Coupling of ch. 3.1.2: safety distance D_s (3.8), margin alpha of D_c, arrival tolerance d_tol (3.7);
+    the ITT leg follower's punctuality margin (it aims to arrive this long before the schedule's arrival)."""
 
     safety_distance_m: float = 100.0
     comm_margin_m: float = 50.0
     arrival_tolerance_m: float = 10.0
+    arrival_margin_s: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)

@@ -329,6 +329,10 @@ class ITTController:
             self._reassign(t_s, states, events)
         out = self.inner.step(t_s, states)
         self._inner_done = {vid: bool(out.done.get(vid)) and self.missions[vid].phase == SAILING for vid in self.missions}
+        if any(self._inner_done.values()):
+            # the follower found (3.7) on the state measured at t_s: the vessel arrived at t_s
+            # (berths, and service if the berth is free and the request released), not a step later
+            self._advance(t_s, states, events)
         out.events = events + out.events
         for vid, m in self.missions.items():
             row = out.log.setdefault(vid, {})
@@ -571,9 +575,17 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     t_job = time.perf_counter()
     inst, profiles = itt_instance(scenario, travel_time_model)
     limit = time_limit_s if time_limit_s is not None else getattr(scenario.scheduling, "time_limit_s", None)
-    log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (MILP, HiGHS) ...")
+    solver = getattr(scenario.scheduling, "solver", "milp")
     t0 = time.perf_counter()
-    initial = solve_milp(inst, time_limit_s=limit)
+    if solver == "heuristic":
+        from waterborne.schedule import solve_heuristic
+
+        limit = 60.0 if limit is None else float(limit)
+        log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (large-neighbourhood heuristic, {limit:g} s) ...")
+        initial = solve_heuristic(inst, limit, seed=int(getattr(scenario, "seed", 0) or 0))
+    else:
+        log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (MILP, HiGHS) ...")
+        initial = solve_milp(inst, time_limit_s=limit)
     t_sched = time.perf_counter() - t0
     if not initial.ok:
         raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")
