@@ -157,13 +157,15 @@ def leg_lag(scn, inst, out, profiles, leg: dict, d_tol: float) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--legs", default=DEFAULT_LEGS, help="V:a-b,... or 'all'")
-    ap.add_argument("--travel-time", choices=("thesis", "lane-profile"), default="thesis")
+    ap.add_argument("--travel-time", choices=("thesis", "lane-profile"), default=None,
+                    help="travel times of the initial MILP (default: the scenario's)")
     ap.add_argument("--steps", action="store_true", help="also print the per-step log of each leg")
     ap.add_argument("--append", action="store_true", help="append the table to BENCHMARKS.md")
     ap.add_argument("--schedule-cache", default=None,
                     help="pickle of the initial MILP schedule: read when it exists, else written (the lane-profile MILP takes minutes)")
     a = ap.parse_args()
     scn = load_scenario(default_scenario_path())
+    a.travel_time = a.travel_time or scn.scheduling.travel_time_model
     inst, profiles = itt_instance(scn, a.travel_time)
     cache = Path(a.schedule_cache) if a.schedule_cache else None
     if cache is not None and cache.exists():
@@ -178,7 +180,8 @@ def main() -> None:
     met = itt_metrics(out)
     d_tol = float(scn.fleet.arrival_tolerance_m)
     want = None if a.legs == "all" else {tuple(x.replace(":", "-").split("-")) for x in a.legs.split(",")}
-    lines = [f"Closed loop, fast ADMM, travel time {a.travel_time}: non-performance "
+    lines = [f"Closed loop, fast ADMM, travel time {a.travel_time}, "
+             f"punctuality margin {scn.fleet.arrival_margin_s:g} s: non-performance "
              f"{100 * met['non_performance_rate']:.2f} %, delays " +
              ", ".join(f"{r['request']}: {r['delay_s']:.0f} s" for r in met["requests"]) + f" (wall {wall:.0f} s).", ""]
     lines += ["| leg | sailed s | reference s | lag s | departure | corners | straights | final approach | "
@@ -195,7 +198,7 @@ def main() -> None:
             ph[name.split(" (")[0].rstrip(" 0123456789") if name.startswith("corner") else name] += d
         lines.append(f"| {r['leg']} (t={leg['t_dep']:.0f}) | {r['T']:.1f} | {r['T_ref']:.1f} | {r['lag']:+.1f} | "
                      f"{ph['departure']:+.1f} | {ph['corner']:+.1f} | {ph['straight']:+.1f} | {ph['final approach']:+.1f} | "
-                     f"{ph['arrival detection']:+.1f} ({r['creep_s']:.0f}) | {r['coupled_s']:.0f} ({r['coupled_lag']:+.1f}) | "
+                     f"{ph['arrival detection']:+.1f} ({'-' if r['creep_s'] is None else format(r['creep_s'], '.0f')}) | {r['coupled_s']:.0f} ({r['coupled_lag']:+.1f}) | "
                      f"{r['paced_s']:.0f} | {r['arrival_speed']:.2f} |")
         details.append(f"{r['leg']}: " + "; ".join(f"{n} [{s0:.0f}, {s1:.0f}] m {d:+.1f} s" for n, s0, s1, d in r["phases"]))
         if a.steps:

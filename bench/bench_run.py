@@ -25,11 +25,12 @@ from waterborne.sim.itt import run_job  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--travel-time", choices=("thesis", "lane-profile"), default="thesis",
-                    help="travel times of the initial schedule (waterborne run --travel-time)")
+    ap.add_argument("--travel-time", choices=("thesis", "lane-profile"), default=None,
+                    help="travel times of the initial schedule (waterborne run --travel-time; default: the scenario's)")
     ap.add_argument("--no-append", action="store_true")
     a = ap.parse_args()
     scn = load_scenario(default_scenario_path())
+    a.travel_time = a.travel_time or scn.scheduling.travel_time_model
     rows, cli_walls = [], []
     for _ in range(a.repeats):
         with tempfile.TemporaryDirectory() as d:
