@@ -116,9 +116,25 @@ def test_run_job_writes_the_report(tmp_path, runs):
     assert (tmp_path / "results.csv").exists() and (tmp_path / "open_loop" / "results.csv").exists()
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["open_loop"]["non_performance_rate"] == pytest.approx(metrics["open_loop"]["non_performance_rate"])
+    # the scenario's choices are on record
+    assert (saved["travel_time_model"], saved["arrival_margin_s"], saved["scheduling"]["solver"]) == ("lane-profile", 30.0, "milp")
     if CHECK.exists():
         proc = subprocess.run([sys.executable, str(CHECK), str(tmp_path), "--kind", "run"], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stdout
+
+
+def test_run_job_schedules_with_the_heuristic_when_asked(tmp_path, runs):
+    """[scheduling] solver = "heuristic": the main job's initial schedule comes from the LNS
+    heuristic (within its time limit), passes the validator and is executed to the end."""
+    from dataclasses import replace
+
+    scn = runs[0]
+    heur = replace(scn, scheduling=replace(scn.scheduling, solver="heuristic", time_limit_s=5.0))
+    metrics = run_job(heur, tmp_path, progress=False, controller="los", log=lambda s: None)
+    sched = metrics["scheduling"]
+    assert sched["solver"] == "heuristic" and sched["status"] == "feasible" and sched["validator_ok"]
+    assert sched["solve_time_s"] < 15.0
+    assert all(r["delivered"] for r in metrics["requests"])
 
 
 def test_disturbed_scenario_closed_loop_absorbs_the_force():

@@ -505,10 +505,10 @@ class FleetLegFollower(FleetController):
         # X_uuu u²)u on its side, so full astern force decelerates by (τ_max + R(u)) / m_u > a_max
         # even with 4 TEU (+1.2 % mass) on board; 0.9 a_max leaves the MPC 10 % to correct
         # (with 0.6 a_max the lane-profile MILP of Table 7.1 has no schedule without delay,
-        # request 7 is 6.3 s late: bench/bench_milp_lanes.py). Near top speed the hull cannot accelerate at 75 %
-        # (R(u) takes most of the force), but a reference that runs ahead of it makes the MPC
-        # push harder: with ramps from the resistance (0.85 τ_max − R(u), 0.5 τ_max + R(u))
-        # every ch. 7 leg took 5-40 s longer (measured on the closed loop of ch7_itt)
+        # request 7 is 6.3 s late: bench/bench_milp_lanes.py). Near top speed the hull cannot
+        # accelerate at 75 % (R(u) takes most of the force), but a reference that runs ahead
+        # of it makes the MPC push harder: with ramps from the resistance (0.85 τ_max − R(u),
+        # 0.5 τ_max + R(u)) every ch. 7 leg took 5-40 s longer (closed loop of ch7_itt)
         self.brake_mps2 = float(brake_mps2) if brake_mps2 is not None else 0.9 * a_max
         self.accel_mps2 = float(accel_mps2) if accel_mps2 is not None else 0.75 * a_max
         self.turn_rate = turn_rate_fraction * float(vt.limits.nu_max[2])

@@ -607,7 +607,8 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     metrics.update({
         "leg_follower": controller,
         "travel_time_model": "thesis" if inst.lane_loss_s is None else "lane-profile",
-        "scheduling": {"status": initial.status, "objective": initial.objective, "solve_time_s": t_sched,
+        "arrival_margin_s": float(getattr(scenario.fleet, "arrival_margin_s", 0.0)),
+        "scheduling": {"solver": solver, "status": initial.status, "objective": initial.objective, "solve_time_s": t_sched,
                        "mip_gap": initial.mip_gap, "vessels_used": initial.schedule.vessels_used,
                        "validator_ok": not violations, "violations": violations},
         "open_loop": {k: m_open[k] for k in ("non_performance_rate", "delayed_teu", "min_berth_interval_s",
