@@ -212,3 +212,20 @@ def test_los_run_of_rotated_scenario_is_the_rotated_run():
     np.testing.assert_allclose(v1["u_mps"], v0["u_mps"], atol=1e-9)
     # and the vessel did move: the check is not trivially met at rest
     assert np.hypot(*(p0[-1] - p0[0])) > 300.0
+
+
+def test_busy_port_is_what_its_generator_writes(tmp_path):
+    """scenarios/ch7_busy_port.toml is exactly the output of the command in its header (so it can
+    be regenerated), validates, and has the fleet and requests that header names."""
+    import subprocess
+    import sys
+
+    path = SCENARIOS / "ch7_busy_port.toml"
+    out = tmp_path / "busy.toml"
+    subprocess.run([sys.executable, str(REPO / "bench" / "make_busy_port.py"), "--out", str(out)], check=True,
+                   capture_output=True)
+    assert out.read_text(encoding="utf-8") == path.read_text(encoding="utf-8")
+    assert validate_file(path) == []
+    scn = load_scenario(path)
+    assert (len(scn.vessels), len(scn.requests)) == (6, 24)
+    assert scn.scheduling.solver == "heuristic"
