@@ -49,7 +49,9 @@ def main() -> None:
     sched = "\n".join(line for line in sched.splitlines() if not line.lstrip().startswith("#")) + "\n"
     sched = "# [scheduling], [fleet] and [controller] as in scenarios/ch7_itt.toml (its comments say why)\n" + sched
     sched = re.sub(r"time_limit_s = [0-9.]+", "time_limit_s = 60.0", sched)
-    sched = sched.replace("[scheduling]\n", '[scheduling]\n# many requests: the large-neighbourhood heuristic, not the MILP\nsolver = "heuristic"\n', 1)
+    sched = sched.replace("[scheduling]\n", '[scheduling]\n# many requests: the large-neighbourhood heuristic, not the MILP\nsolver = "heuristic"\n'
+                          "# closed loop: berth orders of stays > 180 s (a service plus T) apart stay as planned\n"
+                          "realtime_order_window_s = 180.0\n", 1)
 
     rng = np.random.default_rng(args.seed)
     berths = list(base.berths)
@@ -61,9 +63,8 @@ def main() -> None:
         f"# The ch. 7 port of scenarios/ch7_itt.toml with {args.vessels} vessels and {args.requests} requests "
         "(beyond the thesis's Table 7.1):",
         "# requests drawn uniformly (see the script's docstring); the initial schedule comes from the heuristic.",
-        "# Scale, measured 2026-12-16 (6 vessels, 24 requests): `waterborne schedule --solver heuristic` takes its",
-        "# 60 s limit; the closed loop of `waterborne run` re-solves (7.34)-(7.42) every step, here a MILP with",
-        "# 150 berth-order binaries at ~2 s a step, so the whole run sails at about 1 simulated s per wall s.",
+        "# The closed loop re-solves (7.34)-(7.42) every step: with all ~150 berth-order binaries free that MILP",
+        "# takes ~2 s here; realtime_order_window_s fixes the orders of stays far apart in time (docs/scheduling.md).",
         "[meta]",
         'name = "ch7_busy_port"',
         f'description = "ch. 7 port, {args.vessels} vessels, {args.requests} requests over {args.horizon:g} s (generated)"',

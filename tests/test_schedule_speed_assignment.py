@@ -109,3 +109,37 @@ def test_own_branching_matches_highs_mip(seed):
         assert status == ref.status == "optimal"
         assert obj == pytest.approx(ref.objective, rel=1e-7)
         assert model.violations(x, tol=1e-6) == []
+
+
+def _hint(schedule):
+    hint = {}
+    for vs in schedule.vessels:
+        hint[vs.visits[0].node] = vs.visits[0].departure_s
+        hint.update({v.node: v.arrival_s for v in vs.visits[1:]})
+    return hint
+
+
+@pytest.mark.parametrize("seed", [3, 11, 19])
+def test_rolling_berth_order_keeps_the_optimum_of_its_own_schedule(seed):
+    """Orders fixed from the exact speed assignment's own schedule (stays > 180 s apart) give the
+    same optimum with fewer free binaries; the schedule passes the validator."""
+    inst = random_instance(np.random.default_rng(seed), 6, 3, 5)
+    routes = solve_milp(inst, time_limit_s=60).schedule.routes()
+    exact = assign_speeds(inst, routes)
+    rolled = assign_speeds(inst, routes, order_hint=_hint(exact.schedule), order_window_s=180.0)
+    assert rolled.model_size["fixed_orders"] > 0
+    assert rolled.objective == pytest.approx(exact.objective, rel=1e-6)
+    assert validate_schedule(inst, rolled.schedule) == []
+
+
+def test_rolling_berth_order_falls_back_when_the_hint_is_infeasible():
+    """A hint whose orders cannot be kept (every stay reversed in time) does not fail the solve:
+    it is solved again with every order free, to the exact optimum."""
+    inst = random_instance(np.random.default_rng(11), 6, 3, 5)
+    routes = solve_milp(inst, time_limit_s=60).schedule.routes()
+    exact = assign_speeds(inst, routes)
+    reversed_hint = {n: -t for n, t in _hint(exact.schedule).items()}
+    out = assign_speeds(inst, routes, order_hint=reversed_hint, order_window_s=0.0)
+    assert "fixed_orders" not in out.model_size  # the result of the solve with every order free
+    assert out.ok and out.objective == pytest.approx(exact.objective, rel=1e-6)
+    assert validate_schedule(inst, out.schedule) == []

@@ -82,7 +82,7 @@ KEYS: dict[str, tuple[str, ...]] = {
     "scheduling": (
         "speed_min_mps", "speed_max_mps", "speed_levels", "speed_levels_mps", "capacity_teu", "service_time_s",
         "berth_interval_s", "weights", "max_wait_s", "max_delay_s", "time_limit_s", "mip_gap",
-        "travel_time_model", "solver",
+        "travel_time_model", "solver", "realtime_order_window_s",
     ),
     "weights": tuple(THESIS_WEIGHTS),
     "fleet": ("safety_distance_m", "comm_margin_m", "arrival_tolerance_m", "arrival_margin_s"),
@@ -892,6 +892,7 @@ def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float |
     wmax = rd.number(st, "max_wait_s", where, default=horizon, minimum=0.0)
     dmax = rd.number(st, "max_delay_s", where, default=horizon, minimum=0.0)
     tl = rd.number(st, "time_limit_s", where, positive=True)
+    order_window = rd.number(st, "realtime_order_window_s", where, positive=True)
     gap = rd.number(st, "mip_gap", where, minimum=0.0)
     travel = st.get("travel_time_model", "thesis")
     if travel not in TRAVEL_TIME_MODELS:
@@ -921,6 +922,7 @@ def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float |
         max_wait_s=float(wmax),  # type: ignore[arg-type]
         max_delay_s=float(dmax),  # type: ignore[arg-type]
         time_limit_s=tl,
+        realtime_order_window_s=order_window,
         mip_gap=gap,
         speed_min_mps=umin if umin is not None else levels[0],
         speed_max_mps=umax if umax is not None else levels[-1],

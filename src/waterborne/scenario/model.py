@@ -98,6 +98,9 @@ class SchedulingSettings:
     travel_time_model: str = "thesis"
     #: initial schedule of the main job: "milp" (exact, (7.1)-(7.29)) or "heuristic" (many requests)
     solver: str = "milp"
+    #: closed loop: berth orders of stays further apart than this (s) in the previous real-time
+    #: schedule stay fixed in the next one (None: every order re-decided each step, as the thesis)
+    realtime_order_window_s: float | None = None
 
 
 @dataclass(frozen=True)

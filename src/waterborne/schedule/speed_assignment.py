@@ -26,7 +26,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -393,6 +393,21 @@ def _solve(model, time_limit_s, incumbent=None):
     return _BACKEND.solve(model, time_limit_s, 1e-6)
 
 
+def _fix_far_orders(model, hint: Mapping[int, float], window_s: float) -> int:
+    """Fix I_ij (7.39)-(7.40) to the hinted order where the hinted times differ by > window_s
+    (unless the model's bounds already exclude that order); returns how many were fixed."""
+    n = 0
+    for I, _ki, ni, _kj, nj in model.meta["pairs"]:
+        ti, tj = hint.get(ni), hint.get(nj)
+        if ti is None or tj is None or abs(ti - tj) <= window_s:
+            continue
+        val = 1.0 if ti < tj else 0.0  # I = 1: stay i first
+        if model.col_lo[I] <= val <= model.col_hi[I]:
+            model.col_lo[I] = model.col_hi[I] = val
+            n += 1
+    return n
+
+
 def assign_speeds(
     inst: ITTInstance,
     routes: Sequence[Sequence[int]],
@@ -403,6 +418,8 @@ def assign_speeds(
     time_limit_s: float | None = 5.0,
     n_tangents: int = 12,
     tighten: bool = True,
+    order_hint: Mapping[int, float] | None = None,
+    order_window_s: float | None = None,
 ) -> ScheduleResult:
     """Solve (7.34)-(7.42) for fixed routes; see :func:`build_speed_assignment` for arguments.
 
@@ -411,9 +428,25 @@ def assign_speeds(
     stands for its position at ``state.time_s``, not for a berth stay. If the windows
     cannot be kept (a vessel already too late), the problem is solved again without
     w_max/d_max and the result says so in ``message`` (status stays "optimal"/"feasible").
+
+    Rolling berth order (beyond the thesis, for many requests): with ``order_hint`` (a time
+    per node, e.g. the arrivals of the previous real-time schedule; a start node's is its
+    departure) and ``order_window_s``, the binary I_ij of (7.39)-(7.40) of two stays whose
+    hinted times differ by more than the window is fixed to the hinted order; only the
+    stays close in time are re-decided. Not exact; if the fixed problem has no solution it
+    is solved again with every order free. The result's ``model_size["fixed_orders"]``
+    counts the fixed binaries.
     """
     t0 = time.perf_counter()
     kw = dict(speeds=speeds, n_tangents=n_tangents, vessels=vessels)
+    fixed = [0]
+
+    def build(inst_x, **extra):
+        model = build_speed_assignment(inst_x, routes, state, **kw, **extra)
+        if order_hint is not None and order_window_s is not None:
+            fixed[0] = _fix_far_orders(model, order_hint, float(order_window_s))
+        return model
+
     model = sol = None
     if tighten and (inst.max_wait_s > 0 or inst.max_delay_s > 0):
         # exact window tightening as in solve_milp: (A) no wait / no delay gives UB; every
@@ -421,11 +454,11 @@ def assign_speeds(
         # with w_max, d_max cut to that, starting from (A)'s solution (same columns).
         from dataclasses import replace
 
-        model_a = build_speed_assignment(inst.with_settings(max_wait_s=0.0, max_delay_s=0.0), routes, state, **kw)
+        model_a = build(inst.with_settings(max_wait_s=0.0, max_delay_s=0.0))
         sol_a = _solve(model_a, time_limit_s)
         if sol_a.status == "optimal":
             w = inst.weights
-            lp = build_speed_assignment(inst.with_settings(weights=replace(w, c5=0.0, c6=0.0)), routes, state, **kw)
+            lp = build(inst.with_settings(weights=replace(w, c5=0.0, c6=0.0)))
             lp.integrality = np.zeros_like(lp.integrality)
             lb_sol = _BACKEND.solve(lp)
             if lb_sol.status == "optimal":
@@ -435,20 +468,24 @@ def assign_speeds(
                 if wcap <= 1e-9 and dcap <= 1e-9:
                     model, sol = model_a, sol_a
                 else:
-                    model = build_speed_assignment(inst.with_settings(max_wait_s=wcap, max_delay_s=dcap), routes, state, **kw)
+                    model = build(inst.with_settings(max_wait_s=wcap, max_delay_s=dcap))
                     sol = _solve(model, time_limit_s, incumbent=(float(sol_a.objective), sol_a.x))
     if sol is None:
-        model = build_speed_assignment(inst, routes, state, **kw)
+        model = build(inst)
         sol = _solve(model, time_limit_s)
     msg = ""
     if sol.x is None and sol.status in ("infeasible", "no_solution"):
-        model = build_speed_assignment(
-            inst, routes, state, speeds=speeds, n_tangents=n_tangents, vessels=vessels, relax_windows=True,
-        )
+        model = build(inst, relax_windows=True)
         sol = _solve(model, time_limit_s)
         msg = "windows relaxed: the maximum wait or delay cannot be kept"
         log.info("speed assignment: %s", msg)
+    if sol.x is None and order_hint is not None and order_window_s is not None:
+        # the hinted orders made it infeasible: every order free again
+        return assign_speeds(inst, routes, state, speeds=speeds, vessels=vessels, time_limit_s=time_limit_s,
+                             n_tangents=n_tangents, tighten=tighten)
     size = {"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer}
+    if order_hint is not None and order_window_s is not None:
+        size["fixed_orders"] = fixed[0]
     if sol.x is None:
         return ScheduleResult(sol.status, None, None, None, None, time.perf_counter() - t0, "highs/speed", {}, sol.message, size)
     sched = _decode(inst, model, sol.x, routes, state)

@@ -124,6 +124,15 @@ class ITTController:
     def _speeds_by_node(self, schedule) -> dict[int, float]:
         return {v.node: v.speed_in_mps for vs in schedule.vessels for v in vs.visits[1:] if v.speed_in_mps}
 
+    def _order_hint(self, schedule) -> dict[int, float]:
+        """Per node the time of the stay in ``schedule`` (arrival; a start node's departure)."""
+        hint = {}
+        for vs in schedule.vessels:
+            if vs.visits:
+                hint[vs.visits[0].node] = vs.visits[0].departure_s
+            hint.update({v.node: v.arrival_s for v in vs.visits[1:]})
+        return hint
+
     def _arrivals_by_node(self, schedule) -> dict[int, float]:
         return {v.node: v.arrival_s for vs in schedule.vessels for v in vs.visits[1:]}
 
@@ -286,7 +295,9 @@ class ITTController:
         inst_now = self.rt_instance.with_settings(start_time_s=max(t, self.inst.start_time_s))
         c0 = time.perf_counter()
         try:
-            res = assign_speeds(inst_now, routes, vstates)
+            window = getattr(self.scn.scheduling, "realtime_order_window_s", None)
+            hint = None if window is None else self._order_hint(self.current)
+            res = assign_speeds(inst_now, routes, vstates, order_hint=hint, order_window_s=window)
         except Exception as exc:  # a solver crash must not stop the run (recovery rule)
             res = None
             events.append(f"recovery: speed assignment failed at t={t:.0f}s ({exc}); previous speeds kept")
