@@ -368,3 +368,19 @@ def test_scheduling_solver_is_checked(tmp_path):
     assert load_scenario(write(tmp_path, text)).scheduling.solver == "heuristic"
     msg = only_problem(tmp_path, BASE.replace("[scheduling]\n", '[scheduling]\nsolver = "cplex"\n'))
     assert "scheduling.solver" in msg and "'heuristic'" in msg and "cplex" in msg
+
+
+def test_realtime_order_window_and_arrival_margin_are_checked(tmp_path):
+    """[scheduling] realtime_order_window_s (> 0, default none) and [fleet] arrival_margin_s (>= 0,
+    default 0) load; a bad value names its key."""
+    scn = load_scenario(write(tmp_path, BASE))
+    assert scn.scheduling.realtime_order_window_s is None and scn.fleet.arrival_margin_s == 0.0
+    text = BASE.replace("[scheduling]\n", "[scheduling]\nrealtime_order_window_s = 180.0\n")
+    assert load_scenario(write(tmp_path, text)).scheduling.realtime_order_window_s == 180.0
+    msg = only_problem(tmp_path, BASE.replace("[scheduling]\n", "[scheduling]\nrealtime_order_window_s = -5\n"))
+    assert "scheduling.realtime_order_window_s" in msg
+    if "[fleet]" in BASE:
+        text = BASE.replace("[fleet]\n", "[fleet]\narrival_margin_s = -1.0\n")
+    else:
+        text = BASE + "\n[fleet]\narrival_margin_s = -1.0\n"
+    assert "fleet.arrival_margin_s" in only_problem(tmp_path, text)
