@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -117,6 +117,13 @@ class ITTController:
             profiles if profiles is not None else lane_profiles(scenario, instance, inner))
         self.rt_instance = instance if mode == "open" or instance.lane_loss_s is not None else instance.with_lane_loss(
             lane_time_loss(instance, self.profiles))
+        # punctuality margin ([fleet] arrival_margin_s): the real-time problem plans every
+        # service to end that long before its due time, so that re-timing keeps the slack the
+        # leg follower's own margin needs instead of spending it on energy (with the margin in
+        # the follower only, 10-20 s gave 16.67 % closed against 0 % open loop on ch7_itt)
+        margin = float(getattr(scenario.fleet, "arrival_margin_s", 0.0))
+        if mode == "closed" and margin > 0.0:
+            self.rt_instance = replace(self.rt_instance, due_s=self.rt_instance.due_s - margin)
         self._speed_of = self._speeds_by_node(initial.schedule)
         self._arrival_of = self._arrivals_by_node(initial.schedule)
 
