@@ -137,6 +137,17 @@ def test_run_job_schedules_with_the_heuristic_when_asked(tmp_path, runs):
     assert all(r["delivered"] for r in metrics["requests"])
 
 
+def test_rolling_berth_order_runs_in_the_closed_loop(runs):
+    """[scheduling] realtime_order_window_s: every real-time problem is solved with the order hint
+    of the previous schedule (a failure there would show as a recovery) and stays valid."""
+    from dataclasses import replace
+
+    scn, inst, initial, _, _ = runs
+    rolled = replace(scn, scheduling=replace(scn.scheduling, realtime_order_window_s=180.0))
+    out = run_itt(rolled, "closed", initial=initial, instance=inst, duration_s=400.0)
+    assert out.recoveries == 0 and out.rt_validated > 50 and out.rt_violations == []
+
+
 def test_disturbed_scenario_closed_loop_absorbs_the_force():
     """With b ~ N(b̄, Σ) drawn each step (3.6) the plant sees a varying force; closed loop is no worse than open."""
     scn = load_scenario(ROOT / "scenarios" / "ch7_itt_disturbed.toml")

@@ -8,7 +8,7 @@ from schedule_helpers import three_berth_instance
 
 from waterborne.schedule import random_instance, schedule_cost
 from waterborne.schedule.milp import solve_milp
-from waterborne.schedule.speed_assignment import VesselState, assign_speeds, build_speed_assignment
+from waterborne.schedule.speed_assignment import VesselState, assign_speeds, build_speed_assignment, order_hint
 from waterborne.schedule.validator import validate_schedule
 
 
@@ -111,14 +111,6 @@ def test_own_branching_matches_highs_mip(seed):
         assert model.violations(x, tol=1e-6) == []
 
 
-def _hint(schedule):
-    hint = {}
-    for vs in schedule.vessels:
-        hint[vs.visits[0].node] = vs.visits[0].departure_s
-        hint.update({v.node: v.arrival_s for v in vs.visits[1:]})
-    return hint
-
-
 @pytest.mark.parametrize("seed", [3, 11, 19])
 def test_rolling_berth_order_keeps_the_optimum_of_its_own_schedule(seed):
     """Orders fixed from the exact speed assignment's own schedule (stays > 180 s apart) give the
@@ -126,7 +118,7 @@ def test_rolling_berth_order_keeps_the_optimum_of_its_own_schedule(seed):
     inst = random_instance(np.random.default_rng(seed), 6, 3, 5)
     routes = solve_milp(inst, time_limit_s=60).schedule.routes()
     exact = assign_speeds(inst, routes)
-    rolled = assign_speeds(inst, routes, order_hint=_hint(exact.schedule), order_window_s=180.0)
+    rolled = assign_speeds(inst, routes, order_hint=order_hint(exact.schedule), order_window_s=180.0)
     assert rolled.model_size["fixed_orders"] > 0
     assert rolled.objective == pytest.approx(exact.objective, rel=1e-6)
     assert validate_schedule(inst, rolled.schedule) == []
@@ -138,7 +130,7 @@ def test_rolling_berth_order_falls_back_when_the_hint_is_infeasible():
     inst = random_instance(np.random.default_rng(11), 6, 3, 5)
     routes = solve_milp(inst, time_limit_s=60).schedule.routes()
     exact = assign_speeds(inst, routes)
-    reversed_hint = {n: -t for n, t in _hint(exact.schedule).items()}
+    reversed_hint = {n: -t for n, t in order_hint(exact.schedule).items()}
     out = assign_speeds(inst, routes, order_hint=reversed_hint, order_window_s=0.0)
     assert "fixed_orders" not in out.model_size  # the result of the solve with every order free
     assert out.ok and out.objective == pytest.approx(exact.objective, rel=1e-6)

@@ -393,6 +393,17 @@ def _solve(model, time_limit_s, incumbent=None):
     return _BACKEND.solve(model, time_limit_s, 1e-6)
 
 
+def order_hint(schedule: Schedule) -> dict[int, float]:
+    """The ``order_hint`` of :func:`assign_speeds` from a schedule: per node the time of its stay
+    (the arrival; a start node's departure)."""
+    hint = {}
+    for vs in schedule.vessels:
+        if vs.visits:
+            hint[vs.visits[0].node] = vs.visits[0].departure_s
+        hint.update({v.node: v.arrival_s for v in vs.visits[1:]})
+    return hint
+
+
 def _fix_far_orders(model, hint: Mapping[int, float], window_s: float) -> int:
     """Fix I_ij (7.39)-(7.40) to the hinted order where the hinted times differ by > window_s
     (unless the model's bounds already exclude that order); returns how many were fixed."""

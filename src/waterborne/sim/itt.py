@@ -131,15 +131,6 @@ class ITTController:
     def _speeds_by_node(self, schedule) -> dict[int, float]:
         return {v.node: v.speed_in_mps for vs in schedule.vessels for v in vs.visits[1:] if v.speed_in_mps}
 
-    def _order_hint(self, schedule) -> dict[int, float]:
-        """Per node the time of the stay in ``schedule`` (arrival; a start node's departure)."""
-        hint = {}
-        for vs in schedule.vessels:
-            if vs.visits:
-                hint[vs.visits[0].node] = vs.visits[0].departure_s
-            hint.update({v.node: v.arrival_s for v in vs.visits[1:]})
-        return hint
-
     def _arrivals_by_node(self, schedule) -> dict[int, float]:
         return {v.node: v.arrival_s for vs in schedule.vessels for v in vs.visits[1:]}
 
@@ -294,7 +285,7 @@ class ITTController:
         return max(0.0, prof.time_to_go(m.leg_s, max(float(x[U]), 0.0), u_hi) - remaining_m / u_hi)
 
     def _reassign(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
-        from waterborne.schedule.speed_assignment import assign_speeds
+        from waterborne.schedule.speed_assignment import assign_speeds, order_hint
 
         routes, vstates = self._vessel_states(t, states)
         if not any(routes):
@@ -303,7 +294,7 @@ class ITTController:
         c0 = time.perf_counter()
         try:
             window = getattr(self.scn.scheduling, "realtime_order_window_s", None)
-            hint = None if window is None else self._order_hint(self.current)
+            hint = None if window is None else order_hint(self.current)
             res = assign_speeds(inst_now, routes, vstates, order_hint=hint, order_window_s=window)
         except Exception as exc:  # a solver crash must not stop the run (recovery rule)
             res = None
