@@ -199,3 +199,107 @@ def test_solver_reports_infeasible_capacity(lc101):
     sol = solve_pdptw(heavy, 0.5)
     assert not sol.feasible
     assert any("capacity" in m or "not served" in m for m in sol.violations)
+
+
+def _lines_with_header(header: str) -> str:
+    lines = LC101.read_text().splitlines()
+    return "\r\n".join([header] + lines[1:]) + "\r\n"
+
+
+def test_reader_accepts_published_speed_zero(tmp_path, caplog):
+    """A header speed of 0 (published files: field unused) reads as speed 1, with a warning naming it."""
+    path = tmp_path / "speed0.txt"
+    path.write_text(_lines_with_header("25\t200\t0"))
+    with caplog.at_level("WARNING", logger="waterborne.schedule.pdptw"):
+        inst = read_pdptw(path)
+    assert inst.speed == 1.0
+    assert any(f"{path}:1" in r.getMessage() and "speed is 0: ignored" in r.getMessage() for r in caplog.records)
+    ref = read_pdptw(LC101)
+    route = [[3, 75]]
+    assert check_pdptw(inst, route) == check_pdptw(ref, route)
+
+
+def test_reader_rejects_negative_speed(tmp_path):
+    """A negative header speed is still an error naming the file, line and field."""
+    path = tmp_path / "neg.txt"
+    path.write_text(_lines_with_header("25\t200\t-1"))
+    with pytest.raises(WaterborneError, match=r":1: header field speed: expected >= 0"):
+        read_pdptw(path)
+
+
+@pytest.mark.parametrize("cut", [7, 15, 25])
+def test_reader_says_truncated_mid_line(tmp_path, cut):
+    """A file cut in the middle of its last line says it looks truncated and names file and line."""
+    text = LC101.read_text()
+    n_lines = len(text.splitlines())
+    path = tmp_path / "cut.txt"
+    path.write_text(text.rstrip("\r\n")[:-cut])
+    with pytest.raises(WaterborneError) as info:
+        read_pdptw(path)
+    msg = str(info.value)
+    assert "looks truncated" in msg
+    assert f"{path}:{n_lines}" in msg
+
+
+def test_reader_says_truncated_at_line_end(tmp_path):
+    """A file missing its last lines says it looks truncated where a pair link points past the end."""
+    lines = LC101.read_text().splitlines()
+    path = tmp_path / "short.txt"
+    path.write_text("\r\n".join(lines[:-10]) + "\r\n")
+    with pytest.raises(WaterborneError, match=r"looks truncated: it ends at line \d+"):
+        read_pdptw(path)
+
+
+def _infeasible_lines(kind: str) -> tuple[list[str], int, int]:
+    """lc101's lines with the delivery window of node 1 (pickup 11) made impossible."""
+    lines = LC101.read_text().splitlines()
+    pick = lines[12].split("\t")  # node 11, the pickup of node 1
+    assert pick[0] == "11" and pick[8] == "1"
+    e_p = int(pick[4])
+    deliv = lines[2].split("\t")
+    if kind == "before-open":
+        deliv[4], deliv[5] = "0", str(e_p - 1)
+    else:  # opens after the pickup but closes before pickup open + service + travel
+        deliv[4], deliv[5] = str(e_p), str(e_p + int(pick[6]))
+    lines[2] = "\t".join(deliv)
+    return lines, 11, 1
+
+
+@pytest.mark.parametrize("kind", ["before-open", "before-service-and-travel"])
+def test_reader_names_infeasible_pair(tmp_path, kind):
+    """An instance whose delivery window closes too early names the pair and lines, not a solver message."""
+    lines, p, d = _infeasible_lines(kind)
+    path = tmp_path / "infeasible.txt"
+    path.write_text("\r\n".join(lines) + "\r\n")
+    with pytest.raises(WaterborneError) as info:
+        read_pdptw(path)
+    msg = str(info.value)
+    assert str(path) in msg and "infeasible instance" in msg
+    assert f"pickup node {p} (line {p + 2}) -> delivery node {d} (line {d + 2})" in msg
+    assert "delivery window closes" in msg
+    assert "tw_" not in msg  # not PyVRP's field names
+
+
+def test_solver_names_infeasible_pair(lc101):
+    """solve_pdptw on an instance built in code reports the impossible pair as its violation."""
+    inst = subinstance(lc101, 3)
+    p = inst.pickups[0]
+    d = int(inst.delivery_of[p])
+    late = inst.latest.copy()
+    early = inst.earliest.copy()
+    early[d], late[d] = 0.0, inst.earliest[p] - 1
+    sol = solve_pdptw(replace(inst, earliest=early, latest=late), 0.5)
+    assert not sol.feasible
+    assert sol.violations == [
+        f"request pickup node {p} -> delivery node {d}: delivery window closes at {late[d]:g}, "
+        f"before the pickup's opens at {inst.earliest[p]:g}"
+    ]
+
+
+def test_shared_published_instances_read(tmp_path):
+    """Every Li & Lim file in the shared data set reads without error (no false conflicts)."""
+    folder = Path(__file__).resolve().parents[2] / "shared" / "data" / "lilim" / "instances"
+    files = sorted(folder.glob("*.txt")) if folder.is_dir() else [LC101]
+    for f in files:
+        inst = read_pdptw(f)
+        assert inst.speed == 1.0 and inst.n_nodes > 0

@@ -6,8 +6,9 @@ vessel-specific parts of ch. 7 (speeds, energy, soft windows, berth intervals).
 
 Problem (the literature's, not the thesis's): a depot 0 and ``n`` paired task nodes; each
 vehicle route starts at the depot at time 0 and returns there by the depot's latest time.
-With travel time ``t_ij = d_ij / S`` (``S`` the file's speed, always 1 in the public set)
-and ``d_ij`` the unrounded Euclidean distance, service at node ``j`` starts at
+With travel time ``t_ij = d_ij / S`` (``S`` the file's speed: 1 in the public set, or 0
+where the field is unused, read as 1) and ``d_ij`` the unrounded Euclidean distance,
+service at node ``j`` starts at
 
     b_j = max(b_i + s_i + t_ij, e_j)    and must satisfy   b_j <= l_j,
 
@@ -101,11 +102,14 @@ def read_pdptw(path: str | os.PathLike) -> PDPTWInstance:
     """Read a Li & Lim PDPTW file (header ``K Q S``, then one 9-field line per node).
 
     Blank lines are skipped, fields are split on any whitespace (TAB/CRLF in the public
-    files). Checks: header with K >= 1 integer, Q > 0, S > 0; node ids 0..n in line order;
-    depot first with demand 0; every other node a pickup (demand > 0, ``delivery`` link)
-    or a delivery (demand < 0, ``pickup`` link) whose partner links back with the opposite
-    demand; ``earliest <= latest``; ``service >= 0``. Raises
-    :class:`WaterborneError` naming the file and line.
+    files). Checks: header with K >= 1 integer, Q > 0, S >= 0 (some published files have
+    S = 0: the field is unused there, travel time equals distance, so S = 0 is read as 1
+    with a logged warning); node ids 0..n in line order; depot first with demand 0; every
+    other node a pickup (demand > 0, ``delivery`` link) or a delivery (demand < 0,
+    ``pickup`` link) whose partner links back with the opposite demand; ``earliest <=
+    latest``; ``service >= 0``; every request servable on its own (:func:`request_conflicts`).
+    A last line with too few fields, or a pair link past the last line, is reported as a
+    file that looks truncated. Raises :class:`WaterborneError` naming the file and line.
     """
     p = Path(path)
     if not p.is_file():
@@ -114,6 +118,21 @@ def read_pdptw(path: str | os.PathLike) -> PDPTWInstance:
         text = p.read_text(encoding="utf-8", errors="strict")
     except (OSError, UnicodeDecodeError) as exc:
         raise WaterborneError(f"{p}: cannot read the PDPTW instance as text ({exc})") from None
+    try:
+        return _parse_pdptw(p, text)
+    except WaterborneError as exc:
+        # a file cut in the middle of a line ends without a line break (the published
+        # files end every line in CRLF): say so beside whatever the cut line broke
+        if text.strip() and not text.endswith(("\n", "\r")) and "truncated" not in str(exc):
+            last = len(text.splitlines())
+            raise WaterborneError(
+                f"{exc} (the file looks truncated: its last line {p}:{last} ends without a line break)"
+            ) from None
+        raise
+
+
+def _parse_pdptw(p: Path, text: str) -> PDPTWInstance:
+    """The checks of :func:`read_pdptw` on the file's text."""
     rows: list[tuple[int, list[str]]] = []
     for lineno, raw in enumerate(text.splitlines(), start=1):
         toks = raw.split()
@@ -134,8 +153,12 @@ def read_pdptw(path: str | os.PathLike) -> PDPTWInstance:
         raise WaterborneError(f"{hw}: header field vehicles: expected an integer >= 1, got {htoks[0]}")
     if Q <= 0:
         raise WaterborneError(f"{hw}: header field capacity: expected > 0, got {htoks[1]}")
-    if S <= 0:
-        raise WaterborneError(f"{hw}: header field speed: expected > 0, got {htoks[2]}")
+    if S < 0:
+        raise WaterborneError(f"{hw}: header field speed: expected >= 0 (0: unused), got {htoks[2]}")
+    if S == 0:
+        # published Li & Lim files carry 0 where the field is unused: travel time = distance
+        log.warning("%s: header field speed is 0: ignored, travel time = distance (speed 1)", hw)
+        S = 1.0
     nodes = rows[1:]
     if len(nodes) < 3:
         raise WaterborneError(
@@ -144,19 +167,27 @@ def read_pdptw(path: str | os.PathLike) -> PDPTWInstance:
         )
     table = np.zeros((len(nodes), 9))
     lines = []
+    last_line = nodes[-1][0]
     for k, (lineno, toks) in enumerate(nodes):
         where = f"{p}:{lineno}"
         if len(toks) != 9:
+            cut = " (the file looks truncated: cut in the middle of its last line)" if (
+                len(toks) < 9 and lineno == last_line
+            ) else ""
             raise WaterborneError(
-                f"{where}: expected 9 fields ({' '.join(_NODE_FIELDS)}), got {len(toks)}"
+                f"{where}: expected 9 fields ({' '.join(_NODE_FIELDS)}), got {len(toks)}{cut}"
             )
         vals = [_number(t, where, name) for t, name in zip(toks, _NODE_FIELDS)]
         if vals[0] != k:
             raise WaterborneError(f"{where}: field id: expected node {k} (ids in line order from 0), got {toks[0]}")
         for j in (7, 8):
             if vals[j] != int(vals[j]) or not (0 <= vals[j] < len(nodes)):
+                cut = (
+                    f" (the file looks truncated: it ends at line {last_line} after node {len(nodes) - 1})"
+                    if vals[j] == int(vals[j]) and vals[j] >= len(nodes) else ""
+                )
                 raise WaterborneError(
-                    f"{where}: field {_NODE_FIELDS[j]}: expected a node id in 0..{len(nodes) - 1}, got {toks[j]}"
+                    f"{where}: field {_NODE_FIELDS[j]}: expected a node id in 0..{len(nodes) - 1}, got {toks[j]}{cut}"
                 )
         if vals[4] > vals[5]:
             raise WaterborneError(f"{where}: time window: expected earliest <= latest, got {toks[4]} > {toks[5]}")
@@ -198,7 +229,7 @@ def read_pdptw(path: str | os.PathLike) -> PDPTWInstance:
                 )
         else:
             raise WaterborneError(f"{where}: node {i}: expected a non-zero demand (pickup > 0 or delivery < 0)")
-    return PDPTWInstance(
+    inst = PDPTWInstance(
         name=p.stem,
         n_vehicles=int(K),
         capacity=float(Q),
@@ -212,6 +243,57 @@ def read_pdptw(path: str | os.PathLike) -> PDPTWInstance:
         delivery_of=deliv,
         source=str(p),
     )
+    conflicts = request_conflicts(inst, lines)
+    if conflicts:
+        more = f" (and {len(conflicts) - 5} more)" if len(conflicts) > 5 else ""
+        raise WaterborneError(
+            f"{p}: infeasible instance, expected every request to be servable on its own: "
+            + "; ".join(conflicts[:5]) + more
+        )
+    return inst
+
+
+def request_conflicts(inst: PDPTWInstance, lines: Sequence[int] | None = None) -> list[str]:
+    """Requests that no route can serve, even alone; ``[]`` when each could be.
+
+    For the pair (p, d), a vehicle leaving the depot at its earliest time ``e_0`` starts
+    the pickup at ``b_p = max(e_p, e_0 + t_0p)`` at the earliest and the delivery at
+    ``b_d = max(e_d, b_p + s_p + t_pd)``; the pair is infeasible when ``b_p > l_p``, when
+    the delivery window closes before the pickup's opens (``l_d < e_p``), when
+    ``b_d > l_d`` (window closes before pickup open + service + travel), or when the
+    vehicle cannot be back at the depot by ``l_0`` (``b_d + s_d + t_d0 > l_0``). Each
+    message names the pair (and their file lines when ``lines``, the line of each node,
+    is given), so a user reads which request to fix instead of a solver's message.
+    """
+    dist = inst.distance_matrix()
+    t = dist / inst.speed
+    e, l, s = inst.earliest, inst.latest, inst.service
+    out: list[str] = []
+
+    def name(i: int) -> str:
+        return f"node {i} (line {lines[i]})" if lines is not None else f"node {i}"
+
+    for p in inst.pickups:
+        d = int(inst.delivery_of[p])
+        pair = f"request pickup {name(p)} -> delivery {name(d)}"
+        bp = max(float(e[p]), float(e[0]) + float(t[0, p]))
+        if bp > l[p] + TIME_TOL:
+            out.append(f"{pair}: pickup window closes at {l[p]:g}, before a vehicle from the depot "
+                       f"can arrive at {bp:.4g}")
+            continue
+        if l[d] < e[p] - TIME_TOL:
+            out.append(f"{pair}: delivery window closes at {l[d]:g}, before the pickup's opens at {e[p]:g}")
+            continue
+        bd = max(float(e[d]), bp + float(s[p]) + float(t[p, d]))
+        if bd > l[d] + TIME_TOL:
+            out.append(f"{pair}: delivery window closes at {l[d]:g}, before pickup open + service + "
+                       f"travel = {bp:g} + {s[p]:g} + {t[p, d]:.4g} = {bp + s[p] + t[p, d]:.4g}")
+            continue
+        back = bd + float(s[d]) + float(t[d, 0])
+        if back > l[0] + TIME_TOL:
+            out.append(f"{pair}: a vehicle serving it cannot be back at the depot before its latest "
+                       f"time {l[0]:g} (earliest return {back:.4g})")
+    return out
 
 
 def subinstance(inst: PDPTWInstance, n_requests: int) -> PDPTWInstance:
@@ -422,6 +504,12 @@ def solve_pdptw(inst: PDPTWInstance, time_limit_s: float, seed: int = 0) -> PDPT
     over = [i for i in inst.pickups if inst.demand[i] > inst.capacity]
     if over:
         log.warning("%s: requests at pickups %s exceed capacity %g", inst.name, over[:10], inst.capacity)
+    conflicts = request_conflicts(inst)
+    if conflicts:  # PyVRP would refuse with an internal message or find nothing: name the pairs
+        return PDPTWSolution(
+            instance=inst.name, routes=[], vehicles=0, distance=0.0, feasible=False,
+            time_s=time.perf_counter() - t0, violations=conflicts,
+        )
     routes: list[list[int]] = []
     try:
         import pyvrp
