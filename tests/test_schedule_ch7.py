@@ -28,11 +28,11 @@ def ch7_out(tmp_path_factory):
 
 
 def test_ch7_is_solved_to_proven_optimality(ch7_out):
-    """Table 7.1 with three vessels: status optimal, gap 0, validator passes (rc 0)."""
+    """Table 7.1 with three vessels: status optimal within the scenario's mip_gap (1e-4), validator passes (rc 0)."""
     rc, out = ch7_out
     m = json.loads((out / "metrics.json").read_text())
     assert rc == 0
-    assert m["status"] == "optimal" and m["mip_gap"] <= 1e-6
+    assert m["status"] == "optimal" and m["mip_gap"] <= 1e-4
     assert m["validator_ok"] is True and m["violations"] == []
 
 
@@ -45,8 +45,9 @@ def test_ch7_schedule_meets_the_thesis_requirements(ch7_out):
     assert m["min_berth_interval_s"] >= 60.0 - 1e-6
     assert m["max_load_teu"] <= 4.0 + 1e-9
     from waterborne.scenario import load_scenario
+    from waterborne.sim.itt import itt_instance
 
-    inst = ITTInstance.from_scenario(load_scenario(CH7))
+    inst, _ = itt_instance(load_scenario(CH7))
     sched = Schedule.from_dict(inst, json.loads((out / "schedule.json").read_text()))
     assert validate_schedule(inst, sched, hard_windows=True, discrete_speeds=True) == []
 
@@ -59,6 +60,31 @@ def test_ch7_outputs_pass_the_acceptance_check(ch7_out):
     if CHECK.is_file():
         res = subprocess.run([sys.executable, str(CHECK), str(out), "--kind", "schedule"], capture_output=True, text=True)
         assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_ch7_schedule_uses_the_scenarios_travel_time_model_as_run_does(ch7_out):
+    """schedule on ch7_itt uses its lane-profile model, records it, and gets the main job's objective."""
+    from waterborne.scenario import load_scenario
+    from waterborne.schedule.milp import solve_milp
+    from waterborne.sim.itt import itt_instance
+
+    rc, out = ch7_out
+    m = json.loads((out / "metrics.json").read_text())
+    scn = load_scenario(CH7)
+    assert scn.scheduling.travel_time_model == "lane-profile"
+    assert m["travel_time_model"] == "lane-profile"
+    inst, _ = itt_instance(scn)  # the instance run_job schedules
+    run_objective = solve_milp(inst, time_limit_s=120.0).objective
+    assert m["objective"] == pytest.approx(run_objective, rel=1e-4)
+    assert m["objective"] == pytest.approx(1.0857e9, rel=1e-3)  # not the thesis model's 8.1458e8
+
+
+def test_schedule_travel_time_override_is_recorded(tmp_path):
+    """An explicit travel_time_model='thesis' schedules with d/u (8.1458e8) and says so in metrics.json."""
+    rc = schedule_cli(CH7, tmp_path, "milp", 120.0, travel_time_model="thesis")
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert rc == 0 and m["travel_time_model"] == "thesis"
+    assert m["objective"] == pytest.approx(8.1458e8, rel=1e-3)
 
 
 def test_unservable_request_is_named_by_the_cli(tmp_path):

@@ -44,6 +44,11 @@ def min_berth_interval(inst: ITTInstance, schedule: Schedule) -> float | None:
     return None if best == math.inf else float(best)
 
 
+def travel_time_model_of(inst: ITTInstance) -> str:
+    """The travel-time model ``inst`` was built with: "thesis" (d / u, 7.9) or "lane-profile"."""
+    return "thesis" if inst.lane_loss_s is None else "lane-profile"
+
+
 def request_rows(inst: ITTInstance, schedule: Schedule) -> list[dict[str, Any]]:
     """One row per request: vessel, pickup/delivery times, delay, whether the window is met."""
     where: dict[int, tuple[int, Any]] = {}
@@ -111,6 +116,7 @@ def write_outputs(
     metrics: dict[str, Any] = {
         "scenario": scenario,
         "solver": res.solver or solver,
+        "travel_time_model": travel_time_model_of(inst),
         "objective": float(res.objective) if res.objective is not None else math.nan,
         "bound": res.bound,
         "solve_time_s": float(res.solve_time_s),
@@ -159,12 +165,21 @@ def write_outputs(
     return metrics
 
 
-def schedule_cli(scenario_path: str | Path, out_dir: str | Path, solver: str = "milp", time_limit_s: float | None = None) -> int:
-    """Schedule a scenario's requests; returns 0 with a valid schedule, 1 otherwise."""
+def schedule_cli(scenario_path: str | Path, out_dir: str | Path, solver: str = "milp", time_limit_s: float | None = None,
+                 travel_time_model: str | None = None) -> int:
+    """Schedule a scenario's requests; returns 0 with a valid schedule, 1 otherwise.
+
+    The instance is the one ``waterborne run`` schedules: travel times by the scenario's
+    ``[scheduling] travel_time_model`` (or ``travel_time_model`` when given), recorded in
+    metrics.json as ``travel_time_model``.
+    """
     from waterborne.scenario import load_scenario
+    # the lane-profile instance builder lives in sim/itt.py for now (an architecture issue
+    # moves it below schedule); calling it keeps one model per scenario in every command
+    from waterborne.sim.itt import itt_instance
 
     scn = load_scenario(scenario_path)
-    inst = ITTInstance.from_scenario(scn)
+    inst, _ = itt_instance(scn, travel_time_model)
     problems = diagnose_instance(inst)
     if problems:
         raise WaterborneError(f"{scenario_path}: the requests cannot be scheduled: " + "; ".join(problems))
