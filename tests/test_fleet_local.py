@@ -98,3 +98,27 @@ def test_lone_vessel_arrives_close_to_its_preferred_time():
             break
         x = plant.step(x, tau)
     assert t_arr is not None and abs(t_arr - 460.0) <= 20 * TS
+
+
+def test_a_hull_outside_the_speed_box_is_pushed_back_as_hard_as_the_inputs_allow():
+    """(3.3) at i = 1: a hull already drifting beyond the sway limit, with a seed that pushes it
+    further out, gets ν(1) pulled to the planned box or, where the actuators cannot reach it, to
+    the reachable edge — never left at the seed's excursion (the hole of a fresh-install failure)."""
+    _, pl = _planner()
+    v_hi = pl.limits.nu_max[1] * pl.speed_box_fraction
+    x = np.array([20.0, 25.0, 0.8, 1.2, 1.1 * LIMITS.nu_max[1], 0.002])
+    pl.u_plan = np.tile([0.0, LIMITS.tau_max[1], 0.0], (20, 1))  # the seed pushes outward
+    qp = pl.prepare(10.0, x)
+    row = (6 + 3) * pl.Np + 1  # the sway row of ν(1): after the model and the input rows
+    assert qp.u[row] < 0.0  # staying on the seed (Δν(1) = 0) is not allowed
+    w = WarmQP()
+    w.load(qp.P, qp.q, qp.A, qp.l, qp.u)
+    res = w.solve()
+    assert res.ok
+    tau0 = pl.commit(res.x)
+    plant = Integrator(PARAMS, ENV, TS)
+    v_seed = plant.step(x, np.array([0.0, LIMITS.tau_max[1], 0.0]))[4]
+    v_qp = plant.step(x, tau0)[4]
+    v_best = plant.step(x, np.array([0.0, LIMITS.tau_min[1], 0.0]))[4]
+    assert v_seed > v_hi and v_qp < v_seed - 0.5 * (v_seed - v_best)
+    assert v_qp <= max(v_hi, v_best) + 0.02 * LIMITS.nu_max[1]

@@ -88,12 +88,14 @@ def fleet_runs(scn):
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", ["closed", "open"])
 def test_ch7_fast_admm_delivers_safely(scn, fleet_runs, mode):
-    """Fast-ADMM leg follower on ch. 7: every request delivered, no ν/τ limit violation, sailing vessels
+    """Fast-ADMM leg follower on ch. 7: every request delivered, no ν/τ limit violation (≥ 1 % margin), sailing vessels
     >= D_s apart, no recovery (no ADMM at j_max, no failed QP), berth interval >= T."""
     inst, runs = fleet_runs
     out, m, _ = runs[mode]
     assert all(r["delivered"] for r in request_table(out))
     assert all(v["constraint_violations"] == 0 for v in m["vessels"].values())
+    # a margin, not luck: every speed stays at least 1 % inside its limit (planned at 91-98 %)
+    assert all(max(v["speed_limit_use"].values()) <= 0.99 for v in m["vessels"].values())
     assert m["min_pairwise_distance_m"] >= scn.fleet.safety_distance_m
     assert m["recoveries"] == 0
     assert m["min_berth_interval_s"] >= inst.berth_interval_s - 1e-6

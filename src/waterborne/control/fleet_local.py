@@ -57,6 +57,24 @@ class LocalPlanner(Protocol):
         """(3.7): within the arrival tolerance of the destination."""
 
 
+def first_step_speed_rows(lo: np.ndarray, hi: np.ndarray, B_nu: np.ndarray, w_lo: np.ndarray,
+                          w_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds on Δν(1) that are always feasible and as tight as the inputs allow.
+
+    With Δx(0) = 0, Δν(1) = B_ν Δw(0) (B_ν the ν rows of B_0 diag(τ_max)), Δw(0) ∈ [w_lo, w_hi].
+    Each component's reachable interval is [Σ_k min(B_jk w_lo,k, B_jk w_hi,k), Σ_k max(…)].
+    Where the planned box [lo, hi] lies beyond that interval (the hull already drifts out
+    faster than the inputs can stop it), the row is moved only to the reachable edge, so the
+    QP still pushes ν(1) as far back as the actuators can — rather than accepting whatever
+    the seed does, which is how a sway excursion used to pass unopposed.
+    """
+    a, b = B_nu * w_lo[None, :], B_nu * w_hi[None, :]
+    reach_lo = np.minimum(a, b).sum(axis=1)
+    reach_hi = np.maximum(a, b).sum(axis=1)
+    slack = 1e-6 * (1.0 + reach_hi - reach_lo)
+    return np.minimum(lo, reach_hi - slack), np.maximum(hi, reach_lo + slack)
+
+
 @dataclass(frozen=True)
 class TrackingWeights:
     """Weights of the local cost (module docstring); all terms are dimensionless."""
@@ -346,8 +364,8 @@ class TrackingPlanner:
         half = 0.5 * (self.limits.nu_max - self.limits.nu_min) * self.speed_box_fraction
         nlo = np.tile(mid - half, (Np, 1)) - nu0
         nhi = np.tile(mid + half, (Np, 1)) - nu0
-        nlo[0] = np.minimum(nlo[0], 0.0)
-        nhi[0] = np.maximum(nhi[0], 0.0)
+        nlo[0], nhi[0] = first_step_speed_rows(nlo[0], nhi[0], seed.B[0][U:] * S[None, :],
+                                               lo[r0 : r0 + NU], hi[r0 : r0 + NU])
         lo[r0 + NU * Np :] = nlo.ravel()
         hi[r0 + NU * Np :] = nhi.ravel()
         # variable scaling z = D⁻¹ (Δx, Δw) and row scaling of the state rows

@@ -11,7 +11,14 @@ what a controller believes about itself:
   intermediate waypoint;
 * ``min_obstacle_clearance_m``: least signed distance from the hull centre to an obstacle;
 * ``constraint_violations``: steps where the commanded τ or the state ν left the box (3.3)
-  by more than :data:`VIOLATION_RTOL` of its width.
+  by more than :data:`VIOLATION_RTOL` of its width;
+* ``speed_limit_use``: for each of u, v, r the largest fraction of its speed limit reached
+  while working, ν_j/ν_max,j (or ν_j/ν_min,j on the negative side); 1 − this is the margin
+  the controller kept to the box (3.3) — a figure that shows how close a run came to a
+  violation, not only whether it had one.
+
+``software`` (:func:`software_versions`) records the library versions that produced a run:
+solver results, and so the closed loop, depend on them.
 """
 
 from __future__ import annotations
@@ -29,6 +36,40 @@ from waterborne.vessel.model import INPUT_NAMES, kinetic_energy
 #: fraction of the box's width (7 mm/s on a 0–7 m/s surge box): numerical noise and a
 #: moored hull drifting with the current at a few mm/s are not violations.
 VIOLATION_RTOL = 1e-3
+
+
+#: The distributions whose versions :func:`software_versions` records.
+SOFTWARE = ("waterborne", "numpy", "scipy", "casadi", "osqp", "clarabel", "highspy", "PySCIPOpt", "pyvrp", "matplotlib")
+
+
+def software_versions() -> dict[str, str | None]:
+    """Python and the installed version of each library in :data:`SOFTWARE` (None if absent)."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out: dict[str, str | None] = {"python": platform.python_version(), "machine": platform.machine()}
+    for name in SOFTWARE:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def speed_limit_use(nu: np.ndarray, limits) -> list[float]:
+    """Largest fraction of each speed limit (u, v, r) reached over the rows of ``nu`` (n, 3).
+
+    Per component j and row: ν_j/ν_max,j where ν_max,j > 0, ν_j/ν_min,j where ν_min,j < 0, the
+    larger of the two; a bound at 0 (u ≥ 0) counts no use (leaving it is a violation).
+    """
+    nu = np.asarray(nu, float).reshape(-1, 3)
+    if nu.shape[0] == 0:
+        return [0.0, 0.0, 0.0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        hi = np.where(limits.nu_max > 0, nu / limits.nu_max, -np.inf)
+        lo = np.where(limits.nu_min < 0, nu / limits.nu_min, -np.inf)
+    use = np.maximum(np.maximum(hi, lo).max(axis=0), 0.0)
+    return [float(x) for x in use]
 
 
 def _task_for(scenario, vid):
@@ -76,6 +117,7 @@ def vessel_metrics(result, vid: str) -> dict:
         "constraint_violations": int(
             sum(vt.limits.violations(nu[k], tau_cmd[k], rtol=VIOLATION_RTOL) for k in range(len(t)) if working[k])
         ),
+        "speed_limit_use": dict(zip(("u", "v", "r"), speed_limit_use(nu[working], vt.limits))),
     }
     if task is not None and np.any(working):
         route = task.route
@@ -149,4 +191,5 @@ def run_metrics(result) -> dict:
         "admm": admm,
         "recoveries": int(result.recoveries),
         "events": [f"t={t:.1f}s: {e}" for t, e in result.events[:200]],
+        "software": software_versions(),
     }
