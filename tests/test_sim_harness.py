@@ -97,16 +97,17 @@ def test_replay_reproduces_a_recorded_run(tmp_path, ch4, los_run):
 
 
 def test_replay_holds_the_last_row(tmp_path, ch4):
-    """Zero-order hold: between rows the last row's force applies; before the first, zero."""
+    """Zero-order hold: a row holds from its nearest step until the next row's; before the first, zero."""
     table = tmp_path / "f.csv"
     table.write_text("t_s,tau_u_N,tau_v_N,tau_r_Nm\n10,1000,0,0\n30,2000,0,5\n")
     ctrl = ReplayController(table)
     ctrl.reset(ch4, ["V1"])
     x = {"V1": np.zeros(6)}
+    ts = ch4.sampling_time_s  # 8.37 s: row 10 s is nearest step 1, row 30 s step 4
     assert ctrl.step(0.0, x).tau["V1"] == pytest.approx([0, 0, 0])
-    assert ctrl.step(10.0, x).tau["V1"] == pytest.approx([1000, 0, 0])
-    assert ctrl.step(29.9, x).tau["V1"] == pytest.approx([1000, 0, 0])
-    assert ctrl.step(31.0, x).tau["V1"] == pytest.approx([2000, 0, 5])
+    assert ctrl.step(1 * ts, x).tau["V1"] == pytest.approx([1000, 0, 0])
+    assert ctrl.step(3 * ts, x).tau["V1"] == pytest.approx([1000, 0, 0])
+    assert ctrl.step(4 * ts, x).tau["V1"] == pytest.approx([2000, 0, 5])
 
 
 @pytest.mark.parametrize(

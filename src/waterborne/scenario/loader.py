@@ -59,7 +59,7 @@ SECTIONS = {
     "replay": "table",
 }
 KEYS: dict[str, tuple[str, ...]] = {
-    "meta": ("name", "description", "seed", "duration_s", "sampling_time_s", "sampling_time_model_s"),
+    "meta": ("name", "description", "seed", "duration_s", "duration_model_s", "sampling_time_s", "sampling_time_model_s"),
     "origin": ("lat_deg", "lon_deg"),
     "scale": ("lambda", "density_ratio"),
     "environment": (
@@ -86,7 +86,7 @@ KEYS: dict[str, tuple[str, ...]] = {
     ),
     "weights": tuple(THESIS_WEIGHTS),
     "fleet": ("safety_distance_m", "comm_margin_m", "arrival_tolerance_m", "arrival_margin_s"),
-    "replay": ("csv",),
+    "replay": ("csv", "scale"),
 }  # fmt: skip
 
 #: [scheduling] travel_time_model: "thesis" = d / u (7.9); "lane-profile" = d / u + the
@@ -95,6 +95,9 @@ TRAVEL_TIME_MODELS = ("thesis", "lane-profile")
 #: [scheduling] solver of the main job's initial schedule: the exact MILP (7.1)-(7.29), or the
 #: large-neighbourhood heuristic for many requests (``waterborne.schedule.heuristic``)
 SCHEDULING_SOLVERS = ("milp", "heuristic")
+#: [replay] scale: the force table's t_s, tau_u_N, tau_v_N, tau_r_Nm at full scale (SI) or at
+#: model scale (the basin's seconds, N and N·m), converted through the scenario's [scale]
+REPLAY_SCALES = ("full", "model")
 
 _MISSING = object()
 
@@ -353,7 +356,7 @@ def _build(data: dict, path: Path) -> Scenario:
     name = rd.string(meta, "name", "meta", required="meta" in data) or path.stem
     description = rd.string(meta, "description", "meta", default="") or ""
     seed = rd.integer(meta, "seed", "meta", default=0, minimum=0)
-    duration = rd.number(meta, "duration_s", "meta", required="meta" in data, positive=True)
+    duration = rd.number(meta, "duration_s", "meta", positive=True)  # or duration_model_s, below
 
     # --- scale (needed for the model-scale sampling time)
     sc = section("scale")
@@ -372,6 +375,13 @@ def _build(data: dict, path: Path) -> Scenario:
         sampling_time = float(scale.to_full(ts_model, "time"))
     elif "sampling_time_s" not in meta and "sampling_time_model_s" not in meta and "meta" in data:
         rd.problem("meta.sampling_time_s", "missing; expected a positive sampling time (sampling_time_s at full scale or sampling_time_model_s)")
+    dur_model = rd.number(meta, "duration_model_s", "meta", positive=True)
+    if "duration_s" in meta and "duration_model_s" in meta:
+        rd.problem("meta.duration_s", "give either duration_s (full scale) or duration_model_s, not both")
+    elif dur_model is not None:
+        duration = float(scale.to_full(dur_model, "time"))
+    elif "duration_s" not in meta and "duration_model_s" not in meta and "meta" in data:
+        rd.problem("meta.duration_s", "missing; expected a positive simulated time (duration_s at full scale or duration_model_s)")
 
     # --- origin
     origin = None
@@ -696,9 +706,15 @@ def _build(data: dict, path: Path) -> Scenario:
 
     # --- replay
     replay = None
+    replay_scale = "full"
     if "replay" in data:
         rp = section("replay")
         csv = rd.string(rp, "csv", "replay", required=True)
+        rs = rd.string(rp, "scale", "replay", default="full")
+        if rs is not None and rs not in REPLAY_SCALES:
+            rd.problem("replay.scale", f"expected one of {', '.join(repr(m) for m in REPLAY_SCALES)}, got {_describe(rs)}")
+        elif rs is not None:
+            replay_scale = rs
         if csv is not None:
             p = Path(csv)
             replay = p if p.is_absolute() else (path.parent / p)
@@ -728,6 +744,7 @@ def _build(data: dict, path: Path) -> Scenario:
         fleet=fleet,
         controller=controller,
         replay_csv=replay,
+        replay_scale=replay_scale,
     )
 
 

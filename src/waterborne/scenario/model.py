@@ -138,6 +138,7 @@ class Scenario:
     fleet: FleetSettings = field(default_factory=FleetSettings)
     controller: dict[str, dict[str, Any]] = field(default_factory=dict)
     replay_csv: Path | None = None
+    replay_scale: str = "full"  # [replay] scale: the force table at "full" or "model" scale
 
     # ------------------------------------------------------------------ derived facts
     @property
