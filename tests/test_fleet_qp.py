@@ -90,7 +90,7 @@ def test_turned_direction_keeps_the_seed_feasible_without_reach():
 
 
 def _osqp_projection(v, G, h):
-    w = WarmQP({**OSQP_SETTINGS, "eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000, "polish": True})
+    w = WarmQP({**OSQP_SETTINGS, "eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000, "polishing": True})
     n = v.size
     w.load(sp.identity(n, format="csc"), -v, sp.csc_matrix(G), h, np.full(h.size, np.inf))
     return w.solve().x

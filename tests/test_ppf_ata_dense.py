@@ -51,7 +51,7 @@ def _osqp(lay, prob, m, faces):
     s = osqp.OSQP()
     s.setup(lay.P, q, lay.a_matrix(data), l, u, verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=True,
             max_iter=200000, eps_prim_inf=1e-7)
-    r = s.solve()
+    r = s.solve(raise_error=False)
     return r.info.status_val, r.info.obj_val + const
 
 
@@ -116,7 +116,7 @@ def test_dual_active_set_matches_osqp_on_random_qps():
         s = osqp.OSQP()
         s.setup(sp.csc_matrix(np.triu(H)), g, sp.csc_matrix(C), lo, hi, verbose=False, eps_abs=1e-11, eps_rel=1e-11,
                 polishing=True, max_iter=100000)
-        r = s.solve()
+        r = s.solve(raise_error=False)
         if r.info.status_val not in (1, 2):
             assert res.status == INFEASIBLE
             continue

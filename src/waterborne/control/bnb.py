@@ -175,7 +175,7 @@ class QPRelaxation:
         s = osqp.OSQP()
         inf = osqp.constant("OSQP_INFTY")
         s.setup(self.Pu, self.problem.q, self.A, np.maximum(self.l, -inf), np.minimum(u, inf), verbose=False,
-                eps_abs=1e-9, eps_rel=1e-9, polish=True, max_iter=100000)  # fmt: skip
+                eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=100000)  # fmt: skip
         r = s.solve(raise_error=False)
         st = r.info.status
         if r.info.status_val in (1, 2) and r.x is not None:

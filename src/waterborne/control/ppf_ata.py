@@ -209,7 +209,7 @@ class QPSolver:
         s.update_settings(rho=0.1)
         if warm is not None:
             s.warm_start(x=warm[0], y=warm[1])
-        res = s.solve()
+        res = s.solve(raise_error=False)
         self.last_iter = res.info.iter
         self.last_y = res.y
         if res.info.status_val not in (1, 2):

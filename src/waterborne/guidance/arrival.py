@@ -215,7 +215,7 @@ def _solve_arrival_qp_osqp(qp: ArrivalQP, eps: float = 1e-10) -> tuple[np.ndarra
     solver = osqp.OSQP()
     solver.setup(qp.P, qp.q, qp.A, qp.l, qp.u, verbose=False, eps_abs=eps, eps_rel=eps, polishing=True,
                  max_iter=50000)
-    res = solver.solve()
+    res = solver.solve(raise_error=False)
     if res.info.status_val not in (1, 2):
         return None
     v = np.clip(res.x, qp.l[1:], qp.u[1:])

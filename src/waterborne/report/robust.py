@@ -76,6 +76,9 @@ def plot_robust_trajectories(result, path: str | Path) -> Path:
         if best is None or dd[k] < best[0]:
             best = (dd[k], 0.5 * (tr[a]["x_m"][k] + tr[b]["x_m"][k]), 0.5 * (tr[a]["y_m"][k] + tr[b]["y_m"][k]))
     if best is not None:
+        # both limits fixed: keep the aspect equal by the axes box, not by the data limits
+        # (adjustable="datalim" would have to ignore the fixed y limits, with a warning)
+        axes[1].set_aspect("equal", adjustable="box")
         axes[1].set_xlim(best[1] - 130, best[1] + 130)
         axes[1].set_ylim(best[2] - 130, best[2] + 130)
         axes[1].set_title("conflict area (zoom)")
