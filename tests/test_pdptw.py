@@ -303,3 +303,13 @@ def test_shared_published_instances_read(tmp_path):
     for f in files:
         inst = read_pdptw(f)
         assert inst.speed == 1.0 and inst.n_nodes > 0
+
+
+def test_reader_names_request_over_capacity(tmp_path):
+    """A request heavier than the capacity is named by pair in the reader's error, not left to the solver."""
+    lines = LC101.read_text().splitlines()
+    lines[0] = "25\t5\t1"  # lc101's demands are 10..40
+    path = tmp_path / "small_q.txt"
+    path.write_text("\r\n".join(lines) + "\r\n")
+    with pytest.raises(WaterborneError, match=r"infeasible instance.*pickup node \d+ \(line \d+\).*exceeds the vehicle capacity 5"):
+        read_pdptw(path)

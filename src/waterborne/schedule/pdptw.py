@@ -256,7 +256,7 @@ def _parse_pdptw(p: Path, text: str) -> PDPTWInstance:
 def request_conflicts(inst: PDPTWInstance, lines: Sequence[int] | None = None) -> list[str]:
     """Requests that no route can serve, even alone; ``[]`` when each could be.
 
-    For the pair (p, d), a vehicle leaving the depot at its earliest time ``e_0`` starts
+    A pair whose demand exceeds the capacity Q is infeasible. For the pair (p, d), a vehicle leaving the depot at its earliest time ``e_0`` starts
     the pickup at ``b_p = max(e_p, e_0 + t_0p)`` at the earliest and the delivery at
     ``b_d = max(e_d, b_p + s_p + t_pd)``; the pair is infeasible when ``b_p > l_p``, when
     the delivery window closes before the pickup's opens (``l_d < e_p``), when
@@ -276,6 +276,9 @@ def request_conflicts(inst: PDPTWInstance, lines: Sequence[int] | None = None) -
     for p in inst.pickups:
         d = int(inst.delivery_of[p])
         pair = f"request pickup {name(p)} -> delivery {name(d)}"
+        if inst.demand[p] > inst.capacity + TIME_TOL:
+            out.append(f"{pair}: demand {inst.demand[p]:g} exceeds the vehicle capacity {inst.capacity:g}")
+            continue
         bp = max(float(e[p]), float(e[0]) + float(t[0, p]))
         if bp > l[p] + TIME_TOL:
             out.append(f"{pair}: pickup window closes at {l[p]:g}, before a vehicle from the depot "
