@@ -143,6 +143,7 @@ def write_outputs(
         "model_size": res.model_size,
         "message": res.message,
         "requests": rows,
+        "complete": True,  # written only when the solve ended (an interrupted one writes nothing)
     }
     doc = {
         "scenario": scenario,
@@ -166,35 +167,40 @@ def write_outputs(
 
 
 def schedule_cli(scenario_path: str | Path, out_dir: str | Path, solver: str = "milp", time_limit_s: float | None = None,
-                 travel_time_model: str | None = None) -> int:
+                 travel_time_model: str | None = None, overwrite: bool = False) -> int:
     """Schedule a scenario's requests; returns 0 with a valid schedule, 1 otherwise.
 
     The instance is the one ``waterborne run`` schedules: travel times by the scenario's
     ``[scheduling] travel_time_model`` (or ``travel_time_model`` when given), recorded in
-    metrics.json as ``travel_time_model``.
+    metrics.json as ``travel_time_model``. ``out_dir`` is checked before solving and
+    replaced whole at the end (:class:`~waterborne.output_folder.OutputFolder`; ``overwrite``
+    allows replacing a folder of another job or scenario).
     """
     from waterborne.scenario import load_scenario
     # the lane-profile instance builder lives in sim/itt.py for now (an architecture issue
     # moves it below schedule); calling it keeps one model per scenario in every command
     from waterborne.sim.itt import itt_instance
 
-    scn = load_scenario(scenario_path)
-    inst, _ = itt_instance(scn, travel_time_model)
-    problems = diagnose_instance(inst)
-    if problems:
-        raise WaterborneError(f"{scenario_path}: the requests cannot be scheduled: " + "; ".join(problems))
-    st = scn.scheduling
-    tl = time_limit_s if time_limit_s is not None else getattr(st, "time_limit_s", None)
-    t0 = time.perf_counter()
-    res = run_solver(inst, solver, tl, getattr(st, "mip_gap", None))
-    if res.status == "infeasible":
-        from waterborne.schedule.diagnose import diagnose_conflicts
+    from waterborne.output_folder import OutputFolder
 
-        raise WaterborneError(
-            f"{scenario_path}: no schedule serves all requests: " + "; ".join(diagnose_conflicts(inst))
-        )
-    log.info("schedule %s with %s: %s in %.2f s", scn.name, solver, res.status, time.perf_counter() - t0)
-    metrics = write_outputs(inst, res, out_dir, scn.name, solver)
+    scn = load_scenario(scenario_path)
+    with OutputFolder(out_dir, job="schedule", scenario=scenario_path, overwrite=overwrite) as tmp:
+        inst, _ = itt_instance(scn, travel_time_model)
+        problems = diagnose_instance(inst)
+        if problems:
+            raise WaterborneError(f"{scenario_path}: the requests cannot be scheduled: " + "; ".join(problems))
+        st = scn.scheduling
+        tl = time_limit_s if time_limit_s is not None else getattr(st, "time_limit_s", None)
+        t0 = time.perf_counter()
+        res = run_solver(inst, solver, tl, getattr(st, "mip_gap", None))
+        if res.status == "infeasible":
+            from waterborne.schedule.diagnose import diagnose_conflicts
+
+            raise WaterborneError(
+                f"{scenario_path}: no schedule serves all requests: " + "; ".join(diagnose_conflicts(inst))
+            )
+        log.info("schedule %s with %s: %s in %.2f s", scn.name, solver, res.status, time.perf_counter() - t0)
+        metrics = write_outputs(inst, res, tmp, scn.name, solver)
     print(
         f"{scn.name}: {res.status}, objective {metrics['objective']:.6g}, {metrics['vessels_used']} vessels, "
         f"{res.solve_time_s:.2f} s, validator {'ok' if metrics['validator_ok'] else 'FAILED'}"

@@ -111,12 +111,36 @@ def write_figures(result: SimResult, controller: str, out: Path) -> list[Path]:
     return paths
 
 
+def check_controller(name: str, option: str = "--controller") -> None:
+    """Refuse an unknown controller name before anything is computed, listing the valid ones."""
+    if name not in CONTROLLERS:
+        raise WaterborneError(f"{option} {name!r}: unknown controller; expected one of {', '.join(CONTROLLERS)}")
+
+
+def never_arrived(scenario, metrics: dict, controller: str) -> list[str]:
+    """Vessels with a task (a destination) that did not arrive; a replay has no destination."""
+    if controller == "replay":
+        return []
+    return [vid for vid, m in metrics.get("vessels", {}).items()
+            if m.get("arrival_time_s") is None and scenario.tasks_for(vid)]
+
+
+#: exit status of simulate/run when a vessel never arrived (the last line says which)
+EXIT_NOT_ARRIVED = 3
+
+
 def simulate_cli(args) -> int:
-    """``waterborne simulate SCENARIO --controller NAME --out DIR``."""
+    """``waterborne simulate SCENARIO --controller NAME --out DIR``.
+
+    Exit 0, or :data:`EXIT_NOT_ARRIVED` when a vessel with a destination never arrived.
+    """
+    from waterborne.output_folder import OutputFolder
     from waterborne.scenario import load_scenario
 
+    check_controller(args.controller)
     scn = load_scenario(args.scenario)
-    result, metrics = run_simulation(scn, args.controller, out_dir=args.out, progress=not args.quiet, duration_s=args.duration)
+    with OutputFolder(args.out, job="simulate", scenario=args.scenario, overwrite=getattr(args, "overwrite", False)) as tmp:
+        result, metrics = run_simulation(scn, args.controller, out_dir=tmp, progress=not args.quiet, duration_s=args.duration)
     print(f"{scn.name}: {args.controller}, {metrics['steps']} steps, {metrics['wall_time_s']:.2f} s wall "
           f"(real-time factor {metrics['real_time_factor']:.0f})")
     for vid, m in metrics["vessels"].items():
@@ -126,4 +150,11 @@ def simulate_cli(args) -> int:
     if metrics.get("min_pairwise_distance_m") is not None:
         print(f"  min pairwise distance {metrics['min_pairwise_distance_m']:.1f} m")
     print(f"outputs in {Path(args.out).resolve()}")
+    missing = never_arrived(scn, metrics, args.controller)
+    if missing:
+        end = metrics["steps"] * metrics["sampling_time_s"]
+        print(f"not arrived: vessel{'s' if len(missing) > 1 else ''} {', '.join(missing)} never reached "
+              f"{'their destinations' if len(missing) > 1 else 'its destination'} in {end:.0f} simulated s "
+              f"(exit status {EXIT_NOT_ARRIVED})")
+        return EXIT_NOT_ARRIVED
     return 0

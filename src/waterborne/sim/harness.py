@@ -14,6 +14,7 @@ The run ends when every vessel is done or at the scenario's duration.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -60,6 +61,42 @@ class SimResult:
         return sum(1 for _, e in self.events if e.lower().startswith("recovery"))
 
 
+class PlainProgress:
+    """Progress for a log file or pipe: one plain line per tenth of the run, no ``\\r``.
+
+    The same ``update``/``close``/``n`` interface as the tqdm bar it stands in for.
+    """
+
+    def __init__(self, total: float, desc: str, stream=None, parts: int = 10):
+        self.total, self.desc, self.parts, self.n = float(total), desc, parts, 0
+        self.stream = stream if stream is not None else sys.stderr
+        self._shown = 0
+        self._t0 = time.perf_counter()
+
+    def update(self, k: float) -> None:
+        self.n += k
+        if self.total <= 0:
+            return
+        part = min(self.parts, int(self.n * self.parts / self.total + 1e-9))
+        if part > self._shown:
+            self._shown = part
+            print(f"{self.desc}: {100 * part // self.parts} % ({self.n:.0f} of {self.total:.0f} simulated s, "
+                  f"{time.perf_counter() - self._t0:.1f} s wall)", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        pass
+
+
+def progress_bar(total: float, desc: str):
+    """A tqdm bar on a terminal, :class:`PlainProgress` lines when stderr is a file or pipe."""
+    isatty = getattr(sys.stderr, "isatty", None)
+    if isatty is not None and isatty():
+        from tqdm import tqdm
+
+        return tqdm(total=total, unit="sim s", delay=2.0, desc=desc, leave=False)
+    return PlainProgress(total, desc)
+
+
 def simulate(
     scenario,
     controller: Controller,
@@ -91,11 +128,7 @@ def simulate(
     extra_keys: list[str] = []
 
     controller.reset(scenario, ids)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=round(n_steps * ts), unit="sim s", delay=2.0, desc=res.controller, leave=False)
+    bar = progress_bar(round(n_steps * ts), res.controller) if progress else None
     t_wall0 = time.perf_counter()
     k = 0
     try:

@@ -626,6 +626,7 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
                      "open_loop": timings["open"], "closed_speed_assignment": speed_s,
                      "closed_control": ctrl_s, "closed_plant_and_logging": timings["closed"] - speed_s - ctrl_s},
         "real_time_factor_closed": sim_s / max(timings["closed"], 1e-9),
+        "complete": True,  # written only when both loops ended (an interrupted job writes nothing)
     })
     atomic_write_text(out / "results.csv", table_csv(closed.sim))
     atomic_write_text(out / "open_loop" / "results.csv", table_csv(opened.sim))
@@ -685,22 +686,62 @@ def _fmt_m(v):
     return "–" if v is None else f"{v:.0f} m"
 
 
-def run_cli(args) -> int:
-    """``waterborne run [SCENARIO] [--out DIR]``: the main job (default: the embedded ch. 7 scenario)."""
-    from waterborne.scenario import default_scenario_path, load_scenario
+#: the leg followers ``waterborne run --controller`` accepts (the first is the default)
+LEG_FOLLOWERS = ("dppf-ata-fast", "dppf-ata-admm", "central", "los")
 
+
+def check_leg_follower(name: str, option: str = "--controller") -> None:
+    """Refuse an unknown leg follower before anything is computed, listing the valid ones."""
+    if name not in LEG_FOLLOWERS:
+        raise WaterborneError(f"{option} {name!r}: unknown leg follower for the main job; expected one of "
+                              f"{', '.join(LEG_FOLLOWERS)}")
+
+
+def undelivered(metrics: dict) -> dict[str, list[str]]:
+    """Vessel -> its requests the closed loop did not deliver (the vessel never finished)."""
+    out: dict[str, list[str]] = {}
+    for r in metrics.get("requests", []):
+        if not r.get("delivered"):
+            out.setdefault(str(r.get("vessel")), []).append(str(r.get("request")))
+    return out
+
+
+def run_cli(args) -> int:
+    """``waterborne run [SCENARIO] [--out DIR]``: the main job (default: the embedded ch. 7 scenario).
+
+    Exit 0, or 3 (:data:`waterborne.sim.api.EXIT_NOT_ARRIVED`) when a vessel never arrived:
+    a request the closed loop did not deliver (the last line names them).
+    """
+    from waterborne.output_folder import OutputFolder
+    from waterborne.scenario import default_scenario_path, load_scenario
+    from waterborne.sim.api import EXIT_NOT_ARRIVED, never_arrived, run_simulation
+
+    controller = getattr(args, "controller", None) or LEG_FOLLOWERS[0]
+    check_leg_follower(controller)
     path = args.scenario or default_scenario_path()
     scn = load_scenario(path)
+    folder = OutputFolder(args.out, job="run", scenario=path, overwrite=getattr(args, "overwrite", False))
     if not scn.requests:
-        from waterborne.sim.api import run_simulation
-
         print(f"{scn.name}: no transport requests, running the LOS baseline on its tasks")
-        _, metrics = run_simulation(scn, "los", out_dir=args.out, progress=not args.quiet)
+        with folder as tmp:
+            _, metrics = run_simulation(scn, "los", out_dir=tmp, progress=not args.quiet)
         print(f"outputs in {Path(args.out).resolve()}")
+        missing = never_arrived(scn, metrics, "los")
+        if missing:
+            print(f"not arrived: vessel(s) {', '.join(missing)} never reached the destination "
+                  f"(exit status {EXIT_NOT_ARRIVED})")
+            return EXIT_NOT_ARRIVED
         return 0
-    metrics = run_job(scn, args.out, progress=not args.quiet, controller=getattr(args, "controller", "dppf-ata-fast"),
-                      travel_time_model=getattr(args, "travel_time", None))
+    with folder as tmp:
+        metrics = run_job(scn, tmp, progress=not args.quiet, controller=controller,
+                          travel_time_model=getattr(args, "travel_time", None))
     print(f"non-performance: closed loop {100 * metrics['non_performance_rate']:.2f} %, "
           f"open loop {100 * metrics['open_loop']['non_performance_rate']:.2f} % (thesis: 0 % vs 41.67 %)")
     print(f"total {metrics['timing_s']['total']:.1f} s wall; report: {(Path(args.out) / 'report.html').resolve()}")
+    missing_by_vessel = undelivered(metrics)
+    if missing_by_vessel:
+        what = "; ".join(f"vessel {v}: {', '.join(rs)}" for v, rs in missing_by_vessel.items())
+        print(f"not arrived: the closed loop ended before these requests were delivered ({what}) "
+              f"(exit status {EXIT_NOT_ARRIVED})")
+        return EXIT_NOT_ARRIVED
     return 0

@@ -41,5 +41,6 @@ def write_run(result, out_dir: str | Path, extra_metrics: dict | None = None) ->
     metrics = run_metrics(result)
     if extra_metrics:
         metrics.update(extra_metrics)
+    metrics["complete"] = True  # written only for a run that ended (an interrupted one writes nothing)
     write_json(out / "metrics.json", metrics)
     return metrics

@@ -279,17 +279,48 @@ def run_sweep(
             if progress:
                 progress(k + 1, len(tasks), rows[k])
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(run_variant, t): t["index"] for t in tasks}
-            from concurrent.futures import as_completed
-
-            for done, fut in enumerate(as_completed(futures), 1):
-                rows[futures[fut]] = fut.result()
-                if progress:
-                    progress(done, len(tasks), rows[futures[fut]])
+        _run_pool(tasks, rows, jobs, progress)
     final = [r for r in rows if r is not None]
     write_sweep(final, axes, out, job, ctrl, path)
     return final
+
+
+def _run_pool(tasks: list[dict], rows: list, jobs: int, progress) -> None:
+    """Run the tasks in ``jobs`` worker processes, filling ``rows`` as results arrive.
+
+    The main thread waits in short slices so that Ctrl-C (:mod:`waterborne.interrupt`)
+    reaches it; on Ctrl-C or an error the workers are terminated, not waited for.
+    """
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from waterborne import interrupt
+
+    pool = ProcessPoolExecutor(max_workers=jobs)
+    remove = interrupt.on_hard_exit(lambda: _terminate_workers(pool))
+    try:
+        futures = {pool.submit(run_variant, t): t["index"] for t in tasks}
+        pending, done_count = set(futures), 0
+        while pending:
+            finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                done_count += 1
+                rows[futures[fut]] = fut.result()
+                if progress:
+                    progress(done_count, len(tasks), rows[futures[fut]])
+    except BaseException:
+        _terminate_workers(pool)
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    else:
+        pool.shutdown()
+    finally:
+        remove()
+
+
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        if proc.is_alive():
+            proc.terminate()
 
 
 def _columns(rows: list[dict], axes: list[Axis]) -> list[str]:
@@ -313,7 +344,7 @@ def write_sweep(rows: list[dict], axes: list[Axis], out: Path, job: str, control
         w.writerow({c: ("" if r.get(c) is None else r.get(c)) for c in cols})
     atomic_write_text(out / "sweep.csv", buf.getvalue())
     write_json(out / "sweep.json", {"scenario": str(source), "job": job, "controller": controller,
-                                    "axes": {a.key: list(a.values) for a in axes}, "rows": rows})
+                                    "axes": {a.key: list(a.values) for a in axes}, "rows": rows, "complete": True})
     if axes and rows:
         plot_sweep(rows, axes, out / "sweep.png", job)
 
@@ -367,11 +398,28 @@ def plot_sweep(rows: list[dict], axes: list[Axis], path: Path, job: str) -> Path
 
 def sweep_cli(args) -> int:
     """``waterborne sweep SCENARIO --set KEY=VALUES ...``: prints one line per variant and the table's path."""
+    from waterborne.output_folder import OutputFolder
+
     axes = [parse_axis(s) for s in (args.set or [])]
     if not axes:
         raise WaterborneError("sweep: give at least one --set KEY=VALUES (e.g. --set meta.seed=1:5)")
+    if args.controller is not None:
+        if args.job == "run":
+            from waterborne.sim.itt import check_leg_follower
+
+            check_leg_follower(args.controller)
+        else:
+            from waterborne.sim.api import check_controller
+
+            check_controller(args.controller)
+    if args.jobs is not None and args.jobs < 1:
+        raise WaterborneError(f"--jobs {args.jobs}: expected a number of worker processes >= 1")
+    if not Path(args.scenario).is_file():
+        raise WaterborneError(f"{args.scenario}: no such scenario file")
     n = math.prod(len(a.values) for a in axes)
     jobs = args.jobs if args.jobs else min(2, os.cpu_count() or 1)
+    folder = OutputFolder(args.out, job="sweep", scenario=args.scenario, overwrite=getattr(args, "overwrite", False))
+    folder.check()
     print(f"sweep: {n} variants of {args.scenario} ({args.job}, {jobs} worker{'s' if jobs > 1 else ''})")
 
     def report(done: int, total: int, row: dict) -> None:
@@ -379,8 +427,9 @@ def sweep_cli(args) -> int:
         status = f"error: {row['error']}" if row.get("error") else f"{row['wall_s']:.1f} s"
         print(f"  [{done}/{total}] {vals}: {status}", flush=True)
 
-    rows = run_sweep(args.scenario, axes, args.out, job=args.job, controller=args.controller, jobs=jobs,
-                     summary_only=args.summary_only, progress=report)
+    with folder as tmp:
+        rows = run_sweep(args.scenario, axes, tmp, job=args.job, controller=args.controller, jobs=jobs,
+                         summary_only=args.summary_only, progress=report)
     failed = sum(1 for r in rows if r.get("error"))
     print(f"{len(rows) - failed} of {len(rows)} variants ran; table: {(Path(args.out) / 'sweep.csv').resolve()}")
     return 0 if failed == 0 else 1
