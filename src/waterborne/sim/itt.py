@@ -620,8 +620,10 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         "scheduling": {"solver": solver, "status": initial.status, "objective": initial.objective, "solve_time_s": t_sched,
                        "mip_gap": initial.mip_gap, "vessels_used": initial.schedule.vessels_used,
                        "validator_ok": not violations, "violations": violations},
-        "open_loop": {k: m_open[k] for k in ("non_performance_rate", "delayed_teu", "min_berth_interval_s",
-                                              "max_load_teu", "min_pairwise_distance_m", "recoveries", "requests")},
+        "constraint_violations": limit_violations(m_closed),
+        "open_loop": {**{k: m_open[k] for k in ("non_performance_rate", "delayed_teu", "min_berth_interval_s",
+                                                "max_load_teu", "min_pairwise_distance_m", "recoveries", "requests")},
+                      "constraint_violations": limit_violations(m_open)},
         "timing_s": {"total": time.perf_counter() - t_job, "scheduling": t_sched, "closed_loop": timings["closed"],
                      "open_loop": timings["open"], "closed_speed_assignment": speed_s,
                      "closed_control": ctrl_s, "closed_plant_and_logging": timings["closed"] - speed_s - ctrl_s},
@@ -662,8 +664,12 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
          "open loop": _fmt_s(m_open["min_berth_interval_s"]), "thesis": "60 s ≥ T"},
         {"figure": "max load", "closed loop": f"{m_closed['max_load_teu']:.0f} TEU", "open loop": f"{m_open['max_load_teu']:.0f} TEU",
          "thesis": "≤ 4 TEU"},
-        {"figure": "min distance between sailing vessels", "closed loop": _fmt_m(m_closed["min_pairwise_distance_m"]),
-         "open loop": _fmt_m(m_open["min_pairwise_distance_m"]), "thesis": "≥ D_s"},
+        {"figure": "least distance between sailing vessels", "closed loop": _fmt_m(m_closed["min_pairwise_distance_m"]),
+         "open loop": _fmt_m(m_open["min_pairwise_distance_m"]), "thesis": f"≥ D_s = {scenario.fleet.safety_distance_m:g} m"},
+        {"figure": "limit violations (steps with ν or τ outside (3.3))", "closed loop": str(limit_violations(m_closed)),
+         "open loop": str(limit_violations(m_open)), "thesis": "none"},
+        {"figure": "largest share of a speed limit used (u / v / r)", "closed loop": _fmt_use(m_closed),
+         "open loop": _fmt_use(m_open), "thesis": "≤ 100 %"},
         {"figure": "wall time / real-time factor", "closed loop": f"{timings['closed']:.1f} s / {metrics['real_time_factor_closed']:.0f}",
          "open loop": f"{timings['open']:.1f} s", "thesis": "–"},
         {"figure": "leg follower", "closed loop": controller, "open loop": controller, "thesis": "fast ADMM (ch. 5)"},
@@ -676,6 +682,16 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
                      {"closed": m_closed["requests"], "open": m_open["requests"]}, replay=rep.replay_html(closed))
     return metrics
+
+
+def limit_violations(metrics: dict) -> int:
+    """Steps with ν or τ outside the box (3.3), summed over the vessels of a metrics object."""
+    return sum(int(v["constraint_violations"]) for v in metrics["vessels"].values())
+
+
+def _fmt_use(metrics: dict) -> str:
+    use = [max(v["speed_limit_use"][c] for v in metrics["vessels"].values()) for c in ("u", "v", "r")]
+    return " / ".join(f"{100 * x:.1f} %" for x in use)
 
 
 def _fmt_s(v):
