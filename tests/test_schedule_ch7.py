@@ -136,3 +136,12 @@ def test_thesis_formulation_reaches_the_same_optimum_on_ch7():
     thesis = solve_milp(cut, time_limit_s=900, formulation="thesis")
     assert thesis.status == "optimal"
     assert thesis.objective == pytest.approx(strong.objective, rel=1e-6)
+
+
+def test_schedule_metrics_record_the_solver_versions(ch7_out):
+    """metrics.json names the library versions behind the schedule (HiGHS, Python, numpy)."""
+    from importlib.metadata import version
+
+    _, out = ch7_out
+    sw = json.loads((out / "metrics.json").read_text())["software"]
+    assert sw["highspy"] == version("highspy") and sw["numpy"] == version("numpy") and sw["python"]

@@ -77,3 +77,21 @@ def _nan_to_none(obj: Any) -> Any:
     except ImportError:  # pragma: no cover
         pass
     return obj
+
+
+#: The distributions whose versions :func:`software_versions` records.
+SOFTWARE = ("waterborne", "numpy", "scipy", "casadi", "osqp", "clarabel", "highspy", "PySCIPOpt", "pyvrp", "matplotlib")
+
+
+def software_versions() -> dict[str, str | None]:
+    """Python and the installed version of each library in :data:`SOFTWARE` (None if absent)."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out: dict[str, str | None] = {"python": platform.python_version(), "machine": platform.machine()}
+    for name in SOFTWARE:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out

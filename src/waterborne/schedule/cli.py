@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from waterborne.errors import WaterborneError
-from waterborne.io import write_json
+from waterborne.io import software_versions, write_json
 from waterborne.schedule.diagnose import diagnose_instance
 from waterborne.schedule.instance import ITTInstance
 from waterborne.schedule.result import Schedule, ScheduleResult
@@ -125,6 +125,7 @@ def write_outputs(
         "vessels_used": int(sched.vessels_used) if sched is not None else 0,
         "validator_ok": bool(sched is not None and not violations),
         "violations": violations,
+        "software": software_versions(),
         "cost_terms": res.cost_terms,
         "n_requests": inst.n_requests,
         "n_vessels": inst.n_vessels,

@@ -17,7 +17,7 @@ what a controller believes about itself:
   the controller kept to the box (3.3) — a figure that shows how close a run came to a
   violation, not only whether it had one.
 
-``software`` (:func:`software_versions`) records the library versions that produced a run:
+``software`` (:func:`waterborne.io.software_versions`) records the library versions that produced a run:
 solver results, and so the closed loop, depend on them.
 """
 
@@ -30,30 +30,13 @@ from itertools import combinations
 import numpy as np
 
 from waterborne.guidance.path import OVERSHOOT_WINDOW_M  # noqa: F401  (re-exported for sim.itt)
+from waterborne.io import software_versions
 from waterborne.vessel.model import INPUT_NAMES, kinetic_energy
 
 #: A step violates (3.3) when ν or the commanded τ leaves its box by more than this
 #: fraction of the box's width (7 mm/s on a 0–7 m/s surge box): numerical noise and a
 #: moored hull drifting with the current at a few mm/s are not violations.
 VIOLATION_RTOL = 1e-3
-
-
-#: The distributions whose versions :func:`software_versions` records.
-SOFTWARE = ("waterborne", "numpy", "scipy", "casadi", "osqp", "clarabel", "highspy", "PySCIPOpt", "pyvrp", "matplotlib")
-
-
-def software_versions() -> dict[str, str | None]:
-    """Python and the installed version of each library in :data:`SOFTWARE` (None if absent)."""
-    import platform
-    from importlib.metadata import PackageNotFoundError, version
-
-    out: dict[str, str | None] = {"python": platform.python_version(), "machine": platform.machine()}
-    for name in SOFTWARE:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = None
-    return out
 
 
 def speed_limit_use(nu: np.ndarray, limits) -> list[float]:
