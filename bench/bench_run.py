@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import append_benchmarks  # noqa: E402
 
 from waterborne.scenario import default_scenario_path, load_scenario  # noqa: E402
-from waterborne.sim.itt import run_job  # noqa: E402
+from waterborne.jobs import run_job  # noqa: E402
 
 
 def main() -> None:

@@ -22,7 +22,7 @@ import pytest
 
 from waterborne.cli import main
 from waterborne.errors import WaterborneError
-from waterborne.output_folder import MARKER, OutputFolder
+from waterborne.jobs.folders import MARKER, OutputFolder
 
 REPO = Path(__file__).resolve().parents[1]
 ROUTE = REPO / "scenarios" / "ch4_route.toml"

@@ -10,7 +10,8 @@ import pytest
 
 from waterborne.scenario import load_scenario
 from waterborne.schedule import ITTInstance, solve_milp, validate_schedule
-from waterborne.sim.itt import itt_metrics, request_table, run_itt, run_job
+from waterborne.jobs import run_job
+from waterborne.sim.itt import itt_metrics, request_table, run_itt
 
 ROOT = Path(__file__).resolve().parents[1]
 CH7 = ROOT / "scenarios" / "ch7_itt.toml"

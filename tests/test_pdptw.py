@@ -10,11 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from waterborne.cli import main
 from waterborne.errors import WaterborneError
+from waterborne.jobs import pdptw_job
 from waterborne.schedule.pdptw import (
     check_pdptw,
     format_pdptw,
-    pdptw_cli,
     read_pdptw,
     route_distance,
     solve_pdptw,
@@ -169,10 +170,10 @@ def test_checker_catches_each_rule(small):
 
 
 def test_cli_prints_json_last_line(lc101, tmp_path, capsys):
-    """pdptw_cli prints the result as one JSON object on its last line, feasible, within the limit."""
+    """`waterborne pdptw` prints the result as one JSON object on its last line, feasible, within the limit."""
     path = tmp_path / "lc101_6.txt"
     path.write_text(format_pdptw(subinstance(lc101, 6)))
-    rc = pdptw_cli(path, 1.5)
+    rc = main(["pdptw", str(path), "--time-limit", "1.5"])
     out = capsys.readouterr().out.strip().splitlines()
     res = json.loads(out[-1])
     assert set(res) == {"instance", "vehicles", "distance", "feasible", "time_s"}
@@ -188,7 +189,7 @@ def test_cli_prints_json_last_line(lc101, tmp_path, capsys):
 def test_cli_rejects_bad_time_limit(tmp_path):
     """A non-positive --time-limit is a WaterborneError naming the option."""
     with pytest.raises(WaterborneError, match="--time-limit"):
-        pdptw_cli(LC101, 0)
+        pdptw_job(LC101, 0)
 
 
 def test_solver_reports_infeasible_capacity(lc101):

@@ -194,7 +194,7 @@ def test_cli_short_run_writes_metrics_and_figures(tmp_path, scn):
     import subprocess
     import sys
 
-    from waterborne.sim.api import run_simulation
+    from waterborne.jobs import run_simulation
 
     result, metrics = run_simulation(scn, "rdmpc", out_dir=tmp_path, duration_s=40.0)
     assert metrics["controller"] == "rdmpc"

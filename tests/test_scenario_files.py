@@ -196,13 +196,13 @@ def test_transformed_scenario_moves_everything(name):
 
 def test_los_run_of_rotated_scenario_is_the_rotated_run():
     """Whole stack frame check: the LOS run of ch4_route rotated by 1.1 rad and shifted is the rotated, shifted run."""
-    from waterborne.sim.api import run_simulation
+    from waterborne.sim.api import simulate_scenario
 
     scn = load_scenario(SCENARIOS / "ch4_route.toml")
     a, off = 1.1, np.array([500.0, -200.0])
     rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
-    r0, _ = run_simulation(scn, "los", duration_s=600.0)
-    r1, _ = run_simulation(scn.transformed(a, off), "los", duration_s=600.0)
+    r0, _ = simulate_scenario(scn, "los", duration_s=600.0)
+    r1, _ = simulate_scenario(scn.transformed(a, off), "los", duration_s=600.0)
     v0, v1 = r0.vessel("V1"), r1.vessel("V1")
     p0 = np.column_stack([v0["x_m"], v0["y_m"]])
     p1 = np.column_stack([v1["x_m"], v1["y_m"]])

@@ -11,7 +11,7 @@ import pytest
 
 from waterborne.errors import WaterborneError
 from waterborne.schedule import ITTInstance
-from waterborne.schedule.cli import schedule_cli
+from waterborne.jobs import schedule_job
 from waterborne.schedule.validator import validate_schedule
 from waterborne.schedule.result import Schedule
 
@@ -23,7 +23,7 @@ CHECK = Path("/work/shared/acceptance/check_outputs.py")
 @pytest.fixture(scope="module")
 def ch7_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("ch7")
-    rc = schedule_cli(CH7, out, "milp", 120.0)
+    rc = 0 if schedule_job(CH7, out, "milp", 120.0).ok else 1
     return rc, out
 
 
@@ -81,14 +81,14 @@ def test_ch7_schedule_uses_the_scenarios_travel_time_model_as_run_does(ch7_out):
 
 def test_schedule_travel_time_override_is_recorded(tmp_path):
     """An explicit travel_time_model='thesis' schedules with d/u (8.1458e8) and says so in metrics.json."""
-    rc = schedule_cli(CH7, tmp_path, "milp", 120.0, travel_time_model="thesis")
+    rc = 0 if schedule_job(CH7, tmp_path, "milp", 120.0, travel_time_model="thesis").ok else 1
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert rc == 0 and m["travel_time_model"] == "thesis"
     assert m["objective"] == pytest.approx(8.1458e8, rel=1e-3)
 
 
 def test_unservable_request_is_named_by_the_cli(tmp_path):
-    """A request that cannot be delivered even at d_max makes schedule_cli raise, naming it."""
+    """A request that cannot be delivered even at d_max makes the schedule job raise, naming it."""
     text = CH7.read_text()
     block = 'id = "2"\norigin = "1"\ndestination = "3"\nrelease_s = 690.0\ndue_s = 1155.0'
     assert block in text
@@ -97,13 +97,13 @@ def test_unservable_request_is_named_by_the_cli(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
     with pytest.raises(WaterborneError, match=r"request 2 \(1 -> 3\): cannot be delivered in time"):
-        schedule_cli(bad, tmp_path / "out", "milp", 30.0)
+        schedule_job(bad, tmp_path / "out", "milp", 30.0)
 
 
 def test_heuristic_solver_path_writes_a_validated_schedule(tmp_path):
     """--solver heuristic goes through solve_heuristic and the same validator and outputs."""
     pytest.importorskip("waterborne.schedule.heuristic")
-    rc = schedule_cli(CH7, tmp_path, "heuristic", 3.0)
+    rc = 0 if schedule_job(CH7, tmp_path, "heuristic", 3.0).ok else 1
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["solver"].startswith("heuristic")
     assert (rc == 0) == m["validator_ok"]
@@ -113,7 +113,7 @@ def test_heuristic_solver_path_writes_a_validated_schedule(tmp_path):
 def test_unknown_solver_is_rejected(tmp_path):
     """A solver name other than milp/heuristic raises WaterborneError naming the choices."""
     with pytest.raises(WaterborneError, match="expected 'milp' or 'heuristic'"):
-        schedule_cli(CH7, tmp_path, "cplex-please", 1.0)
+        schedule_job(CH7, tmp_path, "cplex-please", 1.0)
 
 
 @pytest.mark.slow

@@ -13,7 +13,7 @@ from waterborne.control.los import LOSController
 from waterborne.control.replay import ReplayController, read_force_table
 from waterborne.errors import WaterborneError
 from waterborne.scenario import load_scenario
-from waterborne.sim.api import run_simulation
+from waterborne.jobs import run_simulation
 from waterborne.sim.harness import simulate
 from waterborne.sim.metrics import run_metrics
 from waterborne.vessel import Integrator

@@ -8,7 +8,7 @@ import pytest
 
 from waterborne.cli import main
 from waterborne.errors import WaterborneError
-from waterborne.sim.sweep import Axis, parse_axis, run_sweep, set_key, variants
+from waterborne.jobs.sweep import Axis, parse_axis, run_sweep, set_key, variants
 
 ROOT = Path(__file__).resolve().parents[1]
 ROUTE = ROOT / "scenarios" / "ch4_route.toml"

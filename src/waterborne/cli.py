@@ -1,4 +1,4 @@
-"""The ``waterborne`` command: a thin layer over the Python API.
+"""The ``waterborne`` command: argument parsing and printing over :mod:`waterborne.jobs`.
 
     waterborne validate FILE                         check a scenario file
     waterborne simulate SCENARIO --controller NAME   simulate a scenario under a controller
@@ -15,11 +15,16 @@ arguments, 3 simulate/run ended with a vessel that never arrived (said on the la
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
+from pathlib import Path
 
 from waterborne import __version__
 from waterborne.errors import WaterborneError
+
+#: exit status of simulate/run when a vessel never arrived (the last line says which)
+EXIT_NOT_ARRIVED = 3
 
 EPILOG = ("exit status: 0 done, 1 error, 2 bad arguments, 3 a vessel never arrived (simulate, run), "
           "130 interrupted. Output folders (--out) are written whole or not at all; a folder holding "
@@ -97,7 +102,7 @@ def _parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("pdptw", help="solve a Li & Lim PDPTW instance; last line is a JSON summary")
     d.add_argument("instance", help="instance file in the Li & Lim format")
-    d.add_argument("--time-limit", type=float, default=60.0, help="seconds (default 60)")
+    d.add_argument("--time-limit", type=_positive_seconds, default=60.0, help="seconds > 0 (default 60)")
     return p
 
 
@@ -128,31 +133,97 @@ def _main(argv: list[str] | None) -> int:
             from waterborne.scenario import validate_main
 
             return validate_main(args.file)
-        if args.command == "simulate":
-            from waterborne.sim.api import simulate_cli
-
-            return simulate_cli(args)
-        if args.command == "schedule":
-            from waterborne.schedule.cli import schedule_cli
-
-            return schedule_cli(args.scenario, args.out, args.solver, args.time_limit, overwrite=args.overwrite)
-        if args.command == "run":
-            from waterborne.sim.itt import run_cli
-
-            return run_cli(args)
-        if args.command == "sweep":
-            from waterborne.sim.sweep import sweep_cli
-
-            return sweep_cli(args)
-        if args.command == "pdptw":
-            from waterborne.schedule.pdptw import pdptw_cli
-
-            return pdptw_cli(args.instance, args.time_limit)
+        return COMMANDS[args.command](args)
     except WaterborneError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    parser.error(f"unknown command {args.command}")
-    return 2
+
+
+def _simulate(args) -> int:
+    from waterborne.jobs import simulate_job
+
+    done = simulate_job(args.scenario, args.controller, args.out, duration_s=args.duration, progress=not args.quiet,
+                        overwrite=args.overwrite)
+    m = done.metrics
+    print(f"{done.scenario}: {done.controller}, {m['steps']} steps, {m['wall_time_s']:.2f} s wall "
+          f"(real-time factor {m['real_time_factor']:.0f})")
+    for vid, vm in m["vessels"].items():
+        arr = vm["arrival_time_s"]
+        print(f"  vessel {vid}: arrival {'-' if arr is None else f'{arr:.0f} s'}, mean cross-track "
+              f"{vm['mean_cross_track_m']:.2f} m, energy {vm['energy_kJ']:.3g} kJ, violations {vm['constraint_violations']}")
+    if m.get("min_pairwise_distance_m") is not None:
+        print(f"  min pairwise distance {m['min_pairwise_distance_m']:.1f} m")
+    print(f"outputs in {Path(args.out).resolve()}")
+    if done.not_arrived:
+        many = len(done.not_arrived) > 1
+        end = m["steps"] * m["sampling_time_s"]
+        print(f"not arrived: vessel{'s' if many else ''} {', '.join(done.not_arrived)} never reached "
+              f"{'their destinations' if many else 'its destination'} in {end:.0f} simulated s "
+              f"(exit status {EXIT_NOT_ARRIVED})")
+        return EXIT_NOT_ARRIVED
+    return 0
+
+
+def _schedule(args) -> int:
+    from waterborne.jobs import schedule_job
+
+    done = schedule_job(args.scenario, args.out, args.solver, args.time_limit, overwrite=args.overwrite)
+    m = done.metrics
+    print(f"{done.scenario}: {done.result.status}, objective {m['objective']:.6g}, {m['vessels_used']} vessels, "
+          f"{done.result.solve_time_s:.2f} s, validator {'ok' if done.ok else 'FAILED'}")
+    for v in m["violations"]:
+        print(f"  violation: {v}")
+    return 0 if done.ok else 1
+
+
+def _run(args) -> int:
+    from waterborne.jobs import run_main
+
+    done = run_main(args.scenario, args.out, controller=args.controller, travel_time_model=args.travel_time,
+                    progress=not args.quiet, overwrite=args.overwrite)
+    m = done.metrics
+    if done.baseline_only:
+        print(f"outputs in {Path(args.out).resolve()}")
+        if done.not_arrived:
+            print(f"not arrived: vessel(s) {', '.join(done.not_arrived)} never reached the destination "
+                  f"(exit status {EXIT_NOT_ARRIVED})")
+            return EXIT_NOT_ARRIVED
+        return 0
+    print(f"non-performance: closed loop {100 * m['non_performance_rate']:.2f} %, "
+          f"open loop {100 * m['open_loop']['non_performance_rate']:.2f} % (thesis: 0 % vs 41.67 %); "
+          f"limit violations {m['constraint_violations']} / {m['open_loop']['constraint_violations']}")
+    print(f"total {m['timing_s']['total']:.1f} s wall; report: {(Path(args.out) / 'report.html').resolve()}")
+    if done.not_arrived:
+        what = "; ".join(f"vessel {v}: {', '.join(rs)}" for v, rs in done.not_arrived.items())
+        print(f"not arrived: the closed loop ended before these requests were delivered ({what}) "
+              f"(exit status {EXIT_NOT_ARRIVED})")
+        return EXIT_NOT_ARRIVED
+    return 0
+
+
+def _sweep(args) -> int:
+    from waterborne.jobs import sweep_job
+
+    done = sweep_job(args.scenario, args.set, job=args.job, controller=args.controller, jobs=args.jobs, out_dir=args.out,
+                     summary_only=args.summary_only, overwrite=args.overwrite, log=lambda s: print(s, flush=True))
+    print(f"{len(done.rows) - done.failed} of {len(done.rows)} variants ran; table: {(Path(args.out) / 'sweep.csv').resolve()}")
+    return 0 if done.failed == 0 else 1
+
+
+def _pdptw(args) -> int:
+    from waterborne.jobs import pdptw_job
+
+    sol = pdptw_job(args.instance, args.time_limit)
+    for k, route in enumerate(sol.routes):
+        print(f"route {k + 1}: {' '.join(map(str, route))}")
+    for v in sol.violations:
+        print(f"violation: {v}")
+    print(json.dumps(sol.summary()), flush=True)
+    return 0 if sol.feasible else 1
+
+
+#: command -> its handler (validate is answered before any solver library is imported)
+COMMANDS = {"simulate": _simulate, "schedule": _schedule, "run": _run, "sweep": _sweep, "pdptw": _pdptw}
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -10,7 +10,7 @@ command runs inside :func:`sigint_guard`:
   whoever installed one;
 * one watcher thread takes the signal with ``sigwait`` and raises ``KeyboardInterrupt``
   in the main thread (``_thread.interrupt_main``), which unwinds through the job: output
-  folders are left as they were (:mod:`waterborne.output_folder`), worker processes stop;
+  folders are left as they were (:mod:`waterborne.jobs.folders`), worker processes stop;
 * if the main thread does not acknowledge it within :data:`GRACE_S` (it is inside one
   long C call, e.g. a MILP solve), or at a second Ctrl-C, the watcher runs the cleanups
   registered with :func:`on_hard_exit`, prints the one-line message and exits with

@@ -23,12 +23,11 @@ Pieces:
 - :func:`check_pdptw` is an independent feasibility checker listing every broken rule;
 - :func:`solve_pdptw` solves with PyVRP (paired "shipments"), a fixed cost per vehicle
   larger than any total distance making the objective lexicographic;
-- :func:`pdptw_cli` backs ``waterborne pdptw INSTANCE_FILE --time-limit SECONDS``.
+- :func:`waterborne.jobs.pdptw.pdptw_job` backs ``waterborne pdptw INSTANCE_FILE --time-limit SECONDS``.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
@@ -536,32 +535,6 @@ def solve_pdptw(inst: PDPTWInstance, time_limit_s: float, seed: int = 0) -> PDPT
         time_s=time.perf_counter() - t0,
         violations=violations,
     )
-
-
-def pdptw_cli(instance_path: str | os.PathLike, time_limit_s: float) -> int:
-    """``waterborne pdptw INSTANCE_FILE --time-limit SECONDS``.
-
-    Reads the file, solves, checks, prints the routes and the violations (if any), then on
-    its last line one JSON object ``{"instance", "vehicles", "distance", "feasible",
-    "time_s"}`` (time_s: wall time from reading to checking). Returns 0 when the solution
-    is feasible, 1 otherwise. A malformed file raises :class:`WaterborneError`.
-    """
-    t0 = time.perf_counter()
-    try:
-        limit = float(time_limit_s)
-    except (TypeError, ValueError):
-        raise WaterborneError(f"--time-limit: expected a number of seconds, got {time_limit_s!r}") from None
-    if not (limit > 0) or not math.isfinite(limit):
-        raise WaterborneError(f"--time-limit: expected a positive number of seconds, got {time_limit_s!r}")
-    inst = read_pdptw(instance_path)
-    sol = solve_pdptw(inst, max(0.05, limit - (time.perf_counter() - t0)))
-    sol.time_s = time.perf_counter() - t0
-    for k, route in enumerate(sol.routes):
-        print(f"route {k + 1}: {' '.join(map(str, route))}")
-    for v in sol.violations:
-        print(f"violation: {v}")
-    print(json.dumps(sol.summary()), flush=True)
-    return 0 if sol.feasible else 1
 
 
 def format_pdptw(inst: PDPTWInstance) -> str:

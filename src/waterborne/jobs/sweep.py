@@ -34,9 +34,18 @@ import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
+from waterborne import interrupt
 from waterborne.errors import WaterborneError
+from waterborne.io import atomic_write_text, write_json
+from waterborne.jobs.folders import OutputFolder
+from waterborne.jobs.run import run_job
+from waterborne.jobs.simulate import run_simulation
+from waterborne.report import save_figure
+from waterborne.scenario.loader import scenario_from_dict
+from waterborne.sim.api import check_controller
+from waterborne.sim.itt import check_leg_follower
 
 JOBS = ("simulate", "run")
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_\-]*)(?:\[(\d+)\])?$")
@@ -200,8 +209,6 @@ def _summary_run(metrics: dict) -> dict:
 
 def run_variant(task: dict) -> dict:
     """Build and run one variant (a top-level function: it runs in a worker process)."""
-    from waterborne.scenario.loader import scenario_from_dict
-
     values, index = task["values"], task["index"]
     row: dict[str, Any] = {"variant": index, **values, "error": ""}
     t0 = time.perf_counter()
@@ -215,15 +222,11 @@ def run_variant(task: dict) -> dict:
         if task["job"] == "run":
             import tempfile
 
-            from waterborne.sim.itt import run_job
-
             with tempfile.TemporaryDirectory(prefix="sweep_") as tmp:
                 metrics = run_job(scn, out if out is not None else tmp, progress=False, controller=task["controller"],
                                   log=lambda s: None)
             row.update(_summary_run(metrics))
         else:
-            from waterborne.sim.api import run_simulation
-
             _, metrics = run_simulation(scn, task["controller"], out_dir=out)
             row.update(_summary_simulate(metrics))
     except WaterborneError as exc:
@@ -263,10 +266,7 @@ def run_sweep(
         raise WaterborneError(f"sweep: a key is swept twice in {keys}")
     ctrl = controller or ("dppf-ata-fast" if job == "run" else "los")
     if job == "simulate":
-        from waterborne.sim.api import CONTROLLERS
-
-        if ctrl not in CONTROLLERS:
-            raise WaterborneError(f"unknown controller {ctrl!r}; expected one of {', '.join(CONTROLLERS)}")
+        check_controller(ctrl)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tasks = [{"values": v, "index": k, "data": data, "source": str(path), "job": job, "controller": ctrl,
@@ -293,7 +293,6 @@ def _run_pool(tasks: list[dict], rows: list, jobs: int, progress) -> None:
     """
     from concurrent.futures import FIRST_COMPLETED, wait
 
-    from waterborne import interrupt
 
     pool = ProcessPoolExecutor(max_workers=jobs)
     remove = interrupt.on_hard_exit(lambda: _terminate_workers(pool))
@@ -334,7 +333,6 @@ def _columns(rows: list[dict], axes: list[Axis]) -> list[str]:
 
 def write_sweep(rows: list[dict], axes: list[Axis], out: Path, job: str, controller: str, source: Path) -> None:
     """sweep.csv, sweep.json (rows + what was swept) and sweep.png, each written atomically."""
-    from waterborne.io import atomic_write_text, write_json
 
     cols = _columns(rows, axes)
     buf = io.StringIO()
@@ -356,7 +354,6 @@ def plot_sweep(rows: list[dict], axes: list[Axis], path: Path, job: str) -> Path
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from waterborne.report import save_figure
 
     first = axes[0].key
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in axes[0].values):
@@ -396,40 +393,50 @@ def plot_sweep(rows: list[dict], axes: list[Axis], path: Path, job: str) -> Path
     return save_figure(fig, path)
 
 
-def sweep_cli(args) -> int:
-    """``waterborne sweep SCENARIO --set KEY=VALUES ...``: prints one line per variant and the table's path."""
-    from waterborne.output_folder import OutputFolder
+@dataclass
+class SweepOutcome:
+    """What the sweep did: one row per variant (in variant order) and the folder written."""
 
-    axes = [parse_axis(s) for s in (args.set or [])]
+    rows: list[dict]
+    out: Path
+
+    @property
+    def failed(self) -> int:
+        """Variants that ended in an error (reported in their rows)."""
+        return sum(1 for r in self.rows if r.get("error"))
+
+
+def sweep_job(scenario_path: str | Path, sets: list[str], job: str = "simulate", controller: str | None = None,
+              jobs: int | None = None, out_dir: str | Path = "out/sweep", summary_only: bool = False,
+              overwrite: bool = False, log: Callable[[str], None] = print) -> SweepOutcome:
+    """``waterborne sweep``: parse the ``--set KEY=VALUES`` axes, check everything, run, write.
+
+    Prints (``log``) one line when it starts and one per variant as it finishes.
+    """
+    axes = [parse_axis(s) for s in (sets or [])]
     if not axes:
         raise WaterborneError("sweep: give at least one --set KEY=VALUES (e.g. --set meta.seed=1:5)")
-    if args.controller is not None:
-        if args.job == "run":
-            from waterborne.sim.itt import check_leg_follower
-
-            check_leg_follower(args.controller)
+    if controller is not None:
+        if job == "run":
+            check_leg_follower(controller)
         else:
-            from waterborne.sim.api import check_controller
-
-            check_controller(args.controller)
-    if args.jobs is not None and args.jobs < 1:
-        raise WaterborneError(f"--jobs {args.jobs}: expected a number of worker processes >= 1")
-    if not Path(args.scenario).is_file():
-        raise WaterborneError(f"{args.scenario}: no such scenario file")
+            check_controller(controller)
+    if jobs is not None and jobs < 1:
+        raise WaterborneError(f"--jobs {jobs}: expected a number of worker processes >= 1")
+    if not Path(scenario_path).is_file():
+        raise WaterborneError(f"{scenario_path}: no such scenario file")
     n = math.prod(len(a.values) for a in axes)
-    jobs = args.jobs if args.jobs else min(2, os.cpu_count() or 1)
-    folder = OutputFolder(args.out, job="sweep", scenario=args.scenario, overwrite=getattr(args, "overwrite", False))
+    workers = jobs if jobs else min(2, os.cpu_count() or 1)
+    folder = OutputFolder(out_dir, job="sweep", scenario=scenario_path, overwrite=overwrite)
     folder.check()
-    print(f"sweep: {n} variants of {args.scenario} ({args.job}, {jobs} worker{'s' if jobs > 1 else ''})")
+    log(f"sweep: {n} variants of {scenario_path} ({job}, {workers} worker{'s' if workers > 1 else ''})")
 
     def report(done: int, total: int, row: dict) -> None:
         vals = ", ".join(f"{a.key}={row.get(a.key)!r}" for a in axes)
         status = f"error: {row['error']}" if row.get("error") else f"{row['wall_s']:.1f} s"
-        print(f"  [{done}/{total}] {vals}: {status}", flush=True)
+        log(f"  [{done}/{total}] {vals}: {status}")
 
     with folder as tmp:
-        rows = run_sweep(args.scenario, axes, tmp, job=args.job, controller=args.controller, jobs=jobs,
-                         summary_only=args.summary_only, progress=report)
-    failed = sum(1 for r in rows if r.get("error"))
-    print(f"{len(rows) - failed} of {len(rows)} variants ran; table: {(Path(args.out) / 'sweep.csv').resolve()}")
-    return 0 if failed == 0 else 1
+        rows = run_sweep(scenario_path, axes, tmp, job=job, controller=controller, jobs=workers,
+                         summary_only=summary_only, progress=report)
+    return SweepOutcome(rows, Path(out_dir))

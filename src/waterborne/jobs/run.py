@@ -1,0 +1,192 @@
+"""The main job, ``run``: schedule once, run the closed and the open loop, write the report.
+
+The ch. 7 decision hierarchy end to end (:mod:`waterborne.sim.itt` runs each loop): the
+initial schedule (MILP or heuristic, the scenario's travel-time model), the closed loop
+(real-time speed assignment every step) and the open loop (the initial schedule's speeds)
+on the nonlinear plant, their metrics side by side, and ``report.html`` with every figure.
+A scenario without transport requests runs the LOS baseline on its tasks instead.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from waterborne.errors import WaterborneError
+from waterborne.io import atomic_write_text, write_json
+from waterborne.jobs.folders import OutputFolder
+from waterborne.jobs.simulate import run_simulation
+from waterborne.report import itt as rep
+from waterborne.report.schedule import plot_berth_gantt, plot_cargo_on_board, plot_vessel_timeline
+from waterborne.scenario import default_scenario_path, load_scenario
+from waterborne.schedule import solve_heuristic, solve_milp, validate_schedule
+from waterborne.sim.api import never_arrived
+from waterborne.sim.itt import (LEG_FOLLOWERS, check_leg_follower, itt_instance, itt_metrics, limit_violations,
+                                run_itt, undelivered)
+from waterborne.sim.results import table_csv
+
+
+def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: str = "dppf-ata-fast",
+            time_limit_s: float | None = None, log: Callable[[str], None] = print,
+            travel_time_model: str | None = None) -> dict:
+    """The main job: schedule once, run the closed and the open loop, write the report folder.
+
+    Folder layout: ``results.csv`` (closed loop), ``open_loop/results.csv``,
+    ``metrics.json`` (closed loop, with the open loop's figures under ``open_loop``),
+    ``schedule.json`` (initial schedule), ``requests.json``, PNG figures and
+    ``report.html`` (with an interactive replay). Returns the metrics.
+    """
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_job = time.perf_counter()
+    inst, profiles = itt_instance(scenario, travel_time_model)
+    limit = time_limit_s if time_limit_s is not None else scenario.scheduling.time_limit_s
+    solver = scenario.scheduling.solver
+    t0 = time.perf_counter()
+    if solver == "heuristic":
+        limit = 60.0 if limit is None else float(limit)
+        log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (large-neighbourhood heuristic, {limit:g} s) ...")
+        initial = solve_heuristic(inst, limit, seed=int(scenario.seed or 0))
+    else:
+        log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (MILP, HiGHS) ...")
+        initial = solve_milp(inst, time_limit_s=limit)
+    t_sched = time.perf_counter() - t0
+    if not initial.ok:
+        raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")
+    violations = validate_schedule(inst, initial.schedule)
+    log(f"  {initial.status}, objective {initial.objective:.6g}, {t_sched:.1f} s, validator: {'ok' if not violations else violations}")
+    outcomes, timings = {}, {}
+    for mode in ("closed", "open"):
+        log(f"{mode}-loop simulation ...")
+        t0 = time.perf_counter()
+        outcomes[mode] = run_itt(scenario, mode, initial=initial, controller=controller, progress=progress,
+                                 instance=inst, profiles=profiles)
+        timings[mode] = time.perf_counter() - t0
+    closed, opened = outcomes["closed"], outcomes["open"]
+    m_closed, m_open = itt_metrics(closed), itt_metrics(opened)
+    sim_s = closed.sim.steps * closed.sim.sampling_time_s
+    speed_s = sum(closed.speed_times_ms) / 1e3
+    ctrl_s = sum(closed.sim.step_times_ms) / 1e3 - speed_s
+    metrics = dict(m_closed)
+    metrics.update({
+        "leg_follower": controller,
+        "travel_time_model": "thesis" if inst.lane_loss_s is None else "lane-profile",
+        "arrival_margin_s": float(scenario.fleet.arrival_margin_s),
+        "scheduling": {"solver": solver, "status": initial.status, "objective": initial.objective, "solve_time_s": t_sched,
+                       "mip_gap": initial.mip_gap, "vessels_used": initial.schedule.vessels_used,
+                       "validator_ok": not violations, "violations": violations},
+        "constraint_violations": limit_violations(m_closed),
+        "open_loop": {**{k: m_open[k] for k in ("non_performance_rate", "delayed_teu", "min_berth_interval_s",
+                                                "max_load_teu", "min_pairwise_distance_m", "recoveries", "requests")},
+                      "constraint_violations": limit_violations(m_open)},
+        "timing_s": {"total": time.perf_counter() - t_job, "scheduling": t_sched, "closed_loop": timings["closed"],
+                     "open_loop": timings["open"], "closed_speed_assignment": speed_s,
+                     "closed_control": ctrl_s, "closed_plant_and_logging": timings["closed"] - speed_s - ctrl_s},
+        "real_time_factor_closed": sim_s / max(timings["closed"], 1e-9),
+        "complete": True,  # written only when both loops ended (an interrupted job writes nothing)
+    })
+    atomic_write_text(out / "results.csv", table_csv(closed.sim))
+    atomic_write_text(out / "open_loop" / "results.csv", table_csv(opened.sim))
+    write_json(out / "schedule.json", {"status": initial.status, "objective": initial.objective,
+                                       **initial.schedule.to_dict(inst)})
+    write_json(out / "requests.json", {"closed": m_closed["requests"], "open": m_open["requests"]})
+    write_json(out / "events.json", [{"t_s": t, "event": e} for t, e in closed.sim.events])
+    figs = [
+        ("Fleet tracks (closed loop)", rep.plot_fleet_map(closed, out / "fleet_map.png")),
+        ("Request execution: closed vs open loop (Figures 7.10–7.11)", rep.plot_request_execution(outcomes, out / "requests.png")),
+        ("Initial schedule (Figure 7.4)", plot_vessel_timeline(inst, initial.schedule, out / "schedule_timeline.png")),
+        ("Berth occupation, initial schedule (Figure 7.12)", plot_berth_gantt(inst, initial.schedule, out / "berths_initial.png")),
+    ]
+    if closed.schedules:
+        t_snap, snap = closed.schedules[0]
+        figs.append((f"Berth occupation, schedule at t = {t_snap:.0f} s (Figure 7.13)", plot_berth_gantt(inst, snap, out / "berths_realtime.png")))
+    figs += [
+        ("Actual berth occupation, closed loop (Figure 7.14)", rep.plot_actual_berths(closed, out / "berths_actual.png")),
+        ("Actual berth occupation, open loop", rep.plot_actual_berths(opened, out / "berths_actual_open.png")),
+        ("Cargo on board, initial schedule (Figure 7.6)", plot_cargo_on_board(inst, initial.schedule, out / "cargo_scheduled.png")),
+        ("Cargo on board, actual (closed loop)", rep.plot_cargo(closed, out / "cargo_actual.png")),
+        ("Velocities and forces (Figures 7.7–7.8)", rep.plot_fleet_states(closed, out / "states.png")),
+    ]
+    write_json(out / "metrics.json", metrics)
+    rt = m_closed["realtime_schedules"]
+    travel = "d / u (thesis)" if inst.lane_loss_s is None else "d / u + lane time loss"
+    summary = [
+        {"figure": "non-performance rate", "closed loop": f"{100 * m_closed['non_performance_rate']:.2f} %",
+         "open loop": f"{100 * m_open['non_performance_rate']:.2f} %", "thesis": "0 % / 41.67 %"},
+        {"figure": "MILP solve time", "closed loop": f"{t_sched:.1f} s ({initial.status})", "open loop": "same schedule",
+         "thesis": "127 s (CPLEX)"},
+        {"figure": "min berth interval (different vessels)", "closed loop": _fmt_s(m_closed["min_berth_interval_s"]),
+         "open loop": _fmt_s(m_open["min_berth_interval_s"]), "thesis": "60 s ≥ T"},
+        {"figure": "max load", "closed loop": f"{m_closed['max_load_teu']:.0f} TEU", "open loop": f"{m_open['max_load_teu']:.0f} TEU",
+         "thesis": "≤ 4 TEU"},
+        {"figure": "least distance between sailing vessels", "closed loop": _fmt_m(m_closed["min_pairwise_distance_m"]),
+         "open loop": _fmt_m(m_open["min_pairwise_distance_m"]), "thesis": f"≥ D_s = {scenario.fleet.safety_distance_m:g} m"},
+        {"figure": "limit violations (steps with ν or τ outside (3.3))", "closed loop": str(limit_violations(m_closed)),
+         "open loop": str(limit_violations(m_open)), "thesis": "none"},
+        {"figure": "largest share of a speed limit used (u / v / r)", "closed loop": _fmt_use(m_closed),
+         "open loop": _fmt_use(m_open), "thesis": "≤ 100 %"},
+        {"figure": "wall time / real-time factor", "closed loop": f"{timings['closed']:.1f} s / {metrics['real_time_factor_closed']:.0f}",
+         "open loop": f"{timings['open']:.1f} s", "thesis": "–"},
+        {"figure": "leg follower", "closed loop": controller, "open loop": controller, "thesis": "fast ADMM (ch. 5)"},
+        {"figure": "real-time schedules passing the validator",
+         "closed loop": f"{rt['validated'] - rt['failing']} of {rt['validated']}", "open loop": "none made", "thesis": "–"},
+        {"figure": "travel time model of the initial schedule", "closed loop": travel, "open loop": travel,
+         "thesis": "d / u"},
+    ]
+    sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
+    rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
+                     {"closed": m_closed["requests"], "open": m_open["requests"]}, replay=rep.replay_html(closed))
+    return metrics
+
+
+
+
+def _fmt_use(metrics: dict) -> str:
+    use = [max(v["speed_limit_use"][c] for v in metrics["vessels"].values()) for c in ("u", "v", "r")]
+    return " / ".join(f"{100 * x:.1f} %" for x in use)
+
+
+def _fmt_s(v):
+    return "–" if v is None else f"{v:.0f} s"
+
+
+def _fmt_m(v):
+    return "–" if v is None else f"{v:.0f} m"
+
+
+@dataclass
+class RunOutcome:
+    """What the main job did: the scenario's name, the metrics written (closed loop, the open
+    loop's under ``open_loop``; None-free), whether it was the LOS fallback of a scenario without
+    requests, and what never arrived (vessel -> undelivered requests, or vessels without a
+    request that missed their destination)."""
+
+    scenario: str
+    metrics: dict
+    baseline_only: bool = False
+    not_arrived: dict[str, list[str]] = field(default_factory=dict)
+
+
+def run_main(scenario_path: str | Path | None = None, out_dir: str | Path = "out/run", controller: str | None = None,
+             travel_time_model: str | None = None, progress: bool = False, overwrite: bool = False,
+             log: Callable[[str], None] = print) -> RunOutcome:
+    """``waterborne run``: the main job on a scenario file (default: the embedded ch. 7 scenario).
+
+    The leg follower and the output folder are checked before anything is computed.
+    """
+    controller = controller or LEG_FOLLOWERS[0]
+    check_leg_follower(controller)
+    path = scenario_path or default_scenario_path()
+    scn = load_scenario(path)
+    folder = OutputFolder(out_dir, job="run", scenario=path, overwrite=overwrite)
+    if not scn.requests:
+        log(f"{scn.name}: no transport requests, running the LOS baseline on its tasks")
+        with folder as tmp:
+            _, metrics = run_simulation(scn, "los", out_dir=tmp, progress=progress)
+        return RunOutcome(scn.name, metrics, True, {v: [] for v in never_arrived(scn, metrics, "los")})
+    with folder as tmp:
+        metrics = run_job(scn, tmp, progress=progress, controller=controller, travel_time_model=travel_time_model, log=log)
+    return RunOutcome(scn.name, metrics, False, undelivered(metrics))

@@ -1,0 +1,85 @@
+"""The ``simulate`` job: one scenario under one controller, into an output folder.
+
+>>> from waterborne.scenario import load_scenario
+>>> from waterborne.jobs import run_simulation
+>>> scn = load_scenario("scenarios/ch4_route.toml")
+>>> result, metrics = run_simulation(scn, "los", out_dir="out/ch4_los")   # doctest: +SKIP
+
+The folder holds ``results.csv``, ``metrics.json`` (DESIGN.md contract), ``events.json``,
+``trajectory.png`` and the controller's own figures (:data:`FIGURES`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from waterborne.jobs.folders import OutputFolder
+from waterborne.report import fleet as fleet_figures
+from waterborne.report import ppf_ata as ppf_ata_figures
+from waterborne.report import robust as robust_figures
+from waterborne.report.trajectory import plot_trajectories
+from waterborne.scenario import load_scenario
+from waterborne.sim.api import check_controller, never_arrived, simulate_scenario
+from waterborne.sim.harness import SimResult
+from waterborne.sim.results import write_run
+
+#: Controller name -> its extra figure writers, each ``f(result, out_dir)`` -> path(s) or None.
+FIGURES = {
+    "ppf-ata": [ppf_ata_figures.plot_ppf_ata],
+    "central": [fleet_figures.plot_fleet],
+    "dppf-ata-admm": [fleet_figures.plot_fleet],
+    "dppf-ata-fast": [fleet_figures.plot_fleet],
+    "rdmpc": [fleet_figures.plot_fleet, robust_figures.plot_robust],
+}
+
+
+def write_figures(result: SimResult, controller: str, out: Path) -> list[Path]:
+    """The trajectory plot plus the controller's own figures."""
+    paths = [plot_trajectories(result, out / "trajectory.png")]
+    for fn in FIGURES.get(controller, []):
+        made = fn(result, out)
+        if made:
+            paths.extend(made if isinstance(made, (list, tuple)) else [made])
+    return paths
+
+
+def run_simulation(
+    scenario,
+    controller: str = "los",
+    out_dir: str | Path | None = None,
+    progress: bool = False,
+    duration_s: float | None = None,
+) -> tuple[SimResult, dict]:
+    """Simulate ``scenario`` under the named controller; write its outputs if ``out_dir`` is given.
+
+    Returns the result and its metrics (the metrics.json object).
+    """
+    result, metrics = simulate_scenario(scenario, controller, progress=progress, duration_s=duration_s)
+    if out_dir is None:
+        return result, metrics
+    out = Path(out_dir)
+    metrics = write_run(result, out)
+    write_figures(result, controller, out)
+    return result, metrics
+
+
+@dataclass
+class SimulateOutcome:
+    """What the simulate job did: the scenario's name, the controller, the metrics written, and
+    the vessels with a destination that never reached it."""
+
+    scenario: str
+    controller: str
+    metrics: dict
+    not_arrived: list[str] = field(default_factory=list)
+
+
+def simulate_job(scenario_path: str | Path, controller: str = "los", out_dir: str | Path = "out/simulate",
+                 duration_s: float | None = None, progress: bool = False, overwrite: bool = False) -> SimulateOutcome:
+    """Check the controller and the output folder, load, simulate, write the folder whole."""
+    check_controller(controller)
+    scn = load_scenario(scenario_path)
+    with OutputFolder(out_dir, job="simulate", scenario=scenario_path, overwrite=overwrite) as tmp:
+        _, metrics = run_simulation(scn, controller, out_dir=tmp, progress=progress, duration_s=duration_s)
+    return SimulateOutcome(scn.name, controller, metrics, never_arrived(scn, metrics, controller))
