@@ -41,7 +41,8 @@ from _common import append_benchmarks  # noqa: E402
 
 from waterborne.scenario import default_scenario_path, load_scenario  # noqa: E402
 from waterborne.schedule import solve_milp  # noqa: E402
-from waterborne.sim.itt import itt_instance, itt_metrics, run_itt  # noqa: E402
+from waterborne.schedule.travel_times import itt_instance  # noqa: E402
+from waterborne.sim.itt import itt_metrics, run_itt  # noqa: E402
 
 DEFAULT_LEGS = "V1:6-2,V1:2-3,V2:1-3,V2:3-6"
 DEPARTURE_M = 50.0

@@ -22,7 +22,8 @@ from _common import append_benchmarks  # noqa: E402
 
 from waterborne.scenario import load_scenario  # noqa: E402
 from waterborne.schedule import solve_milp  # noqa: E402
-from waterborne.sim.itt import itt_instance, itt_metrics, limit_violations, run_itt  # noqa: E402
+from waterborne.schedule.travel_times import itt_instance  # noqa: E402
+from waterborne.sim.itt import itt_metrics, limit_violations, run_itt  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

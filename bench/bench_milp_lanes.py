@@ -60,7 +60,8 @@ def physical_limit_loss(scn, inst):
 
     import numpy as np
 
-    from waterborne.control.fleet_legs import FleetLegFollower, RoundedPath
+    from waterborne.control.fleet_legs import FleetLegFollower
+    from waterborne.guidance.lanes import RoundedPath
 
     vt = scn.vessel_type
     p = vt.params
@@ -107,7 +108,7 @@ def main() -> None:
         solve_one(args.solve_only, args.time_limit)
         return
     from waterborne.scenario import load_scenario
-    from waterborne.sim.itt import itt_instance
+    from waterborne.schedule.travel_times import itt_instance
 
     scn = load_scenario(ROOT / "scenarios" / "ch7_itt.toml")
     tmp = Path(tempfile.mkdtemp(prefix="milp_lanes_"))

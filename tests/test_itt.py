@@ -42,7 +42,7 @@ def test_every_realtime_schedule_passes_the_validator(runs):
 def test_lane_loss_bounds_the_reference_profile_time(runs):
     """lane_time_loss: d/u + loss >= the reference profile's rest-to-rest time at every speed level
     and the range ends, loss >= 0, and the compact ch. 7 lanes lose > 15 s on every lane."""
-    from waterborne.sim.itt import lane_profiles, lane_time_loss
+    from waterborne.schedule.travel_times import lane_profiles, lane_time_loss
 
     scn, inst, _, _, _ = runs
     prof = lane_profiles(scn, inst)

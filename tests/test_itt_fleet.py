@@ -6,11 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from waterborne.control.fleet_legs import LegPlanner, RoundedPath, StationKeeper
+from waterborne.control.fleet_legs import LegPlanner, StationKeeper
+from waterborne.guidance.lanes import RoundedPath
 from waterborne.control.fleet_local import TrackingWeights
 from waterborne.scenario import load_scenario
 from waterborne.schedule import solve_milp
-from waterborne.sim.itt import itt_instance, itt_metrics, request_table, run_itt
+from waterborne.schedule.travel_times import itt_instance
+from waterborne.sim.itt import itt_metrics, request_table, run_itt
 from waterborne.vessel import Integrator
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -45,7 +45,7 @@ def test_ch7_schedule_meets_the_thesis_requirements(ch7_out):
     assert m["min_berth_interval_s"] >= 60.0 - 1e-6
     assert m["max_load_teu"] <= 4.0 + 1e-9
     from waterborne.scenario import load_scenario
-    from waterborne.sim.itt import itt_instance
+    from waterborne.schedule.travel_times import itt_instance
 
     inst, _ = itt_instance(load_scenario(CH7))
     sched = Schedule.from_dict(inst, json.loads((out / "schedule.json").read_text()))
@@ -66,7 +66,7 @@ def test_ch7_schedule_uses_the_scenarios_travel_time_model_as_run_does(ch7_out):
     """schedule on ch7_itt uses its lane-profile model, records it, and gets the main job's objective."""
     from waterborne.scenario import load_scenario
     from waterborne.schedule.milp import solve_milp
-    from waterborne.sim.itt import itt_instance
+    from waterborne.schedule.travel_times import itt_instance
 
     rc, out = ch7_out
     m = json.loads((out / "metrics.json").read_text())

@@ -23,8 +23,8 @@ from waterborne.report.schedule import plot_berth_gantt, plot_cargo_on_board, pl
 from waterborne.scenario import default_scenario_path, load_scenario
 from waterborne.schedule import solve_heuristic, solve_milp, validate_schedule
 from waterborne.sim.api import never_arrived
-from waterborne.sim.itt import (LEG_FOLLOWERS, check_leg_follower, itt_instance, itt_metrics, limit_violations,
-                                run_itt, undelivered)
+from waterborne.schedule.travel_times import itt_instance
+from waterborne.sim.itt import LEG_FOLLOWERS, check_leg_follower, itt_metrics, limit_violations, run_itt, undelivered
 from waterborne.sim.results import table_csv
 
 

@@ -25,8 +25,8 @@ from waterborne.schedule.diagnose import diagnose_conflicts, diagnose_instance
 from waterborne.schedule.instance import ITTInstance
 from waterborne.schedule.result import ScheduleResult
 from waterborne.schedule.summary import min_berth_interval, request_rows, run_solver, travel_time_model_of
+from waterborne.schedule.travel_times import itt_instance
 from waterborne.schedule.validator import validate_schedule
-from waterborne.sim.itt import itt_instance
 
 log = logging.getLogger(__name__)
 

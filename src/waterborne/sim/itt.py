@@ -33,6 +33,7 @@ import numpy as np
 
 from waterborne.control.base import ControlOutput, Leg
 from waterborne.errors import WaterborneError
+from waterborne.schedule.travel_times import itt_instance, lane_profiles, lane_time_loss
 from waterborne.sim.metrics import OVERSHOOT_WINDOW_M
 from waterborne.vessel.model import U, X, Y
 
@@ -114,7 +115,7 @@ class ITTController:
         # are made for (and validated against).
         # (the open loop never re-schedules: no profiles, no real-time instance)
         self.profiles = {} if mode == "open" else (
-            profiles if profiles is not None else lane_profiles(scenario, instance, inner))
+            profiles if profiles is not None else lane_profiles(scenario, instance, getattr(inner, "lane_settings", None)))
         self.rt_instance = instance if mode == "open" or instance.lane_loss_s is not None else instance.with_lane_loss(
             lane_time_loss(instance, self.profiles))
         # punctuality margin ([fleet] arrival_margin_s): the real-time problem plans every
@@ -359,43 +360,6 @@ class ITTController:
         return out
 
 
-def lane_profiles(scn, inst, follower=None) -> dict[tuple[int, int], object]:
-    """The reference speed profile (:class:`~waterborne.control.fleet_legs.LaneProfile`) of
-    every lane between two different berths of ``inst``, keyed by berth indices: the one
-    ``follower`` tracks when it has ``lane_profile`` (the fleet-MPC leg follower), else the
-    fleet leg follower's default one (same turn-rate, acceleration and braking limits)."""
-    if follower is None or not hasattr(follower, "lane_profile"):
-        from waterborne.control.fleet_legs import FleetLegFollower
-
-        follower = FleetLegFollower(scn)
-    out = {}
-    for a, ba in enumerate(inst.berths):
-        for b, bb in enumerate(inst.berths):
-            if a != b:
-                out[a, b] = follower.lane_profile(scn.route_between(ba, bb).waypoints)
-    return out
-
-
-def lane_time_loss(inst, profiles) -> np.ndarray:
-    """(B, B) time loss of each lane: max over the speed range of T(u) − d/u, at least 0.
-
-    T(u) is the time the lane's reference profile takes from rest to rest with cruise speed u
-    (speeding up at a_a, slowing for the corners to r_turn·R, braking at a_b, rounded
-    corners), d the lane length the schedule uses. The maximum over the speed levels and
-    the range ends makes d/u + loss an upper bound of T(u) at every speed the schedule may
-    choose, so a vessel that tracks its profile is never later than planned.
-    """
-    B = len(inst.berths)
-    loss = np.zeros((B, B))
-    u_lo, u_hi = inst.speed_range_mps
-    speeds = sorted({float(u_lo), float(u_hi), *map(float, inst.speed_levels_mps)})
-    for (a, b), prof in profiles.items():
-        d = float(inst.distance_m[a, b])
-        if d > 0.0:
-            loss[a, b] = max(0.0, max(prof.time_to_go(0.0, 0.0, u) - d / u for u in speeds))
-    return loss
-
-
 def _leg_follower(scn, name: str):
     if name == "los":
         from waterborne.control.los import LOSController
@@ -407,27 +371,6 @@ def _leg_follower(scn, name: str):
     from waterborne.control.fleet_legs import FleetLegFollower
 
     return FleetLegFollower(scn, variants[name])
-
-
-def itt_instance(scenario, travel_time_model: str | None = None):
-    """The scheduling instance of ``scenario`` and the lane profiles of the default leg
-    follower (:func:`lane_profiles`; the closed loop's real-time problem needs them either way).
-
-    ``travel_time_model`` (default: the scenario's ``[scheduling] travel_time_model``):
-    "thesis", a leg takes d / u (7.9); "lane-profile", d / u + :func:`lane_time_loss` of the
-    leg follower's reference profiles.
-    """
-    from waterborne.scenario.loader import TRAVEL_TIME_MODELS
-    from waterborne.schedule import ITTInstance
-
-    model = travel_time_model or getattr(scenario.scheduling, "travel_time_model", "thesis")
-    if model not in TRAVEL_TIME_MODELS:
-        raise WaterborneError(f"travel time model {model!r}: expected one of {', '.join(TRAVEL_TIME_MODELS)}")
-    inst = ITTInstance.from_scenario(scenario)
-    profiles = lane_profiles(scenario, inst)
-    if model == "thesis":
-        return inst, profiles
-    return inst.with_lane_loss(lane_time_loss(inst, profiles)), profiles
 
 
 def run_itt(
