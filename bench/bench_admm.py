@@ -33,9 +33,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import ROOT, append_benchmarks  # noqa: E402
 
-from waterborne.control.admm import Coordinator, VesselAgent, run_admm  # noqa: E402
-from waterborne.control.central import CentralSolver  # noqa: E402
-from waterborne.control.fleet import make_controller  # noqa: E402
+from waterborne.control.fleet.admm import Coordinator, VesselAgent, run_admm  # noqa: E402
+from waterborne.control.fleet.central import CentralSolver  # noqa: E402
+from waterborne.control.fleet.controller import make_controller  # noqa: E402
 from waterborne.report.fleet import plot_convergence  # noqa: E402
 from waterborne.scenario import load_scenario  # noqa: E402
 from waterborne.sim.harness import simulate  # noqa: E402

@@ -15,7 +15,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import ROOT, append_benchmarks  # noqa: E402
 
-from waterborne.control.los import LOSController  # noqa: E402
+from waterborne.control.vessel.los import LOSController  # noqa: E402
 from waterborne.scenario import load_scenario  # noqa: E402
 from waterborne.sim.harness import simulate  # noqa: E402
 

@@ -60,7 +60,7 @@ def physical_limit_loss(scn, inst):
 
     import numpy as np
 
-    from waterborne.control.fleet_legs import FleetLegFollower
+    from waterborne.control.fleet.leg_follower import FleetLegFollower
     from waterborne.guidance.lanes import RoundedPath
 
     vt = scn.vessel_type

@@ -28,8 +28,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import ROOT, append_benchmarks, stats_ms  # noqa: E402
 
-from waterborne.control.ppf_ata import make_controller  # noqa: E402
-from waterborne.control.ppf_ata_qp import build_local_qp  # noqa: E402
+from waterborne.control.vessel.ppf_ata import make_controller  # noqa: E402
+from waterborne.control.vessel.ppf_ata_qp import build_local_qp  # noqa: E402
 from waterborne.scenario import load_scenario  # noqa: E402
 from waterborne.sim.harness import simulate  # noqa: E402
 from waterborne.sim.metrics import run_metrics  # noqa: E402
@@ -96,7 +96,7 @@ def time_hand_built(problems) -> list[float]:
 
 def time_condensed(problems) -> list[float]:
     """assemble + condense + dual active-set solve of the root QP (what the controller runs), per problem."""
-    from waterborne.control.ppf_ata_dense import CondensedStep, single_threaded_blas
+    from waterborne.control.vessel.ppf_ata_active_set import CondensedStep, single_threaded_blas
 
     out = []
     with single_threaded_blas():
@@ -211,7 +211,7 @@ def main() -> None:
     lines += compare_lines
     lines.append("Goals: step median <= 10 ms, p99 <= 100 ms, whole experiment < 60 s. Full-scale T_s = 8.367 s.")
     if a.los:
-        from waterborne.control.los import LOSController
+        from waterborne.control.vessel.los import LOSController
 
         for name in a.scenarios:
             scn = load_scenario(ROOT / "scenarios" / f"{name}.toml")

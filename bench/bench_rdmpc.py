@@ -13,7 +13,7 @@ seed + 1000 + i), each controller on the same draws:
   then selects z = 0: no tightening) — the non-robust fleet MPC of the same problem;
 * ``dppf-ata-admm``: the ch. 5 fleet controller as shipped (N_p = 20).
 
-Robustness figures per :func:`waterborne.control.rdmpc.robustness_summary`.
+Robustness figures per :func:`waterborne.control.robust.rdmpc.robustness_summary`.
 
     python bench/bench_rdmpc.py --runs 50
 """
@@ -33,8 +33,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import ROOT, append_benchmarks, stats_ms  # noqa: E402
 
-from waterborne.control import rdmpc  # noqa: E402
-from waterborne.control.fleet import make_controller as fleet_controller  # noqa: E402
+from waterborne.control.robust import rdmpc  # noqa: E402
+from waterborne.control.fleet.controller import make_controller as fleet_controller  # noqa: E402
 from waterborne.scenario import load_scenario  # noqa: E402
 from waterborne.sim.harness import simulate  # noqa: E402
 

@@ -139,7 +139,7 @@ def run_one(
     ``capture_s``: the largest coupled subgraph's local QPs at the steps nearest these
     times are pickled to ``capture_path`` (for :func:`central_at`).
     """
-    from waterborne.control.fleet import make_controller
+    from waterborne.control.fleet.controller import make_controller
     from waterborne.scenario import load_scenario
     from waterborne.sim.harness import simulate
     from waterborne.sim.metrics import run_metrics
@@ -204,7 +204,7 @@ def central_at(capture_path: Path, repeats: int = 1) -> list[dict]:
     """
     import pickle
 
-    from waterborne.control.central import CentralSolver
+    from waterborne.control.fleet.central import CentralSolver
 
     blob = pickle.loads(Path(capture_path).read_bytes())
     out = []

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from waterborne.control.admm_types import ADMMSettings
-from waterborne.control.fleet import FleetProblem, FleetVessel
+from waterborne.control.fleet.messages import ADMMSettings
+from waterborne.control.fleet.controller import FleetProblem, FleetVessel
 from waterborne.vessel import CSII_SCALE, CYBERSHIP_II, Environment, Limits
 
 PARAMS = CYBERSHIP_II.to_full_scale(CSII_SCALE)

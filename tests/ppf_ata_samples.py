@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from waterborne.control.ppf_ata import PPFATASettings, PPFATAVessel
+from waterborne.control.vessel.ppf_ata import PPFATASettings, PPFATAVessel
 from waterborne.scenario import load_scenario
 from waterborne.vessel.model import PSI, U, X, Y
 

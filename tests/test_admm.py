@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from fleet_fixtures import LIMITS, PARAMS, TS, head_on, problem, run, vessel
-from waterborne.control.admm import Coordinator, VesselAgent, run_admm
-from waterborne.control.admm_types import ADMMSettings, LocalUpdate, SeedMessage
-from waterborne.control.central import CentralSolver, build_central_qp
-from waterborne.control.fleet import FleetController
-from waterborne.control.fleet_local import TrackingPlanner
-from waterborne.control.fleet_qp import edge_directions
+from waterborne.control.fleet.admm import Coordinator, VesselAgent, run_admm
+from waterborne.control.fleet.messages import ADMMSettings, LocalUpdate, SeedMessage
+from waterborne.control.fleet.central import CentralSolver, build_central_qp
+from waterborne.control.fleet.controller import FleetController
+from waterborne.control.fleet.tracking import TrackingPlanner
+from waterborne.control.fleet.warm_qp import edge_directions
 from waterborne.vessel import Environment
 
 DS = 100.0
@@ -223,7 +223,7 @@ def test_exact_projection_agrees_with_the_osqp_projection(seed):
 def test_fast_admm_local_problem_stays_solvable_against_unreachable_copies():
     """A neighbour's copy on top of the vessel at step 1: hard (5.18) is infeasible, the
     softened copy gives a solved QP with a positive slack and the vessel's own constraints met."""
-    from waterborne.control.admm import NeighbourInfo
+    from waterborne.control.fleet.admm import NeighbourInfo
 
     qps, edges = _coupled_step(2)
     qa = qps["A"]
@@ -245,8 +245,8 @@ def test_stacked_neighbour_rows_equal_the_coupling_rows_of_each_neighbour():
     """Fast ADMM's local A = [A_p; C_pq(i)·S_p(i) per neighbour q], whatever the directions."""
     import scipy.sparse as sp
 
-    from waterborne.control.admm import _with_neighbour_rows
-    from waterborne.control.fleet_qp import coupling_rows
+    from waterborne.control.fleet.admm import _with_neighbour_rows
+    from waterborne.control.fleet.warm_qp import coupling_rows
 
     qps, _ = _coupled_step(2)
     qa = qps["A"]

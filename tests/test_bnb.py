@@ -9,7 +9,7 @@ import pytest
 import scipy.sparse as sp
 from scipy.special import erf
 
-from waterborne.control.bnb import MIQP, QPRelaxation, SOS1Set, solve_sos1, solve_with_scip, sos1_branch_point
+from waterborne.control.robust.bnb import MIQP, QPRelaxation, SOS1Set, solve_sos1, solve_with_scip, sos1_branch_point
 
 
 def sampled_problem(seed: int, n_x: int = 4, set_sizes=(6,), q_p: float = 5.0) -> MIQP:

@@ -5,7 +5,7 @@ import pytest
 
 from fleet_fixtures import head_on, problem, run, vessel
 from waterborne.control.base import Controller
-from waterborne.control.fleet import FleetController, make_controller, problem_from_scenario
+from waterborne.control.fleet.controller import FleetController, make_controller, problem_from_scenario
 from waterborne.errors import WaterborneError
 
 

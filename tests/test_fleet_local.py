@@ -5,8 +5,8 @@ import pytest
 import scipy.sparse as sp
 
 from fleet_fixtures import LIMITS, PARAMS, TS, vessel
-from waterborne.control.fleet_local import TrackingPlanner
-from waterborne.control.fleet_qp import WarmQP
+from waterborne.control.fleet.tracking import TrackingPlanner
+from waterborne.control.fleet.warm_qp import WarmQP
 from waterborne.vessel import Environment, Integrator
 
 ENV = Environment(0.1, 3.9)

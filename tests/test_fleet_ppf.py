@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from waterborne.control.fleet_ppf import PPFATAPlanner
-from waterborne.control.fleet_qp import WarmQP
-from waterborne.control.ppf_ata import PPFATASettings, PPFATAVessel
+from waterborne.control.fleet.ppf_planner import PPFATAPlanner
+from waterborne.control.fleet.warm_qp import WarmQP
+from waterborne.control.vessel.ppf_ata import PPFATASettings, PPFATAVessel
 from waterborne.scenario import load_scenario
 from waterborne.vessel import Integrator
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from waterborne.control.fleet_qp import OSQP_SETTINGS, WarmQP, coupling_rows, edge_directions, project_least_distance
+from waterborne.control.fleet.warm_qp import OSQP_SETTINGS, WarmQP, coupling_rows, edge_directions, project_least_distance
 
 
 def _qp(rng, n=6, m=4):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from waterborne.control.fleet import make_controller
+from waterborne.control.fleet.controller import make_controller
 from waterborne.scenario import load_scenario
 from waterborne.sim.harness import simulate
 from waterborne.sim.metrics import run_metrics

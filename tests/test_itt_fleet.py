@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from waterborne.control.fleet_legs import LegPlanner, StationKeeper
+from waterborne.control.fleet.leg_follower import LegPlanner, StationKeeper
 from waterborne.guidance.lanes import RoundedPath
-from waterborne.control.fleet_local import TrackingWeights
+from waterborne.control.fleet.tracking import TrackingWeights
 from waterborne.scenario import load_scenario
 from waterborne.schedule import solve_milp
 from waterborne.schedule.travel_times import itt_instance
@@ -157,7 +157,7 @@ def _sail_one_leg(scn, a: str, b: str):
     """One vessel sails lane a -> b from rest as fast as it can (arrival time 'now'), the other two
     moored far away; returns the sailing time, the reference profile's time and the plant trace."""
     from waterborne.control.base import Leg
-    from waterborne.control.fleet_legs import FleetLegFollower
+    from waterborne.control.fleet.leg_follower import FleetLegFollower
 
     f = FleetLegFollower(scn, "fast")
     ids = [v.id for v in scn.vessels]

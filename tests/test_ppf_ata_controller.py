@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from waterborne.control.base import Controller
-from waterborne.control.ppf_ata import PPFATAController, PPFATASettings, make_controller
+from waterborne.control.vessel.ppf_ata import PPFATAController, PPFATASettings, make_controller
 from waterborne.errors import WaterborneError
 from waterborne.scenario import load_scenario
 from waterborne.sim.harness import simulate

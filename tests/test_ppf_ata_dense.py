@@ -1,4 +1,4 @@
-"""The condensed PPF-ATA QP and its dual active-set solver (control/ppf_ata_dense.py)."""
+"""The condensed PPF-ATA QP and its dual active-set solver (control/vessel/ppf_ata_active_set.py)."""
 
 import numpy as np
 import osqp
@@ -6,7 +6,7 @@ import pytest
 import scipy.sparse as sp
 
 from ppf_ata_samples import exact_vessel, sample_problem
-from waterborne.control.ppf_ata_dense import (
+from waterborne.control.vessel.ppf_ata_active_set import (
     CUTOFF,
     INFEASIBLE,
     OPTIMAL,
@@ -167,7 +167,7 @@ def test_resuming_a_parent_state_gives_the_cold_optimum(ves):
 
 def test_single_threaded_blas_sets_and_restores_the_thread_count():
     """Inside (nested too) every loaded OpenBLAS runs one thread; afterwards its previous count is back."""
-    from waterborne.control.ppf_ata_dense import _BlasThreads, single_threaded_blas
+    from waterborne.control.vessel.ppf_ata_active_set import _BlasThreads, single_threaded_blas
 
     funcs = _BlasThreads._find()
     if not funcs:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ppf_ata_samples import exact_vessel, sample_problem
-from waterborne.control.ppf_ata_oracle import solve_miqp
+from waterborne.control.vessel.ppf_ata_oracle import solve_miqp
 
 pytestmark = pytest.mark.slow
 

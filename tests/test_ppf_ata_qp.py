@@ -5,8 +5,8 @@ import pytest
 import scipy.sparse as sp
 
 from ppf_ata_samples import exact_vessel, sample_problem
-from waterborne.control.ppf_ata import corner_margin
-from waterborne.control.ppf_ata_qp import build_local_qp
+from waterborne.control.vessel.ppf_ata import corner_margin
+from waterborne.control.vessel.ppf_ata_qp import build_local_qp
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from waterborne.control.los import LOSController
-from waterborne.control.ppf_ata import PPFATAController, PPFATASettings, corner_margin, make_controller
+from waterborne.control.vessel.los import LOSController
+from waterborne.control.vessel.ppf_ata import PPFATAController, PPFATASettings, corner_margin, make_controller
 from waterborne.guidance.arrival import earliest_arrival_steps
 from waterborne.guidance.path import PathFrames, wrap_angle
 from waterborne.scenario import load_scenario

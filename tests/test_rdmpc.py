@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from waterborne.control import rdmpc
-from waterborne.control.bnb import QPRelaxation, solve_sos1, solve_with_scip
-from waterborne.control.rdmpc_admm import RobustADMM
+from waterborne.control.robust import rdmpc
+from waterborne.control.robust.bnb import QPRelaxation, solve_sos1, solve_with_scip
+from waterborne.control.robust.node_admm import RobustADMM
 from waterborne.errors import WaterborneError
 from waterborne.scenario import load_scenario
 from waterborne.sim.harness import simulate

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from waterborne.control import rdmpc
+from waterborne.control.robust import rdmpc
 from waterborne.scenario import load_scenario
 from waterborne.sim.harness import simulate
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from waterborne.control.replay import ReplayController, rows_to_steps
+from waterborne.control.vessel.replay import ReplayController, rows_to_steps
 from waterborne.errors import WaterborneError
 from waterborne.scenario import load_scenario, validate_file
 from waterborne.sim.harness import simulate

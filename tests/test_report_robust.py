@@ -6,7 +6,7 @@ import logging
 import warnings
 from pathlib import Path
 
-from waterborne.control.los import LOSController
+from waterborne.control.vessel.los import LOSController
 from waterborne.report.robust import plot_robust_trajectories
 from waterborne.scenario import load_scenario
 from waterborne.sim.harness import simulate

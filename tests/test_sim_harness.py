@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from waterborne.cli import main as cli_main
-from waterborne.control.los import LOSController
-from waterborne.control.replay import ReplayController, read_force_table
+from waterborne.control.vessel.los import LOSController
+from waterborne.control.vessel.replay import ReplayController, read_force_table
 from waterborne.errors import WaterborneError
 from waterborne.scenario import load_scenario
 from waterborne.jobs import run_simulation

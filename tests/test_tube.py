@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.special import erfinv
 
-from waterborne.control.tube import (
+from waterborne.control.robust.tube import (
     bound_grid,
     disturbance_responses,
     lqr_gains,

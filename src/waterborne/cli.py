@@ -45,6 +45,8 @@ def _positive_seconds(text: str) -> float:
 
 
 def _parser() -> argparse.ArgumentParser:
+    from waterborne.control import registry  # names only: imports no solver library
+
     p = argparse.ArgumentParser(
         prog="waterborne",
         description="Plan and control fleets of waterborne AGVs for inter-terminal transport "
@@ -60,8 +62,7 @@ def _parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="simulate a scenario under one controller; writes results.csv, metrics.json, PNGs")
     s.add_argument("scenario", help="scenario TOML file")
-    s.add_argument("--controller", default="los",
-                   help="los | replay | ppf-ata | central | dppf-ata-admm | dppf-ata-fast | rdmpc (default: los)")
+    s.add_argument("--controller", default="los", help=f"{registry.help_text()} (default: los)")
     s.add_argument("--out", default="out/simulate", help="output folder (default: out/simulate)")
     s.add_argument("--duration", type=_positive_seconds, default=None, help="simulated seconds > 0 (default: the scenario's)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -77,8 +78,9 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="the main job: schedule, closed-loop simulation, open-loop comparison, report.html")
     r.add_argument("scenario", nargs="?", default=None, help="scenario TOML file (default: the embedded ch. 7 port scenario)")
     r.add_argument("--out", default="out/run", help="report folder (default: out/run)")
-    r.add_argument("--controller", default="dppf-ata-fast",
-                   help="leg follower: dppf-ata-fast (default: fast-ADMM fleet MPC, collision-free), central, los")
+    r.add_argument("--controller", default=registry.LEG_FOLLOWERS[0],
+                   help=f"leg follower: {registry.help_text(leg_follower=True)} (default: {registry.LEG_FOLLOWERS[0]}, "
+                        "the fast-ADMM fleet MPC)")
     r.add_argument("--travel-time", choices=("thesis", "lane-profile"), default=None,
                    help="travel times of the initial schedule: d/u (thesis) or d/u + each lane's time loss "
                         "(default: the scenario's [scheduling] travel_time_model)")

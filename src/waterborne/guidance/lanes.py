@@ -8,7 +8,7 @@ segments and (optionally) moves the path to starboard away from the berths;
     v_lim(s) = min(u_cap, r_turn/|κ(s)|, √(v_f² + 2 a_b (L − s)))   (propagated backwards),
 
 and the time a hull takes on it from a start (s0, u0) at a cruise speed v_c. The leg
-follower of ch. 7 tracks this profile (:mod:`waterborne.control.fleet_legs`); the schedule
+follower of ch. 7 tracks this profile (:mod:`waterborne.control.fleet.leg_follower`); the schedule
 reads each lane's time loss against d / v_c from it (:mod:`waterborne.schedule.travel_times`)
 — neither needs the other. :class:`LaneProfileSettings` holds the profile's limits, derived
 once from the hull (:meth:`LaneProfileSettings.for_hull`).

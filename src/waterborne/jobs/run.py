@@ -24,7 +24,8 @@ from waterborne.scenario import default_scenario_path, load_scenario
 from waterborne.schedule import solve_heuristic, solve_milp, validate_schedule
 from waterborne.sim.api import never_arrived
 from waterborne.schedule.travel_times import itt_instance
-from waterborne.sim.itt import LEG_FOLLOWERS, check_leg_follower, itt_metrics, limit_violations, run_itt, undelivered
+from waterborne.control.registry import LEG_FOLLOWERS, check_controller
+from waterborne.sim.itt import itt_metrics, limit_violations, run_itt, undelivered
 from waterborne.sim.results import table_csv
 
 
@@ -178,7 +179,7 @@ def run_main(scenario_path: str | Path | None = None, out_dir: str | Path = "out
     The leg follower and the output folder are checked before anything is computed.
     """
     controller = controller or LEG_FOLLOWERS[0]
-    check_leg_follower(controller)
+    check_controller(controller, leg_follower=True)
     path = scenario_path or default_scenario_path()
     scn = load_scenario(path)
     folder = OutputFolder(out_dir, job="run", scenario=path, overwrite=overwrite)

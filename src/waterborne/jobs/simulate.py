@@ -20,7 +20,8 @@ from waterborne.report import ppf_ata as ppf_ata_figures
 from waterborne.report import robust as robust_figures
 from waterborne.report.trajectory import plot_trajectories
 from waterborne.scenario import load_scenario
-from waterborne.sim.api import check_controller, never_arrived, simulate_scenario
+from waterborne.control.registry import check_controller
+from waterborne.sim.api import never_arrived, simulate_scenario
 from waterborne.sim.harness import SimResult
 from waterborne.sim.results import write_run
 

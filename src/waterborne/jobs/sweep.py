@@ -25,7 +25,6 @@ import copy
 import csv
 import io
 import itertools
-import json
 import math
 import os
 import re
@@ -44,8 +43,7 @@ from waterborne.jobs.run import run_job
 from waterborne.jobs.simulate import run_simulation
 from waterborne.report import save_figure
 from waterborne.scenario.loader import scenario_from_dict
-from waterborne.sim.api import check_controller
-from waterborne.sim.itt import check_leg_follower
+from waterborne.control.registry import check_controller
 
 JOBS = ("simulate", "run")
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_\-]*)(?:\[(\d+)\])?$")
@@ -418,7 +416,7 @@ def sweep_job(scenario_path: str | Path, sets: list[str], job: str = "simulate",
         raise WaterborneError("sweep: give at least one --set KEY=VALUES (e.g. --set meta.seed=1:5)")
     if controller is not None:
         if job == "run":
-            check_leg_follower(controller)
+            check_controller(controller, leg_follower=True)
         else:
             check_controller(controller)
     if jobs is not None and jobs < 1:

@@ -155,7 +155,7 @@ def plot_fleet(result, out_dir: str | Path) -> list[Path]:
 def plot_convergence(traces: dict[str, object], central_cost: float, path: str | Path, title: str = "") -> Path:
     """Fig. 5.7: primal residual, dual residual and cost gap to the centralized optimum.
 
-    ``traces`` maps a label to an :class:`~waterborne.control.admm_types.ADMMTrace`.
+    ``traces`` maps a label to an :class:`~waterborne.control.fleet.messages.ADMMTrace`.
     """
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     for label, tr in traces.items():

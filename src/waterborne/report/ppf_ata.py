@@ -66,7 +66,7 @@ def _track(ax, scn, rows, route, d_s, length, every_s, ts, window=None):
 
 def plot_ppf_ata(result, out_dir: str | Path) -> list[Path]:
     """Write the PPF-ATA figures of ``result`` (a :class:`waterborne.sim.harness.SimResult`) into ``out_dir``."""
-    from waterborne.control.ppf_ata import corner_margin
+    from waterborne.control.vessel.ppf_ata import corner_margin
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

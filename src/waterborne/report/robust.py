@@ -204,7 +204,7 @@ def plot_robust(result, out_dir: str | Path) -> list[Path]:
 def plot_predicted_tubes(record, limits, path: str | Path, time_step_s: float, vessel: str | None = None) -> Path:
     """Figs. 6.12/6.13: nominal u, v and τ over the horizon at one step, tubes (6.14)/(6.15), limits (3.3).
 
-    ``record`` is a :class:`waterborne.control.rdmpc.StepRecord` with ``plans``; ``limits``
+    ``record`` is a :class:`waterborne.control.robust.rdmpc.StepRecord` with ``plans``; ``limits``
     the vessel type's :class:`~waterborne.vessel.Limits`.
     """
     vid = vessel or next(iter(record.plans))

@@ -8,56 +8,15 @@
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import Callable
-
-from waterborne.errors import WaterborneError
+from waterborne.control.registry import check_controller
 
 from .harness import SimResult, simulate
 from .metrics import run_metrics
 
 
-def _los(scn):
-    from waterborne.control.los import LOSController
-
-    return LOSController()
-
-
-def _replay(scn):
-    from waterborne.control.replay import ReplayController
-
-    return ReplayController()
-
-
-def _lazy(module: str, attr: str, *args) -> Callable:
-    def factory(scn):
-        try:
-            fn = getattr(import_module(module), attr)
-        except (ImportError, AttributeError) as exc:
-            raise WaterborneError(f"controller not available in this build ({module}.{attr}: {exc})") from None
-        return fn(scn, *args)
-
-    return factory
-
-
-#: Controller name -> factory(scenario) -> Controller.
-CONTROLLERS: dict[str, Callable] = {
-    "los": _los,
-    "replay": _replay,
-    "ppf-ata": _lazy("waterborne.control.ppf_ata", "make_controller"),
-    "central": _lazy("waterborne.control.fleet", "make_controller", "central"),
-    "dppf-ata-admm": _lazy("waterborne.control.fleet", "make_controller", "admm"),
-    "dppf-ata-fast": _lazy("waterborne.control.fleet", "make_controller", "fast"),
-    "rdmpc": _lazy("waterborne.control.rdmpc", "make_controller"),
-}
-
 def make_controller(scenario, name: str):
-    """Build the controller called ``name`` for ``scenario``."""
-    try:
-        factory = CONTROLLERS[name]
-    except KeyError:
-        raise WaterborneError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}") from None
-    return factory(scenario)
+    """Build the controller called ``name`` for ``scenario`` (:data:`~waterborne.control.registry.CONTROLLERS`)."""
+    return check_controller(name).build(scenario)
 
 
 def simulate_scenario(
@@ -73,12 +32,6 @@ def simulate_scenario(
     result = simulate(scenario, ctrl, progress=progress, duration_s=duration_s)
     result.controller = controller
     return result, run_metrics(result)
-
-
-def check_controller(name: str, option: str = "--controller") -> None:
-    """Refuse an unknown controller name before anything is computed, listing the valid ones."""
-    if name not in CONTROLLERS:
-        raise WaterborneError(f"{option} {name!r}: unknown controller; expected one of {', '.join(CONTROLLERS)}")
 
 
 def never_arrived(scenario, metrics: dict, controller: str) -> list[str]:

@@ -26,12 +26,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from waterborne.control.base import ControlOutput, Leg
+from waterborne.control.registry import check_controller
 from waterborne.errors import WaterborneError
 from waterborne.schedule.travel_times import itt_instance, lane_profiles, lane_time_loss
 from waterborne.sim.metrics import OVERSHOOT_WINDOW_M
@@ -361,16 +360,8 @@ class ITTController:
 
 
 def _leg_follower(scn, name: str):
-    if name == "los":
-        from waterborne.control.los import LOSController
-
-        return LOSController()
-    variants = {"central": "central", "dppf-ata-admm": "admm", "dppf-ata-fast": "fast"}
-    if name not in variants:
-        raise WaterborneError(f"ITT leg follower {name!r}: expected los, {', '.join(variants)}")
-    from waterborne.control.fleet_legs import FleetLegFollower
-
-    return FleetLegFollower(scn, variants[name])
+    """The leg follower called ``name`` (:data:`~waterborne.control.registry.LEG_FOLLOWERS`)."""
+    return check_controller(name, "ITT leg follower", leg_follower=True).build_leg_follower(scn)
 
 
 def run_itt(
@@ -508,17 +499,6 @@ def itt_metrics(out: ITTOutcome) -> dict:
 def limit_violations(metrics: dict) -> int:
     """Steps with ν or τ outside the box (3.3), summed over the vessels of a metrics object."""
     return sum(int(v["constraint_violations"]) for v in metrics["vessels"].values())
-
-
-#: the leg followers ``waterborne run --controller`` accepts (the first is the default)
-LEG_FOLLOWERS = ("dppf-ata-fast", "dppf-ata-admm", "central", "los")
-
-
-def check_leg_follower(name: str, option: str = "--controller") -> None:
-    """Refuse an unknown leg follower before anything is computed, listing the valid ones."""
-    if name not in LEG_FOLLOWERS:
-        raise WaterborneError(f"{option} {name!r}: unknown leg follower for the main job; expected one of "
-                              f"{', '.join(LEG_FOLLOWERS)}")
 
 
 def undelivered(metrics: dict) -> dict[str, list[str]]:

@@ -1,13 +1,13 @@
 """The PPF-ATA vessel (ch. 4.5) as the fleet's local problem: DPPF-ATA of ch. 5 proper.
 
-:class:`PPFATAPlanner` adapts :class:`waterborne.control.ppf_ata.PPFATAVessel` to the
-:class:`~waterborne.control.fleet_local.LocalPlanner` protocol by splitting its step
+:class:`PPFATAPlanner` adapts :class:`waterborne.control.vessel.ppf_ata.PPFATAVessel` to the
+:class:`~waterborne.control.fleet.tracking.LocalPlanner` protocol by splitting its step
 (Algorithm 4.1) in two halves around the coupled solve:
 
 * ``prepare``: path frame (Definition 4.1), higher-level arrival planning (4.16), shifted
   seed and linearisation (3.11)–(3.18), then the vessel's own MIQP (4.27)–(4.29) to fix its
   binaries (switch index of (4.21)–(4.22), obstacle faces of (4.29g)–(4.29k)); the QP with
-  those binaries fixed (:func:`~waterborne.control.ppf_ata_qp.build_local_qp`) is the local
+  those binaries fixed (:func:`~waterborne.control.vessel.ppf_ata_qp.build_local_qp`) is the local
   problem ADMM couples — its positions are ``pos_sel z + pos_off``, full-scale metres;
 * ``commit``: the plan of the coupled solution z (inputs, states, lower-level double
   integrator), τ(0|k) applied, the lower level advanced, arrival (4.30) checked.
@@ -23,9 +23,9 @@ import math
 
 import numpy as np
 
-from waterborne.control.admm_types import LocalQP
-from waterborne.control.ppf_ata import PPFATASettings, PPFATAVessel, _Plan
-from waterborne.control.ppf_ata_qp import build_local_qp
+from waterborne.control.fleet.messages import LocalQP
+from waterborne.control.vessel.ppf_ata import PPFATASettings, PPFATAVessel, _Plan
+from waterborne.control.vessel.ppf_ata_qp import build_local_qp
 from waterborne.vessel import NU, PSI
 from waterborne.vessel.linearize import shift_inputs
 

@@ -44,7 +44,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import scipy.sparse as sp
 
-from .bnb import ConicForm, QPRelaxation, RelaxResult, solve_qp_clarabel
+from waterborne.control.robust.group import build_group_problem
+from waterborne.control.robust.bnb import ConicForm, QPRelaxation, RelaxResult, solve_qp_clarabel
 
 #: â_p counts as the vertex e_i when â_p,i ≥ 1 − AGREE_TOL
 AGREE_TOL = 1e-3
@@ -75,7 +76,7 @@ class RobustADMM:
 
 
 class ADMMRelaxation:
-    """The :class:`~waterborne.control.bnb.Relaxation` of one subgraph step (module docstring)."""
+    """The :class:`~waterborne.control.robust.bnb.Relaxation` of one subgraph step (module docstring)."""
 
     def __init__(self, admm: RobustADMM, gp, qps) -> None:
         self.admm = admm
@@ -210,8 +211,6 @@ class ADMMRelaxation:
         for p in members:
             rel = self._lb_relax.get(p)
             if rel is None:
-                from .rdmpc import build_group_problem
-
                 lb = build_group_problem({p: self.qps[p]}, [], 0.0, self.c)
                 rel = self._lb_relax[p] = (QPRelaxation(lb.miqp), lb.slices[p], lb.a_slice)
             res = rel[0](ub)

@@ -1,6 +1,6 @@
 """The fleet MPC of ch. 5 as a leg follower for the ITT closed loop of ch. 7.
 
-:class:`FleetLegFollower` is a :class:`~waterborne.control.fleet.FleetController`
+:class:`FleetLegFollower` is a :class:`~waterborne.control.fleet.controller.FleetController`
 (centralized, ADMM or fast ADMM, coupling graph rebuilt every step) whose routes change
 during the run: the schedule executor assigns each vessel the lane of its next leg with
 the arrival time the real-time speed assignment planned, (7.32)–(7.33) and (7.43); the
@@ -43,8 +43,8 @@ from dataclasses import replace
 import numpy as np
 
 from waterborne.control.base import ControlOutput, Leg
-from waterborne.control.fleet import FleetController, FleetProblem, problem_from_scenario
-from waterborne.control.fleet_local import TrackingPlanner, TrackingWeights
+from waterborne.control.fleet.controller import FleetController, FleetProblem, problem_from_scenario
+from waterborne.control.fleet.tracking import TrackingPlanner, TrackingWeights
 from waterborne.errors import WaterborneError
 from waterborne.guidance.lanes import LaneProfile, LaneProfileSettings
 from waterborne.vessel import NU, U, Environment, Integrator, Limits
@@ -88,7 +88,7 @@ class LegPlanner(TrackingPlanner):
     """The ch. 5 tracking MPC with the ch. 7 reference of the module docstring.
 
     Only the reference (r_ref, ψ_ref, u_ref over the horizon) and the planned speed box
-    differ from :class:`~waterborne.control.fleet_local.TrackingPlanner`; the QP, its
+    differ from :class:`~waterborne.control.fleet.tracking.TrackingPlanner`; the QP, its
     linearisation and the coupling interface are the fleet engineer's.
     """
 

@@ -20,7 +20,7 @@ Per control step k and vessel:
      root is already feasible and nothing is branched;
 
    each QP has the same matrices for every binary choice of a step (only bounds move,
-   :mod:`waterborne.control.ppf_ata_qp`), solved by one warm-started OSQP instance;
+   :mod:`waterborne.control.vessel.ppf_ata_qp`), solved by one warm-started OSQP instance;
 5. apply τ(0|k), keep the plan as the next seed; the lower level moves to x_s,l(1|k).
 
 Recovery (ch. 8.2.1 "decision recovery"): when no candidate QP is solved, the shifted tail
@@ -40,8 +40,8 @@ import numpy as np
 import osqp
 
 from waterborne.control.base import ControlOutput
-from waterborne.control.ppf_ata_dense import FAILED, OPTIMAL, CondensedStep, WarmStart, shift_active, single_threaded_blas
-from waterborne.control.ppf_ata_qp import MPCWeights, QPLayout, StepProblem
+from waterborne.control.vessel.ppf_ata_active_set import FAILED, OPTIMAL, CondensedStep, WarmStart, shift_active, single_threaded_blas
+from waterborne.control.vessel.ppf_ata_qp import MPCWeights, QPLayout, StepProblem
 from waterborne.errors import WaterborneError
 from waterborne.guidance.arrival import ArrivalPlanner, UpperLevelWeights
 from waterborne.guidance.path import OVERSHOOT_WINDOW_M, PathFrames, wrap_angle
@@ -324,7 +324,7 @@ class PPFATAVessel:
         return prob, seed
 
     def outside_rows(self, j: int, r_seed: np.ndarray) -> tuple[np.ndarray, float, np.ndarray] | None:
-        """(o, c, window) of the outside-excursion rows of frame j (:mod:`~waterborne.control.ppf_ata_qp`).
+        """(o, c, window) of the outside-excursion rows of frame j (:mod:`~waterborne.control.vessel.ppf_ata_qp`).
 
         The cross-track error y_pj = −sin ψ_j (x − x_j) + cos ψ_j (y − y_j) of (4.5) is
         positive to the left; towards the outside of the turn from segment j−1 into j it is
@@ -442,7 +442,7 @@ class PPFATAVessel:
         incumbent from passing each obstacle on either side, then best-first branch and
         bound over single-stage faces; exact unless the node limit stops it (reported in
         ``node_limit_hit``). Every QP is solved on the condensed problem by the dual
-        active-set method of :mod:`waterborne.control.ppf_ata_dense`, warm-started from the
+        active-set method of :mod:`waterborne.control.vessel.ppf_ata_active_set`, warm-started from the
         parent node and cut off once its objective reaches the incumbent (an exact prune);
         OSQP is the fallback when the dense method fails.
         """

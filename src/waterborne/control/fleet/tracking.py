@@ -1,4 +1,4 @@
-"""A vessel-local MPC in the fleet's :class:`~waterborne.control.admm_types.LocalQP` form.
+"""A vessel-local MPC in the fleet's :class:`~waterborne.control.fleet.messages.LocalQP` form.
 
 This is the fleet layer's own local problem: successive linearisation of the full 3-DOF
 model along the shifted seed (ch. 3.2, (3.11)–(3.18)), path following of a polyline route
@@ -35,7 +35,7 @@ import scipy.sparse as sp
 
 from waterborne.vessel import NU, NX, PSI, U, V, R, X, Y, Environment, Limits, Linearizer, VesselParams, shift_inputs
 
-from .admm_types import LocalQP
+from waterborne.control.fleet.messages import LocalQP
 
 
 @runtime_checkable

@@ -1,7 +1,7 @@
 """Condensed PPF-ATA QP and an exact dual active-set solver for its binary search.
 
 The QP of one step with fixed binaries, (4.27)–(4.29) in the OSQP form of
-:mod:`waterborne.control.ppf_ata_qp`, has the decision vector z = (Δu, Δx, s_l, v_l, a_l, e, σ).
+:mod:`waterborne.control.vessel.ppf_ata_qp`, has the decision vector z = (Δu, Δx, s_l, v_l, a_l, e, σ).
 Its equality rows determine everything but w = (Δu, a_l, σ):
 
 * dynamics (3.18) with Δx(0) = 0 and the lower level (4.7) from x_s,l(k) give
@@ -20,7 +20,7 @@ mapped through Z (those rows do not involve e, so C is the same for every m). w 
 positive (Δu and σ are penalised directly; s_l = S a_l + … with S invertible).
 
 A binary choice changes only ``lo``/``hi`` (and the switch index H_m), so the branch and
-bound of :mod:`waterborne.control.ppf_ata` solves each node with the dual active-set method
+bound of :mod:`waterborne.control.vessel.ppf_ata` solves each node with the dual active-set method
 of Goldfarb & Idnani (1983): it starts from a dual-feasible pair (the unconstrained minimiser,
 or the parent node's active set: a child only adds a face row, so the parent's optimum stays
 dual feasible) and adds violated constraints one at a time, dropping those whose multipliers
@@ -39,7 +39,7 @@ import scipy.sparse as sp
 from scipy.linalg import LinAlgError, cho_factor, cho_solve, solve_triangular
 from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
 
-from waterborne.control.ppf_ata_qp import QPLayout, StepProblem
+from waterborne.control.vessel.ppf_ata_qp import QPLayout, StepProblem
 
 OPTIMAL, INFEASIBLE, FAILED, CUTOFF = "optimal", "infeasible", "failed", "cutoff"
 
@@ -304,7 +304,7 @@ class CondensedStep:
 
     Built from the layout's assembled values (``layout.assemble(prob)``) and the same
     scaled Jacobians, so the problem is the one OSQP solves in
-    :class:`waterborne.control.ppf_ata.QPSolver` (``tests/test_ppf_ata_dense.py`` checks
+    :class:`waterborne.control.vessel.ppf_ata.QPSolver` (``tests/test_ppf_ata_dense.py`` checks
     that z = Z w + z_c satisfies the layout's equality rows and that the costs agree); the
     cost returned is (4.28) including the constant, in model-scale units.
 

@@ -150,3 +150,8 @@ class ReplayController:
                     f"that row's force is held to the end of the run"
                 )
         return out
+
+
+def make_controller(scenario) -> ReplayController:
+    """Factory of the registry (:mod:`waterborne.control.registry`): the scenario's ``[replay]`` table."""
+    return ReplayController()

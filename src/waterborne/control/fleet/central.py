@@ -7,7 +7,7 @@ For a subgraph G_s(k) = (V_s, E_s) the problem is
          C_pq(i)·(r_p(i) − r_q(i)) ≥ D_s,  i = 1..Np,  (p, q) ∈ E_s             (5.5), (3.19)
 
 with r_p = pos_sel_p z_p + pos_off_p and C_pq(i) the unit direction between the seed
-positions (see :mod:`waterborne.control.fleet_qp`). One QP over the stacked z = (z_p)_p:
+positions (see :mod:`waterborne.control.fleet.warm_qp`). One QP over the stacked z = (z_p)_p:
 block-diagonal P and A plus one coupling row per edge and prediction step.
 """
 
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .admm_types import LocalQP
-from .fleet_qp import QPResult, WarmQP, _selection_layout, edge_directions
+from waterborne.control.fleet.messages import LocalQP
+from waterborne.control.fleet.warm_qp import QPResult, WarmQP, _selection_layout, edge_directions
 
 
 @dataclass

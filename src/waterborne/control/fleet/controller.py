@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -31,11 +31,11 @@ from waterborne.errors import WaterborneError
 from waterborne.fleet import communication_range, coupling_edges, subgraphs, working_set
 from waterborne.vessel import NU, Environment, Limits, VesselParams
 
-from .admm import Coordinator, VesselAgent, run_admm
-from .admm_types import ADMMSettings, ADMMTrace, LocalQP
-from .base import ControlOutput
-from .central import CentralSolver
-from .fleet_local import LocalPlanner, TrackingPlanner, TrackingWeights
+from waterborne.control.fleet.admm import Coordinator, VesselAgent, run_admm
+from waterborne.control.fleet.messages import ADMMSettings, ADMMTrace, LocalQP
+from waterborne.control.base import ControlOutput
+from waterborne.control.fleet.central import CentralSolver
+from waterborne.control.fleet.tracking import LocalPlanner, TrackingPlanner, TrackingWeights
 
 VARIANTS = {"central": "central", "admm": "dppf-ata-admm", "fast": "dppf-ata-fast"}
 
@@ -112,7 +112,7 @@ def problem_from_scenario(scn, variant: str) -> FleetProblem:
     ``eps_abs_m`` (full scale), ``eps_rel``, ``rho0``, ``adaptive_rho``, ``parallel``,
     ``recovery``, ``safety_margin_m``, ``fast_relax_m`` (β), ``fast_slack_weight``,
     ``projection`` (``exact`` / ``osqp``), ``pass_bias_rad``; and ``[controller.fleet_local]`` weights
-    (fields of :class:`~waterborne.control.fleet_local.TrackingWeights`).
+    (fields of :class:`~waterborne.control.fleet.tracking.TrackingWeights`).
     """
     src = getattr(scn, "source", None) or scn.name
     section = {"admm": "admm", "fast": "fast_admm", "central": "central"}[variant]
@@ -218,7 +218,7 @@ class FleetController:
     def _setup(self, problem: FleetProblem) -> None:
         self.problem = problem
         if problem.local == "ppf_ata":
-            from .fleet_ppf import PPFATAPlanner
+            from waterborne.control.fleet.ppf_planner import PPFATAPlanner
 
             if problem.scenario is None:
                 raise WaterborneError("fleet MPC: the PPF-ATA local problem needs the scenario")

@@ -1,11 +1,11 @@
 """Cost-effective robust distributed MPC (RDMPC) of ch. 6: ``waterborne simulate --controller rdmpc``.
 
 Per control step and coupled subgraph G(k) (graph, working set, seeds: the ch. 5 fleet
-controller, :class:`~waterborne.control.fleet.FleetController`, which this subclasses):
+controller, :class:`~waterborne.control.fleet.controller.FleetController`, which this subclasses):
 
 1. every vessel linearises along its shifted seed with the disturbance at its mean b̄
    (ch. 3.2), computes the time-varying LQR gains (6.10)–(6.11) and its tube widths per
-   unit bound z (6.22)–(6.27) (:mod:`waterborne.control.tube`);
+   unit bound z (6.22)–(6.27) (:mod:`waterborne.control.robust.tube`);
 2. the tightened nominal problem (Problem 2, (6.16) with (6.32)–(6.35)) is built with one
    SOS1 probability set a(k) over the bound grid Z (6.2)–(6.4), shared by the subgraph:
 
@@ -16,10 +16,10 @@ controller, :class:`~waterborne.control.fleet.FleetController`, which this subcl
             Σ a = 1, a ∈ {0, 1}^{n_b}                                                 (6.35)
 
    The tightening is linear in z = Z·a because the offsets (6.23) are √Σ z‖cΘ(i)‖₁;
-3. the problem is solved exactly by the SOS1 branch & bound of :mod:`waterborne.control.bnb`
+3. the problem is solved exactly by the SOS1 branch & bound of :mod:`waterborne.control.robust.bnb`
    with, at each node, the relaxation (6.36) solved either centrally (``solver =
    "central"``, Clarabel) or distributedly by ADMM over the vessels (``solver = "admm"``,
-   the default, Algorithms 6.1–6.3, :mod:`waterborne.control.rdmpc_admm`);
+   the default, Algorithms 6.1–6.3, :mod:`waterborne.control.robust.node_admm`);
 4. each vessel applies the first nominal input (6.6) — Δx̃(0|k) = 0, so the ancillary
    feedback K(0)Δx̃(0) is zero (6.9) and the tube enters only through the tightening.
 
@@ -36,18 +36,16 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.sparse as sp
 
 from waterborne.errors import WaterborneError
-from waterborne.vessel import NU, NX, U
+from waterborne.vessel import NU, NX
 
-from .admm_types import LocalQP
-from .base import ControlOutput
-from .bnb import MIQP, BnBResult, QPRelaxation, SOS1Set, solve_sos1
-from .fleet import FleetController, FleetProblem, problem_from_scenario
-from .fleet_local import STATE_SCALE, TrackingPlanner
-from .fleet_qp import coupling_rows, edge_directions
-from .tube import BoundGrid, TubeWidths, bound_grid, lqr_gains, tube_widths
+from waterborne.control.base import ControlOutput
+from waterborne.control.robust.bnb import BnBResult, QPRelaxation, solve_sos1
+from waterborne.control.fleet.controller import FleetController, FleetProblem, problem_from_scenario
+from waterborne.control.fleet.tracking import STATE_SCALE, TrackingPlanner
+from waterborne.control.robust.group import GroupProblem, RobustLocalQP, build_group_problem, tighten
+from waterborne.control.robust.tube import BoundGrid, bound_grid, lqr_gains, tube_widths
 
 
 @dataclass(frozen=True)
@@ -149,26 +147,6 @@ class _RecordingLinearizer:
         return getattr(self._lin, name)
 
 
-@dataclass
-class RobustLocalQP(LocalQP):
-    """A vessel's tightened QP over (z, â): the :class:`LocalQP` of its tracking problem with
-    ``n_b`` bound-selection columns appended (module docstring, step 2).
-
-    ``Az``/``Aa``: the row blocks acting on z and on a, Aa = t_rows Zᵀ (rank one: a enters
-    only through z = Z·a); ``n_z``: the size of z; ``tube``: the
-    widths per unit z; ``nominal``: the seed states x⁰(i), i = 0..Np.
-    """
-
-    Az: sp.csr_matrix = None
-    Aa: sp.csr_matrix = None
-    t_rows: np.ndarray | None = None
-    n_z: int = 0
-    tube: TubeWidths | None = None
-    nominal: np.ndarray | None = None
-    grid: BoundGrid | None = None
-    penalty: float = 0.0
-
-
 class RobustPlanner:
     """A :class:`TrackingPlanner` whose QP carries the tube tightening of ch. 6.2.3."""
 
@@ -207,122 +185,6 @@ class RobustPlanner:
 
     def inputs(self, z: np.ndarray) -> np.ndarray:
         return self.base.inputs(np.asarray(z, float)[: self.last_qp.n_z])
-
-
-def tighten(qp: LocalQP, tw: TubeWidths, tau_scale: np.ndarray, grid: BoundGrid, Np: int) -> RobustLocalQP:
-    """The tightened rows of a tracking QP (layout of :class:`TrackingPlanner`).
-
-    Rows: the NX·Np dynamics equalities (unchanged), then per input row (i, j) the pair
-    Δw_j(i) + (w_τ(i, j)/τ_max,j) Z·a ≤ hi and Δw_j(i) − (…) Z·a ≥ lo (6.26)–(6.27), then per
-    speed row (i, k) the same with w_ν(i, k)/σ_k on the scaled Δν (6.25).
-    """
-    A = sp.csr_matrix(qp.A)
-    nb = grid.size
-    n0 = qp.n
-    n_dyn = NX * Np
-    n_in = NU * Np
-    n_sp = 3 * Np
-    if A.shape[0] != n_dyn + n_in + n_sp:
-        raise ValueError(f"tighten: unexpected row layout {A.shape[0]} rows for Np = {Np}")
-    t_in = (tw.input / tau_scale[None, :]).ravel()  # (Np·NU,) rows i = 0..Np−1
-    t_sp = (tw.state[1:, U:] / STATE_SCALE[None, U:]).ravel()  # (Np·3,) rows i = 1..Np
-    t = np.concatenate([t_in, t_sp])
-    body = A[n_dyn:]
-    Z = grid.Z
-    Aa_t = sp.csr_matrix(np.outer(t, Z))
-    Az = sp.vstack([A[:n_dyn], body, body], format="csr")
-    Aa = sp.vstack([sp.csr_matrix((n_dyn, nb)), Aa_t, -Aa_t], format="csr")
-    lo_b, hi_b = qp.l[n_dyn:], qp.u[n_dyn:]
-    l = np.concatenate([qp.l[:n_dyn], np.full(lo_b.size, -np.inf), lo_b])
-    u = np.concatenate([qp.u[:n_dyn], hi_b, np.full(hi_b.size, np.inf)])
-    P = sp.block_diag([qp.P, sp.csc_matrix((nb, nb))], format="csc")
-    sel = sp.hstack([qp.pos_sel, sp.csr_matrix((qp.pos_sel.shape[0], nb))], format="csr")
-    return RobustLocalQP(
-        P=P, q=np.concatenate([qp.q, np.zeros(nb)]), A=sp.hstack([Az, Aa], format="csc"), l=l, u=u,
-        pos_sel=sel, pos_off=qp.pos_off.copy(), const=qp.const,
-        Az=Az, Aa=Aa, t_rows=np.concatenate([np.zeros(n_dyn), t, -t]), n_z=n0, tube=tw, grid=grid,
-    )  # fmt: skip
-
-
-@dataclass
-class GroupProblem:
-    """Problem 2 of one subgraph as an :class:`MIQP` over (z_p for p in members, a, z̄).
-
-    z̄ = Z·a is an auxiliary column (one equality row): every tightened row depends on a only
-    through z̄, so each row carries one coefficient instead of n_b (a sparser KKT system).
-    """
-
-    miqp: MIQP
-    members: list[str]
-    slices: dict[str, slice]
-    a_slice: slice
-    edges: list[tuple[str, str]]
-    C: dict[tuple[str, str], np.ndarray]
-    buffers: dict[tuple[str, str], np.ndarray]  # (b_p + b_q)(i) per unit z, metres
-    safety_distance_m: float = 0.0  # D_s as planned (with the planning margin)
-    required_distance_m: float = 0.0  # D_s the applied plans must keep
-
-
-def build_group_problem(
-    qps: dict[str, RobustLocalQP],
-    edges: list[tuple[str, str]],
-    safety_distance_m: float,
-    Q_p: float,
-    pass_bias_rad: float = 0.0,
-    required_distance_m: float | None = None,
-) -> GroupProblem:
-    """Stack the tightened vessel QPs with one shared a and the tightened coupling rows (6.29)."""
-    members = list(qps)
-    grid = qps[members[0]].grid
-    nb = grid.size
-    slices, off = {}, 0
-    for p in members:
-        slices[p] = slice(off, off + qps[p].n_z)
-        off += qps[p].n_z
-    a_sl = slice(off, off + nb)
-    iz = off + nb  # the z̄ column
-    n = iz + 1
-    Pz = sp.block_diag([sp.csc_matrix(qps[p].P)[: qps[p].n_z, : qps[p].n_z] for p in members] + [sp.csc_matrix((nb + 1, nb + 1))], format="csc")
-    q = np.concatenate([qps[p].q[: qps[p].n_z] for p in members] + [-Q_p * grid.P, [0.0]])
-    rows = []
-    lo, hi = [], []
-    for p in members:
-        Qp = qps[p]
-        m = Qp.Az.shape[0]
-        left = sp.csr_matrix((m, slices[p].start))
-        right = sp.csr_matrix((m, off - slices[p].stop + nb))
-        rows.append(sp.hstack([left, Qp.Az, right, sp.csr_matrix(Qp.t_rows[:, None])], format="csr"))
-        lo.append(Qp.l)
-        hi.append(Qp.u)
-    Cs, bufs = {}, {}
-    for p, qv in edges:
-        Qp, Qq = qps[p], qps[qv]
-        _, C = edge_directions(Qp.seed_positions, Qq.seed_positions, safety_distance_m, pass_bias_rad)
-        Sp = sp.csr_matrix(Qp.pos_sel)[:, : Qp.n_z]
-        Sq = sp.csr_matrix(Qq.pos_sel)[:, : Qq.n_z]
-        blk = coupling_rows(C, Sp, Sq).tocoo()
-        Np = C.shape[0]
-        buf = Qp.tube.coupling(C) + Qq.tube.coupling(C)
-        cols = np.where(blk.col < Qp.n_z, blk.col + slices[p].start, blk.col - Qp.n_z + slices[qv].start)
-        r = np.concatenate([blk.row, np.arange(Np)])
-        c = np.concatenate([cols, np.full(Np, iz)])
-        v = np.concatenate([blk.data, -buf])
-        rows.append(sp.csr_matrix((v, (r, c)), shape=(Np, n)))
-        lo.append(safety_distance_m - np.einsum("ij,ij->i", C, Qp.seed_positions - Qq.seed_positions))
-        hi.append(np.full(Np, np.inf))
-        Cs[(p, qv)] = C
-        bufs[(p, qv)] = buf
-    link = np.zeros((1, n))
-    link[0, a_sl] = -grid.Z
-    link[0, iz] = 1.0
-    rows.append(sp.csr_matrix(link))  # z̄ − Z·a = 0
-    lo.append([0.0])
-    hi.append([0.0])
-    A = sp.vstack(rows, format="csc")
-    const = float(sum(qps[p].const for p in members)) + Q_p
-    miqp = MIQP(Pz, q, A, np.concatenate(lo), np.concatenate(hi), [SOS1Set(np.arange(a_sl.start, a_sl.stop), grid.P)], const)
-    req = safety_distance_m if required_distance_m is None else float(required_distance_m)
-    return GroupProblem(miqp, members, slices, a_sl, list(edges), Cs, bufs, float(safety_distance_m), req)
 
 
 @dataclass
@@ -371,7 +233,7 @@ class RobustFleetController(FleetController):
         self.robust_records = []
         self._info: dict[str, dict[str, float]] = {}
         if self.settings.solver == "admm":
-            from .rdmpc_admm import RobustADMM
+            from waterborne.control.robust.node_admm import RobustADMM
 
             self._admm = RobustADMM(self.settings, self.scale, pool=self._pool)
 
@@ -447,7 +309,7 @@ class RobustFleetController(FleetController):
 
     def _solve_coupled(self, t_s, members, edges, qps, events):
         """Problem 2 of a coupled subgraph by B&B (+ ADMM), then commit as the ch. 5 controller."""
-        from .fleet import SubgraphRecord
+        from waterborne.control.fleet.controller import SubgraphRecord
 
         self._last_tau = {}
         t0 = time.perf_counter()

@@ -49,7 +49,7 @@ window is the seed's along-track position x_pj ≤ L_o (``overshoot_window_m``).
 A binary choice only moves bounds: the "errors a/b" rows of a stage are equalities for the
 frame the switch selects and free (±∞) for the other; a face row is active or free. So the
 sparsity and values of A are the same for every binary choice of a step, and the structured
-search of :mod:`waterborne.control.ppf_ata` re-solves with new bounds only (no new
+search of :mod:`waterborne.control.vessel.ppf_ata` re-solves with new bounds only (no new
 factorisation).
 
 Units: z is in Froude model-scale units (the weights (4.31) are the thesis's model-scale

@@ -260,3 +260,8 @@ class LOSController:
             out.done[vid] = False
             out.log[vid] = {"segment": j, "cross_track_m": e, "heading_err_rad": psi_err, "u_ref_mps": u_d}
         return out
+
+
+def make_controller(scenario) -> LOSController:
+    """Factory of the registry (:mod:`waterborne.control.registry`): LOS with its default gains."""
+    return LOSController()

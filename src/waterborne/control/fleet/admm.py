@@ -29,7 +29,7 @@ safety net of issue 4: the vessels' own plans (which they apply) must meet the l
 constraints C·(r_p − r_q) ≥ D_s at every step, D_s without the planning margin.
 
 The vessels and the coordinator are separate objects that only exchange the messages of
-:mod:`waterborne.control.admm_types`; :func:`run_admm` is the bus that carries them and
+:mod:`waterborne.control.fleet.messages`; :func:`run_admm` is the bus that carries them and
 runs the vessels' Step 1 concurrently on a thread pool (OSQP releases the GIL).
 """
 
@@ -43,8 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .admm_types import ADMMSettings, ADMMTrace, CoordinatorBroadcast, LocalQP, LocalUpdate, SeedMessage
-from .fleet_qp import OSQP_SETTINGS, QPResult, WarmQP, _selection_layout, edge_directions, project_least_distance
+from waterborne.control.fleet.messages import ADMMSettings, ADMMTrace, CoordinatorBroadcast, LocalQP, LocalUpdate, SeedMessage
+from waterborne.control.fleet.warm_qp import OSQP_SETTINGS, QPResult, WarmQP, _selection_layout, edge_directions, project_least_distance
 
 #: The projection (5.11) is tiny (P = I): solve it tightly, so that the copies
 #: lie in the coupling set to the millimetre.
@@ -396,7 +396,7 @@ class Coordinator:
         """(5.11): the Euclidean projection of V (Np, n_s, 2) onto the coupling set.
 
         ``settings.projection == "exact"``: per prediction step the least-distance problem
-        of :func:`~waterborne.control.fleet_qp.project_least_distance` (exact active set);
+        of :func:`~waterborne.control.fleet.warm_qp.project_least_distance` (exact active set);
         a step whose rows it finds incompatible, or ``"osqp"``, uses one OSQP QP (P = I)
         over all steps at 1e-7. None when both fail.
         """

@@ -117,11 +117,11 @@ class ADMMSettings:
     #: exact penalty). 0: hard (5.18) as printed.
     fast_slack_weight: float = 30.0
     #: counter-clockwise turn of the linearisation direction of approaching pairs (radians),
-    #: see :func:`waterborne.control.fleet_qp.edge_directions`; 0 gives plain (3.19)
+    #: see :func:`waterborne.control.fleet.warm_qp.edge_directions`; 0 gives plain (3.19)
     pass_bias_rad: float = 0.7
     #: dual residual (5.14): "thesis" Σ‖Δr̂^{j+1} − Δr̂^j‖ as printed, or "scaled" ρ·Σ‖…‖ as in [12]
     dual_residual: str = "thesis"
-    #: λ⁰ from the previous step's final λ, shifted (see :mod:`waterborne.control.admm`)
+    #: λ⁰ from the previous step's final λ, shifted (see :mod:`waterborne.control.fleet.admm`)
     warm_start_dual: bool = True
     #: the coordinator's projection (5.11): "exact" (least-distance active set per prediction
     #: step) or "osqp" (one QP over the horizon at 1e-7)

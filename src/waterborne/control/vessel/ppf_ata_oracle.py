@@ -1,7 +1,7 @@
 """Exact MIQP oracle for one PPF-ATA step (SCIP via pyscipopt): a test and benchmark tool.
 
 It states (4.27)–(4.29) with every binary of the thesis as a SCIP variable and big-M
-rows, from the same :class:`~waterborne.control.ppf_ata_qp.QPLayout` values the
+rows, from the same :class:`~waterborne.control.vessel.ppf_ata_qp.QPLayout` values the
 controller's structured search uses:
 
 * switching (4.21)–(4.22): b_p(i) = 1 ⇔ x_pj(i) ≤ l_j, with b_p(i+1) ≤ b_p(i) (a switch is
@@ -10,7 +10,7 @@ controller's structured search uses:
   |t_j·Δr(i)| ≤ R_tr holds;
 * obstacles (4.29g)–(4.29k): per slot and stage four face binaries c_f with Σ_f c_f ≥ 1
   (the thesis's Σ b_obs ≤ 3 with b_obs = 1 − c) and A_f r ≥ b_f − M(1 − c_f);
-* the outside-excursion rows of :mod:`~waterborne.control.ppf_ata_qp` hold for the stages of
+* the outside-excursion rows of :mod:`~waterborne.control.vessel.ppf_ata_qp` hold for the stages of
   their frame (b_p = 1 for frame j, b_p = 0 for frame j+1) inside the window.
 
 Not used in the control loop (DESIGN.md: SCIP is an oracle, about 40 ms and more per QP).
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from waterborne.control.ppf_ata_qp import QPLayout, StepProblem
+from waterborne.control.vessel.ppf_ata_qp import QPLayout, StepProblem
 
 BIG_M = 100.0  # model-scale metres (7 km full scale): far above any error or position in a horizon
 

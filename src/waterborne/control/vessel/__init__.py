@@ -1,0 +1,1 @@
+"""waterborne.control.vessel"""
