@@ -12,10 +12,15 @@ class WaterborneError(Exception):
 
 
 class ScenarioError(WaterborneError):
-    """A scenario file that does not validate; ``problems`` lists every problem found."""
+    """A scenario file that does not validate; ``problems`` lists every problem found.
 
-    def __init__(self, path: str, problems: list[str]):
+    ``warnings`` holds what the file would also have been warned about (``validate``
+    prints both); they are not part of the message.
+    """
+
+    def __init__(self, path: str, problems: list[str], warnings: list[str] | None = None):
         self.path = str(path)
         self.problems = list(problems)
+        self.warnings = list(warnings or [])
         lines = "\n".join(f"  - {p}" for p in self.problems)
         super().__init__(f"{self.path}: {len(self.problems)} problem(s)\n{lines}")

@@ -15,7 +15,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from .loader import load_scenario, scenario_from_dict, validate_file, validate_main
+from .loader import check_file, load_scenario, scenario_from_dict, validate_file, validate_main
 from .model import (
     THESIS_WEIGHTS,
     FleetSettings,
@@ -63,6 +63,7 @@ __all__ = [
     "Task",
     "VesselSpec",
     "VesselType",
+    "check_file",
     "default_scenario_path",
     "load_scenario",
     "packaged_scenario",

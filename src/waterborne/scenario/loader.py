@@ -35,6 +35,14 @@ from .model import (
     VesselSpec,
     VesselType,
 )
+from .sizes import (
+    FLEET_MPC_MEASURED_VESSELS,
+    HEURISTIC_MEASURED_REQUESTS,
+    HEURISTIC_MEASURED_VESSELS,
+    MILP_BUILD_S_PER_NONZERO,
+    MILP_MAX_NONZEROS,
+    milp_size,
+)
 
 #: Hull parameter sets a scenario can name in ``vessel_type.params`` (all model scale).
 PARAM_SETS: dict[str, VesselParams] = {"cybership2": CYBERSHIP_II}
@@ -99,6 +107,12 @@ SCHEDULING_SOLVERS = ("milp", "heuristic")
 #: model scale (the basin's seconds, N and N·m), converted through the scenario's [scale]
 REPLAY_SCALES = ("full", "model")
 
+#: [scale] lambda and density_ratio are kept in this range, so that every Froude factor
+#: (up to lambda^5.5, a moment of inertia) is a finite, non-zero float
+SCALE_RANGE = (1e-3, 1e4)
+#: [scheduling] speed_levels: at most this many levels (one binary per level and arc)
+MAX_SPEED_LEVELS = 100
+
 _MISSING = object()
 
 
@@ -108,10 +122,16 @@ class _Reader:
     def __init__(self, path: Path | str):
         self.path = str(path)
         self.problems: list[str] = []
+        #: findings that do not stop a run (an arrival earlier than the speed limit allows,
+        #: sizes beyond what was measured): ``validate`` prints them as "warning: ..." lines
+        self.warnings: list[str] = []
 
     # -------------------------------------------------------------- reporting
     def problem(self, key: str, message: str) -> None:
         self.problems.append(f"{self.path}: {key}: {message}")
+
+    def warning(self, key: str, message: str) -> None:
+        self.warnings.append(f"{self.path}: {key}: {message}")
 
     def check_keys(self, table: dict, where: str, allowed: tuple[str, ...]) -> None:
         for k in table:
@@ -142,7 +162,10 @@ class _Reader:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             self.problem(kp, f"expected a number, got {_describe(v)}")
             return None
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:  # an integer beyond the float range
+            v = math.inf
         if not math.isfinite(v):
             self.problem(kp, f"expected a finite number, got {v}")
             return None
@@ -157,7 +180,9 @@ class _Reader:
             return None
         return v
 
-    def integer(self, tbl: dict, key: str, where: str, *, default: Any = None, minimum: int | None = None) -> int | None:
+    def integer(
+        self, tbl: dict, key: str, where: str, *, default: Any = None, minimum: int | None = None, maximum: int | None = None
+    ) -> int | None:
         kp = _join(where, key)
         v = tbl.get(key, _MISSING)
         if v is _MISSING:
@@ -167,6 +192,9 @@ class _Reader:
             return None
         if minimum is not None and v < minimum:
             self.problem(kp, f"expected an integer >= {minimum}, got {v}")
+            return None
+        if maximum is not None and v > maximum:
+            self.problem(kp, f"expected an integer <= {maximum}, got {_describe(v)}")
             return None
         return int(v)
 
@@ -230,7 +258,10 @@ class _Reader:
         if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
             self.problem(kp, f"expected an array of {n} numbers, got {_describe(v)}")
             return None
-        a = np.array(v, dtype=float)
+        try:
+            a = np.array(v, dtype=float)
+        except OverflowError:  # an integer beyond the float range
+            a = np.full(n, np.inf)
         if not np.all(np.isfinite(a)):
             self.problem(kp, f"expected finite numbers, got {v} (NaN or infinite coordinates)")
             return None
@@ -265,6 +296,16 @@ class _Reader:
 
 def _join(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
+
+
+def _tables(v: Any) -> bool:
+    """True for an array of tables (what [[name]] entries parse to)."""
+    return isinstance(v, list) and all(isinstance(x, dict) for x in v)
+
+
+def _is_ident(v: Any) -> bool:
+    """True for what ``_Reader.ident`` accepts: a non-empty string or an integer."""
+    return (isinstance(v, str) and bool(v.strip())) or (isinstance(v, int) and not isinstance(v, bool))
 
 
 def _fmt(v: float) -> str:
@@ -311,16 +352,27 @@ def scenario_from_dict(data: dict, source: str | Path = "<dict>") -> Scenario:
 
 def validate_file(path: str | Path) -> list[str]:
     """Every problem of the scenario file ``path`` (file, key path, what was expected); [] when it is valid."""
+    return check_file(path)[0]
+
+
+def check_file(path: str | Path) -> tuple[list[str], list[str]]:
+    """(problems, warnings) of the scenario file ``path``; a file with only warnings is valid."""
     try:
-        load_scenario(path)
+        scn = load_scenario(path)
     except ScenarioError as exc:
-        return list(exc.problems)
-    return []
+        return list(exc.problems), list(getattr(exc, "warnings", []))
+    return [], list(scn.warnings)
 
 
 def validate_main(path: str | Path) -> int:
-    """``waterborne validate FILE``: print "ok" or the problems, one per line; return 0 or 1."""
-    problems = validate_file(path)
+    """``waterborne validate FILE``: print "ok" or the problems, one per line; return 0 or 1.
+
+    Warnings (a file that loads but asks for something no hull can do, or a size beyond
+    those measured) come first as "warning: ..." lines and do not change the exit status.
+    """
+    problems, warnings = check_file(path)
+    for w in warnings:
+        print(f"warning: {w}")
     if not problems:
         print("ok")
         return 0
@@ -341,6 +393,10 @@ def _build(data: dict, path: Path) -> Scenario:
         elif SECTIONS[k] == "table" and not isinstance(v, dict):
             rd.problem(k, f"expected a table [{k}], got {_describe(v)}")
 
+    def given(name: str) -> bool:
+        """The section is in the file and is a table (a non-table one is reported above)."""
+        return isinstance(data.get(name), dict)
+
     def section(name: str) -> dict:
         v = data.get(name, {})
         if isinstance(v, dict):
@@ -353,15 +409,16 @@ def _build(data: dict, path: Path) -> Scenario:
     meta = section("meta")
     if "meta" not in data:
         rd.problem("meta", "missing section; expected [meta] with name, duration_s and a sampling time")
-    name = rd.string(meta, "name", "meta", required="meta" in data) or path.stem
+    name = rd.string(meta, "name", "meta", required=given("meta")) or path.stem
     description = rd.string(meta, "description", "meta", default="") or ""
     seed = rd.integer(meta, "seed", "meta", default=0, minimum=0)
     duration = rd.number(meta, "duration_s", "meta", positive=True)  # or duration_model_s, below
 
     # --- scale (needed for the model-scale sampling time)
     sc = section("scale")
-    lam = rd.number(sc, "lambda", "scale", default=70.0, positive=True)
-    rho = rd.number(sc, "density_ratio", "scale", default=1.0, positive=True)
+    # bounded so that the scale factors (up to lambda^5.5) stay finite numbers
+    lam = rd.number(sc, "lambda", "scale", default=70.0, minimum=SCALE_RANGE[0], maximum=SCALE_RANGE[1])
+    rho = rd.number(sc, "density_ratio", "scale", default=1.0, minimum=SCALE_RANGE[0], maximum=SCALE_RANGE[1])
     scale = FroudeScale(lam=lam or 70.0, density_ratio=rho or 1.0)
 
     ts_full = rd.number(meta, "sampling_time_s", "meta", positive=True)
@@ -373,19 +430,19 @@ def _build(data: dict, path: Path) -> Scenario:
         sampling_time = ts_full
     elif ts_model is not None:
         sampling_time = float(scale.to_full(ts_model, "time"))
-    elif "sampling_time_s" not in meta and "sampling_time_model_s" not in meta and "meta" in data:
+    elif "sampling_time_s" not in meta and "sampling_time_model_s" not in meta and given("meta"):
         rd.problem("meta.sampling_time_s", "missing; expected a positive sampling time (sampling_time_s at full scale or sampling_time_model_s)")
     dur_model = rd.number(meta, "duration_model_s", "meta", positive=True)
     if "duration_s" in meta and "duration_model_s" in meta:
         rd.problem("meta.duration_s", "give either duration_s (full scale) or duration_model_s, not both")
     elif dur_model is not None:
         duration = float(scale.to_full(dur_model, "time"))
-    elif "duration_s" not in meta and "duration_model_s" not in meta and "meta" in data:
+    elif "duration_s" not in meta and "duration_model_s" not in meta and given("meta"):
         rd.problem("meta.duration_s", "missing; expected a positive simulated time (duration_s at full scale or duration_model_s)")
 
     # --- origin
     origin = None
-    if "origin" in data:
+    if given("origin"):
         o = section("origin")
         lat = rd.number(o, "lat_deg", "origin", required=True, minimum=-90.0, maximum=90.0)
         lon = rd.number(o, "lon_deg", "origin", required=True, minimum=-180.0, maximum=180.0)
@@ -425,14 +482,24 @@ def _build(data: dict, path: Path) -> Scenario:
     )
 
     # --- vessel type
-    vessel_type = _vessel_type(rd, section("vessel_type"), "vessel_type" in data, scale)
+    vessel_type = (
+        _vessel_type(rd, section("vessel_type"), "vessel_type" in data, scale)
+        if given("vessel_type") or "vessel_type" not in data
+        else None
+    )
 
     # --- berths
     berths: dict[str, Berth] = {}
+    berth_where: dict[str, str] = {}
     declared: set[str] = set()  # ids written in the file, valid or not (no follow-up errors)
+    # a [[berths]] section that cannot be read, or an entry without a readable id: any
+    # unknown berth may be that one, so references to unknown berths are not reported
+    berths_opaque = "berths" in data and not _tables(data["berths"])
     for i, b in enumerate(rd.array_of_tables(data, "berths")):
         where = f"berths[{i}]"
         bid = rd.ident(b, "id", where, required=True)
+        if bid is None:
+            berths_opaque = True
         if bid is not None:
             if bid in declared:
                 rd.problem(f"berths[{i}].id", f"duplicate berth id '{bid}'; expected unique ids")
@@ -445,10 +512,11 @@ def _build(data: dict, path: Path) -> Scenario:
         if bid is None or pos is None:
             continue
         berths[bid] = Berth(bid, bname, pos, lat, lon)
+        berth_where[bid] = f"{where}.{'position' if 'position' in b else 'lat_deg'}"
 
     def berth_ref(tbl: dict, key: str, where: str, *, required: bool) -> str | None:
         ref = rd.ident(tbl, key, where, required=required)
-        if ref is not None and ref in declared and ref not in berths:
+        if ref is not None and ref not in berths and (ref in declared or berths_opaque):
             return None  # the berth itself is broken and already reported
         if ref is not None and ref not in berths and "berths" in data:
             near = difflib.get_close_matches(ref, sorted(declared), n=1, cutoff=0.5)
@@ -463,6 +531,8 @@ def _build(data: dict, path: Path) -> Scenario:
     # --- junctions (named points of the fairway network)
     junctions: dict[str, np.ndarray] = {}
     jt = data.get("junctions", {})
+    junctions_declared = set(jt) if isinstance(jt, dict) else set()
+    junctions_opaque = not isinstance(jt, dict)  # reported as "expected a table [junctions]"
     if isinstance(jt, dict):
         for jname, jv in jt.items():
             kp = f"junctions.{jname}"
@@ -479,6 +549,7 @@ def _build(data: dict, path: Path) -> Scenario:
 
     # --- lanes
     lanes: dict[tuple[str, str], Route] = {}
+    via_points: list[tuple[str, np.ndarray]] = []  # [x, y] points of lanes, for the obstacle check
     for i, ln in enumerate(rd.array_of_tables(data, "lanes")):
         where = f"lanes[{i}]"
         rd.check_keys(ln, where, KEYS["lanes"])
@@ -495,7 +566,9 @@ def _build(data: dict, path: Path) -> Scenario:
         for j, v in enumerate(via):
             kp = f"{where}.via[{j}]"
             if isinstance(v, str):
-                if v not in junctions:
+                if v not in junctions and (v in junctions_declared or junctions_opaque):
+                    ok = False  # the junction itself is broken and already reported
+                elif v not in junctions:
                     near = difflib.get_close_matches(v, list(junctions), n=1, cutoff=0.5)
                     hint = f" (did you mean '{near[0]}'?)" if near else ""
                     rd.problem(kp, f"unknown junction '{v}'{hint}; expected a name under [junctions]")
@@ -510,6 +583,7 @@ def _build(data: dict, path: Path) -> Scenario:
                 else:
                     pts.append(p)
                     names.append(f"via {j}")
+                    via_points.append((kp, p))
         if a is None or b is None or not ok:
             continue
         if a == b:
@@ -527,15 +601,21 @@ def _build(data: dict, path: Path) -> Scenario:
     task_tables = rd.array_of_tables(data, "tasks")
     vessel_tables = rd.array_of_tables(data, "vessels")
     vessel_ids = [v.get("id") for v in vessel_tables]
-    vessel_ids_s = {str(v) for v in vessel_ids if isinstance(v, (str, int)) and not isinstance(v, bool)}
+    vessel_ids_s = {str(v) for v in vessel_ids if _is_ident(v)}
+    # a [[vessels]] section that cannot be read or an entry without a readable id: a task
+    # naming an unknown vessel may mean that one (no follow-up problem)
+    vessels_opaque = ("vessels" in data and not _tables(data["vessels"])) or not all(_is_ident(v) for v in vessel_ids)
 
     tasks: list[Task] = []
+    task_keys: list[tuple[str, str]] = []  # (entry, waypoints key) per built task
     first_task: dict[str, Task] = {}
     for i, t in enumerate(task_tables):
         where = f"tasks[{i}]"
         rd.check_keys(t, where, KEYS["tasks"])
         vid = rd.ident(t, "vessel", where, required=True)
-        if vid is not None and vid not in vessel_ids_s:
+        if vid is not None and vid not in vessel_ids_s and vessels_opaque:
+            vid = None
+        elif vid is not None and vid not in vessel_ids_s:
             near = difflib.get_close_matches(vid, sorted(vessel_ids_s), n=1, cutoff=0.5)
             hint = f" (did you mean '{near[0]}'?)" if near else ""
             rd.problem(f"{where}.vessel", f"unknown vessel '{vid}'{hint}; expected an id from [[vessels]]")
@@ -559,7 +639,7 @@ def _build(data: dict, path: Path) -> Scenario:
             wn = t["waypoint_names"]
             if not isinstance(wn, list) or not all(isinstance(s, str) for s in wn):
                 rd.problem(f"{where}.waypoint_names", f"expected an array of strings, got {_describe(wn)}")
-            elif wp is not None and len(wn) != len(wp):
+            elif wp is not None and len(wp) >= 2 and len(wn) != len(wp):
                 rd.problem(f"{where}.waypoint_names", f"{len(wn)} names for {len(wp)} waypoints; expected one name per waypoint")
             else:
                 names = tuple(wn)
@@ -576,9 +656,11 @@ def _build(data: dict, path: Path) -> Scenario:
             continue
         task = Task(vid, route, dep, arr, tol, None if fh is None else math.radians(fh))
         tasks.append(task)
+        task_keys.append((where, kp_route))
         first_task.setdefault(vid, task)
 
     vessels: list[VesselSpec] = []
+    vessel_starts: list[tuple[str, np.ndarray]] = []  # explicit start positions, for the obstacle check
     seen: set[str] = set()
     for i, v in enumerate(vessel_tables):
         where = f"vessels[{i}]"
@@ -598,7 +680,7 @@ def _build(data: dict, path: Path) -> Scenario:
                 pos = berths[sb].position.copy()
             elif task is not None:
                 pos = task.route.start.copy()
-            elif "start_berth" not in v:
+            elif "start_berth" not in v and vid is not None:
                 rd.problem(f"{where}.position", "missing coordinates; expected position = [x, y], position_latlon, start_berth or a task whose first waypoint is the start")
                 pos = None
             else:
@@ -616,9 +698,12 @@ def _build(data: dict, path: Path) -> Scenario:
         x0 = np.array([pos[0], pos[1], heading_rad, u, vv, math.radians(r)], dtype=float)
         x0.setflags(write=False)
         vessels.append(VesselSpec(vid, x0, sb))
+        if "position" in v or "position_latlon" in v:  # a default start is checked where it comes from
+            vessel_starts.append((_join(where, "position" if "position" in v else "position_latlon"), x0[:2]))
 
     # --- obstacles
     obstacles: list[RectObstacle] = []
+    obstacle_index: list[int] = []  # file index of each built obstacle
     for i, o in enumerate(rd.array_of_tables(data, "obstacles")):
         where = f"obstacles[{i}]"
         rd.check_keys(o, where, KEYS["obstacles"])
@@ -633,14 +718,15 @@ def _build(data: dict, path: Path) -> Scenario:
         if c is None or L is None or W is None or h is None:
             continue
         obstacles.append(RectObstacle(c, L, W, math.radians(h), oname or ""))
+        obstacle_index.append(i)
 
     # --- requests
     requests: list[Request] = []
     vt_raw = data.get("vessel_type") if isinstance(data.get("vessel_type"), dict) else {}
     cap_raw = vt_raw.get("capacity_teu")
-    cap = float(cap_raw) if isinstance(cap_raw, (int, float)) and not isinstance(cap_raw, bool) else None
+    cap = _finite_or_none(cap_raw)
     sched_t = data.get("scheduling") if isinstance(data.get("scheduling"), dict) else {}
-    cap_s = sched_t.get("capacity_teu") if isinstance(sched_t.get("capacity_teu"), (int, float)) and not isinstance(sched_t.get("capacity_teu"), bool) else None
+    cap_s = _finite_or_none(sched_t.get("capacity_teu"))
     capacity = float(cap_s) if cap_s is not None else cap
     rids: set[str] = set()
     req_tables = rd.array_of_tables(data, "requests")
@@ -674,14 +760,20 @@ def _build(data: dict, path: Path) -> Scenario:
         if None in (rid, a, b, vol, rel, due):
             continue
         requests.append(Request(rid, a, b, vol, rel, due))  # type: ignore[arg-type]
-    if requests and "capacity_teu" not in vt_raw and not (capacity and capacity > 0):
+    if requests and "capacity_teu" not in vt_raw and not (capacity and capacity > 0) and not given("scheduling"):
         rd.problem("vessel_type.capacity_teu", "requests need a vessel capacity; expected capacity_teu > 0")
+    # a capacity given but unreadable is reported where it is written, not again as missing
+    cap_broken = (
+        not given("vessel_type")  # missing or not a table: reported as such
+        or "capacity_teu" in vt_raw and (cap is None or cap < 0)
+        or "capacity_teu" in sched_t and cap_s is None
+    )
 
     # --- scheduling
     scheduling = None
-    if "scheduling" in data:
-        scheduling = _scheduling(rd, section("scheduling"), capacity, duration)
-    elif requests:
+    if given("scheduling"):
+        scheduling = _scheduling(rd, section("scheduling"), capacity, duration, cap_broken)
+    elif requests and "scheduling" not in data:
         rd.problem("scheduling", "requests given but no [scheduling] section; expected speeds, service time, berth interval")
 
     # --- fleet
@@ -707,7 +799,7 @@ def _build(data: dict, path: Path) -> Scenario:
     # --- replay
     replay = None
     replay_scale = "full"
-    if "replay" in data:
+    if given("replay"):
         rp = section("replay")
         csv = rd.string(rp, "csv", "replay", required=True)
         rs = rd.string(rp, "scale", "replay", default="full")
@@ -721,8 +813,21 @@ def _build(data: dict, path: Path) -> Scenario:
             if not replay.is_file():
                 rd.problem("replay.csv", f"file '{replay}' not found; expected a CSV with columns t_s, tau_u_N, tau_v_N, tau_r_Nm (paths are relative to the scenario file)")
 
+    # --- what can be checked across sections: obstacles over starts, berths and waypoints
+    # (errors), arrivals earlier than the speed limit allows and sizes (warnings or errors)
+    points: list[tuple[str, str, np.ndarray]] = [("berth", berth_where[b], berths[b].position) for b in berths]
+    points += [("junction", f"junctions.{n}", p) for n, p in junctions.items()]
+    points += [("via point", kp, p) for kp, p in via_points]
+    points += [("start position", kp, p) for kp, p in vessel_starts]
+    for (where, kp), task in zip(task_keys, tasks):
+        points += [("waypoint", f"{kp}[{j}]", p) for j, p in enumerate(task.route.waypoints)]
+    _check_obstacles(rd, obstacles, obstacle_index, points)
+    _check_arrivals(rd, vessel_type, tasks, task_keys)
+    _check_request_windows(rd, scheduling, requests, vessels, berths, lanes)
+    _check_sizes(rd, scheduling, requests, vessels)
+
     if rd.problems:
-        raise ScenarioError(str(path), rd.problems)
+        raise ScenarioError(str(path), rd.problems, rd.warnings)
     return Scenario(
         name=name,
         source=path,
@@ -745,11 +850,176 @@ def _build(data: dict, path: Path) -> Scenario:
         controller=controller,
         replay_csv=replay,
         replay_scale=replay_scale,
+        warnings=tuple(rd.warnings),
     )
 
 
 def _or(v, d):
     return d if v is None else v
+
+
+def _finite_or_none(v: Any) -> float | None:
+    """A raw TOML value as a finite float, or None (not a number, NaN, infinite, too large)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        f = float(v)
+    except OverflowError:
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _check_obstacles(rd: _Reader, obstacles, obstacle_index, points) -> None:
+    """Berths, junctions, lane and task waypoints and start positions must lie outside every obstacle.
+
+    An obstacle is the area the vessel's centre must avoid, hull included (ch. 4.5), so a
+    point strictly inside one can never be reached (start inside: no feasible first step).
+    """
+    if not obstacles:
+        return
+    for what, kp, p in points:
+        for j, ob in zip(obstacle_index, obstacles):
+            if ob.contains(p):
+                c = ob.center
+                rd.problem(kp, (
+                    f"{what} ({p[0]:.1f}, {p[1]:.1f}) m lies inside obstacle '{ob.name}' (obstacles[{j}], "
+                    f"{ob.length_m:g} m x {ob.width_m:g} m about ({c[0]:.1f}, {c[1]:.1f})); expected a point "
+                    f"outside every obstacle (the obstacle area already includes the hull, ch. 4.5)"
+                ))
+                break
+
+
+def _check_arrivals(rd: _Reader, vessel_type: VesselType | None, tasks, task_keys) -> None:
+    """Warn where a task's preferred arrival is earlier than the surge limit allows.
+
+    The earliest arrival is departure + route length / nu_max[0]: the vessel cannot sail
+    its route faster than its surge limit (the current and sway are neglected, as in the
+    thesis's arrival-time selection, ch. 4.4). Such a task is infeasible in time
+    (ch4_exp2 is, on purpose): the run goes on, the vessel arrives late.
+    """
+    if vessel_type is None or not tasks:
+        return
+    u_max = float(vessel_type.limits.nu_max[0])
+    for (where, _), t in zip(task_keys, tasks):
+        if t.preferred_arrival_s is None:
+            continue
+        earliest = t.departure_s + t.route.length / u_max
+        if t.preferred_arrival_s < earliest - 1e-6:
+            late = earliest - t.preferred_arrival_s
+            tol = "" if t.delay_tolerance_s is None else f", delay tolerance {_fmt(t.delay_tolerance_s)} s"
+            rd.warning(f"{where}.preferred_arrival_s", (
+                f"preferred arrival {_fmt(t.preferred_arrival_s)} s is earlier than the speed limit allows: "
+                f"the route is {t.route.length:.1f} m, at nu_max[0] = {u_max:.4g} m/s from departure "
+                f"{_fmt(t.departure_s)} s it takes until {earliest:.1f} s at the earliest; the vessel will "
+                f"be at least {late:.1f} s late{tol}"
+            ))
+
+
+#: The request-window check computes shortest paths over at most this many berths.
+_MAX_BERTHS_FOR_WINDOW_CHECK = 300
+
+
+def _check_request_windows(rd: _Reader, scheduling, requests, vessels, berths, lanes) -> None:
+    """Warn where a request cannot be delivered by its due time even at the fastest speed level.
+
+    Earliest delivery end = max(release, nearest vessel start / u_fast) + s + sp(o, d) / u_fast + s
+    (7.9)-(7.10): sailing the shortest path over the lanes (straight lines between berths
+    without a lane) at the fastest level u_fast, vessels leaving their start berths at 0 s.
+    A lower bound (lane time losses neglected); beyond due + max_delay_s no schedule exists
+    and the scheduler refuses the instance.
+    """
+    if scheduling is None or not requests:
+        return
+    starts = sorted({v.start_berth for v in vessels if v.start_berth in berths})
+    ids = sorted({b for q in requests for b in (q.origin, q.destination)} | set(starts))
+    if not starts or len(ids) > _MAX_BERTHS_FOR_WINDOW_CHECK or any(b not in berths for b in ids):
+        return
+    k = {b: i for i, b in enumerate(ids)}
+    d = np.zeros((len(ids), len(ids)))
+    for a in ids:
+        for b in ids:
+            if a == b:
+                continue
+            if (a, b) in lanes:
+                d[k[a], k[b]] = lanes[(a, b)].length
+            elif (b, a) in lanes:
+                d[k[a], k[b]] = lanes[(b, a)].length
+            else:
+                d[k[a], k[b]] = float(np.hypot(*(berths[a].position - berths[b].position)))
+    for m in range(len(ids)):  # Floyd-Warshall
+        d = np.minimum(d, d[:, [m]] + d[[m], :])
+    u = float(max(scheduling.speed_levels_mps))
+    s = float(scheduling.service_time_s)
+    for i, q in enumerate(requests):
+        o, e = k[q.origin], k[q.destination]
+        reach = min(d[k[b], o] for b in starts)
+        pickup = max(q.release_s, reach / u)
+        end = pickup + s + d[o, e] / u + s
+        if end > q.due_s + 1e-6:
+            beyond = end > q.due_s + scheduling.max_delay_s + 1e-6
+            tail = (
+                f"; that is beyond due + max_delay_s = {_fmt(q.due_s + scheduling.max_delay_s)} s, so no "
+                f"schedule can serve it (the scheduler refuses it)"
+                if beyond
+                else f"; the request will be at least {end - q.due_s:.1f} s late"
+            )
+            rd.warning(f"requests[{i}] (id '{q.id}').due_s", (
+                f"due time {_fmt(q.due_s)} s is earlier than the delivery can end, {end:.1f} s at the earliest: "
+                f"pickup at berth '{q.origin}' from {pickup:.1f} s (release {_fmt(q.release_s)} s, nearest "
+                f"vessel start {reach:.0f} m away), {_fmt(s)} s service, {d[o, e]:.0f} m to berth "
+                f"'{q.destination}' at the fastest speed level {u:.4g} m/s, {_fmt(s)} s service{tail}"
+            ))
+
+
+def _check_sizes(rd: _Reader, scheduling, requests, vessels) -> None:
+    """Sizes beyond what the chosen method handles (waterborne.scenario.sizes, measured).
+
+    The MILP (solver = "milp", the default) is refused beyond MILP_MAX_NONZEROS estimated
+    nonzeros, or when its estimated build time exceeds half of time_limit_s; the heuristic
+    and the fleet MPC only warn beyond the sizes measured.
+    """
+    K = len(vessels)
+    if K > FLEET_MPC_MEASURED_VESSELS:
+        rd.warning("vessels", (
+            f"{K} vessels; the fleet MPC controllers (central, dppf-ata-admm, dppf-ata-fast, the leg "
+            f"follower of waterborne run) are measured up to {FLEET_MPC_MEASURED_VESSELS} vessels "
+            f"(bench/bench_scale.py: at 32 one step takes ~1.7 s median); with more a run may be far "
+            f"slower than real time (los and replay have no such limit)"
+        ))
+    if scheduling is None or not requests:
+        return
+    n = len(requests)
+    if scheduling.solver == "heuristic":
+        if n > HEURISTIC_MEASURED_REQUESTS or K > HEURISTIC_MEASURED_VESSELS:
+            rd.warning("scheduling.solver", (
+                f"{K} vessels x {n} requests; the heuristic is measured up to {HEURISTIC_MEASURED_REQUESTS} "
+                f"requests (30 vessels) and {HEURISTIC_MEASURED_VESSELS:,} vessels (7 requests): its time "
+                f"limit holds, but it may find a poor schedule or none"
+            ))
+        return
+    ids: dict[str, int] = {}
+    sb = [ids.setdefault(v.start_berth, len(ids)) for v in vessels if v.start_berth is not None]
+    rb = [ids.setdefault(b, len(ids)) for b in [q.origin for q in requests] + [q.destination for q in requests]]
+    est = milp_size(K, n, len(scheduling.speed_levels_mps), sb, rb)
+    nnz = est["nonzeros"]
+    what = (
+        f"the scheduling MILP (solver = 'milp', the default) for {K} vessels x {n} requests would have "
+        f"about {nnz:,} nonzeros ({est['rows']:,} rows)"
+    )
+    fix = (
+        "; expected solver = \"heuristic\" (measured up to 10,003 vessels x 7 requests and 30 x 300), "
+        "fewer vessels or fewer requests (docs/scenario_format.md, supported sizes)"
+    )
+    if nnz > MILP_MAX_NONZEROS:
+        rd.problem("scheduling.solver", (
+            f"{what}, more than the {MILP_MAX_NONZEROS:,} it is supported for (e.g. the Table 7.1 "
+            f"requests with up to 230 vessels at one start berth, or 6 vessels x 24 requests){fix}"
+        ))
+    elif scheduling.time_limit_s is not None and nnz * MILP_BUILD_S_PER_NONZERO > 0.5 * scheduling.time_limit_s:
+        rd.problem("scheduling.time_limit_s", (
+            f"{what}: building it takes about {nnz * MILP_BUILD_S_PER_NONZERO:.1f} s, more than half of "
+            f"time_limit_s = {_fmt(scheduling.time_limit_s)} s; expected a longer time limit{fix}"
+        ))
 
 
 def _route(rd: _Reader, wp: np.ndarray | None, kp: str, names) -> Route | None:
@@ -810,7 +1080,10 @@ def _vessel_type(rd: _Reader, vt: dict, present: bool, scale: FroudeScale) -> Ve
             hint = f" (did you mean '{near[0]}'?)" if near else ""
             rd.problem(f"{where}.params", f"unknown parameter set '{pname}'{hint}; expected one of {', '.join(PARAM_SETS)}")
         else:
-            base = PARAM_SETS[pname].to_full_scale(scale)
+            try:
+                base = PARAM_SETS[pname].to_full_scale(scale)
+            except (ValueError, OverflowError, ZeroDivisionError) as exc:
+                rd.problem("scale", f"the parameter set '{pname}' cannot be scaled ({exc}); expected a physical lambda and density_ratio")
     ov = rd.table(vt, "overrides", where)
     if ov and base is not None:
         names = tuple(f.name for f in fields(VesselParams))
@@ -849,10 +1122,17 @@ def _vessel_type(rd: _Reader, vt: dict, present: bool, scale: FroudeScale) -> Ve
                 if has_model:
                     nu_f = np.array([scale.factor("speed"), scale.factor("speed"), scale.factor("yaw_rate")])
                     tau_f = np.array([scale.factor("force"), scale.factor("force"), scale.factor("moment")])
-                    vecs = {k: v * (nu_f if k.startswith("nu") else tau_f) for k, v in vecs.items()}
+                    with np.errstate(over="ignore"):  # an overflow is reported just below
+                        vecs = {k: v * (nu_f if k.startswith("nu") else tau_f) for k, v in vecs.items()}
                 bad = False
+                for k, v in vecs.items():
+                    if not np.all(np.isfinite(v)):
+                        rd.problem(f"{kp}.{k}", f"{[float(x) for x in v]} at full scale; expected finite numbers (the model-scale values overflow)")
+                        bad = True
                 for lo, hi in (("nu_min", "nu_max"), ("tau_min", "tau_max")):
                     for c in range(3):
+                        if c == 0 and vecs[hi][0] <= 0:
+                            continue  # reported below as a non-positive surge limit
                         if vecs[lo][c] > vecs[hi][c]:
                             rd.problem(f"{kp}.{lo}", f"component {c} ({_fmt(vecs[lo][c])}) is above {hi} ({_fmt(vecs[hi][c])}); expected {lo} <= {hi}")
                             bad = True
@@ -869,7 +1149,10 @@ def _vessel_type(rd: _Reader, vt: dict, present: bool, scale: FroudeScale) -> Ve
     return VesselType(params=base, limits=limits, length_m=float(base.length), capacity_teu=cap, container_mass_kg=mc)
 
 
-def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float | None) -> SchedulingSettings | None:
+def _scheduling(
+    rd: _Reader, st: dict, capacity: float | None, duration: float | None, capacity_broken: bool = False
+) -> SchedulingSettings | None:
+    """[scheduling]; ``capacity_broken``: a capacity_teu is written but unreadable (already reported)."""
     where = "scheduling"
     umin = rd.number(st, "speed_min_mps", where, positive=True)
     umax = rd.number(st, "speed_max_mps", where, positive=True)
@@ -887,12 +1170,14 @@ def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float |
             if umin is not None and levels[0] < umin - 1e-9 or umax is not None and levels[-1] > umax + 1e-9:
                 rd.problem(f"{where}.speed_levels_mps", f"speeds {list(levels)} leave [speed_min_mps, speed_max_mps]; expected them inside")
     else:
-        n_u = rd.integer(st, "speed_levels", where, minimum=1)
+        n_u = rd.integer(st, "speed_levels", where, minimum=1, maximum=MAX_SPEED_LEVELS)
         if n_u is None and "speed_levels" not in st:
             rd.problem(f"{where}.speed_levels", "missing; expected speed_levels = n_u (with speed_min_mps, speed_max_mps) or speed_levels_mps = [...]")
         elif n_u is not None:
-            if umin is None or umax is None:
+            if "speed_min_mps" not in st or "speed_max_mps" not in st:
                 rd.problem(f"{where}.speed_min_mps", "speed_levels needs speed_min_mps and speed_max_mps; expected both")
+            elif umin is None or umax is None:
+                pass  # reported where it is written
             elif umax <= umin:
                 rd.problem(f"{where}.speed_max_mps", f"{_fmt(umax)} m/s is not above speed_min_mps {_fmt(umin)} m/s; expected speed_max_mps > speed_min_mps")
             else:
@@ -901,7 +1186,7 @@ def _scheduling(rd: _Reader, st: dict, capacity: float | None, duration: float |
                 levels = tuple(float(x) for x in 0.5 * (edges[:-1] + edges[1:]))
     cap = rd.number(st, "capacity_teu", where, positive=True)
     cap = cap if cap is not None else capacity
-    if cap is None or cap <= 0:
+    if (cap is None or cap <= 0) and not capacity_broken:
         rd.problem(f"{where}.capacity_teu", "no vessel capacity; expected capacity_teu > 0 here or in [vessel_type]")
     service = rd.number(st, "service_time_s", where, required=True, minimum=0.0)
     interval = rd.number(st, "berth_interval_s", where, default=0.0, minimum=0.0)

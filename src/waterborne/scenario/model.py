@@ -139,6 +139,10 @@ class Scenario:
     controller: dict[str, dict[str, Any]] = field(default_factory=dict)
     replay_csv: Path | None = None
     replay_scale: str = "full"  # [replay] scale: the force table at "full" or "model" scale
+    #: what the loader warns about without refusing the file (an arrival earlier than the
+    #: speed limit allows, a request that must be late, sizes beyond those measured), each
+    #: "FILE: KEY: message"; ``waterborne validate`` prints them as "warning: ..." lines
+    warnings: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ derived facts
     @property

@@ -61,7 +61,9 @@ class MilpModel:
 
     def col(self, name: str) -> int:
         """Column index of a named variable."""
-        idx = self.meta.setdefault("_col_index", {n: k for k, n in enumerate(self.col_names)})
+        idx = self.meta.get("_col_index")
+        if idx is None:  # built once: setdefault(...) would rebuild the dict on every call
+            idx = self.meta["_col_index"] = {n: k for k, n in enumerate(self.col_names)}
         return idx[name]
 
     def objective(self, x: np.ndarray) -> float:

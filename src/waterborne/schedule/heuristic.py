@@ -869,7 +869,11 @@ def solve_heuristic(
         key = state.key()
         if key in evaluated:
             return
-        left = max(1.0, deadline - time.perf_counter())
+        left = deadline - time.perf_counter()
+        if best_exact[0] is not None and left < 0.05:
+            return  # a schedule exists: the time limit holds
+        # the first exact timing gets at least 1 s even past the limit (else there is no schedule)
+        left = max(left, 0.05 if best_exact[0] is not None else 1.0)
         te = time.perf_counter()
         res, why = _exact_schedule(inst, state.routes, speeds, left)
         cost = INF if res is None else schedule_cost(inst, res.schedule)["total"]

@@ -49,6 +49,7 @@ import time
 import numpy as np
 
 from waterborne.errors import WaterborneError
+from waterborne.scenario.sizes import MILP_BUILD_S_PER_NONZERO, MILP_MAX_NONZEROS, milp_size
 from waterborne.schedule.backends import MilpBackend, MilpModel, ModelBuilder, get_backend
 from waterborne.schedule.bounds import node_bounds, shortest_paths
 from waterborne.schedule.instance import DELIVERY, PICKUP, ITTInstance
@@ -82,6 +83,53 @@ def _arc_allowed_by_load(inst: ITTInstance, i: int, j: int) -> bool:
     if ki == DELIVERY and kj == DELIVERY and q[ri] + q[rj] > Q:
         return False
     return True
+
+
+def estimate_milp_size(inst: ITTInstance, formulation: str = "strong") -> dict[str, int]:
+    """Upper bounds on the columns, rows and nonzeros of :func:`build_milp`, from the sizes only.
+
+    O(K + n + berths), so it can guard a build that would take minutes and gigabytes
+    (:func:`waterborne.scenario.sizes.milp_size`, which the scenario loader uses too).
+    Arc elimination by the windows is ignored: loose by up to a few times on tight windows,
+    tight where the berth pairs dominate (many vessels at one start berth: ~K^2 / 2 pairs).
+    """
+    return milp_size(
+        inst.n_vessels,
+        inst.n_requests,
+        len(inst.speed_levels_mps),
+        np.asarray(inst.start_berth, int),
+        np.concatenate([np.asarray(inst.origin, int), np.asarray(inst.destination, int)]),
+        formulation,
+    )
+
+
+def check_milp_size(inst: ITTInstance, time_limit_s: float | None = None, formulation: str = "strong") -> dict[str, int]:
+    """Refuse (``WaterborneError``) an instance whose MILP would be too large to build in time.
+
+    Deterministic: from :func:`estimate_milp_size`, before anything is built. Refused when
+    the estimate exceeds :data:`MILP_MAX_NONZEROS`, or when its build time at
+    :data:`MILP_BUILD_S_PER_NONZERO` would use more than half of ``time_limit_s``.
+    Returns the estimate.
+    """
+    est = estimate_milp_size(inst, formulation)
+    nnz = est["nonzeros"]
+    what = (
+        f"ITT instance {inst.name!r}: the scheduling MILP for {inst.n_vessels} vessels x "
+        f"{inst.n_requests} requests would have about {nnz:,} nonzeros ({est['rows']:,} rows, "
+        f"{est['columns']:,} columns)"
+    )
+    fix = (
+        "; use [scheduling] solver = \"heuristic\" (or --solver heuristic), fewer vessels "
+        "or fewer requests (docs/scenario_format.md, supported sizes)"
+    )
+    if nnz > MILP_MAX_NONZEROS:
+        raise WaterborneError(f"{what}, more than the supported {MILP_MAX_NONZEROS:,} (memory and build time){fix}")
+    if time_limit_s is not None and nnz * MILP_BUILD_S_PER_NONZERO > 0.5 * time_limit_s:
+        raise WaterborneError(
+            f"{what}: building it takes about {nnz * MILP_BUILD_S_PER_NONZERO:.1f} s, more than half of "
+            f"time_limit_s = {time_limit_s:g} s{fix}"
+        )
+    return est
 
 
 def build_milp(inst: ITTInstance, formulation: str = "strong") -> MilpModel:
@@ -613,25 +661,56 @@ def encode(inst: ITTInstance, model: MilpModel, schedule: Schedule) -> np.ndarra
 
 
 # --------------------------------------------------------------------------- solve
-def rest_lower_bound(inst: ITTInstance, backend: str | MilpBackend = "highs") -> float | None:
-    """A lower bound on (7.1) without the wait and delay terms: LP relaxation with c5 = c6 = 0."""
+def rest_lower_bound(
+    inst: ITTInstance, backend: str | MilpBackend = "highs", time_limit_s: float | None = None
+) -> float | None:
+    """A lower bound on (7.1) without the wait and delay terms: LP relaxation with c5 = c6 = 0.
+
+    None when the LP is not solved to optimality (also when ``time_limit_s`` runs out).
+    """
     from dataclasses import replace
 
     model = build_milp(inst.with_settings(weights=replace(inst.weights, c5=0.0, c6=0.0)), "strong")
     model.integrality = np.zeros_like(model.integrality)
-    sol = get_backend(backend).solve(model)
+    sol = get_backend(backend).solve(model, time_limit_s)
     return sol.objective if sol.status == "optimal" else None
 
 
-def _solve_once(inst, time_limit_s, mip_gap, backend, formulation, warm_start):
+#: Shortest time limit handed to the solver (s): a solve whose deadline is (nearly) spent
+#: still gets this long to report the warm start or the status; it is the most a solve
+#: call can overrun :func:`solve_milp`'s ``time_limit_s`` by.
+MIN_SOLVE_S = 0.05
+
+
+def _left(deadline: float | None) -> float | None:
+    """Seconds left until ``deadline`` (perf_counter), at least MIN_SOLVE_S; None without one."""
+    return None if deadline is None else max(deadline - time.perf_counter(), MIN_SOLVE_S)
+
+
+def _solve_once(inst, deadline, mip_gap, backend, formulation, warm_start):
+    """Build, encode the warm start and solve; the solver gets what is left until ``deadline``."""
     t0 = time.perf_counter()
     model = build_milp(inst, formulation)
     be = get_backend(backend)
     x0 = None
     if warm_start is not None and formulation == "strong":
         x0 = encode(inst, model, warm_start)
-    sol = be.solve(model, time_limit_s, 1e-6 if mip_gap is None else mip_gap, x0)
+    sol = be.solve(model, _left(deadline), 1e-6 if mip_gap is None else mip_gap, x0)
     return model, sol, time.perf_counter() - t0
+
+
+def _out_of_time(deadline: float | None) -> bool:
+    """True once ``deadline`` (perf_counter) is (nearly) reached."""
+    return deadline is not None and time.perf_counter() >= deadline - MIN_SOLVE_S
+
+
+def _no_time_for(inst: ITTInstance, deadline: float | None, formulation: str) -> bool:
+    """True when what is left until ``deadline`` would not cover building ``inst``'s model
+    (its estimated build time, :data:`MILP_BUILD_S_PER_NONZERO`) and a short solve."""
+    if deadline is None:
+        return False
+    build = estimate_milp_size(inst, formulation)["nonzeros"] * MILP_BUILD_S_PER_NONZERO
+    return time.perf_counter() + build + MIN_SOLVE_S >= deadline
 
 
 #: Wait/delay caps (s) of the stage-A solves of :func:`solve_milp`'s bound tightening, tried in
@@ -670,10 +749,13 @@ def solve_milp(
     """
     from waterborne.schedule.diagnose import diagnose_instance
 
+    t_start = time.perf_counter()
+    deadline = None if time_limit_s is None else t_start + float(time_limit_s)
+    # deterministic size guard before anything is built: the time limit covers the build
+    check_milp_size(inst, time_limit_s, formulation)
     problems = diagnose_instance(inst)
     if problems:
         raise WaterborneError(f"ITT instance {inst.name!r} cannot be scheduled: " + "; ".join(problems))
-    t_start = time.perf_counter()
     notes = []
     target = inst
     warm = warm_start
@@ -686,14 +768,22 @@ def solve_milp(
             stage_a = inst.with_settings(max_wait_s=wcap0, max_delay_s=dcap0)
             if diagnose_instance(stage_a):
                 continue
-            left = None if time_limit_s is None else max(time_limit_s - (time.perf_counter() - t_start), 1.0)
-            model_a, sol_a, ta = _solve_once(stage_a, left, mip_gap, backend, formulation, None)
+            if sol_a is not None and _out_of_time(deadline):
+                break
+            model_a, sol_a, ta = _solve_once(stage_a, deadline, mip_gap, backend, formulation, None)
             what = "no wait, no delay" if cap == 0 else f"wait, delay <= {cap:g} s"
             notes.append(f"stage A ({what}): {sol_a.status} in {ta:.2f} s")
-            if sol_a.status != "infeasible":
+            if sol_a.status != "infeasible" or _out_of_time(deadline):
                 break
-        if sol_a is not None:
-            lb = rest_lower_bound(inst, backend) if sol_a.status == "optimal" else None
+        if sol_a is not None and sol_a.x is not None and _no_time_for(inst, deadline, formulation):
+            # the time limit is (nearly) spent: (A)'s schedule is feasible for the original problem
+            notes.append("time limit reached after stage A: its schedule is returned")
+            target = None
+            final = (model_a, sol_a, stage_a)
+            if sol_a.status == "optimal":
+                sol_a.status, sol_a.mip_gap = "feasible", None
+        elif sol_a is not None:
+            lb = rest_lower_bound(inst, backend, _left(deadline)) if sol_a.status == "optimal" else None
             if sol_a.status == "optimal" and lb is not None:
                 ub = float(sol_a.objective)
                 w = inst.weights
@@ -708,8 +798,7 @@ def solve_milp(
                 else:
                     target = inst.with_settings(max_wait_s=wcap, max_delay_s=dcap)
     if target is not None:
-        remaining = None if time_limit_s is None else max(time_limit_s - (time.perf_counter() - t_start), 1.0)
-        model, sol, _ = _solve_once(target, remaining, mip_gap, backend, formulation, warm)
+        model, sol, _ = _solve_once(target, deadline, mip_gap, backend, formulation, warm)
         final = (model, sol, target)
     model, sol, solved_inst = final
     total = time.perf_counter() - t_start
