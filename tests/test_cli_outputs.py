@@ -352,3 +352,12 @@ def test_guard_restores_the_signal_state():
     assert signal.getsignal(signal.SIGINT) is before
     if hasattr(signal, "pthread_sigmask"):
         assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
+
+
+def test_simulate_prints_the_scenarios_warnings_before_computing(tmp_path, capsys):
+    """A scenario whose preferred arrival no hull can make (ch4_exp2) is run, but says so first."""
+    scn = Path(__file__).resolve().parents[1] / "scenarios" / "ch4_exp2.toml"
+    rc = main(["simulate", str(scn), "--controller", "los", "--duration", "20", "--quiet", "--out", str(tmp_path / "o")])
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("warning: ") and "earlier than the speed limit allows" in out[0]
+    assert rc == 3  # 20 s is not enough to arrive: said on the last line

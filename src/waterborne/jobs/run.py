@@ -182,6 +182,8 @@ def run_main(scenario_path: str | Path | None = None, out_dir: str | Path = "out
     check_controller(controller, leg_follower=True)
     path = scenario_path or default_scenario_path()
     scn = load_scenario(path)
+    for w in scn.warnings:
+        log(f"warning: {w}")
     folder = OutputFolder(out_dir, job="run", scenario=path, overwrite=overwrite)
     if not scn.requests:
         log(f"{scn.name}: no transport requests, running the LOS baseline on its tasks")

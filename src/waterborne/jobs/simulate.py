@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from waterborne.jobs.folders import OutputFolder
 from waterborne.report import fleet as fleet_figures
@@ -77,10 +78,16 @@ class SimulateOutcome:
 
 
 def simulate_job(scenario_path: str | Path, controller: str = "los", out_dir: str | Path = "out/simulate",
-                 duration_s: float | None = None, progress: bool = False, overwrite: bool = False) -> SimulateOutcome:
-    """Check the controller and the output folder, load, simulate, write the folder whole."""
+                 duration_s: float | None = None, progress: bool = False, overwrite: bool = False,
+                 log: Callable[[str], None] = print) -> SimulateOutcome:
+    """Check the controller and the output folder, load, simulate, write the folder whole.
+
+    The scenario's warnings (``waterborne validate`` prints the same) go to ``log`` before computing.
+    """
     check_controller(controller)
     scn = load_scenario(scenario_path)
+    for w in scn.warnings:
+        log(f"warning: {w}")
     with OutputFolder(out_dir, job="simulate", scenario=scenario_path, overwrite=overwrite) as tmp:
         _, metrics = run_simulation(scn, controller, out_dir=tmp, progress=progress, duration_s=duration_s)
     return SimulateOutcome(scn.name, controller, metrics, never_arrived(scn, metrics, controller))
