@@ -37,6 +37,7 @@ def test_heuristic_matches_milp_on_tiny_instance():
     assert res.objective <= opt * 1.005
 
 
+@pytest.mark.slow
 def test_planted_instance_berth_intervals_kept():
     """A 40-request, 5-vessel planted port: the schedule is valid, berth intervals included.
 

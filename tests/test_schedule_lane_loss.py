@@ -51,6 +51,7 @@ def test_milp_legs_take_distance_over_speed_plus_loss(small):
     assert bad and all("takes" in m for m in bad)
 
 
+@pytest.mark.slow
 def test_loss_costs_sojourn_time_and_both_formulations_agree(small):
     """With a loss the optimum is no cheaper than without, and the thesis formulation (7.1)-(7.29)
     reaches the strong formulation's optimum on the lossy instance."""

@@ -111,7 +111,9 @@ def test_own_branching_matches_highs_mip(seed):
         assert model.violations(x, tol=1e-6) == []
 
 
-@pytest.mark.parametrize("seed", [3, 11, 19])
+# seeds 3 and 11 take 10-27 s each (almost all of it the MILP for the routes); seed 19 (~8 s)
+# keeps the rolling order in the fast tier
+@pytest.mark.parametrize("seed", [pytest.param(3, marks=pytest.mark.slow), pytest.param(11, marks=pytest.mark.slow), 19])
 def test_rolling_berth_order_keeps_the_optimum_of_its_own_schedule(seed):
     """Orders fixed from the exact speed assignment's own schedule (stays > 180 s apart) give the
     same optimum with fewer free binaries; the schedule passes the validator."""
@@ -124,6 +126,7 @@ def test_rolling_berth_order_keeps_the_optimum_of_its_own_schedule(seed):
     assert validate_schedule(inst, rolled.schedule) == []
 
 
+@pytest.mark.slow
 def test_rolling_berth_order_falls_back_when_the_hint_is_infeasible():
     """A hint whose orders cannot be kept (every stay reversed in time) does not fail the solve:
     it is solved again with every order free, to the exact optimum."""
