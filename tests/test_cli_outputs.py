@@ -334,8 +334,15 @@ def test_ctrl_c_during_a_long_c_call_still_exits(tmp_path):
         from waterborne import interrupt
         with interrupt.sigint_guard():
             interrupt.on_hard_exit(lambda: open({str(flag)!r}, "w").close())
-            print("ready", file=__import__("sys").stderr, flush=True)
-            time.sleep(60)   # stands for a solver's C loop: the interrupt flag is never checked
+            ready = False
+            while True:      # stands for a solver's C loop that never returns to Python: a
+                try:         # KeyboardInterrupt raised around the sleep is swallowed too
+                    if not ready:
+                        ready = True
+                        print("ready", file=__import__("sys").stderr, flush=True)
+                    time.sleep(60)
+                except KeyboardInterrupt:
+                    pass
     """)
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
@@ -361,3 +368,30 @@ def test_simulate_prints_the_scenarios_warnings_before_computing(tmp_path, capsy
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("warning: ") and "earlier than the speed limit allows" in out[0]
     assert rc == 3  # 20 s is not enough to arrive: said on the last line
+
+
+def test_ctrl_c_that_a_c_extension_wraps_is_still_an_interrupt(monkeypatch, capsys):
+    """A Ctrl-C raised inside CasADi comes back as SystemError ("returned a result with an exception
+    set"): after a Ctrl-C any error is the interrupt — exit 130, one line, no traceback."""
+    from waterborne import cli, interrupt
+
+    def wrapped(args):
+        interrupt._requested.set()  # what the watcher does when SIGINT arrives
+        raise SystemError("<function DM.__array__> returned a result with an exception set")
+
+    monkeypatch.setitem(cli.COMMANDS, "pdptw", wrapped)
+    assert cli.main(["pdptw", "any.txt"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["interrupted: no output written"]
+
+
+def test_an_error_without_ctrl_c_is_not_taken_for_one(monkeypatch):
+    """The other side: the same SystemError with no Ctrl-C is a real bug and propagates."""
+    from waterborne import cli
+
+    def broken(args):
+        raise SystemError("a real bug")
+
+    monkeypatch.setitem(cli.COMMANDS, "pdptw", broken)
+    with pytest.raises(SystemError, match="a real bug"):
+        cli.main(["pdptw", "any.txt"])

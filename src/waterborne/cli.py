@@ -116,7 +116,11 @@ def main(argv: list[str] | None = None) -> int:
     with interrupt.sigint_guard():
         try:
             return _main(argv)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, Exception) as exc:
+            # a Ctrl-C raised inside a C extension can come back wrapped (CasADi: "SystemError:
+            # ... returned a result with an exception set"): after a Ctrl-C, any error is the interrupt
+            if not (isinstance(exc, KeyboardInterrupt) or interrupt.requested()):
+                raise
             interrupt.acknowledge()
             if interrupt.finish():
                 sys.stdout.flush()
@@ -137,6 +141,10 @@ def _main(argv: list[str] | None) -> int:
             return validate_main(args.file)
         return COMMANDS[args.command](args)
     except WaterborneError as exc:
+        from waterborne import interrupt
+
+        if interrupt.requested():  # an error on the way out of a Ctrl-C is the Ctrl-C
+            raise KeyboardInterrupt from exc
         print(f"error: {exc}", file=sys.stderr)
         return 1
 
