@@ -33,43 +33,9 @@ from waterborne.control.base import ControlOutput, Leg
 from waterborne.control.registry import check_controller
 from waterborne.errors import WaterborneError
 from waterborne.schedule.travel_times import itt_instance, lane_profiles, lane_time_loss
+from waterborne.sim.berth_service import AT_START, FINISHED, SAILING, BerthService, Mission, NodeRecord
 from waterborne.sim.metrics import OVERSHOOT_WINDOW_M
 from waterborne.vessel.model import U, X, Y
-
-#: Phases of a vessel's mission.
-AT_START, SAILING, AT_BERTH, FINISHED = "at_start", "sailing", "at_berth", "finished"
-
-
-@dataclass
-class NodeRecord:
-    """What actually happened at one request node."""
-
-    node: int
-    arrival_s: float | None = None  # reached the berth
-    berthing_s: float | None = None  # service start (berth free and request released)
-    departure_s: float | None = None  # service end
-
-
-@dataclass
-class Mission:
-    """A vessel's execution state: remaining node list, phase, load, the current leg."""
-
-    vessel: str
-    index: int
-    nodes: list[int]
-    berth: str  # current (or last) berth id
-    phase: str = AT_START
-    load_teu: float = 0.0
-    leg_route: object | None = None
-    leg_to: int | None = None
-    arrived_s: float | None = None
-    service_start_s: float | None = None
-    records: dict[int, NodeRecord] = field(default_factory=dict)
-    start_departure_s: float | None = None
-    stay_start_s: float | None = None  # berthing time of the current stay
-    leg_key: tuple[int, int] | None = None  # (from, to) berth indices of the current leg
-    leg_s: float = 0.0  # arc length along the current leg's reference profile
-
 
 @dataclass
 class ITTOutcome:
@@ -100,7 +66,6 @@ class ITTController:
         self.scn, self.inst, self.initial, self.inner, self.mode = scenario, instance, initial, inner, mode
         self.snapshot_times = sorted(snapshot_times)
         self.schedules: list[tuple[float, object]] = []
-        self.berth_log: list[tuple[str, str, float, float]] = []
         self.speed_times_ms: list[float] = []
         self.recoveries = 0
         #: every real-time schedule is checked by the independent validator (ch. 7.3 rules)
@@ -114,6 +79,7 @@ class ITTController:
         # are made for (and validated against).
         # (the open loop never re-schedules: no profiles, no real-time instance)
         self.profiles = {} if mode == "open" else (
+            # the leg followers differ: the fleet MPC one has its profile settings, LOS has none
             profiles if profiles is not None else lane_profiles(scenario, instance, getattr(inner, "lane_settings", None)))
         self.rt_instance = instance if mode == "open" or instance.lane_loss_s is not None else instance.with_lane_loss(
             lane_time_loss(instance, self.profiles))
@@ -121,7 +87,7 @@ class ITTController:
         # service to end that long before its due time, so that re-timing keeps the slack the
         # leg follower's own margin needs instead of spending it on energy (with the margin in
         # the follower only, 10-20 s gave 16.67 % closed against 0 % open loop on ch7_itt)
-        margin = float(getattr(scenario.fleet, "arrival_margin_s", 0.0))
+        margin = float(scenario.fleet.arrival_margin_s)
         if mode == "closed" and margin > 0.0:
             self.rt_instance = replace(self.rt_instance, due_s=self.rt_instance.due_s - margin)
         self._speed_of = self._speeds_by_node(initial.schedule)
@@ -145,12 +111,17 @@ class ITTController:
             if not m.nodes:
                 m.phase = FINISHED
             self.missions[vid] = m
+        vt = self.scn.vessel_type
+        self.berths = BerthService(inst, self.missions, vt.params.m, vt.container_mass_kg)
         self.inner.reset(scenario, vessel_ids)
         for vid, m in self.missions.items():
             self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
-        self._last_departure: dict[str, tuple[str, float]] = {}  # berth -> (vessel, time)
         self._inner_done: dict[str, bool] = {}
-        self._occupant: dict[str, str] = {}
+
+    @property
+    def berth_log(self) -> list[tuple[str, str, float, float]]:
+        """(berth, vessel, start, end) of every stay (:class:`~waterborne.sim.berth_service.BerthService`)."""
+        return self.berths.berth_log
 
     def _next_heading(self, m: Mission) -> float | None:
         """Initial heading of the vessel's next leg (None when it stays or has finished)."""
@@ -163,71 +134,29 @@ class ITTController:
         return np.asarray(self.scn.berths[berth].position, dtype=float)
 
     def mass(self, t: float, vid: str) -> float:
-        m = self.missions[vid]
-        return self.scn.vessel_type.params.m + self.scn.vessel_type.container_mass_kg * m.load_teu
+        """The plant's hull mass with the cargo on board (7.47)."""
+        return self.berths.mass(vid)
 
-    # ---------------------------------------------------------------- berth logic
-    def _berth_free_for(self, berth: str, vid: str, t: float) -> bool:
-        occ = self._occupant.get(berth)
-        if occ is not None and occ != vid:
-            return False
-        last = self._last_departure.get(berth)
-        return last is None or last[0] == vid or t >= last[1] + self.inst.berth_interval_s - 1e-9
-
+    # ---------------------------------------------------------------- executing the schedule
     def _advance(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
-        inst = self.inst
-        release, service, load = inst.node_release, inst.node_service, inst.node_load
+        """Leave the start berth at the planned time, register arrivals the follower reported,
+        and let the berth service serve; a vessel it releases sails its next leg."""
+        berths = self.berths
+        depart = lambda m, when: self._start_leg(m, when, events)  # noqa: E731
         for vid, m in self.missions.items():
-            if m.phase == AT_START:
-                dep = self._planned_start_departure(m)
-                if t + 1e-9 >= dep:
-                    m.phase = AT_BERTH if inst.berths[inst.node_berth[m.nodes[0]]] == m.berth else SAILING
-                    if m.phase == SAILING:
-                        self._start_leg(m, t, events)
-                    else:
-                        m.arrived_s = t
-                        m.records[m.nodes[0]].arrival_s = t
-            if m.phase == SAILING and self._inner_done.get(vid, False) and m.leg_route is not None:
-                m.phase = AT_BERTH
-                m.berth = inst.berths[inst.node_berth[m.leg_to]]
-                m.arrived_s = t
-                m.records[m.leg_to].arrival_s = t
-                m.leg_route = None
-                self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
-                events.append(f"arrival: vessel {vid} at berth {m.berth}")
-            while m.phase == AT_BERTH:
-                node = m.nodes[0]
-                if m.service_start_s is None:
-                    if t + 1e-9 >= release[node] and self._berth_free_for(m.berth, vid, t):
-                        m.service_start_s = t
-                        m.records[node].berthing_s = t
-                        if m.stay_start_s is None:
-                            m.stay_start_s = t
-                        self._occupant[m.berth] = vid
-                    break
-                if t + 1e-9 < m.service_start_s + service[node]:
-                    break
-                # service of this node done
-                end = m.service_start_s + service[node]
-                m.records[node].departure_s = end
-                m.load_teu += float(load[node])
-                m.nodes.pop(0)
-                m.service_start_s = None
-                nxt_same = bool(m.nodes) and inst.berths[inst.node_berth[m.nodes[0]]] == m.berth
-                if nxt_same:
-                    m.records[m.nodes[0]].arrival_s = end
-                    continue
-                # leave the berth
-                self._occupant.pop(m.berth, None)
-                self._last_departure[m.berth] = (vid, end)
-                self.berth_log.append((m.berth, vid, m.stay_start_s, end))
-                m.stay_start_s = None
-                if m.nodes:
+            if m.phase == AT_START and t + 1e-9 >= self._planned_start_departure(m):
+                if berths.berth_of(m.nodes[0]) == m.berth:
+                    berths.arrive(m, t)
+                else:
                     m.phase = SAILING
                     self._start_leg(m, t, events)
-                else:
-                    m.phase = FINISHED
-                    events.append(f"finished: vessel {vid} at berth {m.berth}")
+            if m.phase == SAILING and self._inner_done.get(vid, False) and m.leg_route is not None:
+                m.berth = berths.berth_of(m.leg_to)
+                m.leg_route = None
+                berths.arrive(m, t)
+                self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
+                events.append(f"arrival: vessel {vid} at berth {m.berth}")
+            berths.serve(m, t, depart, events)
 
     def _planned_start_departure(self, m: Mission) -> float:
         if self.mode == "open":
@@ -293,7 +222,7 @@ class ITTController:
         inst_now = self.rt_instance.with_settings(start_time_s=max(t, self.inst.start_time_s))
         c0 = time.perf_counter()
         try:
-            window = getattr(self.scn.scheduling, "realtime_order_window_s", None)
+            window = self.scn.scheduling.realtime_order_window_s
             hint = None if window is None else order_hint(self.current)
             res = assign_speeds(inst_now, routes, vstates, order_hint=hint, order_window_s=window)
         except Exception as exc:  # a solver crash must not stop the run (recovery rule)

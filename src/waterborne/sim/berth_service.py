@@ -1,0 +1,130 @@
+"""The plant-side process of the ITT port (ch. 7.4.2): berths that serve, cargo on board.
+
+What happens to a vessel at the quays, whatever the schedule intended: a vessel that has
+reached a berth waits until the berth is free — no other vessel berthed there and the last
+other vessel left at least T ago, (7.13)–(7.15) — and until the request is released, then is
+served for s_i per node (quay cranes), its load changing by the node's TEU; it is ready to
+leave when its last service at that berth ends. The hull's mass follows the cargo on board,
+m + m_c y (7.47).
+
+The decisions — when to leave the start berth, which lane and at what speed — are the
+schedule executor's (:class:`waterborne.sim.itt.ITTController`); this module only reports
+when a vessel is ready to sail (:meth:`BerthService.advance` calls ``depart``) and records
+what happened (:class:`NodeRecord`, the berth log).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+#: Phases of a vessel's mission.
+AT_START, SAILING, AT_BERTH, FINISHED = "at_start", "sailing", "at_berth", "finished"
+
+
+@dataclass
+class NodeRecord:
+    """What actually happened at one request node."""
+
+    node: int
+    arrival_s: float | None = None  # reached the berth
+    berthing_s: float | None = None  # service start (berth free and request released)
+    departure_s: float | None = None  # service end
+
+
+@dataclass
+class Mission:
+    """A vessel's execution state: remaining node list, phase, load, the current leg."""
+
+    vessel: str
+    index: int
+    nodes: list[int]
+    berth: str  # current (or last) berth id
+    phase: str = AT_START
+    load_teu: float = 0.0
+    leg_route: object | None = None
+    leg_to: int | None = None
+    arrived_s: float | None = None
+    service_start_s: float | None = None
+    records: dict[int, NodeRecord] = field(default_factory=dict)
+    start_departure_s: float | None = None
+    stay_start_s: float | None = None  # berthing time of the current stay
+    leg_key: tuple[int, int] | None = None  # (from, to) berth indices of the current leg
+    leg_s: float = 0.0  # arc length along the current leg's reference profile
+
+
+class BerthService:
+    """Berth occupancy, service, cargo on board and the berth log of one run.
+
+    ``missions`` are the vessels' execution states (shared with the executor, which moves
+    them between berths); ``berth_interval_s`` is T of (7.13)–(7.15).
+    """
+
+    def __init__(self, inst, missions: dict[str, Mission], hull_mass_kg: float, container_mass_kg: float) -> None:
+        self.inst = inst
+        self.missions = missions
+        self.hull_mass_kg = float(hull_mass_kg)
+        self.container_mass_kg = float(container_mass_kg)
+        self.berth_log: list[tuple[str, str, float, float]] = []  # (berth, vessel, start, end)
+        self._last_departure: dict[str, tuple[str, float]] = {}  # berth -> (vessel, time)
+        self._occupant: dict[str, str] = {}
+
+    def mass(self, vid: str) -> float:
+        """(7.47): hull mass plus the containers on board."""
+        return self.hull_mass_kg + self.container_mass_kg * self.missions[vid].load_teu
+
+    def berth_of(self, node: int) -> str:
+        return self.inst.berths[self.inst.node_berth[node]]
+
+    def free_for(self, berth: str, vid: str, t: float) -> bool:
+        """(7.13)–(7.15): nobody else berthed, and the last other vessel left ≥ T ago."""
+        occ = self._occupant.get(berth)
+        if occ is not None and occ != vid:
+            return False
+        last = self._last_departure.get(berth)
+        return last is None or last[0] == vid or t >= last[1] + self.inst.berth_interval_s - 1e-9
+
+    def arrive(self, m: Mission, t: float) -> None:
+        """The vessel reached the berth of its next node (at the start berth or after a leg)."""
+        m.phase = AT_BERTH
+        m.arrived_s = t
+        m.records[m.nodes[0]].arrival_s = t
+
+    def serve(self, m: Mission, t: float, depart: Callable[[Mission, float], None], events: list[str]) -> None:
+        """Serve the nodes at the vessel's berth as far as time allows; ``depart(m, t)`` when it is
+        ready to sail to another berth."""
+        inst = self.inst
+        release, service, load = inst.node_release, inst.node_service, inst.node_load
+        vid = m.vessel
+        while m.phase == AT_BERTH:
+            node = m.nodes[0]
+            if m.service_start_s is None:
+                if t + 1e-9 >= release[node] and self.free_for(m.berth, vid, t):
+                    m.service_start_s = t
+                    m.records[node].berthing_s = t
+                    if m.stay_start_s is None:
+                        m.stay_start_s = t
+                    self._occupant[m.berth] = vid
+                return
+            if t + 1e-9 < m.service_start_s + service[node]:
+                return
+            # service of this node done
+            end = m.service_start_s + service[node]
+            m.records[node].departure_s = end
+            m.load_teu += float(load[node])
+            m.nodes.pop(0)
+            m.service_start_s = None
+            if m.nodes and self.berth_of(m.nodes[0]) == m.berth:
+                m.records[m.nodes[0]].arrival_s = end
+                continue
+            # leave the berth
+            self._occupant.pop(m.berth, None)
+            self._last_departure[m.berth] = (vid, end)
+            self.berth_log.append((m.berth, vid, m.stay_start_s, end))
+            m.stay_start_s = None
+            if m.nodes:
+                m.phase = SAILING
+                depart(m, t)
+            else:
+                m.phase = FINISHED
+                events.append(f"finished: vessel {vid} at berth {m.berth}")
