@@ -165,7 +165,7 @@ def test_model_column_index_is_built_once():
 
     inst = ITTInstance.from_scenario(load_scenario(source("ch7_itt")))
     model = milp.build_milp(inst)
-    model = MilpModel(**{**model.__dict__, "col_names": CountingNames(model.col_names), "meta": dict(model.meta)})
+    model = MilpModel(**{**model.__dict__, "col_names": CountingNames(model.col_names)})
     for name in model.col_names[:50]:
         model.col(name)
     assert CountingNames.iterations <= 2

@@ -59,7 +59,7 @@ def test_strong_model_eliminates_impossible_arcs():
     """No arc delivery -> own pickup, start -> delivery, or pickup -> sink in the strong model."""
     inst = random_instance(np.random.default_rng(2), 4, 2, 5)
     model = build_milp(inst)
-    arcs = {(i, j) for i, j, _ in model.meta["arcs"]}
+    arcs = {(i, j) for i, j, _ in model.index.arcs}
     K = inst.n_vessels
     for r in range(inst.n_requests):
         assert (inst.delivery(r), inst.pickup(r)) not in arcs
@@ -73,9 +73,43 @@ def test_symmetry_breaking_puts_first_request_on_first_vessel():
     """With identical vessels request 1 may only ride the first vessel (bound fixed to 0)."""
     inst = random_instance(np.random.default_rng(2), 4, 3, 5)
     model = build_milp(inst)
-    z = model.meta["z"]
+    z = model.index.assign
     assert model.col_hi[z[0, 1]] == 0.0 and model.col_hi[z[0, 2]] == 0.0
     assert model.col_hi[z[1, 2]] == 0.0 and model.col_hi[z[1, 1]] == 1.0
+
+
+@pytest.mark.parametrize("formulation", ["strong", "thesis"])
+def test_model_index_points_at_the_named_columns(formulation):
+    """The builder's frozen index (MilpIndex / ThesisIndex) gives for every family the column its name says."""
+    import dataclasses
+
+    from waterborne.schedule.milp import MilpIndex, ThesisIndex
+
+    inst = random_instance(np.random.default_rng(2), 3, 2, 4)
+    model = build_milp(inst, formulation)
+    idx, names, K = model.index, model.col_names, inst.n_vessels
+    assert isinstance(idx, MilpIndex if formulation == "strong" else ThesisIndex)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        idx.arcs = ()
+    for i in range(inst.n_nodes):
+        a, sg = idx.arrival[i], idx.service_start[i]
+        assert names[a] == (f"t[{i}]" if i < K else f"a[{i}]")
+        assert names[sg] == (f"t[{i}]" if i < K else f"sigma[{i}]")
+    if formulation == "thesis":
+        for (i, j, v), c in idx.x.items():
+            assert names[c] == f"x[{i},{j},{v}]"
+            assert [names[b] for b, _ in idx.speed[i, j, v]] == [f"b[{i},{j},{r},{v}]" for _, r in idx.speed[i, j, v]]
+        return
+    assert all(names[c] == f"delay[{i}]" for i, c in idx.delay.items())
+    for r in range(inst.n_requests):
+        assert [names[c] for c in idx.assign[r]] == [f"z[{r},{v}]" for v in range(K)]
+    for i, j, cols in idx.arcs:
+        for c, r in cols:
+            assert names[c] == (f"b[{i},{j},{r}]" if r >= 0 else (f"x[{i},sink]" if j == -1 else f"x[{i},{j}]"))
+    assert all(names[f] == f"f[{i},{j}]" for (i, j), f in idx.load_flow.items())
+    for i, j, order, different in idx.berth_pairs:
+        assert (names[order], names[different]) == (f"I[{i},{j}]", f"S[{i},{j}]")
+    assert not idx.arrival.flags.writeable and not idx.assign.flags.writeable
 
 
 def test_berth_interval_binding_changes_schedule():

@@ -28,8 +28,11 @@ log = logging.getLogger(__name__)
 class MilpModel:
     """min c^T x + offset  s.t.  row_lo <= A x <= row_hi,  col_lo <= x <= col_hi, x_k integer.
 
-    ``meta`` carries what a decoder needs (index maps); ``col_names``/``row_names`` are for
-    inspection in tests and for debugging.
+    ``index`` is the builder's typed map of its variable families onto the columns, what a
+    decoder reads (a frozen dataclass: :class:`waterborne.schedule.milp.MilpIndex` or
+    ``ThesisIndex``, :class:`waterborne.schedule.speed_assignment.SpeedIndex`; None for a
+    model made by hand); ``col_names``/``row_names`` are for inspection in tests and for
+    debugging.
     """
 
     c: np.ndarray
@@ -42,7 +45,7 @@ class MilpModel:
     offset: float = 0.0
     col_names: list[str] = field(default_factory=list)
     row_names: list[str] = field(default_factory=list)
-    meta: dict[str, Any] = field(default_factory=dict)
+    index: Any = None
 
     @property
     def n_cols(self) -> int:
@@ -61,9 +64,9 @@ class MilpModel:
 
     def col(self, name: str) -> int:
         """Column index of a named variable."""
-        idx = self.meta.get("_col_index")
-        if idx is None:  # built once: setdefault(...) would rebuild the dict on every call
-            idx = self.meta["_col_index"] = {n: k for k, n in enumerate(self.col_names)}
+        idx = self.__dict__.get("_col_index")
+        if idx is None:  # built once (a cache beside the fields, not one of them)
+            idx = self.__dict__["_col_index"] = {n: k for k, n in enumerate(self.col_names)}
         return idx[name]
 
     def objective(self, x: np.ndarray) -> float:
@@ -131,8 +134,8 @@ class ModelBuilder:
         self.r_names.append(name)
         return k
 
-    def build(self, meta: dict[str, Any] | None = None) -> MilpModel:
-        """Freeze into a :class:`MilpModel` (duplicate entries summed)."""
+    def build(self, index: Any = None) -> MilpModel:
+        """Freeze into a :class:`MilpModel` (duplicate entries summed) carrying the builder's ``index``."""
         A = sp.csr_matrix(
             (np.asarray(self._v, float), (np.asarray(self._ri, int), np.asarray(self._ci, int))),
             shape=(len(self.r_lo), len(self.names)),
@@ -149,7 +152,7 @@ class ModelBuilder:
             offset=self.offset,
             col_names=self.names,
             row_names=self.r_names,
-            meta=dict(meta or {}),
+            index=index,
         )
 
 

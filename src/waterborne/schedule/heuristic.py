@@ -707,7 +707,7 @@ def _fixed_order_speed_assignment(
             iv[(v, node)] = x
     T = inst.berth_interval_s
     fixed = 0
-    for I, ki, ni, kj, nj in model.meta["pairs"]:
+    for I, ki, ni, kj, nj in model.index.pairs:
         a_i, d_i = iv[(ki, ni)]
         a_j, d_j = iv[(kj, nj)]
         if d_i + T <= a_j - 1e-6:
@@ -728,7 +728,7 @@ def _fixed_order_speed_assignment(
         bound=sol.bound,
         mip_gap=sol.mip_gap,
         solve_time_s=time.perf_counter() - t0,
-        solver=f"highs/speed-{speeds} (berth order fixed for {fixed}/{len(model.meta['pairs'])} pairs)",
+        solver=f"highs/speed-{speeds} (berth order fixed for {fixed}/{len(model.index.pairs)} pairs)",
         cost_terms=schedule_cost(inst, sched),
         message=sol.message,
         model_size={"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer - fixed},

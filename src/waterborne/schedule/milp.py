@@ -45,6 +45,9 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -141,147 +144,307 @@ def build_milp(inst: ITTInstance, formulation: str = "strong") -> MilpModel:
     raise WaterborneError(f"formulation {formulation!r}: expected 'strong' or 'thesis'")
 
 
-# --------------------------------------------------------------------------- strong
-def _build_strong(inst: ITTInstance) -> MilpModel:
-    K, n = inst.n_vessels, inst.n_requests
-    N = inst.n_nodes
-    w = inst.weights
-    L = inst.node_berth
-    D = inst.node_distance()
-    DL = inst.node_loss()
-    q = inst.node_load
-    s = inst.node_service
-    rel = inst.node_release
-    due = inst.node_due
-    lev = np.asarray(inst.speed_levels_mps, float)
-    Q = inst.capacity_teu
-    T = inst.berth_interval_s
-    wmax, dmax = inst.max_wait_s, inst.max_delay_s
-    nb = node_bounds(inst, float(lev[-1]))
-    ES, LS, EA = nb.earliest_start, nb.latest_start, nb.earliest_arrival
-    spd = shortest_paths(inst.distance_m)
-    mb = ModelBuilder()
+# --------------------------------------------------------------------------- index
+class Arc(NamedTuple):
+    """Arc ``tail -> head`` of the strong model (``head`` = :data:`SINK` for the common sink)
+    and its binaries: ``cols`` lists (column, speed level r) for b_ij,r of (7.21)-(7.23),
+    x_ij = sum_r b_ij,r; a zero-length arc and an arc into the sink have one binary, r = -1."""
 
-    # node times: start nodes one variable (departure); request nodes a_i, sigma_i, d_i
+    tail: int
+    head: int
+    cols: tuple[tuple[int, int], ...]
+
+
+class BerthPair(NamedTuple):
+    """Two stays ``first`` < ``second`` at one berth (7.13)-(7.15): the columns of I_ij
+    ("first is served before second", ``order``) and S_ij ("different vessels", ``different``)."""
+
+    first: int
+    second: int
+    order: int
+    different: int
+
+
+@dataclass(frozen=True)
+class MilpIndex:
+    """Where the variable families of the strong scheduling MILP sit among its columns.
+
+    Returned by the builder in :attr:`MilpModel.index`; :func:`decode` and :func:`encode`
+    (the warm start) read it. Arrays are read-only; per node i (0 .. K + 2n - 1):
+    ``arrival[i]`` is a_i and ``service_start[i]`` sigma_i (a start node has one column,
+    its departure t_v, in both); ``delay[i]`` the delay d_i (7.12) of a request node;
+    ``assign[r, v]`` is z_rv (7.2)-(7.4), request r rides vessel v; ``load_flow[i, j]`` the
+    load f_ij on the arc i -> j between request nodes (7.16)-(7.18).
+    """
+
+    arrival: np.ndarray
+    service_start: np.ndarray
+    delay: Mapping[int, int]
+    arcs: tuple[Arc, ...]
+    load_flow: Mapping[tuple[int, int], int]
+    assign: np.ndarray
+    berth_pairs: tuple[BerthPair, ...]
+
+    formulation: ClassVar[str] = "strong"
+
+
+@dataclass(frozen=True)
+class ThesisIndex:
+    """Where the variable families of the thesis formulation (7.1)-(7.29) sit among its columns.
+
+    Node numbers as in :mod:`waterborne.schedule.instance`, plus the end node ``n_nodes + v``
+    of vessel v. ``arrival[i]``: a_i (a start node: its departure t_v; an end node: the
+    vessel's return A_end); ``service_start[i]``: sigma_i (start and request nodes);
+    ``arcs``: the arc set (i, j) of ch. 7.3.1 plus start -> own end; ``x[i, j, v]``: the arc
+    binary x_ijv; ``speed[i, j, v]``: (column, level r) of the speed binaries b_ijrv of
+    (7.21)-(7.23) (empty for zero-length arcs).
+    """
+
+    n_nodes: int
+    arrival: Mapping[int, int]
+    service_start: Mapping[int, int]
+    arcs: tuple[tuple[int, int], ...]
+    x: Mapping[tuple[int, int, int], int]
+    speed: Mapping[tuple[int, int, int], tuple[tuple[int, int], ...]]
+
+    formulation: ClassVar[str] = "thesis"
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """``a`` made read-only (index arrays are not to be written by a decoder)."""
+    a.setflags(write=False)
+    return a
+
+
+# --------------------------------------------------------------------------- strong
+@dataclass(frozen=True)
+class _StrongData:
+    """What the constraint families of the strong model read: sizes, node data per node
+    (distance, lane loss, load, service, due), the speed levels and the node time bounds
+    ES (earliest service start), LS (latest service start), EA (earliest arrival) of
+    :func:`waterborne.schedule.bounds.node_bounds` at the fastest level."""
+
+    inst: ITTInstance
+    K: int
+    n: int
+    N: int
+    D: np.ndarray
+    DL: np.ndarray
+    q: np.ndarray
+    s: np.ndarray
+    due: np.ndarray
+    lev: np.ndarray
+    ES: np.ndarray
+    LS: np.ndarray
+    EA: np.ndarray
+
+    @classmethod
+    def of(cls, inst: ITTInstance) -> _StrongData:
+        """The node data and propagated bounds of ``inst``."""
+        lev = np.asarray(inst.speed_levels_mps, float)
+        nb = node_bounds(inst, float(lev[-1]))
+        return cls(
+            inst, inst.n_vessels, inst.n_requests, inst.n_nodes, inst.node_distance(), inst.node_loss(),
+            inst.node_load, inst.node_service, inst.node_due, lev,
+            nb.earliest_start, nb.latest_start, nb.earliest_arrival,
+        )
+
+
+def _build_strong(inst: ITTInstance) -> MilpModel:
+    """The strong formulation of (7.1)-(7.29) (module docstring), one builder per family.
+
+    The families add their columns and rows in this order (the order fixes the model the
+    solver sees): node times and windows, arcs with their speed binaries and load flows,
+    degrees, load conservation, vessel assignment, symmetry breaking, time propagation,
+    precedence, berth intervals.
+    """
+    d = _StrongData.of(inst)
+    mb = ModelBuilder()
+    a, sig, dly = _strong_node_times(d, mb)
+    arcs, flow = _strong_arcs(d, mb)
+    _strong_degrees(d, mb, arcs)
+    _strong_load_conservation(d, mb, flow)
+    z = _strong_assignment(d, mb, arcs)
+    _strong_symmetry(d, mb, z)
+    _strong_time_propagation(d, mb, arcs, a, sig)
+    _strong_precedence(d, mb, a, sig)
+    pairs = _strong_berth_intervals(d, mb, arcs, a, sig, z)
+    index = MilpIndex(
+        arrival=_frozen(a), service_start=_frozen(sig), delay=dly, arcs=tuple(arcs), load_flow=flow,
+        assign=_frozen(z), berth_pairs=tuple(pairs),
+    )
+    return mb.build(index)
+
+
+def _strong_node_times(d: _StrongData, mb: ModelBuilder) -> tuple[np.ndarray, np.ndarray, dict[int, int]]:
+    """Node times with their windows (7.10)-(7.12) and the wait and service part of (7.1).
+
+    A start node v has one column, its departure t_v in [t_0, LS_v]. A request node i has
+    a_i in [EA_i, LS_i], sigma_i in [ES_i, LS_i] and the delay d_i in [0, d_max] priced c6;
+    rows: 0 <= w_i = sigma_i - a_i <= w_max (7.10)-(7.11) and
+    d_i >= sigma_i + s_i - t_i,max (7.12). The wait w_i is priced c5 and is part of the
+    sojourn (c4), so sigma_i gets c5 + c4 and a_i -(c5 + c4); the services add the
+    constant c4 sum_i s_i. Returns the columns (a, sigma, delay).
+    """
+    inst, K, N, s, due = d.inst, d.K, d.N, d.s, d.due
+    w = inst.weights
     a = np.full(N, -1)
     sig = np.full(N, -1)
     for v in range(K):
-        t = mb.var(f"t[{v}]", inst.start_time_s, LS[v])
+        t = mb.var(f"t[{v}]", inst.start_time_s, d.LS[v])
         a[v] = sig[v] = t
     dly = {}
     for i in range(K, N):
-        a[i] = mb.var(f"a[{i}]", EA[i], LS[i])
-        sig[i] = mb.var(f"sigma[{i}]", ES[i], LS[i])
-        dly[i] = mb.var(f"delay[{i}]", 0.0, dmax, cost=w.c6)
-        # waiting w_i = sigma_i - a_i in [0, w_max], priced c5 (and it is sojourn: c4)
-        mb.row([(sig[i], 1.0), (a[i], -1.0)], 0.0, wmax, f"wait[{i}]")
+        a[i] = mb.var(f"a[{i}]", d.EA[i], d.LS[i])
+        sig[i] = mb.var(f"sigma[{i}]", d.ES[i], d.LS[i])
+        dly[i] = mb.var(f"delay[{i}]", 0.0, inst.max_delay_s, cost=w.c6)
+        mb.row([(sig[i], 1.0), (a[i], -1.0)], 0.0, inst.max_wait_s, f"wait[{i}]")
         mb.row([(dly[i], 1.0), (sig[i], -1.0)], s[i] - due[i], math.inf, f"delay_def[{i}]")
-    # objective pieces for waits and the constant service part of the sojourn
     for i in range(K, N):
         mb.cost[sig[i]] += w.c5 + w.c4
         mb.cost[a[i]] -= w.c5 + w.c4
     mb.offset += w.c4 * float(np.sum(s[K:]))
+    return a, sig, dly
 
-    # arcs: (i, j, [(col, level)]) ; level -1 for zero-length arcs and arcs into the sink
-    arcs: list[tuple[int, int, list[tuple[int, int]]]] = []
+
+def _strong_arcs(d: _StrongData, mb: ModelBuilder) -> tuple[list[Arc], dict[tuple[int, int], int]]:
+    """Every arc the windows, the capacity and the precedence allow, with its speed binaries
+    and load flow (:func:`_strong_arc`): start -> pickup, start -> sink, request node ->
+    request node (:func:`_arc_allowed_by_load`), delivery -> sink. Returns (arcs, flows)."""
+    K, N, inst = d.K, d.N, d.inst
+    arcs: list[Arc] = []
+    flow: dict[tuple[int, int], int] = {}
+    for v in range(K):
+        for r in range(d.n):
+            _strong_arc(d, mb, v, inst.pickup(r), arcs, flow)
+        _strong_arc(d, mb, v, SINK, arcs, flow)
+    for i in range(K, N):
+        for j in range(K, N):
+            if i == j or not _arc_allowed_by_load(inst, i, j):
+                continue
+            _strong_arc(d, mb, i, j, arcs, flow)
+        if inst.node_kind(i) == DELIVERY:
+            _strong_arc(d, mb, i, SINK, arcs, flow)
+    return arcs, flow
+
+
+def _strong_arc(
+    d: _StrongData, mb: ModelBuilder, i: int, j: int, arcs: list[Arc], flow: dict[tuple[int, int], int]
+) -> None:
+    """Arc i -> j: its binaries (:func:`_strong_arc_binaries`) and, between request nodes, its
+    load flow (:func:`_strong_arc_flow`); nothing when no binary survives the windows."""
+    cols = _strong_arc_binaries(d, mb, i, j)
+    if not cols:
+        return
+    arcs.append(Arc(i, j, tuple(cols)))
+    if i >= d.K and j != SINK:
+        flow[(i, j)] = _strong_arc_flow(d, mb, i, j, cols)
+
+
+def _strong_arc_binaries(d: _StrongData, mb: ModelBuilder, i: int, j: int) -> list[tuple[int, int]]:
+    """The binaries b_ij,r of arc i -> j, one per speed level u_r (7.21)-(7.23), priced
+    c2 m d_ij + c3 u_r^2 d_ij + c4 tau_r with tau_r = d_ij / u_r + loss_ij (7.1), (7.9).
+
+    A level is left out when the leg is too slow to reach j within its window,
+    ES_i + s_i + tau_r > LS_j, or so fast that the wait would exceed w_max,
+    LS_i + s_i + tau_r < EA_j. A zero-length arc (same berth) has one unpriced binary,
+    kept when its windows overlap; an arc into the sink one unpriced binary.
+    """
+    inst, D, s, ES, LS, EA = d.inst, d.D, d.s, d.ES, d.LS, d.EA
+    w = inst.weights
+    cols: list[tuple[int, int]] = []
+    if j == SINK:
+        cols.append((mb.binary(f"x[{i},sink]", 0.0), -1))
+        return cols
+    dij = float(D[i, j])
+    if dij == 0.0:
+        if ES[i] + s[i] > LS[j] + 1e-9 or LS[i] + s[i] < EA[j] - 1e-9:
+            return cols
+        cols.append((mb.binary(f"x[{i},{j}]", 0.0), -1))
+        return cols
+    for r, ur in enumerate(d.lev):
+        tau = dij / ur + float(d.DL[i, j])
+        if ES[i] + s[i] + tau > LS[j] + 1e-9:
+            continue  # too slow to arrive in time
+        if LS[i] + s[i] + tau < EA[j] - 1e-9:
+            continue  # so fast that the wait would exceed w_max
+        cost = w.c2 * inst.empty_mass_kg * dij + w.c3 * ur * ur * dij + w.c4 * tau
+        cols.append((mb.binary(f"b[{i},{j},{r}]", cost), r))
+    return cols
+
+
+def _strong_arc_flow(d: _StrongData, mb: ModelBuilder, i: int, j: int, cols: list[tuple[int, int]]) -> int:
+    """The load f_ij on arc i -> j between request nodes, priced c2 m_c d_ij (7.1), with the
+    lifted bounds lo x_ij <= f_ij <= hi x_ij (x_ij = sum_r b_ij,r), in place of (7.16)-(7.18):
+
+    lo = max(q_i^+, q_j^-), and q_i - q_j for a pickup -> other request's delivery (both on
+    board), -q_j for delivery -> delivery; hi = Q - q_j^+, and at most Q + q_i after a delivery.
+    """
+    inst, q, Q = d.inst, d.q, d.inst.capacity_teu
+    ri, rj = inst.node_request(i), inst.node_request(j)
+    lo = max(q[i] if q[i] > 0 else 0.0, -q[j] if q[j] < 0 else 0.0)
+    hi = Q - (q[j] if q[j] > 0 else 0.0)
+    if q[i] < 0:
+        hi = min(hi, Q + q[i])
+    if inst.node_kind(i) == PICKUP and inst.node_kind(j) == DELIVERY and ri != rj:
+        lo = max(lo, q[i] - q[j])  # both on board
+    if inst.node_kind(i) == DELIVERY and inst.node_kind(j) == DELIVERY:
+        lo = max(lo, -q[j])
+    f = mb.var(f"f[{i},{j}]", 0.0, hi, cost=inst.weights.c2 * inst.container_mass_kg * float(d.D[i, j]))
+    mb.row([(f, 1.0)] + [(c, -hi) for c, _ in cols], -math.inf, 0.0, f"flow_ub[{i},{j}]")
+    if lo > 0:
+        mb.row([(f, 1.0)] + [(c, -lo) for c, _ in cols], 0.0, math.inf, f"flow_lb[{i},{j}]")
+    return f
+
+
+def _strong_degrees(d: _StrongData, mb: ModelBuilder, arcs: list[Arc]) -> None:
+    """Degrees (7.5)-(7.7): one arc out of every node (a start node's may go to the sink),
+    one arc into every request node; and c1 of (7.1) per vessel used, i.e. on every arc
+    start -> pickup."""
+    K, N = d.K, d.N
     out_terms: dict[int, list[tuple[int, float]]] = {i: [] for i in range(N)}
     in_terms: dict[int, list[tuple[int, float]]] = {i: [] for i in range(N)}
-    flow: dict[tuple[int, int], int] = {}
-
-    def add_arc(i: int, j: int) -> None:
-        dij = float(D[i, j]) if j != SINK else 0.0
-        cols: list[tuple[int, int]] = []
-        if j == SINK:
-            cost = 0.0
-            c = mb.binary(f"x[{i},sink]", cost)
-            cols.append((c, -1))
-        elif dij == 0.0:
-            if ES[i] + s[i] > LS[j] + 1e-9 or LS[i] + s[i] < EA[j] - 1e-9:
-                return
-            c = mb.binary(f"x[{i},{j}]", 0.0)
-            cols.append((c, -1))
-        else:
-            for r, ur in enumerate(lev):
-                tau = dij / ur + float(DL[i, j])
-                if ES[i] + s[i] + tau > LS[j] + 1e-9:
-                    continue  # too slow to arrive in time
-                if LS[i] + s[i] + tau < EA[j] - 1e-9:
-                    continue  # so fast that the wait would exceed w_max
-                cost = w.c2 * inst.empty_mass_kg * dij + w.c3 * ur * ur * dij + w.c4 * tau
-                c = mb.binary(f"b[{i},{j},{r}]", cost)
-                cols.append((c, r))
-        if not cols:
-            return
-        arcs.append((i, j, cols))
+    for i, j, cols in arcs:
         for c, _ in cols:
             out_terms[i].append((c, 1.0))
             if j != SINK:
                 in_terms[j].append((c, 1.0))
-        # load flow on arcs between request nodes (start arcs carry nothing)
-        if i >= K and j != SINK:
-            ri, rj = inst.node_request(i), inst.node_request(j)
-            lo = max(q[i] if q[i] > 0 else 0.0, -q[j] if q[j] < 0 else 0.0)
-            hi = Q - (q[j] if q[j] > 0 else 0.0)
-            if q[i] < 0:
-                hi = min(hi, Q + q[i])
-            if inst.node_kind(i) == PICKUP and inst.node_kind(j) == DELIVERY and ri != rj:
-                lo = max(lo, q[i] - q[j])  # both on board
-            if inst.node_kind(i) == DELIVERY and inst.node_kind(j) == DELIVERY:
-                lo = max(lo, -q[j])
-            f = mb.var(f"f[{i},{j}]", 0.0, hi, cost=w.c2 * inst.container_mass_kg * float(D[i, j]))
-            flow[(i, j)] = f
-            terms = [(f, 1.0)] + [(c, -hi) for c, _ in cols]
-            mb.row(terms, -math.inf, 0.0, f"flow_ub[{i},{j}]")
-            if lo > 0:
-                terms = [(f, 1.0)] + [(c, -lo) for c, _ in cols]
-                mb.row(terms, 0.0, math.inf, f"flow_lb[{i},{j}]")
-
-    req_nodes = list(range(K, N))
-    for v in range(K):
-        for r in range(n):
-            add_arc(v, inst.pickup(r))
-        add_arc(v, SINK)
-    for i in req_nodes:
-        for j in req_nodes:
-            if i == j or not _arc_allowed_by_load(inst, i, j):
-                continue
-            add_arc(i, j)
-        if inst.node_kind(i) == DELIVERY:
-            add_arc(i, SINK)
-
-    # degree constraints
     for i in range(N):
         mb.row(out_terms[i], 1.0, 1.0, f"out[{i}]")
-    for i in req_nodes:
+    for i in range(K, N):
         mb.row(in_terms[i], 1.0, 1.0, f"in[{i}]")
-    # c1: vessels used = sum of arcs start -> pickup
+    c1 = d.inst.weights.c1
     for i, j, cols in arcs:
         if i < K and j != SINK:
             for c, _ in cols:
-                mb.cost[c] += w.c1
+                mb.cost[c] += c1
 
-    # flow conservation: out - in = q_i at request nodes
-    for i in req_nodes:
+
+def _strong_load_conservation(d: _StrongData, mb: ModelBuilder, flow: dict[tuple[int, int], int]) -> None:
+    """Load conservation at every request node, the flow form of (7.17):
+    sum_j f_ij - sum_j f_ji = q_i."""
+    q = d.q
+    for i in range(d.K, d.N):
         terms = [(f, 1.0) for (a_, b_), f in flow.items() if a_ == i]
         terms += [(f, -1.0) for (a_, b_), f in flow.items() if b_ == i]
         mb.row(terms, q[i], q[i], f"load[{i}]")
 
-    # vessel assignment per request, (7.2)-(7.4)
+
+def _strong_assignment(d: _StrongData, mb: ModelBuilder, arcs: list[Arc]) -> np.ndarray:
+    """Vessel assignment per request (7.2)-(7.4): sum_v z_rv = 1, pickup and delivery share z_r.
+
+    Linked along the used arcs: start o_v -> pickup p_r forces z_rv = 1, x_o,p <= z_rv; an arc
+    between nodes of requests r != r' forces z_r'v = z_rv for every v,
+    |z_r'v - z_rv| <= 1 - x_ij. Returns the columns z[r, v].
+    """
+    inst, K, n = d.inst, d.K, d.n
     z = np.array([[mb.binary(f"z[{r},{v}]") for v in range(K)] for r in range(n)]).reshape(n, K)
     for r in range(n):
         mb.row([(z[r, v], 1.0) for v in range(K)], 1.0, 1.0, f"assign[{r}]")
-
-    def zterm(i: int, v: int) -> tuple[int | None, float]:
-        """(column, constant): z of node i for vessel v."""
-        if i < K:
-            return None, 1.0 if i == v else 0.0
-        return int(z[inst.node_request(i), v]), 0.0
-
     for i, j, cols in arcs:
         if j == SINK:
             continue
         if i < K:
-            # start o_v -> pickup r  =>  z_rv = 1
             for c, _ in cols:
                 mb.row([(int(z[inst.node_request(j), i]), 1.0), (c, -1.0)], 0.0, math.inf, f"zstart[{i},{j}]")
             continue
@@ -289,13 +452,18 @@ def _build_strong(inst: ITTInstance) -> MilpModel:
         if ri == rj:
             continue
         for v in range(K):
-            # x_ij = 1  =>  z_rj,v = z_ri,v
             base = [(int(z[rj, v]), 1.0), (int(z[ri, v]), -1.0)]
             mb.row(base + [(c, 1.0) for c, _ in cols], -math.inf, 1.0, f"zlink+[{i},{j},{v}]")
             mb.row(base + [(c, -1.0) for c, _ in cols], -1.0, math.inf, f"zlink-[{i},{j},{v}]")
+    return z
 
-    # symmetry between identical vessels
-    for grp in _identical_groups(inst):
+
+def _strong_symmetry(d: _StrongData, mb: ModelBuilder, z: np.ndarray) -> None:
+    """Symmetry breaking between identical vessels (same start berth, :func:`_identical_groups`):
+    the k-th vessel of a group carries no request r < k (z_rv = 0), and it carries request r
+    only if the one before it carries a lower-numbered request, z_rv <= sum_{r' < r} z_r',prev."""
+    n = d.n
+    for grp in _identical_groups(d.inst):
         for k, v in enumerate(grp):
             for r in range(n):
                 if r < k:
@@ -307,11 +475,19 @@ def _build_strong(inst: ITTInstance) -> MilpModel:
                 terms = [(int(z[r, v]), 1.0)] + [(int(z[rr, prev]), -1.0) for rr in range(r)]
                 mb.row(terms, -math.inf, 0.0, f"sym[{r},{v}]")
 
-    # time propagation (7.9) with per-arc big-M, exact when the arc is used
+
+def _strong_time_propagation(d: _StrongData, mb: ModelBuilder, arcs: list[Arc], a: np.ndarray, sig: np.ndarray) -> None:
+    """Time propagation (7.9), (7.22), (7.27) on every arc i -> j, exact when the arc is used:
+
+        -M_lo (1 - x_ij) <= a_j - sigma_i - s_i - sum_r tau_r b_ij,r <= M_hi (1 - x_ij)
+
+    with the per-arc big-M M_lo = max(LS_i + s_i - EA_j, 0), M_hi = max(LS_j - ES_i - s_i, 0)
+    from the node bounds, tau_r = d_ij / u_r + loss_ij (0 on a zero-length arc).
+    """
+    D, DL, s, lev, ES, LS, EA = d.D, d.DL, d.s, d.lev, d.ES, d.LS, d.EA
     for i, j, cols in arcs:
         if j == SINK:
             continue
-        # a_j - sigma_i - s_i - sum tau_r b_r  in  [-Mlo (1 - x), Mhi (1 - x)]
         Mlo = max(LS[i] + s[i] - EA[j], 0.0)
         Mhi = max(LS[j] - ES[i] - s[i], 0.0)
         taus = [(c, (float(D[i, j]) / lev[r] + float(DL[i, j])) if r >= 0 else 0.0) for c, r in cols]
@@ -320,23 +496,52 @@ def _build_strong(inst: ITTInstance) -> MilpModel:
         terms = [(int(a[j]), 1.0), (int(sig[i]), -1.0)] + [(c, -tau + Mhi) for c, tau in taus]
         mb.row(terms, -math.inf, s[i] + Mhi, f"time_hi[{i},{j}]")
 
-    # pickup before delivery (7.8), strengthened by the shortest travel time
-    for r in range(n):
-        p, d = inst.pickup(r), inst.delivery(r)
-        tt = spd[inst.origin[r], inst.destination[r]] / lev[-1]
-        mb.row([(int(a[d]), 1.0), (int(sig[p]), -1.0)], s[p] + tt, math.inf, f"prec[{r}]")
 
-    # berth intervals (7.13)-(7.15)
+def _strong_precedence(d: _StrongData, mb: ModelBuilder, a: np.ndarray, sig: np.ndarray) -> None:
+    """Pickup before delivery (7.8), strengthened by the shortest travel time as a valid
+    inequality: a_d >= sigma_p + s_p + sp(o, d) / u_max."""
+    inst, s, lev = d.inst, d.s, d.lev
+    spd = shortest_paths(inst.distance_m)
+    for r in range(d.n):
+        p, dl = inst.pickup(r), inst.delivery(r)
+        tt = spd[inst.origin[r], inst.destination[r]] / lev[-1]
+        mb.row([(int(a[dl]), 1.0), (int(sig[p]), -1.0)], s[p] + tt, math.inf, f"prec[{r}]")
+
+
+def _strong_berth_intervals(
+    d: _StrongData, mb: ModelBuilder, arcs: list[Arc], a: np.ndarray, sig: np.ndarray, z: np.ndarray
+) -> list[BerthPair]:
+    """Berth intervals (7.13)-(7.15) for every pair i < j of stays at one berth.
+
+    One binary I_ij ("i before j"; fixed where the windows allow one order only, an error
+    where they allow none) and a continuous S_ij >= |z_r(i),v - z_r(j),v| for every v
+    ("different vessels"; a start node's z is the constant [v = its vessel]):
+
+        sigma_i + s_i + T S_ij <= a_j + M1 (1 - I_ij) + M1 u,   M1 = max(LS_i + s_i + T - EA_j, 0)
+        sigma_j + s_j + T S_ij <= a_i + M2 I_ij + M2 u,         M2 = max(LS_j + s_j + T - EA_i, 0)
+
+    where u sums the "unused" arcs start -> sink of the start nodes among i, j (an unused
+    vessel's start is no stay).
+    """
+    inst, K, N, s, ES, LS, EA = d.inst, d.K, d.N, d.s, d.ES, d.LS, d.EA
+    L = inst.node_berth
+    T = inst.berth_interval_s
+
+    def zterm(i: int, v: int) -> tuple[int | None, float]:
+        """(column, constant): z of node i for vessel v."""
+        if i < K:
+            return None, 1.0 if i == v else 0.0
+        return int(z[inst.node_request(i), v]), 0.0
+
     unused = {i: cols[0][0] for i, j, cols in arcs if i < K and j == SINK}
     pairs = []
     for b in range(len(inst.berths)):
         nodes = [i for i in range(N) if L[i] == b]
         for x_ in range(len(nodes)):
             for y_ in range(x_ + 1, len(nodes)):
-                i, j = nodes[x_], nodes[y_]
-                pairs.append((i, j))
+                pairs.append((nodes[x_], nodes[y_]))
+    out = []
     for i, j in pairs:
-        # can i come before j? needs dep_i <= a_j; can j come before i?
         i_first_ok = ES[i] + s[i] <= LS[j] + 1e-9
         j_first_ok = ES[j] + s[j] <= LS[i] + 1e-9
         if not (i_first_ok or j_first_ok):
@@ -353,8 +558,7 @@ def _build_strong(inst: ITTInstance) -> MilpModel:
         for v in range(K):
             ci, ki = zterm(i, v)
             cj, kj = zterm(j, v)
-            # S >= z_iv - z_jv and S >= z_jv - z_iv
-            for sign in (1.0, -1.0):
+            for sign in (1.0, -1.0):  # S >= z_iv - z_jv and S >= z_jv - z_iv
                 terms = [(S, 1.0)]
                 const = sign * (ki - kj)
                 if ci is not None:
@@ -364,144 +568,250 @@ def _build_strong(inst: ITTInstance) -> MilpModel:
                 if len(terms) == 1 and const <= 0:
                     continue
                 mb.row(terms, const, math.inf, f"S[{i},{j},{v},{sign:+.0f}]")
-        relax = []
-        for node in (i, j):
-            if node in unused:
-                relax.append(unused[node])
-        # i before j: sigma_i + s_i + T S <= a_j + M1 (1 - I) (+ M1 * unused)
+        relax = [unused[node] for node in (i, j) if node in unused]
         M1 = max(LS[i] + s[i] + T - EA[j], 0.0)
         M2 = max(LS[j] + s[j] + T - EA[i], 0.0)
         terms = [(int(sig[i]), 1.0), (S, T), (int(a[j]), -1.0), (I, M1)] + [(c, -M1) for c in relax]
         mb.row(terms, -math.inf, M1 - s[i], f"berth[{i}<{j}]")
         terms = [(int(sig[j]), 1.0), (S, T), (int(a[i]), -1.0), (I, -M2)] + [(c, -M2) for c in relax]
         mb.row(terms, -math.inf, -s[j], f"berth[{j}<{i}]")
-
-    meta = {
-        "formulation": "strong",
-        "arcs": arcs,
-        "a": a,
-        "sigma": sig,
-        "z": z,
-        "flow": flow,
-        "pairs": pairs,
-    }
-    return mb.build(meta)
+        out.append(BerthPair(i, j, I, S))
+    return out
 
 
 # --------------------------------------------------------------------------- thesis
-def _build_thesis(inst: ITTInstance) -> MilpModel:
-    """(7.1)-(7.29) as written, three-index, loose big-M (reference for tiny instances)."""
-    K, n = inst.n_vessels, inst.n_requests
-    N = inst.n_nodes  # ends are N .. N+K-1
-    w = inst.weights
-    L = inst.node_berth
-    D = inst.node_distance()
-    DL = inst.node_loss()
-    q = inst.node_load
-    s = inst.node_service
-    rel = inst.node_release
-    due = inst.node_due
-    lev = np.asarray(inst.speed_levels_mps, float)
-    Q = inst.capacity_teu
-    T = inst.berth_interval_s
-    wmax, dmax = inst.max_wait_s, inst.max_delay_s
-    H = inst.horizon_s + float(np.max(inst.distance_m)) / lev[0] + float(np.max(inst.lane_loss)) + T + wmax
-    mb = ModelBuilder()
-    ends = [N + v for v in range(K)]
-    allnodes = list(range(N + K))
-    req = list(range(K, N))
-    integer_y = bool(np.all(np.abs(inst.volume_teu - np.round(inst.volume_teu)) < 1e-12))
+@dataclass(frozen=True)
+class _ThesisData:
+    """What the constraint families of the thesis formulation read: sizes (end node of
+    vessel v: N + v), node data, the horizon H bounding every time and the big-M = 2 H."""
 
-    a = {}
-    sig = {}
+    inst: ITTInstance
+    K: int
+    n: int
+    N: int
+    D: np.ndarray
+    DL: np.ndarray
+    q: np.ndarray
+    s: np.ndarray
+    lev: np.ndarray
+    H: float
+
+    @classmethod
+    def of(cls, inst: ITTInstance) -> _ThesisData:
+        """Node data of ``inst`` and H = horizon + the slowest longest leg + its loss + T + w_max."""
+        lev = np.asarray(inst.speed_levels_mps, float)
+        H = (inst.horizon_s + float(np.max(inst.distance_m)) / lev[0] + float(np.max(inst.lane_loss))
+             + inst.berth_interval_s + inst.max_wait_s)
+        return cls(inst, inst.n_vessels, inst.n_requests, inst.n_nodes, inst.node_distance(), inst.node_loss(),
+                   inst.node_load, inst.node_service, lev, H)
+
+    @property
+    def M(self) -> float:
+        """The big-M of (7.27)-(7.29)."""
+        return 2 * self.H
+
+    def dist(self, i: int, j: int) -> float:
+        """d_ij, zero into and out of end nodes (they have no location)."""
+        return 0.0 if (j >= self.N or i >= self.N) else float(self.D[i, j])
+
+
+def _build_thesis(inst: ITTInstance) -> MilpModel:
+    """(7.1)-(7.29) as written, three-index, loose big-M (reference for tiny instances).
+
+    One builder per constraint family, in column/row order: node times (7.9)-(7.12), loads
+    (7.16)-(7.18), arcs with speeds and load products (7.21)-(7.24), vessel assignment and
+    degrees (7.2)-(7.7), precedence (7.8), time and load propagation (7.27)-(7.28), berth
+    intervals (7.13)-(7.15), (7.25), (7.26), (7.29).
+    """
+    d = _ThesisData.of(inst)
+    mb = ModelBuilder()
+    a, sig = _thesis_node_times(d, mb)
+    y = _thesis_loads(d, mb)
+    arc_set = _thesis_arc_set(d)
+    x, bvars = _thesis_arcs(d, mb, arc_set, y)
+    z = _thesis_assignment(d, mb, arc_set, x)
+    _thesis_precedence(d, mb, a)
+    _thesis_propagation(d, mb, arc_set, x, bvars, a, sig, y)
+    _thesis_berth_intervals(d, mb, x, a, sig, z)
+    index = ThesisIndex(
+        n_nodes=d.N, arrival=a, service_start=sig, arcs=tuple(arc_set), x=x,
+        speed={k: tuple(v) for k, v in bvars.items()},
+    )
+    return mb.build(index)
+
+
+def _thesis_node_times(d: _ThesisData, mb: ModelBuilder) -> tuple[dict[int, int], dict[int, int]]:
+    """Node times, windows and the sojourn (7.1), (7.9)-(7.12).
+
+    Start node v: departure t_v in [t_0, H]; end node N + v: return A_end,v in [t_0, H].
+    Request node i: a_i in [t_i,min - w_max, t_i,max + d_max - s_i], sigma_i in
+    [t_i,min, t_i,max + d_max - s_i], the wait w_i = sigma_i - a_i in [0, w_max] priced c5
+    ((7.10) with the max() of (7.9) as sigma_i >= max(a_i, t_i,min)) and the delay
+    d_i >= sigma_i + s_i - t_i,max in [0, d_max] priced c6. c4 prices the sojourn
+    sum_v (A_end,v - t_v). Returns the columns (a, sigma) by node.
+    """
+    inst, K, N, s = d.inst, d.K, d.N, d.s
+    w = inst.weights
+    rel, due = inst.node_release, inst.node_due
+    wmax, dmax, H = inst.max_wait_s, inst.max_delay_s, d.H
+    a: dict[int, int] = {}
+    sig: dict[int, int] = {}
     for v in range(K):
         a[v] = sig[v] = mb.var(f"t[{v}]", inst.start_time_s, H)
         a[N + v] = mb.var(f"a_end[{v}]", inst.start_time_s, H)
-    dly = {}
-    for i in req:
+    for i in range(K, N):
         a[i] = mb.var(f"a[{i}]", rel[i] - wmax, due[i] + dmax - s[i])
         sig[i] = mb.var(f"sigma[{i}]", rel[i], due[i] + dmax - s[i])
         wv = mb.var(f"w[{i}]", 0.0, wmax, cost=w.c5)
-        dly[i] = mb.var(f"d[{i}]", 0.0, dmax, cost=w.c6)
-        # (7.10) with the max() of (7.9) as sigma_i >= max(a_i, t_min): w_i = sigma_i - a_i
+        dly = mb.var(f"d[{i}]", 0.0, dmax, cost=w.c6)
         mb.row([(wv, 1.0), (sig[i], -1.0), (a[i], 1.0)], 0.0, 0.0, f"wait[{i}]")
-        mb.row([(dly[i], 1.0), (sig[i], -1.0)], s[i] - due[i], math.inf, f"delay[{i}]")
-    # c4: sojourn = sum_v (A_end - A_start)  (7.1)
+        mb.row([(dly, 1.0), (sig[i], -1.0)], s[i] - due[i], math.inf, f"delay[{i}]")
     for v in range(K):
         mb.cost[a[N + v]] += w.c4
         mb.cost[a[v]] -= w.c4
+    return a, sig
+
+
+def _thesis_loads(d: _ThesisData, mb: ModelBuilder) -> dict[int, int]:
+    """Load on arrival y_i: zero at start and end nodes (7.16), in [0, Q] at request nodes
+    (7.18), integer when every volume is."""
+    inst, K, N = d.inst, d.K, d.N
+    integer_y = bool(np.all(np.abs(inst.volume_teu - np.round(inst.volume_teu)) < 1e-12))
     y = {}
-    for i in allnodes:
+    for i in range(N + K):
         if i < K or i >= N:
-            y[i] = mb.var(f"y[{i}]", 0.0, 0.0)  # (7.16)
+            y[i] = mb.var(f"y[{i}]", 0.0, 0.0)
         else:
-            y[i] = mb.var(f"y[{i}]", 0.0, Q, integer=integer_y)  # (7.18)
+            y[i] = mb.var(f"y[{i}]", 0.0, inst.capacity_teu, integer=integer_y)
+    return y
 
-    def dist(i: int, j: int) -> float:
-        return 0.0 if (j >= N or i >= N) else float(D[i, j])
 
-    # arc set A (ch. 7.3.1) plus start -> own end for an unused vessel
+def _thesis_arc_set(d: _ThesisData) -> list[tuple[int, int]]:
+    """The arc set A of ch. 7.3.1 (request -> request, start -> request, request -> end)
+    plus start -> own end for an unused vessel."""
+    K, N = d.K, d.N
+    req = range(K, N)
+    ends = [N + v for v in range(K)]
     arc_set = [(i, j) for i in req for j in req if i != j]
     arc_set += [(o, j) for o in range(K) for j in req]
     arc_set += [(i, e) for i in req for e in ends]
     arc_set += [(v, N + v) for v in range(K)]
+    return arc_set
+
+
+def _thesis_arcs(
+    d: _ThesisData, mb: ModelBuilder, arc_set: list[tuple[int, int]], y: dict[int, int]
+) -> tuple[dict[tuple[int, int, int], int], dict[tuple[int, int, int], list[tuple[int, int]]]]:
+    """Arc binaries x_ijv priced c2 m d_ij (+ c1 on start -> request arcs), speed binaries
+    b_ijrv priced c3 u_r^2 d_ij with sum_r b_ijrv = x_ijv (7.21)-(7.23), and the product
+    X_ijv = x_ijv y_j priced c2 m_c d_ij, linearised by (7.24):
+    X <= Q x, X <= y_j, X >= y_j - Q (1 - x). Returns (x, b)."""
+    inst, K, N, lev = d.inst, d.K, d.N, d.lev
+    w, Q = inst.weights, inst.capacity_teu
     x = {}
     bvars: dict[tuple[int, int, int], list[tuple[int, int]]] = {}
     for v in range(K):
         for i, j in arc_set:
-            dij = dist(i, j)
+            dij = d.dist(i, j)
             xc = mb.binary(f"x[{i},{j},{v}]", w.c2 * inst.empty_mass_kg * dij)
             x[i, j, v] = xc
             cols = []
-            if dij > 0:  # (7.21)-(7.23)
+            if dij > 0:
                 for r, ur in enumerate(lev):
                     cols.append((mb.binary(f"b[{i},{j},{r},{v}]", w.c3 * ur * ur * dij), r))
                 mb.row([(c, 1.0) for c, _ in cols] + [(xc, -1.0)], 0.0, 0.0, f"7.23[{i},{j},{v}]")
             bvars[i, j, v] = cols
             if i < K and K <= j < N:
                 mb.cost[xc] += w.c1
-            # (7.24): X_ijv = x_ijv y_j
             if dij > 0 and K <= j < N:
                 X = mb.var(f"X[{i},{j},{v}]", 0.0, math.inf, cost=w.c2 * inst.container_mass_kg * dij)
                 mb.row([(X, 1.0), (xc, -Q)], -math.inf, 0.0)
                 mb.row([(X, 1.0), (y[j], -1.0)], -math.inf, 0.0)
                 mb.row([(X, 1.0), (y[j], -1.0), (xc, -Q)], -Q, math.inf)
-    z = {(i, v): mb.binary(f"z[{i},{v}]") for i in allnodes for v in range(K)}
-    for i in allnodes:  # (7.2)
+    return x, bvars
+
+
+def _thesis_assignment(
+    d: _ThesisData, mb: ModelBuilder, arc_set: list[tuple[int, int]], x: dict[tuple[int, int, int], int]
+) -> dict[tuple[int, int], int]:
+    """Node-vessel binaries and degrees (7.2)-(7.7): sum_v z_iv = 1 (7.2); pickup and
+    delivery on one vessel (7.3); each vessel at its own start (7.4) and end; one arc in and
+    one out of a request node on its vessel (7.5); one arc out of the start (7.6) and into
+    the end (7.7); arcs out of other vessels' starts and into other vessels' ends fixed to 0.
+    Returns z[i, v]."""
+    inst, K, N = d.inst, d.K, d.N
+    z = {(i, v): mb.binary(f"z[{i},{v}]") for i in range(N + K) for v in range(K)}
+    for i in range(N + K):
         mb.row([(z[i, v], 1.0) for v in range(K)], 1.0, 1.0, f"7.2[{i}]")
-    for r in range(n):  # (7.3)
+    for r in range(d.n):
         for v in range(K):
             mb.row([(z[inst.pickup(r), v], 1.0), (z[inst.delivery(r), v], -1.0)], 0.0, 0.0)
-    for v in range(K):  # (7.4), and each vessel its own end
+    for v in range(K):
         mb.lo[z[v, v]] = 1.0
         mb.lo[z[N + v, v]] = 1.0
     for v in range(K):
-        for i in req:  # (7.5)
+        for i in range(K, N):
             mb.row([(x[i, j, v], 1.0) for (ii, j) in arc_set if ii == i] + [(z[i, v], -1.0)], 0.0, 0.0)
             mb.row([(x[j, i, v], 1.0) for (j, ii) in arc_set if ii == i] + [(z[i, v], -1.0)], 0.0, 0.0)
         mb.row([(x[i, j, v], 1.0) for (i, j) in arc_set if i == v], 1.0, 1.0, f"7.6[{v}]")
         mb.row([(x[i, j, v], 1.0) for (i, j) in arc_set if j == N + v], 1.0, 1.0, f"7.7[{v}]")
-        for (i, j) in arc_set:  # arcs out of other vessels' starts / into other ends unused
+        for (i, j) in arc_set:
             if (i < K and i != v) or (j >= N and j != N + v):
                 mb.hi[x[i, j, v]] = 0.0
-    for r in range(n):  # (7.8)
+    return z
+
+
+def _thesis_precedence(d: _ThesisData, mb: ModelBuilder, a: dict[int, int]) -> None:
+    """Pickup before delivery (7.8): a_p <= a_d."""
+    inst = d.inst
+    for r in range(d.n):
         mb.row([(a[inst.pickup(r)], 1.0), (a[inst.delivery(r)], -1.0)], -math.inf, 0.0)
-    M1 = 2 * H
+
+
+def _thesis_propagation(
+    d: _ThesisData, mb: ModelBuilder, arc_set: list[tuple[int, int]], x: dict, bvars: dict,
+    a: dict[int, int], sig: dict[int, int], y: dict[int, int],
+) -> None:
+    """Time and load along every used arc, big-M M = 2 H:
+
+        |sigma_i + s_i + sum_r tau_r b_ijrv - a_j| <= M (1 - x_ijv)              (7.27)
+        y_i + q_i - y_j <= M2 (1 - x_ijv),  y_i + q_i - y_j >= m2 (1 - x_ijv)    (7.28)
+
+    with tau_r = d_ij / u_r + loss_ij (loss only between request/start nodes),
+    M2 = Q + q_i, m2 = q_i - Q (Q, -Q out of an end node).
+    """
+    K, N, DL, q, s, lev, M1 = d.K, d.N, d.DL, d.q, d.s, d.lev, d.M
+    Q = d.inst.capacity_teu
     for v in range(K):
-        for (i, j) in arc_set:  # (7.27)
+        for (i, j) in arc_set:
             xc = x[i, j, v]
-            dij = dist(i, j)
+            dij = d.dist(i, j)
             taus = [(c, dij / lev[r] + (float(DL[i, j]) if (i < N and j < N) else 0.0)) for c, r in bvars[i, j, v]]
             terms = [(sig[i], 1.0)] + [(c, tau) for c, tau in taus] + [(a[j], -1.0), (xc, M1)]
             mb.row(terms, -math.inf, M1 - s[i])
             terms = [(sig[i], 1.0)] + [(c, tau) for c, tau in taus] + [(a[j], -1.0), (xc, -M1)]
             mb.row(terms, -M1 - s[i], math.inf)
-            # (7.28): y_j = y_i + q_i
             M2, m2 = Q + q[i] if i < N else Q, q[i] - Q if i < N else -Q
             qi = q[i] if i < N else 0.0
             mb.row([(y[i], 1.0), (y[j], -1.0), (xc, M2)], -math.inf, M2 - qi)
             mb.row([(y[i], 1.0), (y[j], -1.0), (xc, m2)], m2 - qi, math.inf)
-    # berth clusters C_b (start nodes included, ends have no location)
+
+
+def _thesis_berth_intervals(
+    d: _ThesisData, mb: ModelBuilder, x: dict, a: dict[int, int], sig: dict[int, int], z: dict[tuple[int, int], int]
+) -> None:
+    """Berth intervals over each berth cluster C_b (start nodes included, ends have no location):
+
+        I_ij + I_ji = 1                                           (7.13)
+        S_ij + sum_v Z_ijv = 1,  Z_ijv = z_iv z_jv                 (7.14), (7.25)
+        Y_fg = I_fg S_ij                                          (7.26)
+        sigma_f + s_f + T <= a_g + M (1 - Y_fg) (+ M per unused start)   (7.15), (7.29)
+
+    the products linearised by the usual three rows each.
+    """
+    inst, K, N, s, M1 = d.inst, d.K, d.N, d.s, d.M
+    L = inst.node_berth
+    T = inst.berth_interval_s
     unused = {v: x[v, N + v, v] for v in range(K)}
     for b in range(len(inst.berths)):
         C = [i for i in range(N) if L[i] == b]
@@ -530,39 +840,27 @@ def _build_thesis(inst: ITTInstance) -> MilpModel:
                     mb.row([(Y, 1.0), (Sij, -1.0)], -math.inf, 0.0)
                     mb.row([(Ivar[f, g], 1.0), (Sij, 1.0), (Y, -1.0)], -math.inf, 1.0)
                     relax = [(unused[k], -M1) for k in (f, g) if k < K]
-                    # (7.29): sigma_f + s_f + T <= a_g + M3 (1 - Y_fg)
+                    # (7.29): sigma_f + s_f + T <= a_g + M (1 - Y_fg)
                     mb.row([(sig[f], 1.0), (a[g], -1.0), (Y, M1)] + relax, -math.inf, M1 - s[f] - T)
-    meta = {"formulation": "thesis", "x": x, "b": bvars, "a": a, "sigma": sig, "arc_set": arc_set, "N": N}
-    return mb.build(meta)
 
 
 # --------------------------------------------------------------------------- decode
 def decode(inst: ITTInstance, model: MilpModel, xval: np.ndarray) -> Schedule:
     """Turn a solution vector into a :class:`Schedule` (routes, times, loads, speeds)."""
-    K = inst.n_vessels
-    L = inst.node_berth
-    lev = inst.speed_levels_mps
-    a, sig = model.meta["a"], model.meta["sigma"]
-    succ: dict[tuple[int, int], tuple[int, float | None]] = {}  # (vessel or -1, i) -> (j, speed)
-    if model.meta["formulation"] == "strong":
-        for i, j, cols in model.meta["arcs"]:
-            for c, r in cols:
-                if xval[c] > 0.5:
-                    succ[-1, i] = (j, float(lev[r]) if r >= 0 else None)
+    index = model.index
+    if isinstance(index, MilpIndex):
+        succ = _strong_successors(inst, index, xval)
+    elif isinstance(index, ThesisIndex):
+        succ = _thesis_successors(inst, index, xval)
     else:
-        N = model.meta["N"]
-        for (i, j, v), c in model.meta["x"].items():
-            if xval[c] > 0.5:
-                sp_ = None
-                for cb, r in model.meta["b"][i, j, v]:
-                    if xval[cb] > 0.5:
-                        sp_ = float(lev[r])
-                succ[v, i] = (SINK if j >= N else j, sp_)
+        raise WaterborneError("decode: the model was not built by build_milp (no MilpIndex)")
+    a, sig = index.arrival, index.service_start
+    L = inst.node_berth
     q = inst.node_load
     s = inst.node_service
     vessels = []
-    for v in range(K):
-        key = -1 if model.meta["formulation"] == "strong" else v
+    for v in range(inst.n_vessels):
+        key = -1 if index.formulation == "strong" else v
         t0 = float(xval[a[v]])
         visits = [Visit(node=v, arrival_s=t0, service_start_s=t0, departure_s=t0)]
         i = v
@@ -588,23 +886,74 @@ def decode(inst: ITTInstance, model: MilpModel, xval: np.ndarray) -> Schedule:
     return Schedule(vessels=tuple(vessels))
 
 
+def _strong_successors(inst: ITTInstance, index: MilpIndex, xval: np.ndarray) -> dict:
+    """{(-1, i): (j, speed or None)} for the used arcs i -> j of the strong model."""
+    lev = inst.speed_levels_mps
+    succ: dict[tuple[int, int], tuple[int, float | None]] = {}
+    for i, j, cols in index.arcs:
+        for c, r in cols:
+            if xval[c] > 0.5:
+                succ[-1, i] = (j, float(lev[r]) if r >= 0 else None)
+    return succ
+
+
+def _thesis_successors(inst: ITTInstance, index: ThesisIndex, xval: np.ndarray) -> dict:
+    """{(v, i): (j, speed or None)} for the used arcs i -> j of vessel v (an end node as SINK)."""
+    lev = inst.speed_levels_mps
+    N = index.n_nodes
+    succ: dict[tuple[int, int], tuple[int, float | None]] = {}
+    for (i, j, v), c in index.x.items():
+        if xval[c] > 0.5:
+            sp_ = None
+            for cb, r in index.speed[i, j, v]:
+                if xval[cb] > 0.5:
+                    sp_ = float(lev[r])
+            succ[v, i] = (SINK if j >= N else j, sp_)
+    return succ
+
+
 def encode(inst: ITTInstance, model: MilpModel, schedule: Schedule) -> np.ndarray | None:
     """A solution vector of the strong model that represents ``schedule`` (warm start).
 
     Speeds are snapped to the nearest level; returns None when the schedule uses an arc or
-    speed level the model eliminated.
+    speed level the model eliminated. Routes, times and loads come from the visits
+    (:func:`_encode_routes`), then z_rv, the delays and the berth-pair binaries
+    (:func:`_encode_berth_pairs`).
     """
-    if model.meta["formulation"] != "strong":
+    index = model.index
+    if not isinstance(index, MilpIndex):
         raise WaterborneError("encode: only the strong formulation can be warm-started")
     x = np.zeros(model.n_cols)
+    got = _encode_routes(inst, index, schedule, x)
+    if got is None:
+        return None
+    vessel_of, times = got
+    for r in range(inst.n_requests):
+        v = vessel_of.get(inst.pickup(r))
+        if v is None:
+            return None
+        x[index.assign[r, v]] = 1.0
+    for i, c in index.delay.items():
+        x[c] = max(0.0, times[i][2] - inst.node_due[i])
+    _encode_berth_pairs(inst, index, schedule, vessel_of, times, x)
+    return x
+
+
+def _encode_routes(
+    inst: ITTInstance, index: MilpIndex, schedule: Schedule, x: np.ndarray
+) -> tuple[dict[int, int], dict[int, tuple[float, float, float]]] | None:
+    """Arc, speed, load-flow and time columns of every vessel's route written into ``x``.
+
+    Returns ({node: vessel}, {node: (arrival, service start, departure)}), or None when a
+    leg uses an arc or speed level the model does not have.
+    """
     lev = inst.speed_levels_mps
-    K = inst.n_vessels
     L = inst.node_berth
-    colmap = {(i, j): cols for i, j, cols in model.meta["arcs"]}
-    a, sig, z, flow = model.meta["a"], model.meta["sigma"], model.meta["z"], model.meta["flow"]
-    vessel_of = {}
-    times = {}
     q = inst.node_load
+    colmap = {(i, j): cols for i, j, cols in index.arcs}
+    a, sig, flow = index.arrival, index.service_start, index.load_flow
+    vessel_of: dict[int, int] = {}
+    times: dict[int, tuple[float, float, float]] = {}
     for vs in schedule.vessels:
         v = vs.vessel
         visits = vs.visits
@@ -612,7 +961,6 @@ def encode(inst: ITTInstance, model: MilpModel, schedule: Schedule) -> np.ndarra
         x[a[v]] = t0
         times[v] = (t0, t0, t0)
         nodes = [vis.node for vis in visits] + [SINK]
-        load = 0.0
         for k in range(len(nodes) - 1):
             i, j = nodes[k], nodes[k + 1]
             cols = colmap.get((i, j))
@@ -636,19 +984,18 @@ def encode(inst: ITTInstance, model: MilpModel, schedule: Schedule) -> np.ndarra
                 x[sig[j]] = vis.service_start_s
                 vessel_of[j] = v
                 times[j] = (vis.arrival_s, vis.service_start_s, vis.departure_s)
-    for r in range(inst.n_requests):
-        v = vessel_of.get(inst.pickup(r))
-        if v is None:
-            return None
-        x[z[r, v]] = 1.0
-    for c, nm in enumerate(model.col_names):
-        if nm.startswith("delay["):
-            i = int(nm[6:-1])
-            x[c] = max(0.0, times[i][2] - inst.node_due[i])
+    return vessel_of, times
+
+
+def _encode_berth_pairs(
+    inst: ITTInstance, index: MilpIndex, schedule: Schedule, vessel_of: dict[int, int],
+    times: dict[int, tuple[float, float, float]], x: np.ndarray,
+) -> None:
+    """I_ij and S_ij of every berth pair written into ``x``: S_ij = 1 for stays of different
+    vessels; I_ij = 1 when i departs before j arrives, and for an unused vessel's start."""
+    K = inst.n_vessels
     used = {vs.vessel for vs in schedule.vessels if vs.used}
-    for i, j in model.meta["pairs"]:
-        Ic = model.col(f"I[{i},{j}]")
-        Sc = model.col(f"S[{i},{j}]")
+    for i, j, Ic, Sc in index.berth_pairs:
         vi = i if i < K else vessel_of[i]
         vj = j if j < K else vessel_of[j]
         x[Sc] = 1.0 if vi != vj else 0.0
@@ -657,7 +1004,6 @@ def encode(inst: ITTInstance, model: MilpModel, schedule: Schedule) -> np.ndarra
             x[Ic] = 1.0
             continue
         x[Ic] = 1.0 if ti[2] <= tj[0] + 1e-6 else 0.0
-    return x
 
 
 # --------------------------------------------------------------------------- solve
@@ -718,7 +1064,6 @@ def _no_time_for(inst: ITTInstance, deadline: float | None, formulation: str) ->
 #: some wait or delay cannot be avoided.
 STAGE_A_CAPS_S = (0.0, 60.0, 300.0)
 
-
 def solve_milp(
     inst: ITTInstance,
     time_limit_s: float | None = None,
@@ -756,52 +1101,82 @@ def solve_milp(
     problems = diagnose_instance(inst)
     if problems:
         raise WaterborneError(f"ITT instance {inst.name!r} cannot be scheduled: " + "; ".join(problems))
-    notes = []
-    target = inst
-    warm = warm_start
+    notes: list[str] = []
+    target, final, warm = inst, None, warm_start
     if tighten and formulation == "strong" and (inst.max_wait_s > 0 or inst.max_delay_s > 0):
-        sol_a = None
-        for cap in STAGE_A_CAPS_S:
-            wcap0, dcap0 = min(cap, inst.max_wait_s), min(cap, inst.max_delay_s)
-            if cap > 0 and wcap0 >= inst.max_wait_s and dcap0 >= inst.max_delay_s:
-                break  # the cap no longer restricts anything: solve the problem itself
-            stage_a = inst.with_settings(max_wait_s=wcap0, max_delay_s=dcap0)
-            if diagnose_instance(stage_a):
-                continue
-            if sol_a is not None and _out_of_time(deadline):
-                break
-            model_a, sol_a, ta = _solve_once(stage_a, deadline, mip_gap, backend, formulation, None)
-            what = "no wait, no delay" if cap == 0 else f"wait, delay <= {cap:g} s"
-            notes.append(f"stage A ({what}): {sol_a.status} in {ta:.2f} s")
-            if sol_a.status != "infeasible" or _out_of_time(deadline):
-                break
-        if sol_a is not None and sol_a.x is not None and _no_time_for(inst, deadline, formulation):
-            # the time limit is (nearly) spent: (A)'s schedule is feasible for the original problem
-            notes.append("time limit reached after stage A: its schedule is returned")
-            target = None
-            final = (model_a, sol_a, stage_a)
-            if sol_a.status == "optimal":
-                sol_a.status, sol_a.mip_gap = "feasible", None
-        elif sol_a is not None:
-            lb = rest_lower_bound(inst, backend, _left(deadline)) if sol_a.status == "optimal" else None
-            if sol_a.status == "optimal" and lb is not None:
-                ub = float(sol_a.objective)
-                w = inst.weights
-                wcap = inst.max_wait_s if w.c5 <= 0 else min(inst.max_wait_s, max(ub - lb, 0.0) / w.c5)
-                dcap = inst.max_delay_s if w.c6 <= 0 else min(inst.max_delay_s, max(ub - lb, 0.0) / w.c6)
-                notes.append(f"UB {ub:.10g}, LB without c5/c6 {lb:.10g}: w_max -> {wcap:.3f} s, d_max -> {dcap:.3f} s")
-                warm = decode(stage_a, model_a, sol_a.x)
-                if wcap <= wcap0 + 1e-9 and dcap <= dcap0 + 1e-9:
-                    # every schedule cheaper than (A)'s optimum is feasible for (A): it is optimal
-                    target = None
-                    final = (model_a, sol_a, stage_a)
-                else:
-                    target = inst.with_settings(max_wait_s=wcap, max_delay_s=dcap)
+        target, final, warm = _tighten_windows(inst, deadline, mip_gap, backend, formulation, warm_start, notes)
     if target is not None:
         model, sol, _ = _solve_once(target, deadline, mip_gap, backend, formulation, warm)
         final = (model, sol, target)
+    return _milp_result(inst, final, formulation, notes, time.perf_counter() - t_start)
+
+
+def _stage_a(inst, deadline, mip_gap, backend, formulation, notes):
+    """Stage (A) of the window tightening: solve with w_max, d_max capped at each of
+    :data:`STAGE_A_CAPS_S` in turn (0 first) until a solve is not infeasible or time is up.
+
+    Caps that no longer restrict anything, or whose instance fails the diagnosis, are not
+    solved. Returns (model, solution, capped instance) of the last solve, or None.
+    """
+    from waterborne.schedule.diagnose import diagnose_instance
+
+    got = None
+    for cap in STAGE_A_CAPS_S:
+        wcap0, dcap0 = min(cap, inst.max_wait_s), min(cap, inst.max_delay_s)
+        if cap > 0 and wcap0 >= inst.max_wait_s and dcap0 >= inst.max_delay_s:
+            break  # the cap no longer restricts anything: solve the problem itself
+        stage_a = inst.with_settings(max_wait_s=wcap0, max_delay_s=dcap0)
+        if diagnose_instance(stage_a):
+            continue
+        if got is not None and _out_of_time(deadline):
+            break
+        model_a, sol_a, ta = _solve_once(stage_a, deadline, mip_gap, backend, formulation, None)
+        got = (model_a, sol_a, stage_a)
+        what = "no wait, no delay" if cap == 0 else f"wait, delay <= {cap:g} s"
+        notes.append(f"stage A ({what}): {sol_a.status} in {ta:.2f} s")
+        if sol_a.status != "infeasible" or _out_of_time(deadline):
+            break
+    return got
+
+
+def _tighten_windows(inst, deadline, mip_gap, backend, formulation, warm, notes):
+    """Optimality-based tightening of w_max and d_max (:func:`solve_milp`): (A), then the cuts.
+
+    With (A)'s optimum UB and LB = :func:`rest_lower_bound`, w_max -> min(w_max, (UB - LB) / c5)
+    and d_max -> min(d_max, (UB - LB) / c6). Returns (instance to solve next or None,
+    final (model, solution, instance) or None, warm start): None to solve when (A) is
+    already optimal for the original problem (the cuts are no wider than its caps) or the
+    time is spent after (A) (its schedule is feasible; status "feasible").
+    """
+    got = _stage_a(inst, deadline, mip_gap, backend, formulation, notes)
+    if got is None:
+        return inst, None, warm
+    model_a, sol_a, stage_a = got
+    if sol_a.x is not None and _no_time_for(inst, deadline, formulation):
+        # the time limit is (nearly) spent: (A)'s schedule is feasible for the original problem
+        notes.append("time limit reached after stage A: its schedule is returned")
+        if sol_a.status == "optimal":
+            sol_a.status, sol_a.mip_gap = "feasible", None
+        return None, got, warm
+    lb = rest_lower_bound(inst, backend, _left(deadline)) if sol_a.status == "optimal" else None
+    if sol_a.status != "optimal" or lb is None:
+        return inst, None, warm
+    ub = float(sol_a.objective)
+    w = inst.weights
+    wcap = inst.max_wait_s if w.c5 <= 0 else min(inst.max_wait_s, max(ub - lb, 0.0) / w.c5)
+    dcap = inst.max_delay_s if w.c6 <= 0 else min(inst.max_delay_s, max(ub - lb, 0.0) / w.c6)
+    notes.append(f"UB {ub:.10g}, LB without c5/c6 {lb:.10g}: w_max -> {wcap:.3f} s, d_max -> {dcap:.3f} s")
+    warm = decode(stage_a, model_a, sol_a.x)
+    if wcap <= stage_a.max_wait_s + 1e-9 and dcap <= stage_a.max_delay_s + 1e-9:
+        # every schedule cheaper than (A)'s optimum is feasible for (A): it is optimal
+        return None, got, warm
+    return inst.with_settings(max_wait_s=wcap, max_delay_s=dcap), None, warm
+
+
+def _milp_result(inst, final, formulation, notes, total) -> ScheduleResult:
+    """The :class:`ScheduleResult` of the final (model, solution, solved instance): the decoded
+    schedule priced by :func:`schedule_cost` on ``inst``, or the status and a message."""
     model, sol, solved_inst = final
-    total = time.perf_counter() - t_start
     size = {"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer}
     if sol.x is None:
         msg = sol.message

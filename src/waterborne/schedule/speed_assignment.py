@@ -26,7 +26,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -64,6 +64,100 @@ def _tangent_points(u_lo: float, u_hi: float, n: int) -> np.ndarray:
     return np.linspace(u_lo, u_hi, n)
 
 
+class RouteStay(NamedTuple):
+    """One stay of a route in the speed-assignment model: ``kind`` "start" (a vessel's start
+    node, one column, its departure, as both ``arrival`` and ``service_start``) or "node"."""
+
+    kind: str
+    node: int
+    arrival: int
+    service_start: int
+    service_s: float
+
+
+class LegColumns(NamedTuple):
+    """The leg into a stay: ``kind`` "none" (zero length, no columns), "discrete" (``cols``:
+    the speed-level binaries) or "continuous" (``cols``: the travel time tau)."""
+
+    kind: str
+    distance_m: float
+    cols: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class VesselPlan:
+    """One vessel's route in the model: its stays, the leg into each (None for a first stay
+    the vessel is already at; a vessel from its start has no leg into the start stay) and
+    the state it was built from."""
+
+    vessel: int
+    stays: tuple[RouteStay, ...]
+    legs: tuple[LegColumns | None, ...]
+    state: VesselState | None
+
+
+class StayPair(NamedTuple):
+    """Two stays of different vessels at one berth (7.39)-(7.40): the column of I_ij (``order``,
+    1: stay i first), and for each stay the route position k and the node."""
+
+    order: int
+    k_i: int
+    node_i: int
+    k_j: int
+    node_j: int
+
+
+@dataclass(frozen=True)
+class SpeedIndex:
+    """Where the variables of the speed assignment (7.34)-(7.42) sit among the model's columns
+    (:attr:`MilpModel.index`): one :class:`VesselPlan` per route (None for an empty route of a
+    vessel under way), the berth-order binaries, and the speed model ("continuous"/"discrete")."""
+
+    plans: tuple[VesselPlan | None, ...]
+    pairs: tuple[StayPair, ...]
+    speeds: str
+
+
+@dataclass(frozen=True)
+class _SpeedData:
+    """What every part of the speed-assignment model reads: node berths, services and windows,
+    the speed range [u_lo, u_hi]
+    (the level range for discrete speeds), w_max and d_max (infinite with relaxed windows),
+    the horizon H bounding every time and the tangent points of the energy cuts."""
+
+    inst: ITTInstance
+    speeds: str
+    relax_windows: bool
+    L: np.ndarray
+    s_node: np.ndarray
+    rel: np.ndarray
+    due: np.ndarray
+    lev: np.ndarray
+    u_lo: float
+    u_hi: float
+    wmax: float
+    dmax: float
+    H: float
+    ug: np.ndarray
+
+    @classmethod
+    def of(cls, inst: ITTInstance, speeds: str, n_tangents: int, relax_windows: bool) -> _SpeedData:
+        """H = horizon + 10 T + (n_nodes + 1) slowest longest legs (x 4 with relaxed windows)."""
+        lev = np.asarray(inst.speed_levels_mps, float)
+        u_lo, u_hi = inst.speed_range_mps
+        if speeds == "discrete":
+            u_lo, u_hi = float(lev[0]), float(lev[-1])
+        wmax = math.inf if relax_windows else inst.max_wait_s
+        dmax = math.inf if relax_windows else inst.max_delay_s
+        T = inst.berth_interval_s
+        leg_max = float(np.max(inst.distance_m, initial=0.0)) / u_lo + float(np.max(inst.lane_loss, initial=0.0))
+        H = inst.horizon_s + 10 * T + leg_max * (inst.n_nodes + 1)
+        if relax_windows:
+            H *= 4
+        return cls(inst, speeds, relax_windows, inst.node_berth, inst.node_service, inst.node_release, inst.node_due,
+                   lev, u_lo, u_hi, wmax, dmax, H, _tangent_points(u_lo, u_hi, n_tangents))
+
+
 def build_speed_assignment(
     inst: ITTInstance,
     routes: Sequence[Sequence[int]],
@@ -74,14 +168,15 @@ def build_speed_assignment(
     relax_windows: bool = False,
     vessels: Sequence[int] | None = None,
 ):
-    """Builder of (7.34)-(7.42): returns the MilpModel (``meta`` holds the decoding maps).
+    """Builder of (7.34)-(7.42): returns the MilpModel (its ``index``, a :class:`SpeedIndex`, maps the columns).
 
     ``routes[k]`` lists the remaining request nodes of vessel ``vessels[k]`` (default: k);
     ``state[k]`` is its :class:`VesselState`, or None for a vessel at its start berth with a
     free departure time (the initial schedule). ``relax_windows`` drops w_max and d_max.
     A leg between berths a, b takes d / u + ``inst.lane_loss[a, b]`` (the lane's time loss,
     zero in the thesis's model (7.35)); a leg under way takes remaining / u + the state's
-    ``remaining_loss_s``.
+    ``remaining_loss_s``. Each route is built by :func:`_route_plan`, then the berth order
+    between vessels by :func:`_berth_order`.
     """
     if speeds not in ("continuous", "discrete"):
         raise WaterborneError(f"speeds={speeds!r}: expected 'continuous' or 'discrete'")
@@ -93,107 +188,148 @@ def build_speed_assignment(
         state = [None] * Kr
     if len(state) != Kr:
         raise WaterborneError(f"assign_speeds: {Kr} routes but {len(state)} states")
-    w = inst.weights
-    L = inst.node_berth
-    s_node = inst.node_service
-    rel = inst.node_release
-    due = inst.node_due
-    lev = np.asarray(inst.speed_levels_mps, float)
-    u_lo, u_hi = inst.speed_range_mps
-    if speeds == "discrete":
-        u_lo, u_hi = float(lev[0]), float(lev[-1])
-    wmax = math.inf if relax_windows else inst.max_wait_s
-    dmax = math.inf if relax_windows else inst.max_delay_s
-    T = inst.berth_interval_s
-    leg_max = float(np.max(inst.distance_m, initial=0.0)) / u_lo + float(np.max(inst.lane_loss, initial=0.0))
-    H = inst.horizon_s + 10 * T + leg_max * (inst.n_nodes + 1)
-    if relax_windows:
-        H *= 4
-    ug = _tangent_points(u_lo, u_hi, n_tangents)
+    d = _SpeedData.of(inst, speeds, n_tangents, relax_windows)
     mb = ModelBuilder()
-    # per vessel: slots (node, a col, sigma col, s) and legs
-    plan = []
     stays: dict[int, list[tuple[int, int, int, float, int]]] = {}  # berth -> (vessel k, a, sig, s, node)
-    for k, (route, st) in enumerate(zip(routes, state)):
-        v = vessels[k]
-        route = [int(i) for i in route]
-        if not route and st is not None:
-            plan.append(None)
-            continue
-        entries = []
-        now = inst.start_time_s if st is None else float(st.time_s)
-        if st is None:
-            # start node: free departure t_o >= start time
-            t0 = mb.var(f"t[{v}]", inst.start_time_s, H)
-            entries.append(("start", v, t0, t0, 0.0))
-            prev_sig, prev_s, prev_berth = t0, 0.0, int(inst.start_berth[v])
-            first_leg = None
-            chain = [(t0, t0, 0.0, 0.0, None)]
+    plans = [_route_plan(d, mb, k, vessels[k], route, st, stays) for k, (route, st) in enumerate(zip(routes, state))]
+    pairs = _berth_order(d, mb, stays, vessels)
+    return mb.build(SpeedIndex(tuple(plans), tuple(pairs), speeds))
+
+
+def _route_plan(
+    d: _SpeedData, mb: ModelBuilder, k: int, v: int, route: Sequence[int], st: VesselState | None,
+    stays: dict[int, list[tuple[int, int, int, float, int]]],
+) -> VesselPlan | None:
+    """One vessel's route: its stays (:func:`_stay_columns`) and legs (7.35), the sojourn term
+    of (7.34), c4 (last departure - start), and the propagated time bounds (:func:`_tighten_chain`).
+
+    From its start (``st`` None) the vessel has a free departure t_v >= t_0; with a state the
+    first stay is reached from where the vessel is (:func:`_first_leg_from_state`). Every
+    stay is recorded in ``stays`` by berth for the berth order. None for an empty route
+    under way.
+    """
+    inst = d.inst
+    w = inst.weights
+    route = [int(i) for i in route]
+    if not route and st is not None:
+        return None
+    entries: list[RouteStay] = []
+    legs: list[LegColumns | None] = []
+    now = inst.start_time_s if st is None else float(st.time_s)
+    if st is None:
+        t0 = mb.var(f"t[{v}]", inst.start_time_s, d.H)
+        entries.append(RouteStay("start", v, t0, t0, 0.0))
+        prev = (t0, 0.0, int(inst.start_berth[v]), v)  # sigma column, service, berth, node
+        chain = [(t0, t0, 0.0, 0.0, None)]
+    else:
+        t0, prev, chain = None, None, []
+    for node in route:
+        if inst.node_kind(node) == START:
+            raise WaterborneError(f"route of vessel {inst.vessel_ids[v]} contains a start node")
+        a, sg, wait_row = _stay_columns(d, mb, v, node)
+        sv = float(d.s_node[node])
+        if prev is None:
+            leg, link = _first_leg_from_state(d, mb, v, node, st, a, sg, wait_row)
         else:
-            t0 = None
-            prev_sig = prev_s = prev_berth = None
-            first_leg = st
-            chain = []
-        legs = []
-        for pos, node in enumerate(route):
-            kind = inst.node_kind(node)
-            if kind == START:
-                raise WaterborneError(f"route of vessel {inst.vessel_ids[v]} contains a start node")
-            lo_a = -math.inf if relax_windows else rel[node] - wmax
-            a = mb.var(f"a[{v},{node}]", lo_a, H)
-            sg = mb.var(f"sigma[{v},{node}]", rel[node], min(H, due[node] + dmax - s_node[node]))
-            dl = mb.var(f"delay[{v},{node}]", 0.0, dmax, cost=w.c6)
-            mb.row([(sg, 1.0), (a, -1.0)], 0.0, wmax, f"wait[{v},{node}]")
-            mb.cost[sg] += w.c5
-            mb.cost[a] -= w.c5
-            mb.row([(dl, 1.0), (sg, -1.0)], s_node[node] - due[node], math.inf, f"delay_def[{v},{node}]")
-            if pos == 0 and first_leg is not None:
-                fs = first_leg
-                if fs.at_berth:
-                    arr = fs.time_s if fs.arrival_s is None else float(fs.arrival_s)
-                    mb.lo[a] = mb.hi[a] = arr
-                    mb.lo[a] = min(mb.lo[a], arr)
-                    if fs.service_elapsed_s > 0:
-                        st0 = fs.time_s - fs.service_elapsed_s
-                        mb.lo[sg] = mb.hi[sg] = st0
-                    else:
-                        mb.lo[sg] = max(mb.lo[sg], fs.time_s)
-                    # already at the berth: windows on the past are not re-decided
-                    mb.lo[sg] = min(mb.lo[sg], mb.hi[sg])
-                    mb.r_hi[-2] = math.inf  # wait row: the wait already happened
-                    mb.hi[sg] = max(mb.hi[sg], mb.lo[sg])
-                    legs.append(None)
-                    chain.append((a, sg, float(s_node[node]), 0.0, mb.lo[a]))
-                else:
-                    dist = float(fs.remaining_distance_m)
-                    dep = fs.time_s + float(fs.remaining_loss_s)
-                    legs.append(_leg(mb, inst, v, -1, node, dist, None, a, dep, 0.0, speeds, lev, ug, u_lo, u_hi))
-                    chain.append((a, sg, float(s_node[node]), 0.0, dep + (dist / u_hi if dist > 0 else 0.0)))
-            else:
-                dist = float(inst.distance_m[prev_berth, L[node]])
-                oh = float(inst.lane_loss[prev_berth, L[node]]) if dist > 0.0 else 0.0
-                legs.append(_leg(mb, inst, v, prev_node if pos else v, node, dist, prev_sig, a, None, prev_s + oh, speeds, lev, ug, u_lo, u_hi))
-                chain.append((a, sg, float(s_node[node]), (dist / u_hi if dist > 0 else 0.0) + oh, None))
-            entries.append(("node", node, a, sg, float(s_node[node])))
-            stays.setdefault(int(L[node]), []).append((k, a, sg, float(s_node[node]), node))
-            prev_sig, prev_s, prev_berth, prev_node = sg, float(s_node[node]), int(L[node]), node
-        if st is None and route:
-            stays.setdefault(int(inst.start_berth[v]), []).append((k, t0, t0, 0.0, v))
-        # sojourn (7.34): c4 (last departure - start), last departure = sigma_last + s_last
-        if route:
-            mb.cost[prev_sig] += w.c4
-            mb.offset += w.c4 * prev_s
-            if t0 is not None:
-                mb.cost[t0] -= w.c4
-            else:
-                mb.offset -= w.c4 * now
-        elif t0 is not None:
-            mb.hi[t0] = inst.start_time_s
-        _tighten_chain(mb, chain, wmax)
-        plan.append({"vessel": v, "entries": entries, "legs": legs, "state": st})
-    # berth order between different vessels (7.39)-(7.40)
+            leg, link = _route_leg(d, mb, v, prev, node, a)
+        legs.append(leg)
+        chain.append((a, sg, sv) + link)
+        entries.append(RouteStay("node", node, a, sg, sv))
+        berth = int(d.L[node])
+        stays.setdefault(berth, []).append((k, a, sg, sv, node))
+        prev = (sg, sv, berth, node)
+    if st is None and route:
+        stays.setdefault(int(inst.start_berth[v]), []).append((k, t0, t0, 0.0, v))
+    if route:
+        mb.cost[prev[0]] += w.c4
+        mb.offset += w.c4 * prev[1]
+        if t0 is not None:
+            mb.cost[t0] -= w.c4
+        else:
+            mb.offset -= w.c4 * now
+    elif t0 is not None:
+        mb.hi[t0] = inst.start_time_s
+    _tighten_chain(mb, chain, d.wmax)
+    return VesselPlan(v, tuple(entries), tuple(legs), st)
+
+
+def _stay_columns(d: _SpeedData, mb: ModelBuilder, v: int, node: int) -> tuple[int, int, int]:
+    """Arrival a, service start sigma and delay of one stay with its windows (7.36)-(7.38):
+    a >= t_min - w_max, t_min <= sigma <= t_max + d_max - s, 0 <= w = sigma - a <= w_max
+    (priced c5), delay >= sigma + s - t_max in [0, d_max] (priced c6).
+    Returns (a, sigma, the wait row)."""
+    inst = d.inst
+    w = inst.weights
+    rel, due, s = d.rel[node], d.due[node], d.s_node[node]
+    lo_a = -math.inf if d.relax_windows else rel - d.wmax
+    a = mb.var(f"a[{v},{node}]", lo_a, d.H)
+    sg = mb.var(f"sigma[{v},{node}]", rel, min(d.H, due + d.dmax - s))
+    dl = mb.var(f"delay[{v},{node}]", 0.0, d.dmax, cost=w.c6)
+    wait_row = mb.row([(sg, 1.0), (a, -1.0)], 0.0, d.wmax, f"wait[{v},{node}]")
+    mb.cost[sg] += w.c5
+    mb.cost[a] -= w.c5
+    mb.row([(dl, 1.0), (sg, -1.0)], s - due, math.inf, f"delay_def[{v},{node}]")
+    return a, sg, wait_row
+
+
+def _first_leg_from_state(
+    d: _SpeedData, mb: ModelBuilder, v: int, node: int, fs: VesselState, a: int, sg: int, wait_row: int
+) -> tuple[LegColumns | None, tuple[float, float]]:
+    """The first stay of a vessel with a state (ch. 7.4.2).
+
+    At the berth: the arrival is fixed to the state's, and the service start too once
+    service began (otherwise sigma >= now); the wait already happened, so its row loses the
+    w_max bound; no leg. Under way: a = now + remaining loss + remaining / u (7.35), a leg
+    of the remaining distance. Returns (leg, (min travel, fixed lower bound on a)) for the
+    time-bound chain.
+    """
+    if fs.at_berth:
+        arr = fs.time_s if fs.arrival_s is None else float(fs.arrival_s)
+        mb.lo[a] = mb.hi[a] = arr
+        if fs.service_elapsed_s > 0:
+            st0 = fs.time_s - fs.service_elapsed_s
+            mb.lo[sg] = mb.hi[sg] = st0
+        else:
+            mb.lo[sg] = max(mb.lo[sg], fs.time_s)
+        # already at the berth: windows on the past are not re-decided
+        mb.lo[sg] = min(mb.lo[sg], mb.hi[sg])
+        mb.r_hi[wait_row] = math.inf
+        mb.hi[sg] = max(mb.hi[sg], mb.lo[sg])
+        return None, (0.0, mb.lo[a])
+    dist = float(fs.remaining_distance_m)
+    dep = fs.time_s + float(fs.remaining_loss_s)
+    leg = _leg(mb, d.inst, v, -1, node, dist, None, a, dep, 0.0, d.speeds, d.lev, d.ug, d.u_lo, d.u_hi)
+    return leg, (0.0, dep + (dist / d.u_hi if dist > 0 else 0.0))
+
+
+def _route_leg(
+    d: _SpeedData, mb: ModelBuilder, v: int, prev: tuple[int, float, int, int], node: int, a: int
+) -> tuple[LegColumns, tuple[float, None]]:
+    """The leg from the previous stay ``prev`` = (sigma column, service, berth, node) into
+    ``node``: a = sigma_prev + s_prev + loss + d / u (7.35), with the lane's time loss on a
+    leg of positive length. Returns (leg, (min travel, None)) for the time-bound chain."""
+    inst = d.inst
+    p_sig, p_s, p_berth, p_node = prev
+    b = int(d.L[node])
+    dist = float(inst.distance_m[p_berth, b])
+    oh = float(inst.lane_loss[p_berth, b]) if dist > 0.0 else 0.0
+    leg = _leg(mb, inst, v, p_node, node, dist, p_sig, a, None, p_s + oh, d.speeds, d.lev, d.ug, d.u_lo, d.u_hi)
+    return leg, ((dist / d.u_hi if dist > 0 else 0.0) + oh, None)
+
+
+def _berth_order(
+    d: _SpeedData, mb: ModelBuilder, stays: dict[int, list[tuple[int, int, int, float, int]]], vessels: list[int]
+) -> list[StayPair]:
+    """Berth order between stays of different vessels at one berth (7.39)-(7.40):
+
+        I = 1:  sigma_i + s_i + T <= a_j,     I = 0:  sigma_j + s_j + T <= a_i
+
+    with per-pair big-M from the propagated time bounds, M1 = max(hi(sigma_i) + s_i + T -
+    lo(a_j), 0) and likewise M2; I fixed where the bounds allow one order only.
+    """
+    T = d.inst.berth_interval_s
     pairs = []
-    for b, items in stays.items():
+    for items in stays.values():
         for x_ in range(len(items)):
             for y_ in range(x_ + 1, len(items)):
                 ki, ai, si, svi, ni = items[x_]
@@ -201,19 +337,16 @@ def build_speed_assignment(
                 if ki == kj:
                     continue
                 I = mb.binary(f"I[{ni}@{vessels[ki]},{nj}@{vessels[kj]}]")
-                # per-pair big-M from the propagated time bounds
                 M1 = max(mb.hi[si] + svi + T - mb.lo[aj], 0.0)
                 M2 = max(mb.hi[sj] + svj + T - mb.lo[ai], 0.0)
                 if mb.lo[si] + svi + T > mb.hi[aj] + 1e-9:
                     mb.hi[I] = 0.0  # i cannot come first
                 if mb.lo[sj] + svj + T > mb.hi[ai] + 1e-9:
                     mb.lo[I] = 1.0  # j cannot come first
-                # I = 1: sigma_i + s_i + T <= a_j ; I = 0: sigma_j + s_j + T <= a_i
                 mb.row([(si, 1.0), (aj, -1.0), (I, M1)], -math.inf, M1 - svi - T)
                 mb.row([(sj, 1.0), (ai, -1.0), (I, -M2)], -math.inf, -svj - T)
-                pairs.append((I, ki, ni, kj, nj))
-    model = mb.build({"plan": plan, "pairs": pairs, "speeds": speeds})
-    return model
+                pairs.append(StayPair(I, ki, ni, kj, nj))
+    return pairs
 
 
 def _tighten_chain(mb: ModelBuilder, chain: list, wmax: float) -> None:
@@ -243,14 +376,19 @@ def _tighten_chain(mb: ModelBuilder, chain: list, wmax: float) -> None:
 
 
 def _leg(mb, inst, v, i, j, dist, prev_sig, a_col, fixed_dep, prev_s, speeds, lev, ug, u_lo, u_hi):
-    """One leg into node j: a_j = departure + tau; returns (kind, columns) for decoding."""
+    """One leg into node j, a_j = departure + tau (7.35); returns its :class:`LegColumns` for decoding.
+
+    Discrete speeds (7.21): one binary per level, tau = sum_r (d / u_r) b_r, energy
+    c3 sum_r u_r^2 d b_r. Continuous (7.41): tau in [d / u_hi, d / u_lo] and the energy
+    e >= d^3 / tau^2 (= u^2 d) by tangent cuts at the points ``ug``, priced c3.
+    """
     w = inst.weights
     if dist <= 0.0:
         if prev_sig is None:
             mb.row([(a_col, 1.0)], fixed_dep, fixed_dep)
         else:
             mb.row([(a_col, 1.0), (prev_sig, -1.0)], prev_s, prev_s)
-        return ("none", dist, [])
+        return LegColumns("none", dist, ())
     if speeds == "discrete":
         cols = [mb.binary(f"b[{v},{j},{r}]", w.c3 * u * u * dist) for r, u in enumerate(lev)]
         mb.row([(c, 1.0) for c in cols], 1.0, 1.0)
@@ -259,7 +397,7 @@ def _leg(mb, inst, v, i, j, dist, prev_sig, a_col, fixed_dep, prev_s, speeds, le
             mb.row(terms, fixed_dep, fixed_dep)
         else:
             mb.row(terms + [(prev_sig, -1.0)], prev_s, prev_s)
-        return ("discrete", dist, cols)
+        return LegColumns("discrete", dist, tuple(cols))
     tau = mb.var(f"tau[{v},{j}]", dist / u_hi, dist / u_lo)
     e = mb.var(f"energy[{v},{j}]", 0.0, math.inf, cost=w.c3)
     # tangents of g(tau) = d^3 / tau^2 at tau_k = d / u_k:  e >= g(tau_k) + g'(tau_k)(tau - tau_k)
@@ -272,30 +410,30 @@ def _leg(mb, inst, v, i, j, dist, prev_sig, a_col, fixed_dep, prev_s, speeds, le
         mb.row([(a_col, 1.0), (tau, -1.0)], fixed_dep, fixed_dep)
     else:
         mb.row([(a_col, 1.0), (tau, -1.0), (prev_sig, -1.0)], prev_s, prev_s)
-    return ("continuous", dist, [tau])
+    return LegColumns("continuous", dist, (tau,))
 
 
 def _decode(inst: ITTInstance, model, x: np.ndarray, routes, state) -> Schedule:
     lev = np.asarray(inst.speed_levels_mps, float)
     q = inst.node_load
     out = {}
-    for k, p in enumerate(model.meta["plan"]):
+    for p in model.index.plans:
         if p is None:
             continue
-        v = p["vessel"]
-        st = p["state"]
+        v = p.vessel
+        st = p.state
         visits = []
         if st is None:
-            t0 = float(x[p["entries"][0][2]])
+            t0 = float(x[p.stays[0].arrival])
             visits.append(Visit(node=v, arrival_s=t0, service_start_s=t0, departure_s=t0))
             load = 0.0
-            nodes = p["entries"][1:]
+            nodes = p.stays[1:]
         else:
             t = float(st.time_s)
             visits.append(Visit(node=v, arrival_s=t, service_start_s=t, departure_s=t))
             load = float(st.load_teu)
-            nodes = p["entries"]
-        for (tag, node, a, sg, sv), leg in zip(nodes, p["legs"]):
+            nodes = p.stays
+        for (_kind, node, a, sg, sv), leg in zip(nodes, p.legs):
             speed = None
             if leg is not None:
                 kind, dist, cols = leg
@@ -408,7 +546,7 @@ def _fix_far_orders(model, hint: Mapping[int, float], window_s: float) -> int:
     """Fix I_ij (7.39)-(7.40) to the hinted order where the hinted times differ by > window_s
     (unless the model's bounds already exclude that order); returns how many were fixed."""
     n = 0
-    for I, _ki, ni, _kj, nj in model.meta["pairs"]:
+    for I, _ki, ni, _kj, nj in model.index.pairs:
         ti, tj = hint.get(ni), hint.get(nj)
         if ti is None or tj is None or abs(ti - tj) <= window_s:
             continue
