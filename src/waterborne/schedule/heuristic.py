@@ -818,6 +818,40 @@ def _troubled_requests(inst: ITTInstance, schedule: Schedule, tol_s: float = 0.5
     return sorted(out)
 
 
+class _ExactTimer:
+    """The exact layer as the search sees it: times a route set once (:func:`_exact_schedule`)
+    and keeps the cheapest schedule by (7.1) (``best``, ``best_cost``).
+
+    Once a schedule exists the time limit holds (no timing starts with < 0.05 s left);
+    before that the first exact timing gets at least 1 s even past the limit.
+    """
+
+    def __init__(self, inst: ITTInstance, speeds: str, deadline: float) -> None:
+        self.inst, self.speeds, self.deadline = inst, speeds, deadline
+        self.evaluated: dict[tuple, tuple[float, ScheduleResult | None, str]] = {}
+        self.best: ScheduleResult | None = None
+        self.best_cost = INF
+
+    def __call__(self, state: LNSState) -> None:
+        """Time ``state``'s routes exactly (once per distinct route set)."""
+        key = state.key()
+        if key in self.evaluated:
+            return
+        left = self.deadline - time.perf_counter()
+        if self.best is not None and left < 0.05:
+            return  # a schedule exists: the time limit holds
+        # the first exact timing gets at least 1 s even past the limit (else there is no schedule)
+        left = max(left, 0.05 if self.best is not None else 1.0)
+        te = time.perf_counter()
+        res, why = _exact_schedule(self.inst, state.routes, self.speeds, left)
+        cost = INF if res is None else schedule_cost(self.inst, res.schedule)["total"]
+        self.evaluated[key] = (cost, res, why)
+        log.debug("exact timing of a route set: %.2f s, cost %.6g (proxy %.6g) %s",
+                  time.perf_counter() - te, cost, state.total(), why)
+        if cost < self.best_cost:
+            self.best, self.best_cost = res, cost
+
+
 def solve_heuristic(
     inst: ITTInstance,
     time_limit_s: float,
@@ -833,10 +867,12 @@ def solve_heuristic(
     Objective: (7.1), evaluated on the finished schedule (``cost_terms``, ``objective``).
     Steps: (1) LNS on routes for ``search_fraction`` of the time limit, with due times as
     hard limits, falling back to the soft limit due + d_max if some request cannot be
-    placed; (2) :func:`waterborne.schedule.assign_speeds` on the best distinct route sets
-    (best proxy first) until the time limit, keeping the cheapest schedule that passes
-    :func:`waterborne.schedule.validate_schedule`. On small instances (<= 12 requests by
-    default) every improvement found during the search is also evaluated exactly.
+    placed (:func:`_search_routes`); (2) :func:`waterborne.schedule.assign_speeds` on the
+    best distinct route sets (best proxy first) until the time limit, keeping the cheapest
+    schedule that passes :func:`waterborne.schedule.validate_schedule`
+    (:class:`_ExactTimer`), then moves around it (:func:`_exact_phase`). On small
+    instances (<= 12 requests by default) every improvement found during the search is
+    also evaluated exactly.
     ``speeds="discrete"`` sails at the levels (7.21) like the MILP (default up to 20
     requests); ``"continuous"`` allows any speed in [u_min, u_max] (7.19) (default above,
     where the discrete repair is too slow). ``margin_s`` (default 2 T) is kept between a
@@ -862,46 +898,9 @@ def solve_heuristic(
         speeds = "discrete" if inst.n_requests <= 20 else "continuous"
     if exact_during_search is None:
         exact_during_search = inst.n_requests <= 12
-    evaluated: dict[tuple, tuple[float, ScheduleResult | None, str]] = {}
-    best_exact: list = [None, INF]  # result, cost
-
-    def evaluate(state: LNSState) -> None:
-        key = state.key()
-        if key in evaluated:
-            return
-        left = deadline - time.perf_counter()
-        if best_exact[0] is not None and left < 0.05:
-            return  # a schedule exists: the time limit holds
-        # the first exact timing gets at least 1 s even past the limit (else there is no schedule)
-        left = max(left, 0.05 if best_exact[0] is not None else 1.0)
-        te = time.perf_counter()
-        res, why = _exact_schedule(inst, state.routes, speeds, left)
-        cost = INF if res is None else schedule_cost(inst, res.schedule)["total"]
-        evaluated[key] = (cost, res, why)
-        log.debug("exact timing of a route set: %.2f s, cost %.6g (proxy %.6g) %s",
-                  time.perf_counter() - te, cost, state.total(), why)
-        if cost < best_exact[1]:
-            best_exact[0], best_exact[1] = res, cost
-
-    on_improve = evaluate if exact_during_search else None
-    margin = margin_s if margin_s is not None else 2.0 * inst.berth_interval_s
-    model = RouteModel(inst, allow_delay=False, margin_s=margin)
-    best, pool = lns_routes(model, 0.7 * search_fraction * time_limit_s, rng, on_improve=on_improve)
-    mode = f"due times hard, margin {margin:g} s"
-    if best.unserved and margin > 0:
-        # requests that cannot keep the margin get their full windows, the search goes on
-        n_relaxed = len(best.unserved)
-        model.drop_margin(best.unserved)
-        rest = max(0.05, search_fraction * time_limit_s - (time.perf_counter() - t0))
-        best, pool2 = lns_routes(model, rest, rng, on_improve=on_improve, initial=best.routes)
-        pool = sorted({s_.key(): s_ for s_ in pool + pool2}.values(), key=lambda s_: s_.total())
-        mode = f"due times hard, margin {margin:g} s ({n_relaxed} requests without margin)"
-    if best.unserved:
-        log.info("%s: %d requests cannot meet their due times; allowing delays up to d_max", inst.name, len(best.unserved))
-        model = RouteModel(inst, allow_delay=True)
-        rest = max(0.05, search_fraction * (deadline - time.perf_counter()))
-        best, pool = lns_routes(model, rest, rng, on_improve=on_improve)
-        mode = "delays allowed"
+    timer = _ExactTimer(inst, speeds, deadline)
+    on_improve = timer if exact_during_search else None
+    best, pool, mode = _search_routes(inst, time_limit_s, t0, deadline, rng, search_fraction, margin_s, on_improve)
     if best.unserved:
         names = [inst.request_ids[r] for r in sorted(best.unserved)]
         return ScheduleResult(
@@ -924,13 +923,49 @@ def solve_heuristic(
     for k, state in enumerate(candidates):
         if k > 0 and time.perf_counter() > deadline:
             break
-        evaluate(state)
-    # phase 2: the berth intervals and the sojourn/speed terms are only seen by the exact
-    # layer; search around the best exact schedule, moving requests that wait or are late
+        timer(state)
+    n_exact_moves = _exact_phase(inst, timer, rng, deadline)
+    return _heuristic_result(inst, timer, best, mode, n_exact_moves, time.perf_counter() - t0)
+
+
+def _search_routes(inst, time_limit_s, t0, deadline, rng, search_fraction, margin_s, on_improve):
+    """Step (1): the LNS over routes (:func:`lns_routes`) with the due times hard.
+
+    First with the margin kept before the due times, for 0.7 ``search_fraction`` of the
+    limit; requests left unserved then lose their margin and the search goes on until
+    ``search_fraction``; if some are still unserved, delays up to d_max are allowed (7.12).
+    Returns (best state, pool of distinct route sets by proxy cost, mode in words).
+    """
+    margin = margin_s if margin_s is not None else 2.0 * inst.berth_interval_s
+    model = RouteModel(inst, allow_delay=False, margin_s=margin)
+    best, pool = lns_routes(model, 0.7 * search_fraction * time_limit_s, rng, on_improve=on_improve)
+    mode = f"due times hard, margin {margin:g} s"
+    if best.unserved and margin > 0:
+        # requests that cannot keep the margin get their full windows, the search goes on
+        n_relaxed = len(best.unserved)
+        model.drop_margin(best.unserved)
+        rest = max(0.05, search_fraction * time_limit_s - (time.perf_counter() - t0))
+        best, pool2 = lns_routes(model, rest, rng, on_improve=on_improve, initial=best.routes)
+        pool = sorted({s_.key(): s_ for s_ in pool + pool2}.values(), key=lambda s_: s_.total())
+        mode = f"due times hard, margin {margin:g} s ({n_relaxed} requests without margin)"
+    if best.unserved:
+        log.info("%s: %d requests cannot meet their due times; allowing delays up to d_max", inst.name, len(best.unserved))
+        model = RouteModel(inst, allow_delay=True)
+        rest = max(0.05, search_fraction * (deadline - time.perf_counter()))
+        best, pool = lns_routes(model, rest, rng, on_improve=on_improve)
+        mode = "delays allowed"
+    return best, pool, mode
+
+
+def _exact_phase(inst: ITTInstance, timer: _ExactTimer, rng: np.random.Generator, deadline: float) -> int:
+    """Step (2), second phase: the berth intervals and the sojourn/speed terms are only seen
+    by the exact layer, so search around the best exact schedule until the time limit:
+    remove 1-3 requests (those that wait or are late with probability 0.7), re-insert them
+    (half of them away from their vessel) and time the result. Returns the moves timed."""
     n_exact_moves = 0
     xmodel = RouteModel(inst, allow_delay=True)
-    while best_exact[0] is not None and time.perf_counter() < deadline - 0.05:
-        cur_res = best_exact[0]
+    while timer.best is not None and time.perf_counter() < deadline - 0.05:
+        cur_res = timer.best
         cur_routes = cur_res.schedule.routes()
         trial = LNSState(xmodel, cur_routes)
         if trial.unserved or any(not xmodel.route_feasible(v, r) for v, r in enumerate(trial.routes)):
@@ -952,11 +987,18 @@ def solve_heuristic(
         if trial.unserved:
             continue
         n_exact_moves += 1
-        evaluate(trial)
-    res = best_exact[0]
-    elapsed = time.perf_counter() - t0
+        timer(trial)
+    return n_exact_moves
+
+
+def _heuristic_result(
+    inst: ITTInstance, timer: _ExactTimer, best: LNSState, mode: str, n_exact_moves: int, elapsed: float
+) -> ScheduleResult:
+    """The cheapest exact schedule (vessels in canonical order) costed by (7.1), or
+    "no_solution" with the reasons the exact layer gave."""
+    res = timer.best
     if res is None:
-        reasons = sorted({why for _, r, why in evaluated.values() if r is None})
+        reasons = sorted({why for _, r, why in timer.evaluated.values() if r is None})
         return ScheduleResult(
             status="no_solution",
             schedule=None,
@@ -974,7 +1016,7 @@ def solve_heuristic(
         solver="heuristic (LNS routes + speed assignment)",
         cost_terms=terms,
         message=(
-            f"{len(evaluated)} route sets timed exactly ({n_exact_moves} in the exact phase); "
+            f"{len(timer.evaluated)} route sets timed exactly ({n_exact_moves} in the exact phase); "
             f"best proxy {best.total():.6g}; {mode}"
         ),
     )

@@ -48,9 +48,37 @@ def planted_port_instance(
     ``extent_m`` at least 300 m apart, routes 1.2 x the straight line. Requests go to the
     vessels round-robin; release = planted pickup start - U(slack_s), due = planted
     delivery end + U(slack_s). Volumes 1 or 2 TEU, service ``service_s`` at both ends.
+    Steps: :func:`_scatter_berths`, :func:`_plant_requests`, :func:`_planted_schedule`.
     """
     if n_berths is None:
         n_berths = max(6, n_requests // 6)
+    dist = _scatter_berths(rng, n_berths, extent_m)
+    berths = tuple(f"B{k + 1}" for k in range(n_berths))
+    levels = speed_levels(2.57, 6.68, n_speed_levels)
+    start_b = [int(b) for b in rng.integers(0, n_berths, size=n_vessels)]
+    reqs, plan, departed = _plant_requests(
+        rng, dist, berths, levels, start_b, n_requests, service_s, berth_interval_s, slack_s
+    )
+    inst = ITTInstance.from_arrays(
+        name=name or f"planted-{n_requests}r-{n_vessels}v",
+        berths=berths,
+        distance_m=dist,
+        requests=reqs,
+        start_berth=[berths[b] for b in start_b],
+        capacity_teu=capacity_teu,
+        speed_levels_mps=levels,
+        berth_interval_s=berth_interval_s,
+        max_wait_s=max_wait_s,
+        max_delay_s=max_delay_s,
+        service_s=service_s,
+    )
+    return inst, _planted_schedule(n_vessels, n_requests, departed, plan, service_s)
+
+
+def _scatter_berths(rng: np.random.Generator, n_berths: int, extent_m: float) -> np.ndarray:
+    """Berth positions uniform in the square [0, extent_m]^2, the closest one redrawn until
+    all are >= 300 m apart (at most 100 tries); returns the route lengths, 1.2 x the
+    straight line."""
     xy = rng.uniform(0.0, extent_m, size=(n_berths, 2))
     for _ in range(100):
         dd = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
@@ -61,12 +89,20 @@ def planted_port_instance(
         xy[i] = rng.uniform(0.0, extent_m, size=2)
     dist = 1.2 * np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
     np.fill_diagonal(dist, 0.0)
-    berths = tuple(f"B{k + 1}" for k in range(n_berths))
-    levels = speed_levels(2.57, 6.68, n_speed_levels)
-    T = berth_interval_s
-    s = service_s
+    return dist
+
+
+def _plant_requests(rng, dist, berths, levels, start_b, n_requests, s, T, slack_s):
+    """The requests and the plan that serves them without waiting (7.9)-(7.11).
+
+    Request r goes to vessel r mod K, which sails from where it is to a random origin at a
+    random level, is served (s), sails loaded to a random destination and is served; a
+    vessel's first departure from its start is delayed by U(0, 600) s. A draw whose stays
+    would come closer than T to another vessel's stay at a berth (7.13)-(7.15) is redrawn
+    (at most 200 times). Returns (requests, plan per vessel, departure from each start).
+    """
+    n_berths, n_vessels = len(berths), len(start_b)
     stays: dict[int, list[tuple[float, float, int]]] = {b: [] for b in range(n_berths)}
-    start_b = [int(b) for b in rng.integers(0, n_berths, size=n_vessels)]
     pos = list(start_b)
     now = [0.0] * n_vessels
     departed = [None] * n_vessels  # departure time from the start berth
@@ -112,20 +148,12 @@ def planted_port_instance(
         plan[v].append(("p", r, a_o, u1 if o != b0 else None, q))
         plan[v].append(("d", r, a_e, u2, q))
         pos[v], now[v] = e, d_e
-    inst = ITTInstance.from_arrays(
-        name=name or f"planted-{n_requests}r-{n_vessels}v",
-        berths=berths,
-        distance_m=dist,
-        requests=reqs,
-        start_berth=[berths[b] for b in start_b],
-        capacity_teu=capacity_teu,
-        speed_levels_mps=levels,
-        berth_interval_s=T,
-        max_wait_s=max_wait_s,
-        max_delay_s=max_delay_s,
-        service_s=s,
-    )
-    K, n = n_vessels, n_requests
+    return reqs, plan, departed
+
+
+def _planted_schedule(K: int, n: int, departed: list, plan: list, s: float) -> Schedule:
+    """The planted plan as a :class:`Schedule`: each vessel leaves its start (at 0 when it
+    serves nothing), then its stays with no wait, loads from the volumes."""
     vessels = []
     for v in range(K):
         t_dep = departed[v] if departed[v] is not None else 0.0
@@ -139,4 +167,4 @@ def planted_port_instance(
             )
             load += q if kind == "p" else -q
         vessels.append(VesselSchedule(vessel=v, visits=tuple(visits)))
-    return inst, Schedule(vessels=tuple(vessels))
+    return Schedule(vessels=tuple(vessels))

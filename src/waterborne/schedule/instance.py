@@ -59,6 +59,121 @@ def speed_levels(u_min: float, u_max: float, n_levels: int) -> np.ndarray:
     return u_min + width * (np.arange(n_levels) + 0.5)
 
 
+def _request_columns(requests, request_ids, origin, destination, volume_teu, release_s, due_s) -> tuple:
+    """The requests as parallel sequences (ids, origin, destination, volume, release, due):
+    from ``requests`` (a mapping per request) when given, else as passed; raises when
+    neither names the requests."""
+    if requests is not None:
+        request_ids = [str(r["id"]) for r in requests]
+        origin = [str(r["origin"]) for r in requests]
+        destination = [str(r["destination"]) for r in requests]
+        volume_teu = [float(r["volume_teu"]) for r in requests]
+        release_s = [float(r["release_s"]) for r in requests]
+        due_s = [float(r["due_s"]) for r in requests]
+    if request_ids is None or origin is None or destination is None:
+        raise WaterborneError("requests: expected `requests` or request_ids/origin/destination")
+    return request_ids, origin, destination, volume_teu, release_s, due_s
+
+
+def _fleet_ids(vessel_ids: Sequence[str] | None, start_ids: list[str], problems: list[str]) -> tuple[str, ...]:
+    """Vessel ids (default V1, V2, ...): one per start berth, at least one."""
+    if vessel_ids is None:
+        vessel_ids = [f"V{k + 1}" for k in range(len(start_ids))]
+    vessel_ids = tuple(str(v) for v in vessel_ids)
+    if len(vessel_ids) != len(start_ids):
+        problems.append(f"fleet: {len(vessel_ids)} vessel ids but {len(start_ids)} start berths")
+    if len(vessel_ids) == 0:
+        problems.append("fleet: expected at least one vessel")
+    return vessel_ids
+
+
+def _berth_indices(key: str, values: Sequence[str], berths: tuple[str, ...], problems: list[str]) -> np.ndarray:
+    """Indices into ``berths`` of the berth ids ``values`` (0 where an id is unknown, which is a problem)."""
+    bidx = {b: k for k, b in enumerate(berths)}
+    out = np.zeros(len(values), dtype=int)
+    for k, b in enumerate(values):
+        if b not in bidx:
+            problems.append(f"{key}[{k}]: berth {b!r} is not one of {list(berths)}")
+        else:
+            out[k] = bidx[b]
+    return out
+
+
+def _vector(key: str, value: Any, length: int, problems: list[str]) -> np.ndarray:
+    """``value`` as ``length`` finite floats (a scalar is repeated)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(length, float(arr))
+    if arr.shape != (length,):
+        problems.append(f"{key}: expected {length} values, got shape {arr.shape}")
+        return np.zeros(length)
+    if not np.all(np.isfinite(arr)):
+        problems.append(f"{key}: expected finite numbers, got {arr.tolist()}")
+    return arr
+
+
+def _check_distances(dist: np.ndarray, n_berths: int, problems: list[str]) -> None:
+    """The distance matrix: square over the berths, finite, non-negative, zero diagonal,
+    distinct berths a positive distance apart."""
+    if dist.shape != (n_berths, n_berths):
+        problems.append(f"distance_m: expected a {n_berths}x{n_berths} matrix, got {dist.shape}")
+    elif not np.all(np.isfinite(dist)) or np.any(dist < 0):
+        problems.append("distance_m: expected finite non-negative distances")
+    elif np.any(np.diag(dist) != 0):
+        problems.append("distance_m: the diagonal (berth to itself) must be zero")
+    else:
+        off = dist + np.eye(n_berths)
+        if np.any(off <= 0):
+            problems.append("distance_m: distinct berths must be a positive distance apart")
+
+
+def _checked_speed_levels(speed_levels_mps: Any, speed_range_mps: tuple[float, float] | None, problems: list[str]) -> np.ndarray:
+    """The speed levels of (7.21), sorted (default: 5 levels over [2.57, 6.68] m/s), all
+    positive and inside the continuous range (7.19) when one is given."""
+    if speed_levels_mps is None:
+        speed_levels_mps = speed_levels(2.57, 6.68, 5)
+    lev = np.sort(np.asarray(speed_levels_mps, dtype=float).ravel())
+    if lev.size == 0 or np.any(lev <= 0):
+        problems.append(f"speed_levels_mps: expected positive speeds, got {lev.tolist()}")
+    elif speed_range_mps is not None and not (0 < speed_range_mps[0] <= lev[0] and lev[-1] <= speed_range_mps[1]):
+        problems.append(
+            f"speed_range_mps: expected 0 < u_min <= lowest level <= highest level <= u_max, "
+            f"got {tuple(speed_range_mps)} for levels {lev.tolist()}"
+        )
+    return lev
+
+
+def _check_requests(request_ids, origin, destination, q, rel, due, srv, problems: list[str]) -> None:
+    """Per request: positive volume, a window that holds both services
+    (t_max >= t_min + 2 s), distinct origin and destination, non-negative service; unique ids."""
+    n = len(request_ids)
+    for r in range(n):
+        rid = request_ids[r]
+        if q[r] <= 0:
+            problems.append(f"request {rid}: volume_teu must be > 0, got {q[r]}")
+        if due[r] < rel[r] + 2 * srv[r] and np.isfinite(due[r]):
+            problems.append(
+                f"request {rid}: due_s={due[r]} leaves no time for pickup and delivery "
+                f"service after release_s={rel[r]} (2 x service {srv[r]} s)"
+            )
+        if origin[r] == destination[r]:
+            problems.append(f"request {rid}: origin and destination are the same berth {origin[r]!r}")
+        if srv[r] < 0:
+            problems.append(f"request {rid}: service_s must be >= 0, got {srv[r]}")
+    if len(set(request_ids)) != n:
+        problems.append("requests: ids must be unique")
+
+
+def _check_settings(positive: dict[str, Any], non_negative: dict[str, Any], problems: list[str]) -> None:
+    """Settings that must be > 0 (capacity, masses) and >= 0 (T, w_max, d_max)."""
+    for key, val in positive.items():
+        if not (float(val) > 0):
+            problems.append(f"{key}: expected > 0, got {val}")
+    for key, val in non_negative.items():
+        if not (float(val) >= 0):
+            problems.append(f"{key}: expected >= 0, got {val}")
+
+
 @dataclass(frozen=True)
 class Weights:
     """Weights c1..c6 of the scheduling objective (7.1) (c3..c6 are reused by (7.34))."""
@@ -156,116 +271,35 @@ class ITTInstance:
         "release_s", "due_s"}, ...]`` or as the parallel sequences ``request_ids``,
         ``origin``, ``destination`` (berth ids), ``volume_teu``, ``release_s``, ``due_s``.
         ``start_berth`` lists one berth id per vessel. Raises :class:`WaterborneError`
-        naming every problem found.
+        naming every problem found (berths, fleet, berth ids, vectors, distances, speed
+        levels, requests, settings: one check each, in this order).
         """
         berths = tuple(str(b) for b in berths)
-        bidx = {b: k for k, b in enumerate(berths)}
         problems: list[str] = []
-        if len(bidx) != len(berths):
+        if len(set(berths)) != len(berths):
             problems.append(f"berths: ids must be unique, got {list(berths)}")
-        if requests is not None:
-            request_ids = [str(r["id"]) for r in requests]
-            origin = [str(r["origin"]) for r in requests]
-            destination = [str(r["destination"]) for r in requests]
-            volume_teu = [float(r["volume_teu"]) for r in requests]
-            release_s = [float(r["release_s"]) for r in requests]
-            due_s = [float(r["due_s"]) for r in requests]
-        if request_ids is None or origin is None or destination is None:
-            raise WaterborneError("requests: expected `requests` or request_ids/origin/destination")
+        request_ids, origin, destination, volume_teu, release_s, due_s = _request_columns(
+            requests, request_ids, origin, destination, volume_teu, release_s, due_s
+        )
         n = len(request_ids)
         start_ids = [str(b) for b in start_berth]
-        if vessel_ids is None:
-            vessel_ids = [f"V{k + 1}" for k in range(len(start_ids))]
-        vessel_ids = tuple(str(v) for v in vessel_ids)
-        if len(vessel_ids) != len(start_ids):
-            problems.append(
-                f"fleet: {len(vessel_ids)} vessel ids but {len(start_ids)} start berths"
-            )
-        if len(vessel_ids) == 0:
-            problems.append("fleet: expected at least one vessel")
-
-        def berth_index(key: str, values: Sequence[str]) -> np.ndarray:
-            out = np.zeros(len(values), dtype=int)
-            for k, b in enumerate(values):
-                if b not in bidx:
-                    problems.append(f"{key}[{k}]: berth {b!r} is not one of {list(berths)}")
-                else:
-                    out[k] = bidx[b]
-            return out
-
-        o = berth_index("origin", origin)
-        d = berth_index("destination", destination)
-        sb = berth_index("start_berth", start_ids)
-
-        def vec(key: str, value: Any, length: int) -> np.ndarray:
-            arr = np.asarray(value, dtype=float)
-            if arr.ndim == 0:
-                arr = np.full(length, float(arr))
-            if arr.shape != (length,):
-                problems.append(f"{key}: expected {length} values, got shape {arr.shape}")
-                return np.zeros(length)
-            if not np.all(np.isfinite(arr)):
-                problems.append(f"{key}: expected finite numbers, got {arr.tolist()}")
-            return arr
-
-        q = vec("volume_teu", volume_teu, n)
-        rel = vec("release_s", release_s, n)
-        due = vec("due_s", due_s, n)
-        srv = vec("service_s", service_s, n)
+        vessel_ids = _fleet_ids(vessel_ids, start_ids, problems)
+        o = _berth_indices("origin", origin, berths, problems)
+        d = _berth_indices("destination", destination, berths, problems)
+        sb = _berth_indices("start_berth", start_ids, berths, problems)
+        q = _vector("volume_teu", volume_teu, n, problems)
+        rel = _vector("release_s", release_s, n, problems)
+        due = _vector("due_s", due_s, n, problems)
+        srv = _vector("service_s", service_s, n, problems)
         dist = np.asarray(distance_m, dtype=float)
-        if dist.shape != (len(berths), len(berths)):
-            problems.append(
-                f"distance_m: expected a {len(berths)}x{len(berths)} matrix, got {dist.shape}"
-            )
-        elif not np.all(np.isfinite(dist)) or np.any(dist < 0):
-            problems.append("distance_m: expected finite non-negative distances")
-        elif np.any(np.diag(dist) != 0):
-            problems.append("distance_m: the diagonal (berth to itself) must be zero")
-        else:
-            off = dist + np.eye(len(berths))
-            if np.any(off <= 0):
-                problems.append("distance_m: distinct berths must be a positive distance apart")
-        if speed_levels_mps is None:
-            speed_levels_mps = speed_levels(2.57, 6.68, 5)
-        lev = np.sort(np.asarray(speed_levels_mps, dtype=float).ravel())
-        if lev.size == 0 or np.any(lev <= 0):
-            problems.append(f"speed_levels_mps: expected positive speeds, got {lev.tolist()}")
-        elif speed_range_mps is not None and not (
-            0 < speed_range_mps[0] <= lev[0] and lev[-1] <= speed_range_mps[1]
-        ):
-            problems.append(
-                f"speed_range_mps: expected 0 < u_min <= lowest level <= highest level <= u_max, "
-                f"got {tuple(speed_range_mps)} for levels {lev.tolist()}"
-            )
-        for r in range(n):
-            rid = request_ids[r]
-            if q[r] <= 0:
-                problems.append(f"request {rid}: volume_teu must be > 0, got {q[r]}")
-            if due[r] < rel[r] + 2 * srv[r] and np.isfinite(due[r]):
-                problems.append(
-                    f"request {rid}: due_s={due[r]} leaves no time for pickup and delivery "
-                    f"service after release_s={rel[r]} (2 x service {srv[r]} s)"
-                )
-            if origin[r] == destination[r]:
-                problems.append(f"request {rid}: origin and destination are the same berth {origin[r]!r}")
-            if srv[r] < 0:
-                problems.append(f"request {rid}: service_s must be >= 0, got {srv[r]}")
-        if len(set(request_ids)) != n:
-            problems.append("requests: ids must be unique")
-        for key, val in (
-            ("capacity_teu", capacity_teu),
-            ("empty_mass_kg", empty_mass_kg),
-            ("container_mass_kg", container_mass_kg),
-        ):
-            if not (float(val) > 0):
-                problems.append(f"{key}: expected > 0, got {val}")
-        for key, val in (
-            ("berth_interval_s", berth_interval_s),
-            ("max_wait_s", max_wait_s),
-            ("max_delay_s", max_delay_s),
-        ):
-            if not (float(val) >= 0):
-                problems.append(f"{key}: expected >= 0, got {val}")
+        _check_distances(dist, len(berths), problems)
+        lev = _checked_speed_levels(speed_levels_mps, speed_range_mps, problems)
+        _check_requests(request_ids, origin, destination, q, rel, due, srv, problems)
+        _check_settings(
+            {"capacity_teu": capacity_teu, "empty_mass_kg": empty_mass_kg, "container_mass_kg": container_mass_kg},
+            {"berth_interval_s": berth_interval_s, "max_wait_s": max_wait_s, "max_delay_s": max_delay_s},
+            problems,
+        )
         if problems:
             raise WaterborneError(f"ITT instance {name!r}: " + "; ".join(problems))
         if not isinstance(weights, Weights):

@@ -131,7 +131,9 @@ def read_pdptw(path: str | os.PathLike) -> PDPTWInstance:
 
 
 def _parse_pdptw(p: Path, text: str) -> PDPTWInstance:
-    """The checks of :func:`read_pdptw` on the file's text."""
+    """The checks of :func:`read_pdptw` on the file's text, in file order: the header
+    (:func:`_parse_header`), the node lines (:func:`_parse_nodes`), the pair links
+    (:func:`_check_pairs`), then every request on its own (:func:`request_conflicts`)."""
     rows: list[tuple[int, list[str]]] = []
     for lineno, raw in enumerate(text.splitlines(), start=1):
         toks = raw.split()
@@ -139,7 +141,45 @@ def _parse_pdptw(p: Path, text: str) -> PDPTWInstance:
             rows.append((lineno, toks))
     if not rows:
         raise WaterborneError(f"{p}: empty file, expected a header line 'K Q S' and node lines")
-    hline, htoks = rows[0]
+    K, Q, S = _parse_header(p, *rows[0])
+    nodes = rows[1:]
+    if len(nodes) < 3:
+        raise WaterborneError(
+            f"{p}: expected a depot line and at least one pickup and one delivery line, "
+            f"got {len(nodes)} node line(s)"
+        )
+    table, lines = _parse_nodes(p, nodes)
+    demand = table[:, 3]
+    pick = table[:, 7].astype(int)
+    deliv = table[:, 8].astype(int)
+    _check_pairs(p, lines, demand, pick, deliv)
+    inst = PDPTWInstance(
+        name=p.stem,
+        n_vehicles=int(K),
+        capacity=float(Q),
+        speed=float(S),
+        xy=table[:, 1:3].copy(),
+        demand=demand.copy(),
+        earliest=table[:, 4].copy(),
+        latest=table[:, 5].copy(),
+        service=table[:, 6].copy(),
+        pickup_of=pick,
+        delivery_of=deliv,
+        source=str(p),
+    )
+    conflicts = request_conflicts(inst, lines)
+    if conflicts:
+        more = f" (and {len(conflicts) - 5} more)" if len(conflicts) > 5 else ""
+        raise WaterborneError(
+            f"{p}: infeasible instance, expected every request to be servable on its own: "
+            + "; ".join(conflicts[:5]) + more
+        )
+    return inst
+
+
+def _parse_header(p: Path, hline: int, htoks: list[str]) -> tuple[float, float, float]:
+    """The header 'K Q S': K >= 1 vehicles (an integer), capacity Q > 0, speed S >= 0
+    (0, unused in published files, is read as 1: travel time = distance). Returns (K, Q, S)."""
     hw = f"{p}:{hline}"
     if len(htoks) < 3:
         raise WaterborneError(
@@ -158,12 +198,13 @@ def _parse_pdptw(p: Path, text: str) -> PDPTWInstance:
         # published Li & Lim files carry 0 where the field is unused: travel time = distance
         log.warning("%s: header field speed is 0: ignored, travel time = distance (speed 1)", hw)
         S = 1.0
-    nodes = rows[1:]
-    if len(nodes) < 3:
-        raise WaterborneError(
-            f"{p}: expected a depot line and at least one pickup and one delivery line, "
-            f"got {len(nodes)} node line(s)"
-        )
+    return K, Q, S
+
+
+def _parse_nodes(p: Path, nodes: list[tuple[int, list[str]]]) -> tuple[np.ndarray, list[int]]:
+    """The node lines: 9 numeric fields each, ids 0..n in line order, pair links that are
+    node ids (a link past the last line: the file looks truncated), earliest <= latest,
+    service >= 0. Returns the (n + 1, 9) table and the line number of each node."""
     table = np.zeros((len(nodes), 9))
     lines = []
     last_line = nodes[-1][0]
@@ -194,12 +235,16 @@ def _parse_pdptw(p: Path, text: str) -> PDPTWInstance:
             raise WaterborneError(f"{where}: field service: expected >= 0, got {toks[6]}")
         table[k] = vals
         lines.append(lineno)
-    demand = table[:, 3]
-    pick = table[:, 7].astype(int)
-    deliv = table[:, 8].astype(int)
+    return table, lines
+
+
+def _check_pairs(p: Path, lines: list[int], demand: np.ndarray, pick: np.ndarray, deliv: np.ndarray) -> None:
+    """The depot (node 0) has demand 0 and links 0 0; every other node is a pickup (demand
+    > 0, a delivery link) or a delivery (demand < 0, a pickup link) whose partner links back,
+    a pickup's delivery with the opposite demand."""
     if demand[0] != 0 or pick[0] != 0 or deliv[0] != 0:
         raise WaterborneError(f"{p}:{lines[0]}: depot (node 0): expected demand 0 and pair links 0 0")
-    for i in range(1, len(nodes)):
+    for i in range(1, len(lines)):
         where = f"{p}:{lines[i]}"
         if demand[i] > 0:
             j = deliv[i]
@@ -228,28 +273,6 @@ def _parse_pdptw(p: Path, text: str) -> PDPTWInstance:
                 )
         else:
             raise WaterborneError(f"{where}: node {i}: expected a non-zero demand (pickup > 0 or delivery < 0)")
-    inst = PDPTWInstance(
-        name=p.stem,
-        n_vehicles=int(K),
-        capacity=float(Q),
-        speed=float(S),
-        xy=table[:, 1:3].copy(),
-        demand=demand.copy(),
-        earliest=table[:, 4].copy(),
-        latest=table[:, 5].copy(),
-        service=table[:, 6].copy(),
-        pickup_of=pick,
-        delivery_of=deliv,
-        source=str(p),
-    )
-    conflicts = request_conflicts(inst, lines)
-    if conflicts:
-        more = f" (and {len(conflicts) - 5} more)" if len(conflicts) > 5 else ""
-        raise WaterborneError(
-            f"{p}: infeasible instance, expected every request to be servable on its own: "
-            + "; ".join(conflicts[:5]) + more
-        )
-    return inst
 
 
 def request_conflicts(inst: PDPTWInstance, lines: Sequence[int] | None = None) -> list[str]:

@@ -28,6 +28,7 @@ Rules checked (thesis constraint in brackets):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -38,6 +39,34 @@ from waterborne.schedule.result import Schedule
 
 def _fmt(t: float) -> str:
     return f"{t:.1f} s"
+
+
+@dataclass(frozen=True)
+class _Check:
+    """What every rule reads: the instance's node data, the options and the vessel states."""
+
+    inst: ITTInstance
+    hard_windows: bool
+    discrete_speeds: bool
+    tol_s: float
+    states: list
+    required: set[int]
+    L: np.ndarray
+    q: np.ndarray
+    s: np.ndarray
+    rel: np.ndarray
+    due: np.ndarray
+    levels: np.ndarray
+    u_lo: float
+    u_hi: float
+
+    def who(self, node: int) -> str:
+        """The node's label (vessel start, request pickup or delivery)."""
+        return self.inst.node_label(node)
+
+    def state(self, vessel: int):
+        """The vessel's state (real-time schedule) or None."""
+        return self.states[vessel] if vessel < len(self.states) else None
 
 
 def validate_schedule(
@@ -63,25 +92,36 @@ def validate_schedule(
     ``state.load_teu``, a leg under way takes remaining / u + ``remaining_loss_s``, and the
     first node of a vessel already at that berth keeps its past arrival and service start.
     Only the given nodes must be covered, and a delivery whose pickup is in the past is fine.
+
+    One check per rule of the module docstring; the violations come in rule order, rules
+    3-6 vessel by vessel (3-5 visit by visit).
     """
-    out: list[str] = []
-    states = list(states) if states is not None else [None] * inst.n_vessels
-    required = set(range(inst.n_vessels, inst.n_nodes)) if nodes is None else {int(i) for i in nodes}
-    K, n = inst.n_vessels, inst.n_requests
-    L = inst.node_berth
-    q = inst.node_load
-    s = inst.node_service
-    rel = inst.node_release
-    due = inst.node_due
-    berth = inst.berths
-    vname = inst.vessel_ids
-    levels = np.asarray(inst.speed_levels_mps, dtype=float)
     u_lo, u_hi = inst.speed_range_mps
+    c = _Check(
+        inst, hard_windows, discrete_speeds, tol_s,
+        list(states) if states is not None else [None] * inst.n_vessels,
+        set(range(inst.n_vessels, inst.n_nodes)) if nodes is None else {int(i) for i in nodes},
+        inst.node_berth, inst.node_load, inst.node_service, inst.node_release, inst.node_due,
+        np.asarray(inst.speed_levels_mps, dtype=float), u_lo, u_hi,
+    )
+    out: list[str] = []
+    _check_coverage(c, schedule, out)
+    _check_pickup_before_delivery(c, schedule, out)
+    for vs in schedule.vessels:
+        if not (0 <= vs.vessel < inst.n_vessels) or not vs.visits:
+            continue
+        _check_vessel(c, vs, out)
+    _check_berth_intervals(c, schedule, out)
+    return out
 
-    def who(node: int) -> str:
-        return inst.node_label(node)
 
-    # ---- rule 1: coverage and start nodes
+def _check_coverage(c: _Check, schedule: Schedule, out: list[str]) -> None:
+    """Rule 1 [(7.2), (7.4), (7.6)]: one entry per fleet vessel, each beginning at its own
+    start node; no start node in the middle of a route; every required pickup and delivery
+    visited exactly once, and no node served already visited again."""
+    inst = c.inst
+    K = inst.n_vessels
+    vname = inst.vessel_ids
     if len(schedule.vessels) != K:
         out.append(f"the schedule lists {len(schedule.vessels)} vessels but the fleet has {K}")
     seen: dict[int, int] = {}
@@ -97,32 +137,38 @@ def validate_schedule(
                 out.append(f"vessel {name} visits node {v.node}, which does not exist")
                 continue
             if pos > 0 and inst.node_kind(v.node) == START:
-                out.append(f"vessel {name} visits {who(v.node)} in the middle of its route")
+                out.append(f"vessel {name} visits {c.who(v.node)} in the middle of its route")
                 continue
             if pos == 0:
                 continue
             if v.node in seen:
                 out.append(
-                    f"{who(v.node)} is visited more than once (vessels {vname[seen[v.node]]} and {name})"
+                    f"{c.who(v.node)} is visited more than once (vessels {vname[seen[v.node]]} and {name})"
                 )
             seen[v.node] = vs.vessel
-    for r in range(n):
+    for r in range(inst.n_requests):
         rid = inst.request_ids[r]
         for node, what in ((inst.pickup(r), "picked up"), (inst.delivery(r), "delivered")):
-            if node not in seen and node in required:
-                out.append(f"request {rid} is never {what} (berth {berth[L[node]]})")
-            elif node in seen and node not in required:
-                out.append(f"{who(node)} is scheduled again although it was served already")
+            if node not in seen and node in c.required:
+                out.append(f"request {rid} is never {what} (berth {inst.berths[c.L[node]]})")
+            elif node in seen and node not in c.required:
+                out.append(f"{c.who(node)} is scheduled again although it was served already")
 
-    # ---- rule 2: same vessel, pickup before delivery
+
+def _check_pickup_before_delivery(c: _Check, schedule: Schedule, out: list[str]) -> None:
+    """Rule 2 [(7.3), (7.8)]: a request's pickup and delivery on the same vessel (no
+    transhipment), the pickup first; a delivery without its pickup only where the pickup
+    is in the past (not required)."""
+    inst = c.inst
+    vname = inst.vessel_ids
     position: dict[int, tuple[int, int]] = {}
     for vs in schedule.vessels:
         for pos, v in enumerate(vs.visits):
             position.setdefault(v.node, (vs.vessel, pos))
-    for r in range(n):
+    for r in range(inst.n_requests):
         rid = inst.request_ids[r]
         p, d = inst.pickup(r), inst.delivery(r)
-        if p not in position and d in position and p in required:
+        if p not in position and d in position and p in c.required:
             out.append(f"request {rid} is delivered by vessel {vname[position[d][0]]} but never picked up")
         if p in position and d in position:
             (vp, ip), (vd, id_) = position[p], position[d]
@@ -137,130 +183,159 @@ def validate_schedule(
                     f"picked up (visit {ip})"
                 )
 
-    # ---- per vessel: loads, windows, service and travel
-    for vs in schedule.vessels:
-        if not (0 <= vs.vessel < K) or not vs.visits:
-            continue
-        name = vname[vs.vessel]
-        visits = [v for v in vs.visits if 0 <= v.node < inst.n_nodes]
-        st = states[vs.vessel] if vs.vessel < len(states) else None
-        load = 0.0 if st is None else float(st.load_teu)
-        first = visits[0]
-        if st is None and vs.used and first.departure_s < inst.start_time_s - tol_s:
-            out.append(
-                f"vessel {name} leaves its start berth {berth[L[first.node]]} at "
-                f"{_fmt(first.departure_s)}, before the planning start {_fmt(inst.start_time_s)}"
-            )
-        for k, v in enumerate(visits):
-            node = v.node
-            kind = inst.node_kind(node)
-            here = f"vessel {name} at {who(node)} (berth {berth[L[node]]})"
-            if k > 0:
-                if abs(v.load_on_arrival_teu - load) > 1e-6:
-                    out.append(
-                        f"{here}: stated load on arrival {v.load_on_arrival_teu:g} TEU, but the route "
-                        f"implies {load:g} TEU"
-                    )
-                load_after = load + q[node]
-                if load_after > inst.capacity_teu + 1e-6:
-                    out.append(
-                        f"{here}: {load_after:g} TEU on board after loading, over the capacity "
-                        f"Q = {inst.capacity_teu:g} TEU"
-                    )
-                if load_after < -1e-6:
-                    out.append(
-                        f"{here}: unloading {-q[node]:g} TEU leaves {load_after:g} TEU on board "
-                        f"(the containers are not on board)"
-                    )
-                load = load_after
-            if kind == START:
-                continue
-            # rule 4: windows (a vessel already at this berth waited before state.time_s: the
-            # real-time problem does not re-decide that wait, so w_max is not checked there)
-            waited_already = k == 1 and st is not None and st.at_berth
-            rid = inst.request_ids[inst.node_request(node)]
-            if v.service_start_s < v.arrival_s - tol_s:
-                out.append(
-                    f"{here}: service starts at {_fmt(v.service_start_s)}, before the arrival at "
-                    f"{_fmt(v.arrival_s)}"
-                )
-            if v.service_start_s < rel[node] - tol_s:
-                out.append(
-                    f"{here}: service starts at {_fmt(v.service_start_s)}, before the release of "
-                    f"request {rid} at {_fmt(rel[node])}"
-                )
-            wait = v.service_start_s - v.arrival_s
-            if wait > inst.max_wait_s + tol_s and not waited_already:
-                out.append(
-                    f"{here}: waits {_fmt(wait)} before service, more than the maximum wait "
-                    f"{_fmt(inst.max_wait_s)}"
-                )
-            latest = due[node] + (0.0 if hard_windows else inst.max_delay_s)
-            if v.departure_s > latest + tol_s:
-                allowed = "" if hard_windows else f" plus the maximum delay {_fmt(inst.max_delay_s)}"
-                out.append(
-                    f"{here}: service ends at {_fmt(v.departure_s)}, after the due time of request "
-                    f"{rid} {_fmt(due[node])}{allowed}"
-                )
-            # rule 5: service time
-            if abs(v.departure_s - v.service_start_s - s[node]) > tol_s:
-                out.append(
-                    f"{here}: service lasts {_fmt(v.departure_s - v.service_start_s)}, expected the "
-                    f"service time {_fmt(s[node])}"
-                )
-        if abs(load) > 1e-6 and vs.used and len(visits) > 1:
-            out.append(f"vessel {name} ends its route with {load:g} TEU still on board")
-        # rule 6: travel times and speeds
-        for k, (prev, cur) in enumerate(zip(visits[:-1], visits[1:])):
-            dij = float(inst.distance_m[L[prev.node], L[cur.node]])
-            loss = float(inst.lane_loss[L[prev.node], L[cur.node]])
-            if k == 0 and st is not None:
-                if st.at_berth:
-                    continue  # the vessel is at that berth already
-                dij, loss = float(st.remaining_distance_m), float(st.remaining_loss_s)
-            leg = (
-                f"vessel {name} on the leg {who(prev.node)} (berth {berth[L[prev.node]]}) -> "
-                f"{who(cur.node)} (berth {berth[L[cur.node]]})"
-            )
-            travel = cur.arrival_s - prev.departure_s
-            if dij == 0.0:
-                if abs(travel) > tol_s:
-                    out.append(
-                        f"{leg}: both at the same berth, so the arrival {_fmt(cur.arrival_s)} should "
-                        f"equal the departure {_fmt(prev.departure_s)}"
-                    )
-                continue
-            u = cur.speed_in_mps
-            if u is None or not np.isfinite(u) or u <= 0:
-                out.append(f"{leg}: no speed given for a leg of {dij:.1f} m")
-                continue
-            if u < u_lo * (1 - 1e-6) or u > u_hi * (1 + 1e-6):
-                out.append(
-                    f"{leg}: speed {u:.3f} m/s outside the range [{u_lo:.3f}, {u_hi:.3f}] m/s"
-                )
-            elif discrete_speeds and np.min(np.abs(levels - u)) > 1e-6 * u:
-                out.append(f"{leg}: speed {u:.3f} m/s is not one of the levels {np.round(levels, 3).tolist()}")
-            expected = dij / u + loss
-            if abs(travel - expected) > tol_s + 1e-9 * expected:
-                extra = f" (with the lane's time loss {_fmt(loss)})" if loss > 0 else ""
-                out.append(
-                    f"{leg}: {dij:.1f} m at {u:.3f} m/s takes {_fmt(expected)}{extra}, but the schedule "
-                    f"allows {_fmt(travel)} (departure {_fmt(prev.departure_s)}, arrival "
-                    f"{_fmt(cur.arrival_s)})"
-                )
 
-    # ---- rule 7: berth intervals between different vessels
+def _check_vessel(c: _Check, vs, out: list[str]) -> None:
+    """Rules 3-6 for one vessel: its departure from the start no earlier than the planning
+    start, then visit by visit the load (rule 3), the window (rule 4) and the service
+    time (rule 5), the load left at the end, and the legs (rule 6)."""
+    inst = c.inst
+    name = inst.vessel_ids[vs.vessel]
+    visits = [v for v in vs.visits if 0 <= v.node < inst.n_nodes]
+    st = c.state(vs.vessel)
+    load = 0.0 if st is None else float(st.load_teu)
+    first = visits[0]
+    if st is None and vs.used and first.departure_s < inst.start_time_s - c.tol_s:
+        out.append(
+            f"vessel {name} leaves its start berth {inst.berths[c.L[first.node]]} at "
+            f"{_fmt(first.departure_s)}, before the planning start {_fmt(inst.start_time_s)}"
+        )
+    for k, v in enumerate(visits):
+        here = f"vessel {name} at {c.who(v.node)} (berth {inst.berths[c.L[v.node]]})"
+        if k > 0:
+            load = _check_load(c, v, load, here, out)
+        if inst.node_kind(v.node) == START:
+            continue
+        # a vessel already at this berth waited before state.time_s: the real-time problem
+        # does not re-decide that wait, so w_max is not checked there
+        _check_window(c, v, here, k == 1 and st is not None and st.at_berth, out)
+        _check_service_time(c, v, here, out)
+    if abs(load) > 1e-6 and vs.used and len(visits) > 1:
+        out.append(f"vessel {name} ends its route with {load:g} TEU still on board")
+    _check_travel(c, name, visits, st, out)
+
+
+def _check_load(c: _Check, v, load: float, here: str, out: list[str]) -> float:
+    """Rule 3 [(7.16)-(7.18)]: the stated load on arrival is the load the route implies, and
+    after the service 0 <= load + q_i <= Q. Returns the load after the service."""
+    Q = c.inst.capacity_teu
+    q = c.q[v.node]
+    if abs(v.load_on_arrival_teu - load) > 1e-6:
+        out.append(
+            f"{here}: stated load on arrival {v.load_on_arrival_teu:g} TEU, but the route "
+            f"implies {load:g} TEU"
+        )
+    load_after = load + q
+    if load_after > Q + 1e-6:
+        out.append(f"{here}: {load_after:g} TEU on board after loading, over the capacity Q = {Q:g} TEU")
+    if load_after < -1e-6:
+        out.append(
+            f"{here}: unloading {-q:g} TEU leaves {load_after:g} TEU on board "
+            f"(the containers are not on board)"
+        )
+    return load_after
+
+
+def _check_window(c: _Check, v, here: str, waited_already: bool, out: list[str]) -> None:
+    """Rule 4 [(7.10)-(7.12)]: service starts no earlier than the arrival and the release;
+    the wait sigma_i - a_i is at most w_max (unless it happened before the state's time);
+    the service ends by due + d_max (by due with ``hard_windows``)."""
+    inst, tol_s, node = c.inst, c.tol_s, v.node
+    rid = inst.request_ids[inst.node_request(node)]
+    if v.service_start_s < v.arrival_s - tol_s:
+        out.append(
+            f"{here}: service starts at {_fmt(v.service_start_s)}, before the arrival at "
+            f"{_fmt(v.arrival_s)}"
+        )
+    if v.service_start_s < c.rel[node] - tol_s:
+        out.append(
+            f"{here}: service starts at {_fmt(v.service_start_s)}, before the release of "
+            f"request {rid} at {_fmt(c.rel[node])}"
+        )
+    wait = v.service_start_s - v.arrival_s
+    if wait > inst.max_wait_s + tol_s and not waited_already:
+        out.append(
+            f"{here}: waits {_fmt(wait)} before service, more than the maximum wait "
+            f"{_fmt(inst.max_wait_s)}"
+        )
+    latest = c.due[node] + (0.0 if c.hard_windows else inst.max_delay_s)
+    if v.departure_s > latest + tol_s:
+        allowed = "" if c.hard_windows else f" plus the maximum delay {_fmt(inst.max_delay_s)}"
+        out.append(
+            f"{here}: service ends at {_fmt(v.departure_s)}, after the due time of request "
+            f"{rid} {_fmt(c.due[node])}{allowed}"
+        )
+
+
+def _check_service_time(c: _Check, v, here: str, out: list[str]) -> None:
+    """Rule 5 [(7.9)]: departure = service start + s_i."""
+    if abs(v.departure_s - v.service_start_s - c.s[v.node]) > c.tol_s:
+        out.append(
+            f"{here}: service lasts {_fmt(v.departure_s - v.service_start_s)}, expected the "
+            f"service time {_fmt(c.s[v.node])}"
+        )
+
+
+def _check_travel(c: _Check, name: str, visits: list, st, out: list[str]) -> None:
+    """Rule 6 [(7.9), (7.19), (7.22), (7.23)]: on every leg, arrival = previous departure
+    + d_ij / u_ij + the lane's time loss, with u_ij in [u_min, u_max] (one of the levels with
+    ``discrete_speeds``); a zero-length leg takes no time. A vessel with a state sails its
+    first leg from where it is (remaining distance and loss) or has none (at the berth)."""
+    inst, tol_s, L = c.inst, c.tol_s, c.L
+    berth = inst.berths
+    for k, (prev, cur) in enumerate(zip(visits[:-1], visits[1:])):
+        dij = float(inst.distance_m[L[prev.node], L[cur.node]])
+        loss = float(inst.lane_loss[L[prev.node], L[cur.node]])
+        if k == 0 and st is not None:
+            if st.at_berth:
+                continue  # the vessel is at that berth already
+            dij, loss = float(st.remaining_distance_m), float(st.remaining_loss_s)
+        leg = (
+            f"vessel {name} on the leg {c.who(prev.node)} (berth {berth[L[prev.node]]}) -> "
+            f"{c.who(cur.node)} (berth {berth[L[cur.node]]})"
+        )
+        travel = cur.arrival_s - prev.departure_s
+        if dij == 0.0:
+            if abs(travel) > tol_s:
+                out.append(
+                    f"{leg}: both at the same berth, so the arrival {_fmt(cur.arrival_s)} should "
+                    f"equal the departure {_fmt(prev.departure_s)}"
+                )
+            continue
+        u = cur.speed_in_mps
+        if u is None or not np.isfinite(u) or u <= 0:
+            out.append(f"{leg}: no speed given for a leg of {dij:.1f} m")
+            continue
+        if u < c.u_lo * (1 - 1e-6) or u > c.u_hi * (1 + 1e-6):
+            out.append(f"{leg}: speed {u:.3f} m/s outside the range [{c.u_lo:.3f}, {c.u_hi:.3f}] m/s")
+        elif c.discrete_speeds and np.min(np.abs(c.levels - u)) > 1e-6 * u:
+            out.append(f"{leg}: speed {u:.3f} m/s is not one of the levels {np.round(c.levels, 3).tolist()}")
+        expected = dij / u + loss
+        if abs(travel - expected) > tol_s + 1e-9 * expected:
+            extra = f" (with the lane's time loss {_fmt(loss)})" if loss > 0 else ""
+            out.append(
+                f"{leg}: {dij:.1f} m at {u:.3f} m/s takes {_fmt(expected)}{extra}, but the schedule "
+                f"allows {_fmt(travel)} (departure {_fmt(prev.departure_s)}, arrival "
+                f"{_fmt(cur.arrival_s)})"
+            )
+
+
+def _check_berth_intervals(c: _Check, schedule: Schedule, out: list[str]) -> None:
+    """Rule 7 [(7.13)-(7.15)]: at each berth the stays [arrival, departure] of different
+    vessels do not overlap and are at least T apart; a used vessel's start counts as an
+    instant at its departure, the first visit of a vessel with a state as no stay."""
+    inst, tol_s = c.inst, c.tol_s
+    berth, vname, who = inst.berths, inst.vessel_ids, c.who
     T = inst.berth_interval_s
     stays: dict[int, list[tuple[float, float, int, int]]] = {}
     for vs in schedule.vessels:
-        if not (0 <= vs.vessel < K) or not vs.used:
+        if not (0 <= vs.vessel < inst.n_vessels) or not vs.used:
             continue
-        st = states[vs.vessel] if vs.vessel < len(states) else None
+        st = c.state(vs.vessel)
         for k, v in enumerate(vs.visits):
             if not (0 <= v.node < inst.n_nodes) or (k == 0 and st is not None):
                 continue
             start = v.departure_s if k == 0 else v.arrival_s
-            stays.setdefault(int(L[v.node]), []).append((start, v.departure_s, vs.vessel, v.node))
+            stays.setdefault(int(c.L[v.node]), []).append((start, v.departure_s, vs.vessel, v.node))
     for b, items in stays.items():
         items.sort()
         for i in range(len(items)):
@@ -282,7 +357,6 @@ def validate_schedule(
                         f"vessel {vname[vb]} arrives at {_fmt(b0)} ({who(nb)}), {gap:.1f} s apart, "
                         f"less than the berth interval T = {_fmt(T)}"
                     )
-    return out
 
 
 __all__ = ["validate_schedule"]
