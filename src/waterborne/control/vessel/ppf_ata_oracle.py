@@ -40,11 +40,17 @@ class OracleResult:
 
 
 def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0) -> OracleResult:
-    """Solve the step's MIQP to optimality with SCIP; the cost includes the constant of (4.28)."""
+    """Solve the step's MIQP to optimality with SCIP; the cost includes the constant of (4.28).
+
+    The model is stated in steps (SCIP sees variables and rows in this order): the rows
+    without binaries (:func:`_rows_without_binaries`), switching (:func:`_switching_rows`),
+    outside excursions (:func:`_outside_rows`), obstacles (:func:`_obstacle_rows`) and
+    the objective's epigraph (:func:`_epigraph_objective`); :func:`_oracle_result` reads
+    the answer.
+    """
     from pyscipopt import Model, quicksum
 
     lay = layout
-    Np = lay.Np
     data, q, l, u, _pose0, const = lay.assemble(prob)
     A = lay.a_matrix(data).tocsr()
     mdl = Model("ppf_ata_step")
@@ -59,6 +65,18 @@ def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0)
         lo, hi = A.indptr[r], A.indptr[r + 1]
         return quicksum(A.data[k] * z[A.indices[k]] for k in range(lo, hi))
 
+    _rows_without_binaries(mdl, lay, row_expr, l, u)
+    bp = _switching_rows(mdl, lay, prob, row_expr)
+    _outside_rows(mdl, lay, bp, row_expr)
+    cvars = _obstacle_rows(mdl, lay, row_expr)
+    _epigraph_objective(mdl, lay, z, q)
+    mdl.optimize()
+    return _oracle_result(mdl, lay, prob, z, bp, cvars, q, const)
+
+
+def _rows_without_binaries(mdl, lay: QPLayout, row_expr, l: np.ndarray, u: np.ndarray) -> None:
+    """l <= A z <= u for every row that no binary switches: dynamics (3.18), lower level
+    (4.7), the τ, ν and v_l boxes (4.29e)-(4.29f)."""
     binary_rows = set(range(lay.r_ea, lay.r_tau)) | set(range(lay.r_sw, lay.nrows))
     for r in range(lay.nrows):
         if r in binary_rows:
@@ -71,7 +89,14 @@ def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0)
                 mdl.addCons(e >= float(l[r]))
             if np.isfinite(u[r]):
                 mdl.addCons(e <= float(u[r]))
-    # switching binaries
+
+
+def _switching_rows(mdl, lay: QPLayout, prob: StepProblem, row_expr) -> list:
+    """Switching (4.21)-(4.22) with binaries b_p(i) (1: stage i in frame j), b_p(i+1) <= b_p(i):
+    the error rows (4.20) of frame j hold where b_p = 1 and those of frame j+1 where b_p = 0
+    (big-M), x_pj(i) <= l_j where b_p = 1 and >= where 0, and when a switch is planned
+    (b_p(Np) = 0) the trust region |t_j·Δr(i)| <= R_tr. On the last segment b_p = 1. Returns b_p."""
+    Np = lay.Np
     has_b = prob.frame_b is not None
     bp = [mdl.addVar(vtype="B", name=f"bp{i}") for i in range(Np)]
     for i in range(Np - 1):
@@ -96,7 +121,12 @@ def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0)
             R = lay.trust_radius
             mdl.addCons(s_row <= R + BIG_M * bp[Np - 1])
             mdl.addCons(s_row >= -R - BIG_M * bp[Np - 1])
-    # outside excursions past a switch: frame j rows where b_p = 1, frame j+1 rows where b_p = 0
+    return bp
+
+
+def _outside_rows(mdl, lay: QPLayout, bp: list, row_expr) -> None:
+    """Outside excursions past a switch, o·r(i) + c <= σ inside the window: frame j rows
+    where b_p = 1, frame j+1 rows where b_p = 0 (big-M otherwise)."""
     for f in range(2):
         rhs, window = lay._ov_rhs[f], lay._ov_window[f]
         if rhs is None:
@@ -104,7 +134,14 @@ def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0)
         for i in np.flatnonzero(window):
             slack = BIG_M * ((1 - bp[i]) if f == 0 else bp[i])
             mdl.addCons(row_expr(lay.r_ov[f] + int(i)) <= float(rhs[i]) + slack)
-    # obstacle binaries
+
+
+def _obstacle_rows(mdl, lay: QPLayout, row_expr) -> dict[tuple[int, int, int], object]:
+    """Obstacles (4.29g)-(4.29k): per slot and stage four face binaries c_f, Σ_f c_f >= 1,
+    a_f·r(i) >= b_f - M (1 - c_f). Returns the binaries by (slot, stage, face)."""
+    from pyscipopt import quicksum
+
+    Np = lay.Np
     cvars: dict[tuple[int, int, int], object] = {}
     for s in range(lay.n_slots):
         rhs = lay._obs_rhs[s]
@@ -116,20 +153,32 @@ def solve_miqp(layout: QPLayout, prob: StepProblem, time_limit_s: float = 120.0)
                 cs.append(cv)
                 mdl.addCons(row_expr(lay.r_obs + (4 * s + f) * Np + i) >= float(rhs[i, f]) - BIG_M * (1 - cv))
             mdl.addCons(quicksum(cs) >= 1)
-    # objective ½ zᵀPz + qᵀz as an epigraph variable
+    return cvars
+
+
+def _epigraph_objective(mdl, lay: QPLayout, z: list, q: np.ndarray) -> None:
+    """The objective ½ zᵀPz + qᵀz of (4.28) as an epigraph variable t >= ½ zᵀPz + qᵀz, min t."""
+    from pyscipopt import quicksum
+
     P = lay.P.tocoo()
     tobj = mdl.addVar(lb=None, ub=None, name="obj")
     quad = quicksum((0.5 if i == j else 1.0) * v * z[i] * z[j] for i, j, v in zip(P.row, P.col, P.data))
     mdl.addCons(quad + quicksum(float(q[k]) * z[k] for k in range(lay.nz) if q[k] != 0.0) <= tobj)
     mdl.setObjective(tobj, "minimize")
-    mdl.optimize()
+
+
+def _oracle_result(mdl, lay: QPLayout, prob: StepProblem, z: list, bp: list, cvars: dict, q: np.ndarray,
+                   const: float) -> OracleResult:
+    """SCIP's best solution: z, the switch index m = Σ b_p (Np without a next frame), per slot
+    and stage the selected face with the largest margin, and (4.28) evaluated exactly at z."""
+    Np = lay.Np
     status = mdl.getStatus()
     if mdl.getNSols() == 0:
         return OracleResult(status, float("nan"), None, None, {})
     sol = mdl.getBestSol()
     zv = np.array([sol[v] for v in z])
     bpv = [round(sol[b]) for b in bp]
-    m = int(sum(bpv)) if has_b else Np
+    m = int(sum(bpv)) if prob.frame_b is not None else Np
     # per stage the selected face with the largest margin (any selected one holds)
     faces: dict[tuple[int, int], int] = {}
     r = zv[lay.o_dx : lay.o_sl].reshape(Np, 6)[:, :2] * lay.L + prob.seed_x[1:, :2]

@@ -216,57 +216,17 @@ class QPLayout:
 
     # ------------------------------------------------------------------ pattern
     def _build_pattern(self) -> None:
-        Np = self.Np
+        """The fixed sparsity pattern of A as a CSC index, and the constant part of its values.
+
+        Entries in the row order of the module docstring: the equality rows
+        (:meth:`_equality_entries`), then the inequality rows (:meth:`_inequality_entries`);
+        their values from :meth:`_constant_values` (A(i), B(i) and the frame and face
+        coefficients are filled per step by :meth:`assemble`).
+        """
         rows: list[np.ndarray] = []
         cols: list[np.ndarray] = []
-        ar = np.arange
-        # dynamics: +I on Δx(i+1), −A(i) on Δx(i) (i ≥ 1), −B(i) on Δu(i)
-        i6 = ar(Np)[:, None] * 6 + ar(6)[None, :]
-        rows.append(self.r_dyn + i6.ravel())
-        cols.append(self.o_dx + i6.ravel())
-        self.k_dyn_I = (0, Np * 6)
-        ii, rr, cc = np.meshgrid(ar(1, Np), ar(6), ar(6), indexing="ij")
-        rows.append((self.r_dyn + 6 * ii + rr).ravel())
-        cols.append((self.o_dx + 6 * (ii - 1) + cc).ravel())
-        ii, rr, cc = np.meshgrid(ar(Np), ar(6), ar(3), indexing="ij")
-        rows.append((self.r_dyn + 6 * ii + rr).ravel())
-        cols.append((self.o_du + 3 * ii + cc).ravel())
-        # lower level: row 2i: s(i+1) − s(i) − Ts v(i) − Ts²/2 a(i);  row 2i+1: v(i+1) − v(i) − Ts a(i)
-        for i in range(Np):
-            r0 = self.r_di + 2 * i
-            rows.append(np.array([r0, r0, r0 + 1, r0 + 1]))
-            cols.append(np.array([self.o_sl + i, self.o_al + i, self.o_vl + i, self.o_al + i]))
-            if i >= 1:
-                rows.append(np.array([r0, r0, r0 + 1]))
-                cols.append(np.array([self.o_sl + i - 1, self.o_vl + i - 1, self.o_vl + i - 1]))
-        # error rows (two frames)
-        for base in (self.r_ea, self.r_eb):
-            for i in range(Np):
-                r0 = base + 3 * i
-                e0 = self.o_e + 3 * i
-                dxx, dxy, dxp = self.dx(i, X), self.dx(i, Y), self.dx(i, PSI)
-                rows.append(np.array([r0, r0, r0, r0, r0 + 1, r0 + 1, r0 + 1, r0 + 2, r0 + 2]))
-                cols.append(np.array([e0, dxx, dxy, self.o_sl + i, e0 + 1, dxx, dxy, e0 + 2, dxp]))
-        # τ box, ν box, v_l box
-        rows.append(self.r_tau + ar(3 * Np))
-        cols.append(self.o_du + ar(3 * Np))
-        rows.append(self.r_nu + ar(3 * Np))
-        cols.append(np.array([self.dx(i, U + c) for i in range(Np) for c in range(3)]))
-        rows.append(self.r_vl + ar(Np))
-        cols.append(self.o_vl + ar(Np))
-        # switch rows and obstacle face rows: coefficients on Δr(i)
-        rows.append(np.repeat(self.r_sw + ar(Np), 2))
-        cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
-        # outside rows (frame j, frame j+1): o·Δr(i) − σ
-        for base in self.r_ov:
-            rows.append(np.repeat(base + ar(Np), 3))
-            cols.append(np.array([k for i in range(Np) for k in (self.dx(i, X), self.dx(i, Y), self.o_sg)]))
-        for s in range(self.n_slots):
-            for f in range(4):
-                base = self.r_obs + (4 * s + f) * Np
-                rows.append(np.repeat(base + ar(Np), 2))
-                cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
-
+        self._equality_entries(rows, cols)
+        self._inequality_entries(rows, cols)
         r = np.concatenate(rows)
         c = np.concatenate(cols)
         order = np.lexsort((r, c))
@@ -278,8 +238,74 @@ class QPLayout:
         self._indices = r[order].astype(np.int64)
         if np.any((np.diff(c[order]) == 0) & (np.diff(r[order]) == 0)):
             raise AssertionError("duplicate entries in the QP pattern")
-        # constant part of the values (everything except A(i), B(i))
-        n = r.shape[0]
+        self._vals0 = self._constant_values(r.shape[0])
+
+    def _equality_entries(self, rows: list[np.ndarray], cols: list[np.ndarray]) -> None:
+        """(row, column) of the equality rows, appended block by block:
+
+        * dynamics (3.18), (4.29a): +I on Δx(i+1), −A(i) on Δx(i) (i ≥ 1), −B(i) on Δu(i);
+        * lower level (4.7): row 2i s(i+1) − s(i) − T_s v(i) − T_s²/2 a(i), row 2i+1
+          v(i+1) − v(i) − T_s a(i);
+        * error rows (4.20) of frames j and j+1: e − G Δpose + s_l (3 rows per stage).
+        """
+        Np = self.Np
+        ar = np.arange
+        i6 = ar(Np)[:, None] * 6 + ar(6)[None, :]
+        rows.append(self.r_dyn + i6.ravel())
+        cols.append(self.o_dx + i6.ravel())
+        self.k_dyn_I = (0, Np * 6)
+        ii, rr, cc = np.meshgrid(ar(1, Np), ar(6), ar(6), indexing="ij")
+        rows.append((self.r_dyn + 6 * ii + rr).ravel())
+        cols.append((self.o_dx + 6 * (ii - 1) + cc).ravel())
+        ii, rr, cc = np.meshgrid(ar(Np), ar(6), ar(3), indexing="ij")
+        rows.append((self.r_dyn + 6 * ii + rr).ravel())
+        cols.append((self.o_du + 3 * ii + cc).ravel())
+        for i in range(Np):
+            r0 = self.r_di + 2 * i
+            rows.append(np.array([r0, r0, r0 + 1, r0 + 1]))
+            cols.append(np.array([self.o_sl + i, self.o_al + i, self.o_vl + i, self.o_al + i]))
+            if i >= 1:
+                rows.append(np.array([r0, r0, r0 + 1]))
+                cols.append(np.array([self.o_sl + i - 1, self.o_vl + i - 1, self.o_vl + i - 1]))
+        for base in (self.r_ea, self.r_eb):
+            for i in range(Np):
+                r0 = base + 3 * i
+                e0 = self.o_e + 3 * i
+                dxx, dxy, dxp = self.dx(i, X), self.dx(i, Y), self.dx(i, PSI)
+                rows.append(np.array([r0, r0, r0, r0, r0 + 1, r0 + 1, r0 + 1, r0 + 2, r0 + 2]))
+                cols.append(np.array([e0, dxx, dxy, self.o_sl + i, e0 + 1, dxx, dxy, e0 + 2, dxp]))
+
+    def _inequality_entries(self, rows: list[np.ndarray], cols: list[np.ndarray]) -> None:
+        """(row, column) of the inequality rows, appended block by block: the τ box on Δu
+        (4.29e), the ν box on Δν (4.29f), the v_l box, the switch / trust-region rows on
+        Δr(i) (4.21), the two outside-excursion blocks o·Δr(i) − σ, and the four face rows
+        a_f·Δr(i) per obstacle slot (4.29g)–(4.29k)."""
+        Np = self.Np
+        ar = np.arange
+        rows.append(self.r_tau + ar(3 * Np))
+        cols.append(self.o_du + ar(3 * Np))
+        rows.append(self.r_nu + ar(3 * Np))
+        cols.append(np.array([self.dx(i, U + c) for i in range(Np) for c in range(3)]))
+        rows.append(self.r_vl + ar(Np))
+        cols.append(self.o_vl + ar(Np))
+        rows.append(np.repeat(self.r_sw + ar(Np), 2))
+        cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
+        for base in self.r_ov:
+            rows.append(np.repeat(base + ar(Np), 3))
+            cols.append(np.array([k for i in range(Np) for k in (self.dx(i, X), self.dx(i, Y), self.o_sg)]))
+        for s in range(self.n_slots):
+            for f in range(4):
+                base = self.r_obs + (4 * s + f) * Np
+                rows.append(np.repeat(base + ar(Np), 2))
+                cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
+
+    def _constant_values(self, n: int) -> np.ndarray:
+        """The values of the ``n`` pattern entries that do not change between steps, in entry
+        order, and the offsets (``_k_A``, ``_k_B``, ``_k_err``, ``_k_sw``, ``_k_ov``, ``_k_obs``)
+        where :meth:`assemble` writes the rest: +1 on Δx(i+1); the lower level's −T_s, −T_s²/2
+        and ±1 (4.7); in the error rows +1 on e, +1 on s_l, −1 on Δψ (the G entries per step);
+        +1 in the τ, ν and v_l boxes; −1 on σ in the outside rows."""
+        Np = self.Np
         vals = np.zeros(n)
         pos = 0
         vals[pos : pos + 6 * Np] = 1.0
@@ -323,7 +349,7 @@ class QPLayout:
                 self._k_obs.append(pos)
                 pos += 2 * Np
         assert pos == n
-        self._vals0 = vals
+        return vals
 
     def _build_cost(self) -> None:
         Np, w = self.Np, self.weights
