@@ -200,27 +200,17 @@ class ADMMRelaxation:
 
     # ----- one node -----
     def __call__(self, ub: np.ndarray) -> RelaxResult:
+        """Relax the B&B node ``ub`` (upper bounds on a) by ADMM: the lower bound first, then
+        Steps 1-3 (6.45)-(6.47) until (6.50)-(6.51) and safe local plans, the fractional
+        early stop after ``j_frac`` or ``j_max`` (module docstring, Algorithm 6.3)."""
         self.nodes += 1
         st = self.st
         ub = np.asarray(ub, float).copy()
         members = self.members
-        # rigorous lower bound: uncoupled local minima (dual function at λ = μ = 0), solved
-        # exactly (Clarabel) — an LP in â that first-order methods handle poorly
-        lower = 0.0
-        zlb, alb = {}, {}
-        for p in members:
-            rel = self._lb_relax.get(p)
-            if rel is None:
-                lb = build_group_problem({p: self.qps[p]}, [], 0.0, self.c)
-                rel = self._lb_relax[p] = (QPRelaxation(lb.miqp), lb.slices[p], lb.a_slice)
-            res = rel[0](ub)
-            if res.status == "infeasible":
-                return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"reason": f"{p} local"})
-            if res.status != "optimal":
-                return RelaxResult("failed", math.nan, None, info={"reason": f"{p} local {res.info}"})
-            zlb[p] = res.x[rel[1]]
-            alb[p] = np.clip(res.x[rel[2]], 0.0, 1.0)
-            lower += res.obj
+        got = self._lower_bound(ub)
+        if isinstance(got, RelaxResult):
+            return got
+        lower, zlb, alb = got
         if self.nv == 1 or not self.gp.C:
             raise RuntimeError("ADMMRelaxation needs a coupled subgraph")
         allowed = np.flatnonzero(ub > 0.5)
@@ -233,22 +223,9 @@ class ADMMRelaxation:
         ahat = {p: a.copy() for p in members}
         for j in range(1, st.j_max + 1):
             self.iterations += 1
-            # Step 1 (6.45), in parallel on board
-            t1 = 0.0
-            if self.admm.pool is not None:
-                futs = {p: self.admm.pool.submit(self._local_solve, p, a, ub) for p in members}
-                outs = {p: f.result() for p, f in futs.items()}
-            else:
-                outs = {p: self._local_solve(p, a, ub) for p in members}
-            for p, (res, dt) in outs.items():
-                t1 = max(t1, dt)
-                if not res.ok:
-                    if "infeasible" in res.status:
-                        return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"reason": f"{p} step 1"})
-                    return RelaxResult("failed", math.nan, None, info={"reason": f"{p} step 1 {res.status}"})
-                nz = self.loc[p]["nz"]
-                z[p] = res.x[:nz]
-                ahat[p] = res.x[nz : nz + self.nb] / self.sa
+            t1 = self._step1(z, ahat, a, ub)
+            if isinstance(t1, RelaxResult):
+                return t1
             r_pos = {p: self.qps[p].pos_sel[:, : self.loc[p]["nz"]] @ z[p] + self.loc[p]["o"] for p in members}
             # integer agreement (Algorithm 6.3, line 14): fix a to the common vertex
             if fixed is None:
@@ -257,43 +234,14 @@ class ADMMRelaxation:
                     fixed = tops.pop()
                     ub = np.zeros(self.nb)
                     ub[fixed] = 1.0
-            # Step 2 (6.46): joint projection onto the coupling set over (r̂, ã)
-            t2 = time.perf_counter()
-            v = np.concatenate([r_pos[p] + self.lam[p] / self.rho for p in members])
-            w = sum(ahat[p] + self.mu[p] / self.rho_a for p in members)
-            # ½‖r̂ − v‖² + ½ Σ_p (ρ_a/ρ)‖a − w_p‖² with ã = sa a: curvature nv ρ_a/(ρ sa²) = nv/ρ on ã
-            ka = self.nv * self.rho_a / (self.rho * self.sa**2)
-            Pc = sp.diags(np.r_[np.ones(self.ny_r), np.full(self.nb, ka), 0.0], format="csc")
-            qc = np.r_[-v, -(self.rho_a / self.rho) * w / self.sa, 0.0]
-            lc = np.r_[self._coupling_rhs(), 0.0, self.sa, np.zeros(self.nb)]
-            uc = np.r_[np.full(self.n_c, np.inf), 0.0, self.sa, self.sa * ub]
-            cst, cx, _ = solve_qp_clarabel(sp.csc_matrix(Pc), qc, self.Ac, lc, uc, 1e-8, self._cform)
-            cres = _Res(cst == "optimal", cst, cx)
-            if not cres.ok:
-                if "infeasible" in cres.status:
-                    return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"reason": "coupling set"})
-                return RelaxResult("failed", math.nan, None, info={"reason": f"coordinator {cres.status}"})
-            new_hat = {p: cres.x[2 * self.Np * k : 2 * self.Np * (k + 1)] for p, k in self.idx.items()}
-            a_new = np.clip(cres.x[self.ny_r : self.ny_r + self.nb] / self.sa, 0.0, 1.0)
-            t2 = time.perf_counter() - t2
-            # Step 3 (6.47)
-            sR = A_RESIDUAL_SCALE_M
-            r_pri = sum(math.hypot(np.linalg.norm(r_pos[p] - new_hat[p]), sR * np.linalg.norm(ahat[p] - a_new)) for p in members)
-            s_dual = sum(
-                self.rho * math.hypot(np.linalg.norm(new_hat[p] - self.r_hat[p]), sR * np.linalg.norm(a_new - a)) for p in members
-            )
-            for p in members:
-                self.lam[p] = self.lam[p] + self.rho * (r_pos[p] - new_hat[p])
-                self.mu[p] = self.mu[p] + self.rho_a * (ahat[p] - a_new)
-            self.r_hat = new_hat
+            got = self._step2(r_pos, ahat, ub)
+            if isinstance(got, RelaxResult):
+                return got
+            new_hat, a_new, t2 = got
+            r_pri, s_dual = self._step3(r_pos, ahat, new_hat, a, a_new)
             a = a_new
             self.thesis_time_s += t1 + t2
-            nrm_l = sum(math.hypot(np.linalg.norm(self.lam[p]), np.linalg.norm(self.mu[p]) / self.rho_a * self.rho) for p in members)
-            eps_pri = root + self.admm.eps_rel * max(
-                sum(math.hypot(np.linalg.norm(r_pos[p] - self.loc[p]["o"]), sR * np.linalg.norm(ahat[p])) for p in members),
-                sum(math.hypot(np.linalg.norm(new_hat[p] - self.loc[p]["o"]), sR * np.linalg.norm(a)) for p in members),
-            )
-            eps_dual = root + self.admm.eps_rel * nrm_l
+            eps_pri, eps_dual = self._tolerances(r_pos, ahat, a, root)
             local_ok = self._local_plans_safe(r_pos, a)
             if fixed is None and j >= st.j_frac:
                 # Case 3 with early termination: fractional copies go to SOS1 branching
@@ -315,6 +263,103 @@ class ADMMRelaxation:
             elif s_dual > 10 * r_pri:
                 self._scale_rho(0.5)
         return RelaxResult("failed", math.nan, None, bound=lower, info={"reason": "j_max"})
+
+    def _lower_bound(self, ub: np.ndarray):
+        """Rigorous lower bound of the node (Proposition 6.2): the sum of the vessels' uncoupled
+        local minima, the dual function at λ = μ = 0, solved exactly (Clarabel; an LP in â that
+        first-order methods handle poorly). Returns (bound, z per vessel, â per vessel), or the
+        node's RelaxResult when a local problem is infeasible (so is the node) or fails."""
+        lower = 0.0
+        zlb, alb = {}, {}
+        for p in self.members:
+            rel = self._lb_relax.get(p)
+            if rel is None:
+                lb = build_group_problem({p: self.qps[p]}, [], 0.0, self.c)
+                rel = self._lb_relax[p] = (QPRelaxation(lb.miqp), lb.slices[p], lb.a_slice)
+            res = rel[0](ub)
+            if res.status == "infeasible":
+                return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"reason": f"{p} local"})
+            if res.status != "optimal":
+                return RelaxResult("failed", math.nan, None, info={"reason": f"{p} local {res.info}"})
+            zlb[p] = res.x[rel[1]]
+            alb[p] = np.clip(res.x[rel[2]], 0.0, 1.0)
+            lower += res.obj
+        return lower, zlb, alb
+
+    def _step1(self, z: dict, ahat: dict, a: np.ndarray, ub: np.ndarray):
+        """Step 1 (6.45), the vessels in parallel on board: each minimises its augmented
+        Lagrangian term; ``z`` and ``ahat`` are updated in place. Returns the slowest
+        vessel's solve time, or the node's RelaxResult when a local QP is infeasible or fails."""
+        members = self.members
+        t1 = 0.0
+        if self.admm.pool is not None:
+            futs = {p: self.admm.pool.submit(self._local_solve, p, a, ub) for p in members}
+            outs = {p: f.result() for p, f in futs.items()}
+        else:
+            outs = {p: self._local_solve(p, a, ub) for p in members}
+        for p, (res, dt) in outs.items():
+            t1 = max(t1, dt)
+            if not res.ok:
+                if "infeasible" in res.status:
+                    return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"reason": f"{p} step 1"})
+                return RelaxResult("failed", math.nan, None, info={"reason": f"{p} step 1 {res.status}"})
+            nz = self.loc[p]["nz"]
+            z[p] = res.x[:nz]
+            ahat[p] = res.x[nz : nz + self.nb] / self.sa
+        return t1
+
+    def _step2(self, r_pos: dict, ahat: dict, ub: np.ndarray):
+        """Step 2 (6.46): the coordinator's joint projection of (r_p + λ_p/ρ, â_p + μ_p/ρ_a) onto
+        the coupling set (6.41) over (r̂, ã), min ½‖r̂ − v‖² + ½ Σ_p (ρ_a/ρ)‖a − w_p‖² with
+        ã = sa a (curvature n_v ρ_a/(ρ sa²) on ã). Returns (r̂ per vessel, a, solve time), or
+        the node's RelaxResult when the coupling set is infeasible or the solve fails."""
+        members = self.members
+        t2 = time.perf_counter()
+        v = np.concatenate([r_pos[p] + self.lam[p] / self.rho for p in members])
+        w = sum(ahat[p] + self.mu[p] / self.rho_a for p in members)
+        ka = self.nv * self.rho_a / (self.rho * self.sa**2)
+        Pc = sp.diags(np.r_[np.ones(self.ny_r), np.full(self.nb, ka), 0.0], format="csc")
+        qc = np.r_[-v, -(self.rho_a / self.rho) * w / self.sa, 0.0]
+        lc = np.r_[self._coupling_rhs(), 0.0, self.sa, np.zeros(self.nb)]
+        uc = np.r_[np.full(self.n_c, np.inf), 0.0, self.sa, self.sa * ub]
+        cst, cx, _ = solve_qp_clarabel(sp.csc_matrix(Pc), qc, self.Ac, lc, uc, 1e-8, self._cform)
+        cres = _Res(cst == "optimal", cst, cx)
+        if not cres.ok:
+            if "infeasible" in cres.status:
+                return RelaxResult("infeasible", math.inf, None, bound=math.inf, info={"reason": "coupling set"})
+            return RelaxResult("failed", math.nan, None, info={"reason": f"coordinator {cres.status}"})
+        new_hat = {p: cres.x[2 * self.Np * k : 2 * self.Np * (k + 1)] for p, k in self.idx.items()}
+        a_new = np.clip(cres.x[self.ny_r : self.ny_r + self.nb] / self.sa, 0.0, 1.0)
+        return new_hat, a_new, time.perf_counter() - t2
+
+    def _step3(self, r_pos: dict, ahat: dict, new_hat: dict, a: np.ndarray, a_new: np.ndarray) -> tuple[float, float]:
+        """Step 3 (6.47): λ_p += ρ(r_p − r̂_p), μ_p += ρ_a(â_p − a), and r̂ ← the projection.
+        Returns the primal and dual residuals of (6.50)-(6.51), a weighted by
+        :data:`A_RESIDUAL_SCALE_M` (computed before the update, against the previous r̂, a)."""
+        members = self.members
+        sR = A_RESIDUAL_SCALE_M
+        r_pri = sum(math.hypot(np.linalg.norm(r_pos[p] - new_hat[p]), sR * np.linalg.norm(ahat[p] - a_new)) for p in members)
+        s_dual = sum(
+            self.rho * math.hypot(np.linalg.norm(new_hat[p] - self.r_hat[p]), sR * np.linalg.norm(a_new - a)) for p in members
+        )
+        for p in members:
+            self.lam[p] = self.lam[p] + self.rho * (r_pos[p] - new_hat[p])
+            self.mu[p] = self.mu[p] + self.rho_a * (ahat[p] - a_new)
+        self.r_hat = new_hat
+        return r_pri, s_dual
+
+    def _tolerances(self, r_pos: dict, ahat: dict, a: np.ndarray, root: float) -> tuple[float, float]:
+        """ε_pri and ε_dual of (6.50)-(6.51) as printed: ``root`` = √(2 n_v N_p + n_b) ε_abs plus
+        ε_rel times the larger of the local and coordinated norms (primal) or the duals' norm."""
+        members = self.members
+        sR = A_RESIDUAL_SCALE_M
+        nrm_l = sum(math.hypot(np.linalg.norm(self.lam[p]), np.linalg.norm(self.mu[p]) / self.rho_a * self.rho) for p in members)
+        eps_pri = root + self.admm.eps_rel * max(
+            sum(math.hypot(np.linalg.norm(r_pos[p] - self.loc[p]["o"]), sR * np.linalg.norm(ahat[p])) for p in members),
+            sum(math.hypot(np.linalg.norm(self.r_hat[p] - self.loc[p]["o"]), sR * np.linalg.norm(a)) for p in members),
+        )
+        eps_dual = root + self.admm.eps_rel * nrm_l
+        return eps_pri, eps_dual
 
     def _scale_rho(self, f: float) -> None:
         """ρ, ρ_a ← f·ρ, f·ρ_a (unscaled duals λ, μ carry over unchanged); rebuild the ã scaling."""
