@@ -38,16 +38,29 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     ``metrics.json`` (closed loop, with the open loop's figures under ``open_loop``),
     ``schedule.json`` (initial schedule), ``requests.json``, PNG figures and
     ``report.html`` (with an interactive replay). Returns the metrics.
-    """
 
+    Steps: :func:`_initial_schedule`, :func:`_run_loops`, :func:`_job_metrics`,
+    :func:`_write_outputs`.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_job = time.perf_counter()
     inst, profiles = itt_instance(scenario, travel_time_model)
+    initial, t_sched, violations = _initial_schedule(scenario, inst, time_limit_s, log)
+    outcomes, timings = _run_loops(scenario, inst, profiles, initial, controller, progress, log)
+    metrics, m_closed, m_open = _job_metrics(scenario, inst, initial, t_sched, violations, outcomes, timings, controller, t_job)
+    _write_outputs(out, scenario, inst, initial, t_sched, outcomes, timings, (metrics, m_closed, m_open), controller)
+    return metrics
+
+
+def _initial_schedule(scenario, inst, time_limit_s: float | None, log: Callable[[str], None]):
+    """The initial schedule by the scenario's ``[scheduling] solver``: the MILP (7.1)-(7.29)
+    (HiGHS, the scenario's or the given time limit) or the large-neighbourhood heuristic
+    (60 s by default, seeded by the scenario), checked by the independent validator.
+    Returns (result, solve time s, violations); raises when no schedule came back."""
     limit = time_limit_s if time_limit_s is not None else scenario.scheduling.time_limit_s
-    solver = scenario.scheduling.solver
     t0 = time.perf_counter()
-    if solver == "heuristic":
+    if scenario.scheduling.solver == "heuristic":
         limit = 60.0 if limit is None else float(limit)
         log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (large-neighbourhood heuristic, {limit:g} s) ...")
         initial = solve_heuristic(inst, limit, seed=int(scenario.seed or 0))
@@ -59,6 +72,13 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")
     violations = validate_schedule(inst, initial.schedule)
     log(f"  {initial.status}, objective {initial.objective:.6g}, {t_sched:.1f} s, validator: {'ok' if not violations else violations}")
+    return initial, t_sched, violations
+
+
+def _run_loops(scenario, inst, profiles, initial, controller: str, progress: bool, log: Callable[[str], None]):
+    """The closed loop (real-time speed assignment (7.34)-(7.42) every step) and the open loop
+    (the initial schedule's speeds) on the plant (:func:`waterborne.sim.itt.run_itt`).
+    Returns ({mode: outcome}, {mode: wall s})."""
     outcomes, timings = {}, {}
     for mode in ("closed", "open"):
         log(f"{mode}-loop simulation ...")
@@ -66,6 +86,16 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         outcomes[mode] = run_itt(scenario, mode, initial=initial, controller=controller, progress=progress,
                                  instance=inst, profiles=profiles)
         timings[mode] = time.perf_counter() - t0
+    return outcomes, timings
+
+
+def _job_metrics(scenario, inst, initial, t_sched: float, violations: list[str], outcomes: dict, timings: dict,
+                 controller: str, t_job: float) -> tuple[dict, dict, dict]:
+    """metrics.json: the closed loop's :func:`itt_metrics` (non-performance rate, ch. 7.5.2),
+    the schedule's figures, the open loop's figures under ``open_loop``, the timings (the
+    control step without the speed assignment; plant and logging the rest) and the
+    real-time factor (simulated / wall time of the closed loop). Returns (metrics, closed
+    loop's :func:`itt_metrics`, open loop's)."""
     closed, opened = outcomes["closed"], outcomes["open"]
     m_closed, m_open = itt_metrics(closed), itt_metrics(opened)
     sim_s = closed.sim.steps * closed.sim.sampling_time_s
@@ -76,8 +106,8 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         "leg_follower": controller,
         "travel_time_model": "thesis" if inst.lane_loss_s is None else "lane-profile",
         "arrival_margin_s": float(scenario.fleet.arrival_margin_s),
-        "scheduling": {"solver": solver, "status": initial.status, "objective": initial.objective, "solve_time_s": t_sched,
-                       "mip_gap": initial.mip_gap, "vessels_used": initial.schedule.vessels_used,
+        "scheduling": {"solver": scenario.scheduling.solver, "status": initial.status, "objective": initial.objective,
+                       "solve_time_s": t_sched, "mip_gap": initial.mip_gap, "vessels_used": initial.schedule.vessels_used,
                        "validator_ok": not violations, "violations": violations},
         "constraint_violations": limit_violations(m_closed),
         "open_loop": {**{k: m_open[k] for k in ("non_performance_rate", "delayed_teu", "min_berth_interval_s",
@@ -89,12 +119,33 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         "real_time_factor_closed": sim_s / max(timings["closed"], 1e-9),
         "complete": True,  # written only when both loops ended (an interrupted job writes nothing)
     })
+    return metrics, m_closed, m_open
+
+
+def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes: dict, timings: dict,
+                   all_metrics: tuple[dict, dict, dict], controller: str) -> None:
+    """The folder: both results tables, schedule.json, requests.json, events.json, the figures
+    (:func:`_figures`), metrics.json, then report.html with the summary table
+    (:func:`_summary_rows`), the schedule and an interactive replay."""
+    closed, opened = outcomes["closed"], outcomes["open"]
+    metrics, m_closed, m_open = all_metrics
     atomic_write_text(out / "results.csv", table_csv(closed.sim))
     atomic_write_text(out / "open_loop" / "results.csv", table_csv(opened.sim))
     write_json(out / "schedule.json", {"status": initial.status, "objective": initial.objective,
                                        **initial.schedule.to_dict(inst)})
     write_json(out / "requests.json", {"closed": m_closed["requests"], "open": m_open["requests"]})
     write_json(out / "events.json", [{"t_s": t, "event": e} for t, e in closed.sim.events])
+    figs = _figures(out, inst, initial, outcomes)
+    write_json(out / "metrics.json", metrics)
+    summary = _summary_rows(scenario, inst, initial, t_sched, timings, all_metrics, controller)
+    sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
+    rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
+                     {"closed": m_closed["requests"], "open": m_open["requests"]}, replay=rep.replay_html(closed))
+
+
+def _figures(out: Path, inst, initial, outcomes: dict) -> list[tuple[str, Path]]:
+    """The report's figures of ch. 7 (7.4, 7.6-7.8, 7.10-7.14), written into ``out``, with their captions."""
+    closed, opened = outcomes["closed"], outcomes["open"]
     figs = [
         ("Fleet tracks (closed loop)", rep.plot_fleet_map(closed, out / "fleet_map.png")),
         ("Request execution: closed vs open loop (Figures 7.10–7.11)", rep.plot_request_execution(outcomes, out / "requests.png")),
@@ -111,10 +162,16 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         ("Cargo on board, actual (closed loop)", rep.plot_cargo(closed, out / "cargo_actual.png")),
         ("Velocities and forces (Figures 7.7–7.8)", rep.plot_fleet_states(closed, out / "states.png")),
     ]
-    write_json(out / "metrics.json", metrics)
+    return figs
+
+
+def _summary_rows(scenario, inst, initial, t_sched: float, timings: dict, all_metrics: tuple[dict, dict, dict],
+                  controller: str) -> list[dict]:
+    """The report's summary table: closed loop, open loop and the thesis's figure side by side."""
+    metrics, m_closed, m_open = all_metrics
     rt = m_closed["realtime_schedules"]
     travel = "d / u (thesis)" if inst.lane_loss_s is None else "d / u + lane time loss"
-    summary = [
+    return [
         {"figure": "non-performance rate", "closed loop": f"{100 * m_closed['non_performance_rate']:.2f} %",
          "open loop": f"{100 * m_open['non_performance_rate']:.2f} %", "thesis": "0 % / 41.67 %"},
         {"figure": "MILP solve time", "closed loop": f"{t_sched:.1f} s ({initial.status})", "open loop": "same schedule",
@@ -137,12 +194,6 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
         {"figure": "travel time model of the initial schedule", "closed loop": travel, "open loop": travel,
          "thesis": "d / u"},
     ]
-    sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
-    rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
-                     {"closed": m_closed["requests"], "open": m_open["requests"]}, replay=rep.replay_html(closed))
-    return metrics
-
-
 
 
 def _fmt_use(metrics: dict) -> str:
