@@ -42,9 +42,9 @@ SCENARIO = ROOT / "scenarios" / "ch6_three_vessels.toml"
 
 
 def robust_controller(scn, **over):
-    st = replace(rdmpc.settings_from_scenario(scn), **over)
+    st = replace(scn.controller.rdmpc, **over)
     ctrl = rdmpc.RobustFleetController(None, st, scn.environment.force_std_N, scn.scale)
-    ctrl._setup(rdmpc.robust_problem(scn, st))
+    ctrl.setup(rdmpc.robust_problem(scn, st))
     return ctrl
 
 
@@ -91,9 +91,8 @@ def main() -> None:
     args = ap.parse_args()
     scn0 = load_scenario(SCENARIO)
     if args.fleet_local:
-        ctl = dict(scn0.controller)
-        ctl["fleet_local"] = {**dict(ctl.get("fleet_local", {}) or {}), **json.loads(args.fleet_local)}
-        scn0 = replace(scn0, controller=ctl)
+        ctl = scn0.controller
+        scn0 = replace(scn0, controller=replace(ctl, fleet_local=replace(ctl.fleet_local, **json.loads(args.fleet_local))))
     load0 = os.getloadavg()[0]
     lines = []
     rows = []

@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from waterborne.control.vessel.ppf_ata import PPFATASettings, PPFATAVessel
+from waterborne.control.vessel.ppf_ata import PPFATAVessel
 from waterborne.scenario import load_scenario
 from waterborne.vessel.model import PSI, U, X, Y
 
@@ -18,8 +18,7 @@ def exact_vessel(scenario_name: str = "ch4_exp1", horizon: int = 10) -> PPFATAVe
 
     root = Path(__file__).resolve().parents[1]
     scn = load_scenario(root / "scenarios" / f"{scenario_name}.toml")
-    st = PPFATASettings.from_dict(scn.controller.get("ppf_ata"), "test")
-    st = replace(st, horizon=horizon, osqp_eps=1e-9, polish=True, osqp_max_iter=200000, max_nodes=100000)
+    st = replace(scn.controller.ppf_ata, horizon=horizon, osqp_eps=1e-9, polish=True, osqp_max_iter=200000, max_nodes=100000)
     return PPFATAVessel(scn, scn.vessels[0].id, st)
 
 

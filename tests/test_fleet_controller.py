@@ -1,5 +1,7 @@
 """Fleet controllers: time-varying graphs, singletons, the controller protocol, settings."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,8 @@ from fleet_fixtures import head_on, problem, run, vessel
 from waterborne.control.base import Controller
 from waterborne.control.fleet.controller import FleetController, make_controller, problem_from_scenario
 from waterborne.errors import WaterborneError
+
+CH5 = Path(__file__).resolve().parents[1] / "scenarios" / "ch5_five_vessels.toml"
 
 
 def test_fleet_controller_implements_the_protocol():
@@ -56,16 +60,21 @@ def test_head_on_pair_passes_safely_and_on_time(variant):
     assert arrived and arrived[0] * pb.sampling_time_s <= 560.0 + pb.horizon * pb.sampling_time_s
 
 
+def _ch5_with(table: str, **keys):
+    """The ch. 5 scenario file as a dict, with ``keys`` written into ``[controller.<table>]``."""
+    import tomllib
+
+    data = tomllib.loads(CH5.read_text())
+    data.setdefault("controller", {}).setdefault(table, {}).update(keys)
+    return data
+
+
 def test_unknown_controller_key_names_file_and_key(tmp_path):
-    """A misspelt [controller.admm] key raises WaterborneError naming the section and key."""
-    from dataclasses import replace
+    """A misspelt [controller.admm] key raises WaterborneError (the loader's) naming the file, section and key."""
+    from waterborne.scenario import scenario_from_dict
 
-    from waterborne.scenario import load_scenario
-
-    scn = load_scenario("scenarios/ch5_five_vessels.toml")
-    bad = replace(scn, controller={**scn.controller, "admm": {"max_iteration": 10}})
-    with pytest.raises(WaterborneError, match=r"controller\.admm.*max_iteration"):
-        problem_from_scenario(bad, "admm")
+    with pytest.raises(WaterborneError, match=r"ch5_five_vessels\.toml: controller\.admm\.max_iteration: unknown key"):
+        scenario_from_dict(_ch5_with("admm", max_iteration=10), CH5)
 
 
 def test_scenario_eps_abs_is_read_at_model_scale():
@@ -85,14 +94,10 @@ def test_factory_rejects_unknown_variant():
 
 def test_projection_and_slack_keys_are_read_and_checked():
     """[controller.fast_admm] projection / fast_slack_weight reach ADMMSettings; a bad value names the section."""
-    from dataclasses import replace
+    from waterborne.scenario import scenario_from_dict
 
-    from waterborne.scenario import load_scenario
-
-    scn = load_scenario("scenarios/ch5_five_vessels.toml")
-    fast = {**scn.controller["fast_admm"], "projection": "osqp", "fast_slack_weight": 0.0}
-    pb = problem_from_scenario(replace(scn, controller={**scn.controller, "fast_admm": fast}), "fast")
+    scn = scenario_from_dict(_ch5_with("fast_admm", projection="osqp", fast_slack_weight=0.0), CH5)
+    pb = problem_from_scenario(scn, "fast")
     assert pb.admm.projection == "osqp" and pb.admm.fast_slack_weight == 0.0
-    bad = replace(scn, controller={**scn.controller, "fast_admm": {**fast, "projection": "dual"}})
     with pytest.raises(WaterborneError, match=r"controller\.fast_admm.*projection"):
-        problem_from_scenario(bad, "fast")
+        scenario_from_dict(_ch5_with("fast_admm", projection="dual"), CH5)

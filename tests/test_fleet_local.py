@@ -27,7 +27,7 @@ def test_zero_perturbation_is_feasible_and_maps_to_the_seed():
     qp = pl.prepare(10.0, _moving_state())
     Az = qp.A @ np.zeros(qp.n)
     assert np.all(qp.l <= Az + 1e-12) and np.all(Az <= qp.u + 1e-12)
-    seed = pl.lin.seed(_moving_state(), pl._u_seed)
+    seed = pl.lin.seed(_moving_state(), pl.u_seed)
     assert qp.positions(np.zeros(qp.n)) == pytest.approx(seed.x[1:, :2])
 
 

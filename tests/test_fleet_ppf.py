@@ -5,7 +5,7 @@ import pytest
 
 from waterborne.control.fleet.ppf_planner import PPFATAPlanner
 from waterborne.control.fleet.warm_qp import WarmQP
-from waterborne.control.vessel.ppf_ata import PPFATASettings, PPFATAVessel
+from waterborne.control.vessel.ppf_ata import PPFATAVessel
 from waterborne.scenario import load_scenario
 from waterborne.vessel import Integrator
 
@@ -15,7 +15,7 @@ def test_split_step_reproduces_the_ppf_ata_vessel():
     scn = load_scenario("scenarios/ch5_five_vessels.toml")
     x0 = scn.vessels[0].initial_state
     planner = PPFATAPlanner(scn, "V1")
-    ref = PPFATAVessel(scn, "V1", PPFATASettings.from_dict(scn.controller.get("ppf_ata")))
+    ref = PPFATAVessel(scn, "V1", scn.controller.ppf_ata)
     plant = Integrator(scn.vessel_type.params, scn.environment, scn.sampling_time_s)
     w = WarmQP()
     xa, xb = x0.copy(), x0.copy()

@@ -1,5 +1,6 @@
 """PPF-ATA controller: settings, recovery, a short closed loop."""
 
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -9,7 +10,7 @@ import pytest
 from waterborne.control.base import Controller
 from waterborne.control.vessel.ppf_ata import PPFATAController, PPFATASettings, make_controller
 from waterborne.errors import WaterborneError
-from waterborne.scenario import load_scenario
+from waterborne.scenario import load_scenario, scenario_from_dict
 from waterborne.sim.harness import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,8 +23,8 @@ def route_scn():
 
 def test_settings_read_the_thesis_weights(route_scn):
     """[controller.ppf_ata] of the ch. 4 scenarios gives N_p = 20 and the weights (4.31)."""
-    st = PPFATASettings.from_dict(route_scn.controller["ppf_ata"], "ch4_route.toml")
-    assert st.horizon == 20
+    st = route_scn.controller.ppf_ata
+    assert isinstance(st, PPFATASettings) and st.horizon == 20
     assert st.upper.w3 == 1000.0 and st.upper.w2_v == 1.0
     assert st.mpc.w4 == (1000.0, 1000.0, 100.0) and st.mpc.w7 == 100.0
 
@@ -34,10 +35,11 @@ def test_settings_read_the_thesis_weights(route_scn):
      ({"bogus": 1}, "bogus"), ({"corner_margin": "yes"}, "corner_margin")],
 )
 def test_bad_settings_name_the_file_and_key(raw, key):
-    """A bad [controller.ppf_ata] entry raises WaterborneError naming the file and the key."""
-    with pytest.raises(WaterborneError, match=key) as exc:
-        PPFATASettings.from_dict(raw, "my.toml")
-    assert "my.toml" in str(exc.value)
+    """A bad [controller.ppf_ata] entry raises WaterborneError (the loader's) naming the file and the key."""
+    data = tomllib.loads((ROOT / "scenarios" / "ch4_route.toml").read_text())
+    data["controller"]["ppf_ata"] = raw
+    with pytest.raises(WaterborneError, match=rf"my\.toml: controller\.ppf_ata\.{key}:"):
+        scenario_from_dict(data, "my.toml")
 
 
 def test_factory_returns_a_controller(route_scn):

@@ -1,13 +1,14 @@
 """The two experiments of ch. 4.6 and the LOS comparison, end to end (issue 3 "must hold" list)."""
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from waterborne.control.vessel.los import LOSController
-from waterborne.control.vessel.ppf_ata import PPFATAController, PPFATASettings, corner_margin, make_controller
+from waterborne.control.vessel.ppf_ata import PPFATAController, corner_margin, make_controller
 from waterborne.guidance.arrival import earliest_arrival_steps
 from waterborne.guidance.path import PathFrames, wrap_angle
 from waterborne.scenario import load_scenario
@@ -133,8 +134,7 @@ def test_without_the_outside_rows_the_printed_formulation_overshoots():
     """With overshoot_window_m = 0 ((4.27)–(4.29) as printed) the vessel crosses to the outside of the
     59° turn at waypoint 1 by more than a metre: the rows, not the weights, remove the overshoot."""
     scn = load_scenario(ROOT / "scenarios" / "ch4_route.toml")
-    raw = dict(scn.controller.get("ppf_ata") or {}, overshoot_window_m=0.0)
-    ctrl = PPFATAController(PPFATASettings.from_dict(raw, "test"))
+    ctrl = PPFATAController(replace(scn.controller.ppf_ata, overshoot_window_m=0.0))
     res = simulate(scn, ctrl)
     over = outside_overshoots(scn, res.vessel("V1"))
     assert over[0] > 1.0

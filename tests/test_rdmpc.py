@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from waterborne.control.robust import rdmpc
 from waterborne.control.robust.bnb import QPRelaxation, solve_sos1, solve_with_scip
 from waterborne.control.robust.node_admm import RobustADMM
 from waterborne.errors import WaterborneError
-from waterborne.scenario import load_scenario
+from waterborne.scenario import load_scenario, scenario_from_dict
 from waterborne.sim.harness import simulate
 from waterborne.vessel import NU, NX, Integrator
 
@@ -25,9 +26,9 @@ def scn():
 
 
 def controller(scn, **over):
-    st = replace(rdmpc.settings_from_scenario(scn), **over)
+    st = replace(scn.controller.rdmpc, **over)
     ctrl = rdmpc.RobustFleetController(None, st, scn.environment.force_std_N, scn.scale)
-    ctrl._setup(rdmpc.robust_problem(scn, st))
+    ctrl.setup(rdmpc.robust_problem(scn, st))
     return ctrl
 
 
@@ -55,21 +56,19 @@ def group(ctrl, qps, edges):
 
 def test_settings_of_section_6_5(scn):
     """[controller.rdmpc] gives N_p = 7, Q_p = 1e7, the LQR weights and a 21-point bound grid."""
-    st = rdmpc.settings_from_scenario(scn)
+    st = scn.controller.rdmpc
     assert st.horizon == 7 and st.Q_p == 1e7 and st.lqr_Q[0] == 100.0 and st.lqr_Qf[0] == 1e4
     ctrl = controller(scn)
     assert ctrl.grid.size == 21 and ctrl.problem.horizon == 7
 
 
 def test_unknown_key_and_deterministic_force_are_user_errors(scn):
-    """A misspelt key, a bad value and a deterministic force raise WaterborneError naming the key."""
-    bad = replace(scn, controller={"rdmpc": {"Qp": 1.0}})
-    with pytest.raises(WaterborneError, match="Qp"):
-        rdmpc.settings_from_scenario(bad)
-    with pytest.raises(WaterborneError, match="feedback"):
-        rdmpc.settings_from_scenario(replace(scn, controller={"rdmpc": {"feedback": "pid"}}))
-    with pytest.raises(WaterborneError, match="lqr_Q"):
-        rdmpc.settings_from_scenario(replace(scn, controller={"rdmpc": {"lqr_Q": 5.0}}))
+    """A misspelt key, a bad value (the loader: file and key path) and a deterministic force raise WaterborneError naming the key."""
+    for table, key in (({"Qp": 1.0}, "Qp"), ({"feedback": "pid"}, "feedback"), ({"lqr_Q": 5.0}, "lqr_Q")):
+        data = tomllib.loads(SCENARIO.read_text())
+        data["controller"]["rdmpc"].update(table)
+        with pytest.raises(WaterborneError, match=rf"ch6_three_vessels\.toml: controller\.rdmpc\.{key}"):
+            scenario_from_dict(data, SCENARIO)
     calm = replace(scn, environment=replace(scn.environment, force_std_N=0.0))
     with pytest.raises(WaterborneError, match="force_std_N"):
         rdmpc.make_controller(calm)

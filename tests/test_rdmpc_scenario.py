@@ -25,9 +25,9 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def run():
     scn = load_scenario(SCENARIO)
-    st = replace(rdmpc.settings_from_scenario(scn), solver="central")
+    st = replace(scn.controller.rdmpc, solver="central")
     ctrl = rdmpc.RobustFleetController(None, st, scn.environment.force_std_N, scn.scale)
-    ctrl._setup(rdmpc.robust_problem(scn, st))
+    ctrl.setup(rdmpc.robust_problem(scn, st))
     res = simulate(scn, ctrl)
     ctrl.close()
     return scn, ctrl, res, rdmpc.robustness_summary(res)

@@ -93,7 +93,7 @@ def test_ch5_table_5_1():
         assert x0[2] == pytest.approx(t.route.headings[0])
         # feasible at the surge limit
         assert t.route.length / (arr - t.departure_s) < scn.vessel_type.limits.nu_max[0]
-    assert scn.controller["fast_admm"]["max_iterations"] == 1000
+    assert scn.controller.fast_admm.admm.j_max == 1000
 
 
 def test_ch6_table_6_1_and_disturbance():
@@ -105,7 +105,7 @@ def test_ch6_table_6_1_and_disturbance():
     lim = scn.vessel_type.limits
     assert (lim.nu_min[0], lim.nu_max[0]) == (-0.5, 1.8)
     np.testing.assert_allclose(lim.tau_max, [1_372_000.0, 1_372_000.0, 72_030_000.0])
-    assert scn.controller["rdmpc"]["horizon"] == 7
+    assert scn.controller.rdmpc.horizon == 7
 
 
 TABLE_7_1 = [

@@ -65,7 +65,7 @@ class Leg:
             route=task.route,
             departure_s=float(task.departure_s),
             preferred_arrival_s=task.preferred_arrival_s,
-            final_heading_rad=getattr(task, "final_heading_rad", None),
+            final_heading_rad=task.final_heading_rad,
         )
 
 

@@ -40,6 +40,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from waterborne.scenario.settings import UpperLevelWeights  # the weights of [controller.ppf_ata]
 from waterborne.vessel.scaling import FroudeScale
 
 _EPS = 1e-9
@@ -60,15 +61,6 @@ def earliest_arrival_steps(s0: float, v0: float, s_tf: float, ts: float, u_max: 
     if u_max <= 0:
         return 1 if remaining <= 1e-9 else None
     return max(1, math.ceil(remaining / (ts * u_max) + 0.5 - 1e-9))
-
-
-@dataclass(frozen=True)
-class UpperLevelWeights:
-    """w_1 (acceleration), w_2 = diag(0, w2_v) (speed), w_3 (arrival step), (4.9), (4.12), (4.31)."""
-
-    w1: float = 1.0
-    w2_v: float = 1.0
-    w3: float = 1000.0
 
 
 @dataclass(frozen=True)

@@ -39,12 +39,6 @@ def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-#: Along-track distance after an intermediate waypoint that counts as "at the switch": the
-#: window of the overshoot figures (metrics.json ``max_overshoot_m``) and of the PPF-ATA
-#: outside-excursion rows.
-OVERSHOOT_WINDOW_M = 100.0
-
-
 @dataclass(frozen=True)
 class PathFrames:
     """The connected path frames {p_1}, …, {p_n} of a polyline (Figure 4.1).

@@ -166,7 +166,7 @@ class OutputFolder:
                 return False
             self._discard()
             if issubclass(exc_type, OSError):
-                where = getattr(exc, "filename", None) or self.target
+                where = exc.filename or self.target  # an OSError names its file when it has one
                 raise WaterborneError(f"{self._where()}: cannot write {where} ({_os_message(exc)})") from None
             return False
         finally:

@@ -315,6 +315,8 @@ def _run_pool(tasks: list[dict], rows: list, jobs: int, progress) -> None:
 
 
 def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    # the standard library offers no public way to stop a pool's running workers (Ctrl-C):
+    # its private process table, where this Python version has one
     for proc in list((getattr(pool, "_processes", None) or {}).values()):
         if proc.is_alive():
             proc.terminate()

@@ -29,7 +29,7 @@ def plot_trajectories(result, path: str | Path, title: str | None = None, hull_e
     scn = result.scenario
     fig, ax = plt.subplots(figsize=(8, 7))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ob in getattr(scn, "obstacles", ()):
+    for ob in scn.obstacles:
         ax.add_patch(Polygon(ob.corners(), closed=True, fc="0.6", ec="k", lw=0.8, alpha=0.8))
     length = scn.vessel_type.length_m
     for i, vid in enumerate(result.arrival_time_s):

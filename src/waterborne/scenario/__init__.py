@@ -3,7 +3,8 @@
 A scenario is a TOML file (docs/scenario_format.md) that names the port (berths, lanes,
 obstacles, a lat/lon origin), the fleet (vessel type, vessels, tasks or requests), the
 environment and the settings of the scheduler, the fleet coupling and the controllers.
-``load_scenario`` turns it into a frozen :class:`Scenario` or raises
+``load_scenario`` turns it into a frozen :class:`Scenario` (its settings tables typed, see
+:mod:`waterborne.scenario.settings`) or raises
 ``waterborne.errors.ScenarioError`` listing every problem.
 
 The thesis's scenarios ship with the package (``packaged_scenario(name)``); the files in
@@ -16,15 +17,17 @@ from importlib import resources
 from pathlib import Path
 
 from .loader import check_file, load_scenario, scenario_from_dict, validate_file, validate_main
-from .model import (
+from .model import Request, Scenario, Task, VesselSpec, VesselType
+from .settings import (
     THESIS_WEIGHTS,
+    ADMMSettings,
+    ControllerSettings,
+    FleetMPCSettings,
     FleetSettings,
-    Request,
-    Scenario,
+    PPFATASettings,
+    RobustSettings,
     SchedulingSettings,
-    Task,
-    VesselSpec,
-    VesselType,
+    TrackingWeights,
 )
 
 #: The scenario the main job runs when none is named: ch. 7 (Table 7.1).
@@ -56,10 +59,16 @@ def default_scenario_path() -> Path:
 __all__ = [
     "DEFAULT_SCENARIO",
     "THESIS_WEIGHTS",
+    "ADMMSettings",
+    "ControllerSettings",
+    "FleetMPCSettings",
     "FleetSettings",
+    "PPFATASettings",
     "Request",
+    "RobustSettings",
     "Scenario",
     "SchedulingSettings",
+    "TrackingWeights",
     "Task",
     "VesselSpec",
     "VesselType",

@@ -13,7 +13,7 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,19 +21,29 @@ import numpy as np
 
 from waterborne.errors import ScenarioError
 from waterborne.port import Berth, RectObstacle, Route, geodetic_to_local, local_to_geodetic
-from waterborne.vessel.model import Environment
+from waterborne.vessel.model import NU, NX, Environment
 from waterborne.vessel.params import CYBERSHIP_II, Limits, VesselParams
 from waterborne.vessel.scaling import FroudeScale
 
-from .model import (
-    THESIS_WEIGHTS,
+from .model import Request, Scenario, Task, VesselSpec, VesselType
+from .settings import (
+    ADMM_PROJECTIONS,
+    ADMM_RECOVERIES,
+    CONTROLLER_TABLES,
+    LOCAL_PROBLEMS,
+    RDMPC_BRANCH_ON,
+    RDMPC_FEEDBACKS,
+    RDMPC_ORDERS,
+    RDMPC_SOLVERS,
+    SCHEDULING_SOLVERS,
+    TABLE_CLASSES,
+    TABLE_KEYS,
+    TRAVEL_TIME_MODELS,
+    ControllerSettings,
     FleetSettings,
-    Request,
-    Scenario,
+    PPFATASettings,
     SchedulingSettings,
-    Task,
-    VesselSpec,
-    VesselType,
+    field_default,
 )
 from .sizes import (
     FLEET_MPC_MEASURED_VESSELS,
@@ -43,6 +53,8 @@ from .sizes import (
     MILP_MAX_NONZEROS,
     milp_size,
 )
+
+__all__ = ["TRAVEL_TIME_MODELS", "check_file", "load_scenario", "scenario_from_dict", "validate_file", "validate_main"]
 
 #: Hull parameter sets a scenario can name in ``vessel_type.params`` (all model scale).
 PARAM_SETS: dict[str, VesselParams] = {"cybership2": CYBERSHIP_II}
@@ -87,22 +99,13 @@ KEYS: dict[str, tuple[str, ...]] = {
     "junction": ("position", "lat_deg", "lon_deg"),
     "lanes": ("from", "to", "via"),
     "requests": ("id", "origin", "destination", "volume_teu", "release_s", "due_s"),
-    "scheduling": (
-        "speed_min_mps", "speed_max_mps", "speed_levels", "speed_levels_mps", "capacity_teu", "service_time_s",
-        "berth_interval_s", "weights", "max_wait_s", "max_delay_s", "time_limit_s", "mip_gap",
-        "travel_time_model", "solver", "realtime_order_window_s",
-    ),
-    "weights": tuple(THESIS_WEIGHTS),
-    "fleet": ("safety_distance_m", "comm_margin_m", "arrival_tolerance_m", "arrival_margin_s"),
+    # the settings tables: their keys are stated with their dataclasses (waterborne.scenario.settings)
+    "scheduling": tuple(TABLE_KEYS["scheduling"]),
+    "weights": tuple(TABLE_KEYS["scheduling.weights"]),
+    "fleet": tuple(TABLE_KEYS["fleet"]),
     "replay": ("csv", "scale"),
 }  # fmt: skip
 
-#: [scheduling] travel_time_model: "thesis" = d / u (7.9); "lane-profile" = d / u + the
-#: lane's time loss (speeding up, corners, braking) from the leg follower's speed profile
-TRAVEL_TIME_MODELS = ("thesis", "lane-profile")
-#: [scheduling] solver of the main job's initial schedule: the exact MILP (7.1)-(7.29), or the
-#: large-neighbourhood heuristic for many requests (``waterborne.schedule.heuristic``)
-SCHEDULING_SOLVERS = ("milp", "heuristic")
 #: [replay] scale: the force table's t_s, tau_u_N, tau_v_N, tau_r_Nm at full scale (SI) or at
 #: model scale (the basin's seconds, N and N·m), converted through the scenario's [scale]
 REPLAY_SCALES = ("full", "model")
@@ -232,6 +235,50 @@ class _Reader:
             return None
         return v
 
+    def boolean(self, tbl: dict, key: str, where: str, *, default: Any = None) -> bool | None:
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            return default
+        if not isinstance(v, bool):
+            self.problem(_join(where, key), f"expected true or false, got {_describe(v)}")
+            return None
+        return v
+
+    def choice(self, tbl: dict, key: str, where: str, options: tuple[str, ...], *, default: Any = None) -> str | None:
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            return default
+        if v not in options:
+            self.problem(_join(where, key), f"expected one of {', '.join(repr(m) for m in options)}, got {_describe(v)}")
+            return None
+        return v
+
+    def numbers(
+        self, tbl: dict, key: str, where: str, n: int | None = None, *, default: Any = None, scalar: bool = False,
+        minimum: float | None = None,
+    ) -> tuple[float, ...] | None:
+        """An array of finite numbers (``n`` of them when given; a single number stands for ``n`` equal
+        ones when ``scalar``), each >= ``minimum`` when given: a diagonal of weights."""
+        kp = _join(where, key)
+        v = tbl.get(key, _MISSING)
+        if v is _MISSING:
+            return default
+        if scalar and n is not None and isinstance(v, (int, float)) and not isinstance(v, bool):
+            v = [v] * n
+        count = "" if n is None else f"{n} "
+        lower = "" if minimum is None else f" >= {_fmt(minimum)}"
+        what = f"an array of {count}finite numbers{lower}" + (" (or one number)" if scalar else "")
+        if not isinstance(v, list) or (n is not None and len(v) != n) or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and _finite_or_none(x) is not None for x in v
+        ):
+            self.problem(kp, f"expected {what}, got {_describe(v)}")
+            return None
+        out = tuple(float(x) for x in v)
+        if minimum is not None and any(x < minimum for x in out):
+            self.problem(kp, f"expected {what}, got {list(out)}")
+            return None
+        return out
+
     def array_of_tables(self, tbl: dict, key: str) -> list[dict]:
         v = tbl.get(key, _MISSING)
         if v is _MISSING:
@@ -249,9 +296,9 @@ class _Reader:
             if required:
                 self.problem(kp, f"missing; expected an array of {n} numbers")
             return None
-        return self._vector_value(v, kp, n)
+        return self.vector_value(v, kp, n)
 
-    def _vector_value(self, v: Any, kp: str, n: int) -> np.ndarray | None:
+    def vector_value(self, v: Any, kp: str, n: int) -> np.ndarray | None:
         if not isinstance(v, list) or len(v) != n:
             self.problem(kp, f"expected an array of {n} numbers, got {_describe(v)}")
             return None
@@ -268,12 +315,12 @@ class _Reader:
         return a
 
     def latlon(self, v: Any, kp: str) -> tuple[float, float] | None:
-        a = self._vector_value(v, kp, 2)
+        a = self.vector_value(v, kp, 2)
         if a is None:
             return None
-        return self._check_latlon(a[0], a[1], kp)
+        return self.check_latlon(a[0], a[1], kp)
 
-    def _check_latlon(self, lat: float, lon: float, kp: str) -> tuple[float, float] | None:
+    def check_latlon(self, lat: float, lon: float, kp: str) -> tuple[float, float] | None:
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             self.problem(kp, f"expected latitude in [-90, 90] and longitude in [-180, 180] degrees, got ({lat}, {lon})")
             return None
@@ -286,7 +333,7 @@ class _Reader:
         out = []
         ok = True
         for i, p in enumerate(v):
-            a = self._vector_value(p, f"{kp}[{i}]", 2)
+            a = self.vector_value(p, f"{kp}[{i}]", 2)
             if a is None:
                 ok = False
             else:
@@ -360,7 +407,7 @@ def check_file(path: str | Path) -> tuple[list[str], list[str]]:
     try:
         scn = load_scenario(path)
     except ScenarioError as exc:
-        return list(exc.problems), list(getattr(exc, "warnings", []))
+        return list(exc.problems), list(exc.warnings)
     return [], list(scn.warnings)
 
 
@@ -384,7 +431,100 @@ def validate_main(path: str | Path) -> int:
 
 # ====================================================================== building
 def _build(data: dict, path: Path) -> Scenario:
+    """Every section read by its reader (below, in file order), then the checks across sections."""
     rd = _Reader(path)
+    f = _File(rd, data, path)
+    _check_sections(rd, data)
+    meta = _read_meta(rd, f)
+    frame = _read_origin(rd, f)
+    env = _read_environment(rd, f)
+    vessel_type = _vessel_type(rd, f.section("vessel_type"), "vessel_type" in data, meta.scale) if (
+        f.given("vessel_type") or "vessel_type" not in data) else None  # fmt: skip
+    berths = _read_berths(rd, f, frame)
+    junctions = _read_junctions(rd, f, frame)
+    lanes, via_points = _read_lanes(rd, f, berths, junctions)
+    task_tables, vessel_tables = rd.array_of_tables(data, "tasks"), rd.array_of_tables(data, "vessels")
+    tasks = _read_tasks(rd, f, frame, task_tables, vessel_tables)
+    vessels, vessel_starts = _read_vessels(rd, frame, berths, tasks, vessel_tables)
+    obstacles, obstacle_index = _read_obstacles(rd, f, frame)
+    requests, capacity, cap_broken = _read_requests(rd, f, berths)
+    scheduling = None
+    if f.given("scheduling"):
+        scheduling = _scheduling(rd, f.section("scheduling"), capacity, meta.duration, cap_broken)
+    elif requests and "scheduling" not in data:
+        rd.problem("scheduling", "requests given but no [scheduling] section; expected speeds, service time, berth interval")
+    fleet = _read_fleet(rd, f)
+    controller = _read_controller(rd, f, meta.scale)
+    replay, replay_scale = _read_replay(rd, f)
+
+    # --- what can be checked across sections: obstacles over starts, berths and waypoints
+    # (errors), arrivals earlier than the speed limit allows and sizes (warnings or errors)
+    points: list[tuple[str, str, np.ndarray]] = [("berth", berths.where[b], berths.berths[b].position) for b in berths.berths]
+    points += [("junction", f"junctions.{n}", p) for n, p in junctions.points.items()]
+    points += [("via point", kp, p) for kp, p in via_points]
+    points += [("start position", kp, p) for kp, p in vessel_starts]
+    for (where, kp), task in zip(tasks.keys, tasks.tasks):
+        points += [("waypoint", f"{kp}[{j}]", p) for j, p in enumerate(task.route.waypoints)]
+    _check_obstacles(rd, obstacles, obstacle_index, points)
+    _check_arrivals(rd, vessel_type, tasks.tasks, tasks.keys)
+    _check_request_windows(rd, scheduling, requests, vessels, berths.berths, lanes)
+    _check_sizes(rd, scheduling, requests, vessels)
+
+    if rd.problems:
+        raise ScenarioError(str(path), rd.problems, rd.warnings)
+    return Scenario(
+        name=meta.name,
+        source=path,
+        description=meta.description,
+        origin=frame.origin,
+        sampling_time_s=float(meta.sampling_time),  # type: ignore[arg-type]
+        duration_s=float(meta.duration),  # type: ignore[arg-type]
+        seed=int(meta.seed),  # type: ignore[arg-type]
+        scale=meta.scale,
+        environment=env,
+        vessel_type=vessel_type,  # type: ignore[arg-type]
+        vessels=tuple(vessels),
+        tasks=tuple(tasks.tasks),
+        obstacles=tuple(obstacles),
+        berths=berths.berths,
+        lanes=lanes,
+        requests=tuple(requests),
+        scheduling=scheduling,
+        fleet=fleet,
+        controller=controller,
+        replay_csv=replay,
+        replay_scale=replay_scale,
+        warnings=tuple(rd.warnings),
+    )
+
+
+class _File:
+    """The parsed file as the section readers see it."""
+
+    def __init__(self, rd: _Reader, data: dict, path: Path) -> None:
+        self.rd, self.data, self.path = rd, data, path
+
+    def given(self, name: str) -> bool:
+        """The section is in the file and is a table (a non-table one is reported by ``_check_sections``)."""
+        return isinstance(self.data.get(name), dict)
+
+    def section(self, name: str) -> dict:
+        """The table ``name`` ({} when absent or not a table), its unknown keys reported (call once per section)."""
+        v = self.data.get(name, {})
+        if isinstance(v, dict):
+            if name in KEYS:
+                self.rd.check_keys(v, name, KEYS[name])
+            return v
+        return {}
+
+    def raw_table(self, name: str) -> dict:
+        """The table ``name`` as written ({} when absent or not a table), nothing reported."""
+        v = self.data.get(name)
+        return v if isinstance(v, dict) else {}
+
+
+def _check_sections(rd: _Reader, data: dict) -> None:
+    """Unknown sections, and sections that must be tables but are not."""
     for k, v in data.items():
         if k not in SECTIONS:
             near = difflib.get_close_matches(k, list(SECTIONS), n=1, cutoff=0.6)
@@ -393,29 +533,31 @@ def _build(data: dict, path: Path) -> Scenario:
         elif SECTIONS[k] == "table" and not isinstance(v, dict):
             rd.problem(k, f"expected a table [{k}], got {_describe(v)}")
 
-    def given(name: str) -> bool:
-        """The section is in the file and is a table (a non-table one is reported above)."""
-        return isinstance(data.get(name), dict)
 
-    def section(name: str) -> dict:
-        v = data.get(name, {})
-        if isinstance(v, dict):
-            if name in KEYS:
-                rd.check_keys(v, name, KEYS[name])
-            return v
-        return {}
+@dataclass(frozen=True)
+class _Meta:
+    """[meta] with the [scale] its model-scale times need (None where a problem was reported)."""
 
-    # --- meta
-    meta = section("meta")
+    name: str
+    description: str
+    seed: int | None
+    duration: float | None
+    sampling_time: float | None
+    scale: FroudeScale
+
+
+def _read_meta(rd: _Reader, f: _File) -> _Meta:
+    """[meta] and [scale]: name, seed, the simulated time and T_s (full or model scale)."""
+    data = f.data
+    meta = f.section("meta")
     if "meta" not in data:
         rd.problem("meta", "missing section; expected [meta] with name, duration_s and a sampling time")
-    name = rd.string(meta, "name", "meta", required=given("meta")) or path.stem
+    name = rd.string(meta, "name", "meta", required=f.given("meta")) or f.path.stem
     description = rd.string(meta, "description", "meta", default="") or ""
     seed = rd.integer(meta, "seed", "meta", default=0, minimum=0)
     duration = rd.number(meta, "duration_s", "meta", positive=True)  # or duration_model_s, below
 
-    # --- scale (needed for the model-scale sampling time)
-    sc = section("scale")
+    sc = f.section("scale")
     # bounded so that the scale factors (up to lambda^5.5) stay finite numbers
     lam = rd.number(sc, "lambda", "scale", default=70.0, minimum=SCALE_RANGE[0], maximum=SCALE_RANGE[1])
     rho = rd.number(sc, "density_ratio", "scale", default=1.0, minimum=SCALE_RANGE[0], maximum=SCALE_RANGE[1])
@@ -430,37 +572,37 @@ def _build(data: dict, path: Path) -> Scenario:
         sampling_time = ts_full
     elif ts_model is not None:
         sampling_time = float(scale.to_full(ts_model, "time"))
-    elif "sampling_time_s" not in meta and "sampling_time_model_s" not in meta and given("meta"):
+    elif "sampling_time_s" not in meta and "sampling_time_model_s" not in meta and f.given("meta"):
         rd.problem("meta.sampling_time_s", "missing; expected a positive sampling time (sampling_time_s at full scale or sampling_time_model_s)")
     dur_model = rd.number(meta, "duration_model_s", "meta", positive=True)
     if "duration_s" in meta and "duration_model_s" in meta:
         rd.problem("meta.duration_s", "give either duration_s (full scale) or duration_model_s, not both")
     elif dur_model is not None:
         duration = float(scale.to_full(dur_model, "time"))
-    elif "duration_s" not in meta and "duration_model_s" not in meta and given("meta"):
+    elif "duration_s" not in meta and "duration_model_s" not in meta and f.given("meta"):
         rd.problem("meta.duration_s", "missing; expected a positive simulated time (duration_s at full scale or duration_model_s)")
+    return _Meta(name, description, seed, duration, sampling_time, scale)
 
-    # --- origin
-    origin = None
-    if given("origin"):
-        o = section("origin")
-        lat = rd.number(o, "lat_deg", "origin", required=True, minimum=-90.0, maximum=90.0)
-        lon = rd.number(o, "lon_deg", "origin", required=True, minimum=-180.0, maximum=180.0)
-        if lat is not None and lon is not None:
-            origin = (lat, lon)
-    origin_given = "origin" in data
 
-    def to_local(latlon: tuple[float, float] | None, kp: str) -> np.ndarray | None:
+class _Frame:
+    """The file's local frame: [origin] and the conversion of lat/lon points to local metres."""
+
+    def __init__(self, rd: _Reader, origin: tuple[float, float] | None, origin_given: bool) -> None:
+        self.rd, self.origin, self.origin_given = rd, origin, origin_given
+
+    def to_local(self, latlon: tuple[float, float] | None, kp: str) -> np.ndarray | None:
         if latlon is None:
             return None
-        if origin is None:
-            if not origin_given:
-                rd.problem(kp, "lat/lon given but the file has no [origin]; expected [origin] lat_deg/lon_deg")
+        if self.origin is None:
+            if not self.origin_given:
+                self.rd.problem(kp, "lat/lon given but the file has no [origin]; expected [origin] lat_deg/lon_deg")
             return None
-        e, n = geodetic_to_local(latlon[0], latlon[1], origin[0], origin[1])
+        e, n = geodetic_to_local(latlon[0], latlon[1], self.origin[0], self.origin[1])
         return np.array([float(e), float(n)])
 
-    def point_or_latlon(tbl: dict, local_key: str, latlon_key: str, where: str, what: str) -> np.ndarray | None:
+    def point_or_latlon(self, tbl: dict, local_key: str, latlon_key: str, where: str) -> np.ndarray | None:
+        """The point under ``local_key`` ([x, y]) or ``latlon_key``; ``_MISSING`` when neither is written."""
+        rd = self.rd
         has_l, has_g = local_key in tbl, latlon_key in tbl
         if has_l and has_g:
             rd.problem(_join(where, local_key), f"give either {local_key} or {latlon_key}, not both")
@@ -468,12 +610,30 @@ def _build(data: dict, path: Path) -> Scenario:
         if has_l:
             return rd.vector(tbl, local_key, where, 2)
         if has_g:
-            return to_local(rd.latlon(tbl[latlon_key], _join(where, latlon_key)), _join(where, latlon_key))
+            return self.to_local(rd.latlon(tbl[latlon_key], _join(where, latlon_key)), _join(where, latlon_key))
         return _MISSING  # type: ignore[return-value]
 
-    # --- environment
-    env_t = section("environment")
-    env = Environment(
+    def position(self, b: dict, where: str):
+        """(position, lat, lon) of a berth or junction table (:func:`_berth_position`)."""
+        return _berth_position(self.rd, b, where, self.origin, self.origin_given)
+
+
+def _read_origin(rd: _Reader, f: _File) -> _Frame:
+    """[origin]: the WGS-84 origin of the local frame (both coordinates required when given)."""
+    origin = None
+    if f.given("origin"):
+        o = f.section("origin")
+        lat = rd.number(o, "lat_deg", "origin", required=True, minimum=-90.0, maximum=90.0)
+        lon = rd.number(o, "lon_deg", "origin", required=True, minimum=-180.0, maximum=180.0)
+        if lat is not None and lon is not None:
+            origin = (lat, lon)
+    return _Frame(rd, origin, "origin" in f.data)
+
+
+def _read_environment(rd: _Reader, f: _File) -> Environment:
+    """[environment]: known current (3.4) and the environmental force b ~ N(b̄, Σ) (3.2), (3.6)."""
+    env_t = f.section("environment")
+    return Environment(
         current_speed_mps=rd.number(env_t, "current_speed_mps", "environment", default=0.0, minimum=0.0) or 0.0,
         current_direction_rad=math.radians(rd.number(env_t, "current_direction_deg", "environment", default=0.0) or 0.0),
         force_N=rd.number(env_t, "force_mean_N", "environment", default=0.0) or 0.0,
@@ -481,110 +641,105 @@ def _build(data: dict, path: Path) -> Scenario:
         force_std_N=rd.number(env_t, "force_std_N", "environment", default=0.0, minimum=0.0) or 0.0,
     )
 
-    # --- vessel type
-    vessel_type = (
-        _vessel_type(rd, section("vessel_type"), "vessel_type" in data, scale)
-        if given("vessel_type") or "vessel_type" not in data
-        else None
-    )
 
-    # --- berths
-    berths: dict[str, Berth] = {}
-    berth_where: dict[str, str] = {}
-    declared: set[str] = set()  # ids written in the file, valid or not (no follow-up errors)
-    # a [[berths]] section that cannot be read, or an entry without a readable id: any
-    # unknown berth may be that one, so references to unknown berths are not reported
-    berths_opaque = "berths" in data and not _tables(data["berths"])
-    for i, b in enumerate(rd.array_of_tables(data, "berths")):
-        where = f"berths[{i}]"
-        bid = rd.ident(b, "id", where, required=True)
-        if bid is None:
-            berths_opaque = True
-        if bid is not None:
-            if bid in declared:
-                rd.problem(f"berths[{i}].id", f"duplicate berth id '{bid}'; expected unique ids")
-                continue
-            declared.add(bid)
-            where = f"berths[{i}] (id '{bid}')"
-        rd.check_keys(b, where, KEYS["berths"])
-        bname = rd.string(b, "name", where, default=bid or "") or (bid or "")
-        pos, lat, lon = _berth_position(rd, b, where, origin, origin_given)
-        if bid is None or pos is None:
-            continue
-        berths[bid] = Berth(bid, bname, pos, lat, lon)
-        berth_where[bid] = f"{where}.{'position' if 'position' in b else 'lat_deg'}"
+@dataclass
+class _Berths:
+    """The [[berths]] read so far, and what a reference to an unknown one may mean."""
 
-    def berth_ref(tbl: dict, key: str, where: str, *, required: bool) -> str | None:
+    berths: dict[str, Berth]
+    where: dict[str, str]  # id -> key path of its coordinates (for the obstacle check)
+    declared: set[str]  # ids written in the file, valid or not (no follow-up errors)
+    #: a [[berths]] section that cannot be read, or an entry without a readable id: any
+    #: unknown berth may be that one, so references to unknown berths are not reported
+    opaque: bool
+    in_file: bool
+
+    def ref(self, rd: _Reader, tbl: dict, key: str, where: str, *, required: bool) -> str | None:
+        """The berth id under ``key``: None when missing, unknown (reported) or broken (reported there)."""
         ref = rd.ident(tbl, key, where, required=required)
-        if ref is not None and ref not in berths and (ref in declared or berths_opaque):
+        if ref is not None and ref not in self.berths and (ref in self.declared or self.opaque):
             return None  # the berth itself is broken and already reported
-        if ref is not None and ref not in berths and "berths" in data:
-            near = difflib.get_close_matches(ref, sorted(declared), n=1, cutoff=0.5)
+        if ref is not None and ref not in self.berths and self.in_file:
+            near = difflib.get_close_matches(ref, sorted(self.declared), n=1, cutoff=0.5)
             hint = f" (did you mean '{near[0]}'?)" if near else ""
-            rd.problem(_join(where, key), f"unknown berth '{ref}'{hint}; expected one of {', '.join(sorted(declared)) or '(none defined)'}")
+            rd.problem(_join(where, key), f"unknown berth '{ref}'{hint}; expected one of {', '.join(sorted(self.declared)) or '(none defined)'}")
             return None
-        if ref is not None and "berths" not in data:
+        if ref is not None and not self.in_file:
             rd.problem(_join(where, key), f"unknown berth '{ref}'; the file defines no [[berths]]")
             return None
         return ref
 
-    # --- junctions (named points of the fairway network)
-    junctions: dict[str, np.ndarray] = {}
-    jt = data.get("junctions", {})
-    junctions_declared = set(jt) if isinstance(jt, dict) else set()
-    junctions_opaque = not isinstance(jt, dict)  # reported as "expected a table [junctions]"
-    if isinstance(jt, dict):
-        for jname, jv in jt.items():
-            kp = f"junctions.{jname}"
-            if isinstance(jv, list):
-                p = rd._vector_value(jv, kp, 2)
-            elif isinstance(jv, dict):
-                rd.check_keys(jv, kp, KEYS["junction"])
-                p, _, _ = _berth_position(rd, jv, kp, origin, origin_given)
-            else:
-                rd.problem(kp, f"expected [x, y] or a table with lat_deg/lon_deg, got {_describe(jv)}")
-                p = None
-            if p is not None:
-                junctions[jname] = p
 
-    # --- lanes
+def _read_berths(rd: _Reader, f: _File, frame: _Frame) -> _Berths:
+    """[[berths]]: unique ids, a name, a position in local metres or lat/lon."""
+    data = f.data
+    out = _Berths({}, {}, set(), "berths" in data and not _tables(data["berths"]), "berths" in data)
+    for i, b in enumerate(rd.array_of_tables(data, "berths")):
+        where = f"berths[{i}]"
+        bid = rd.ident(b, "id", where, required=True)
+        if bid is None:
+            out.opaque = True
+        else:
+            if bid in out.declared:
+                rd.problem(f"berths[{i}].id", f"duplicate berth id '{bid}'; expected unique ids")
+                continue
+            out.declared.add(bid)
+            where = f"berths[{i}] (id '{bid}')"
+        rd.check_keys(b, where, KEYS["berths"])
+        bname = rd.string(b, "name", where, default=bid or "") or (bid or "")
+        pos, lat, lon = frame.position(b, where)
+        if bid is None or pos is None:
+            continue
+        out.berths[bid] = Berth(bid, bname, pos, lat, lon)
+        out.where[bid] = f"{where}.{'position' if 'position' in b else 'lat_deg'}"
+    return out
+
+
+@dataclass(frozen=True)
+class _Junctions:
+    """[junctions]: the named fairway points read, and the names written (valid or not)."""
+
+    points: dict[str, np.ndarray]
+    declared: set[str]
+    opaque: bool  # the section is not a table (reported as such): any name may be meant
+
+
+def _read_junctions(rd: _Reader, f: _File, frame: _Frame) -> _Junctions:
+    """[junctions]: NAME = [x, y] or NAME = { lat_deg = .., lon_deg = .. }."""
+    jt = f.data.get("junctions", {})
+    if not isinstance(jt, dict):  # reported as "expected a table [junctions]"
+        return _Junctions({}, set(), True)
+    points: dict[str, np.ndarray] = {}
+    for jname, jv in jt.items():
+        kp = f"junctions.{jname}"
+        if isinstance(jv, list):
+            p = rd.vector_value(jv, kp, 2)
+        elif isinstance(jv, dict):
+            rd.check_keys(jv, kp, KEYS["junction"])
+            p, _, _ = frame.position(jv, kp)
+        else:
+            rd.problem(kp, f"expected [x, y] or a table with lat_deg/lon_deg, got {_describe(jv)}")
+            p = None
+        if p is not None:
+            points[jname] = p
+    return _Junctions(points, set(jt), False)
+
+
+def _read_lanes(rd: _Reader, f: _File, berths: _Berths, junctions: _Junctions):
+    """[[lanes]]: berth to berth through junctions or [x, y] points, at most one per pair.
+
+    Returns the lanes by (from, to) and the [x, y] via points with their key paths (for the
+    obstacle check).
+    """
     lanes: dict[tuple[str, str], Route] = {}
-    via_points: list[tuple[str, np.ndarray]] = []  # [x, y] points of lanes, for the obstacle check
-    for i, ln in enumerate(rd.array_of_tables(data, "lanes")):
+    via_points: list[tuple[str, np.ndarray]] = []
+    for i, ln in enumerate(rd.array_of_tables(f.data, "lanes")):
         where = f"lanes[{i}]"
         rd.check_keys(ln, where, KEYS["lanes"])
-        a = berth_ref(ln, "from", where, required=True)
-        b = berth_ref(ln, "to", where, required=True)
-        via = ln.get("via", [])
-        pts: list[np.ndarray] = []
-        names: list[str] = []
-        ok = True
-        if not isinstance(via, list):
-            rd.problem(f"{where}.via", f"expected an array of junction names or [x, y] points, got {_describe(via)}")
-            ok = False
-            via = []
-        for j, v in enumerate(via):
-            kp = f"{where}.via[{j}]"
-            if isinstance(v, str):
-                if v not in junctions and (v in junctions_declared or junctions_opaque):
-                    ok = False  # the junction itself is broken and already reported
-                elif v not in junctions:
-                    near = difflib.get_close_matches(v, list(junctions), n=1, cutoff=0.5)
-                    hint = f" (did you mean '{near[0]}'?)" if near else ""
-                    rd.problem(kp, f"unknown junction '{v}'{hint}; expected a name under [junctions]")
-                    ok = False
-                else:
-                    pts.append(junctions[v])
-                    names.append(v)
-            else:
-                p = rd._vector_value(v, kp, 2)
-                if p is None:
-                    ok = False
-                else:
-                    pts.append(p)
-                    names.append(f"via {j}")
-                    via_points.append((kp, p))
-        if a is None or b is None or not ok:
+        a = berths.ref(rd, ln, "from", where, required=True)
+        b = berths.ref(rd, ln, "to", where, required=True)
+        via = _lane_via(rd, ln, where, junctions, via_points)
+        if a is None or b is None or via is None:
             continue
         if a == b:
             rd.problem(f"{where}.to", f"lane joins berth '{a}' to itself; expected two different berths")
@@ -592,59 +747,77 @@ def _build(data: dict, path: Path) -> Scenario:
         if (a, b) in lanes or (b, a) in lanes:
             rd.problem(where, f"second lane between berths '{a}' and '{b}'; expected at most one per pair (lanes are used both ways)")
             continue
-        route = _route(rd, np.vstack([berths[a].position, *pts, berths[b].position]), where,
-                       (berths[a].name, *names, berths[b].name))  # fmt: skip
+        pts, names = via
+        ba, bb = berths.berths[a], berths.berths[b]
+        route = _route(rd, np.vstack([ba.position, *pts, bb.position]), where, (ba.name, *names, bb.name))
         if route is not None:
             lanes[(a, b)] = route
+    return lanes, via_points
 
-    # --- vessels and tasks
-    task_tables = rd.array_of_tables(data, "tasks")
-    vessel_tables = rd.array_of_tables(data, "vessels")
+
+def _lane_via(rd: _Reader, ln: dict, where: str, junctions: _Junctions, via_points: list):
+    """(points, names) of a lane's ``via`` list, or None when one of them is unusable (reported)."""
+    via = ln.get("via", [])
+    if not isinstance(via, list):
+        rd.problem(f"{where}.via", f"expected an array of junction names or [x, y] points, got {_describe(via)}")
+        return None
+    pts: list[np.ndarray] = []
+    names: list[str] = []
+    ok = True
+    for j, v in enumerate(via):
+        kp = f"{where}.via[{j}]"
+        if isinstance(v, str):
+            if v not in junctions.points and (v in junctions.declared or junctions.opaque):
+                ok = False  # the junction itself is broken and already reported
+            elif v not in junctions.points:
+                near = difflib.get_close_matches(v, list(junctions.points), n=1, cutoff=0.5)
+                hint = f" (did you mean '{near[0]}'?)" if near else ""
+                rd.problem(kp, f"unknown junction '{v}'{hint}; expected a name under [junctions]")
+                ok = False
+            else:
+                pts.append(junctions.points[v])
+                names.append(v)
+        else:
+            p = rd.vector_value(v, kp, 2)
+            if p is None:
+                ok = False
+            else:
+                pts.append(p)
+                names.append(f"via {j}")
+                via_points.append((kp, p))
+    return (pts, names) if ok else None
+
+
+@dataclass
+class _Tasks:
+    """The [[tasks]] read: the tasks, (entry, waypoints key) per task, each vessel's first task."""
+
+    tasks: list[Task]
+    keys: list[tuple[str, str]]
+    first: dict[str, Task]
+
+
+def _read_tasks(rd: _Reader, f: _File, frame: _Frame, task_tables: list[dict], vessel_tables: list[dict]) -> _Tasks:
+    """[[tasks]] of chapters 4-6: a vessel of [[vessels]], a route, departure and arrival times."""
+    data = f.data
     vessel_ids = [v.get("id") for v in vessel_tables]
-    vessel_ids_s = {str(v) for v in vessel_ids if _is_ident(v)}
+    known = {str(v) for v in vessel_ids if _is_ident(v)}
     # a [[vessels]] section that cannot be read or an entry without a readable id: a task
     # naming an unknown vessel may mean that one (no follow-up problem)
-    vessels_opaque = ("vessels" in data and not _tables(data["vessels"])) or not all(_is_ident(v) for v in vessel_ids)
-
-    tasks: list[Task] = []
-    task_keys: list[tuple[str, str]] = []  # (entry, waypoints key) per built task
-    first_task: dict[str, Task] = {}
+    opaque = ("vessels" in data and not _tables(data["vessels"])) or not all(_is_ident(v) for v in vessel_ids)
+    out = _Tasks([], [], {})
     for i, t in enumerate(task_tables):
         where = f"tasks[{i}]"
         rd.check_keys(t, where, KEYS["tasks"])
         vid = rd.ident(t, "vessel", where, required=True)
-        if vid is not None and vid not in vessel_ids_s and vessels_opaque:
+        if vid is not None and vid not in known and opaque:
             vid = None
-        elif vid is not None and vid not in vessel_ids_s:
-            near = difflib.get_close_matches(vid, sorted(vessel_ids_s), n=1, cutoff=0.5)
+        elif vid is not None and vid not in known:
+            near = difflib.get_close_matches(vid, sorted(known), n=1, cutoff=0.5)
             hint = f" (did you mean '{near[0]}'?)" if near else ""
             rd.problem(f"{where}.vessel", f"unknown vessel '{vid}'{hint}; expected an id from [[vessels]]")
             vid = None
-        wp = None
-        has_l, has_g = "waypoints" in t, "waypoints_latlon" in t
-        if has_l and has_g:
-            rd.problem(f"{where}.waypoints", "give either waypoints (local metres) or waypoints_latlon, not both")
-        elif has_l:
-            wp = rd.points(t["waypoints"], f"{where}.waypoints")
-        elif has_g:
-            ll = rd.points(t["waypoints_latlon"], f"{where}.waypoints_latlon")
-            if ll is not None:
-                conv = [to_local(rd._check_latlon(la, lo, f"{where}.waypoints_latlon[{j}]"), f"{where}.waypoints_latlon[{j}]")
-                        for j, (la, lo) in enumerate(ll)]  # fmt: skip
-                wp = None if any(c is None for c in conv) else np.array(conv)
-        else:
-            rd.problem(f"{where}.waypoints", "missing route; expected waypoints = [[x, y], ...] (at least two) or waypoints_latlon")
-        names = None
-        if "waypoint_names" in t:
-            wn = t["waypoint_names"]
-            if not isinstance(wn, list) or not all(isinstance(s, str) for s in wn):
-                rd.problem(f"{where}.waypoint_names", f"expected an array of strings, got {_describe(wn)}")
-            elif wp is not None and len(wp) >= 2 and len(wn) != len(wp):
-                rd.problem(f"{where}.waypoint_names", f"{len(wn)} names for {len(wp)} waypoints; expected one name per waypoint")
-            else:
-                names = tuple(wn)
-        kp_route = f"{where}.waypoints" if not has_g else f"{where}.waypoints_latlon"
-        route = _route(rd, wp, kp_route, names) if wp is not None else None
+        route, kp_route = _task_route(rd, t, where, frame)
         dep = rd.number(t, "departure_s", where, default=0.0, minimum=0.0)
         arr = rd.number(t, "preferred_arrival_s", where)
         if arr is not None and dep is not None and arr <= dep:
@@ -655,12 +828,49 @@ def _build(data: dict, path: Path) -> Scenario:
         if vid is None or route is None or dep is None:
             continue
         task = Task(vid, route, dep, arr, tol, None if fh is None else math.radians(fh))
-        tasks.append(task)
-        task_keys.append((where, kp_route))
-        first_task.setdefault(vid, task)
+        out.tasks.append(task)
+        out.keys.append((where, kp_route))
+        out.first.setdefault(vid, task)
+    return out
 
+
+def _task_route(rd: _Reader, t: dict, where: str, frame: _Frame) -> tuple[Route | None, str]:
+    """A task's route from ``waypoints`` or ``waypoints_latlon`` (and ``waypoint_names``), with its key path."""
+    wp = None
+    has_l, has_g = "waypoints" in t, "waypoints_latlon" in t
+    if has_l and has_g:
+        rd.problem(f"{where}.waypoints", "give either waypoints (local metres) or waypoints_latlon, not both")
+    elif has_l:
+        wp = rd.points(t["waypoints"], f"{where}.waypoints")
+    elif has_g:
+        ll = rd.points(t["waypoints_latlon"], f"{where}.waypoints_latlon")
+        if ll is not None:
+            conv = [frame.to_local(rd.check_latlon(la, lo, f"{where}.waypoints_latlon[{j}]"), f"{where}.waypoints_latlon[{j}]")
+                    for j, (la, lo) in enumerate(ll)]  # fmt: skip
+            wp = None if any(c is None for c in conv) else np.array(conv)
+    else:
+        rd.problem(f"{where}.waypoints", "missing route; expected waypoints = [[x, y], ...] (at least two) or waypoints_latlon")
+    names = None
+    if "waypoint_names" in t:
+        wn = t["waypoint_names"]
+        if not isinstance(wn, list) or not all(isinstance(s, str) for s in wn):
+            rd.problem(f"{where}.waypoint_names", f"expected an array of strings, got {_describe(wn)}")
+        elif wp is not None and len(wp) >= 2 and len(wn) != len(wp):
+            rd.problem(f"{where}.waypoint_names", f"{len(wn)} names for {len(wp)} waypoints; expected one name per waypoint")
+        else:
+            names = tuple(wn)
+    kp_route = f"{where}.waypoints" if not has_g else f"{where}.waypoints_latlon"
+    return (_route(rd, wp, kp_route, names) if wp is not None else None), kp_route
+
+
+def _read_vessels(rd: _Reader, frame: _Frame, berths: _Berths, tasks: _Tasks, vessel_tables: list[dict]):
+    """[[vessels]]: unique ids and start states; a start defaults to the start berth, else the first waypoint.
+
+    Returns the vessels and the start positions written in the file with their key paths
+    (a default start is checked where it comes from).
+    """
     vessels: list[VesselSpec] = []
-    vessel_starts: list[tuple[str, np.ndarray]] = []  # explicit start positions, for the obstacle check
+    starts: list[tuple[str, np.ndarray]] = []
     seen: set[str] = set()
     for i, v in enumerate(vessel_tables):
         where = f"vessels[{i}]"
@@ -672,12 +882,12 @@ def _build(data: dict, path: Path) -> Scenario:
             seen.add(vid)
             where = f"vessels[{i}] (id '{vid}')"
         rd.check_keys(v, where, KEYS["vessels"])
-        sb = berth_ref(v, "start_berth", where, required=False)
-        pos = point_or_latlon(v, "position", "position_latlon", where, "vessel position")
-        task = first_task.get(vid) if vid is not None else None
+        sb = berths.ref(rd, v, "start_berth", where, required=False)
+        pos = frame.point_or_latlon(v, "position", "position_latlon", where)
+        task = tasks.first.get(vid) if vid is not None else None
         if pos is _MISSING:
             if sb is not None:
-                pos = berths[sb].position.copy()
+                pos = berths.berths[sb].position.copy()
             elif task is not None:
                 pos = task.route.start.copy()
             elif "start_berth" not in v and vid is not None:
@@ -698,17 +908,20 @@ def _build(data: dict, path: Path) -> Scenario:
         x0 = np.array([pos[0], pos[1], heading_rad, u, vv, math.radians(r)], dtype=float)
         x0.setflags(write=False)
         vessels.append(VesselSpec(vid, x0, sb))
-        if "position" in v or "position_latlon" in v:  # a default start is checked where it comes from
-            vessel_starts.append((_join(where, "position" if "position" in v else "position_latlon"), x0[:2]))
+        if "position" in v or "position_latlon" in v:
+            starts.append((_join(where, "position" if "position" in v else "position_latlon"), x0[:2]))
+    return vessels, starts
 
-    # --- obstacles
+
+def _read_obstacles(rd: _Reader, f: _File, frame: _Frame):
+    """[[obstacles]]: rectangles the vessel's centre must avoid (ch. 4.5); with the file index of each."""
     obstacles: list[RectObstacle] = []
-    obstacle_index: list[int] = []  # file index of each built obstacle
-    for i, o in enumerate(rd.array_of_tables(data, "obstacles")):
+    index: list[int] = []
+    for i, o in enumerate(rd.array_of_tables(f.data, "obstacles")):
         where = f"obstacles[{i}]"
         rd.check_keys(o, where, KEYS["obstacles"])
         oname = rd.string(o, "name", where, default=f"obstacle {i + 1}")
-        c = point_or_latlon(o, "center", "center_latlon", where, "obstacle centre")
+        c = frame.point_or_latlon(o, "center", "center_latlon", where)
         if c is _MISSING:
             rd.problem(f"{where}.center", "missing coordinates; expected center = [x, y] or center_latlon = [lat, lon]")
             c = None
@@ -718,19 +931,20 @@ def _build(data: dict, path: Path) -> Scenario:
         if c is None or L is None or W is None or h is None:
             continue
         obstacles.append(RectObstacle(c, L, W, math.radians(h), oname or ""))
-        obstacle_index.append(i)
+        index.append(i)
+    return obstacles, index
 
-    # --- requests
-    requests: list[Request] = []
-    vt_raw = data.get("vessel_type") if isinstance(data.get("vessel_type"), dict) else {}
-    cap_raw = vt_raw.get("capacity_teu")
-    cap = _finite_or_none(cap_raw)
-    sched_t = data.get("scheduling") if isinstance(data.get("scheduling"), dict) else {}
+
+def _read_requests(rd: _Reader, f: _File, berths: _Berths):
+    """[[requests]] of ch. 7 (Table 7.1); returns them, the vessel capacity and whether a written
+    capacity is unreadable (reported where it is written, not again as missing)."""
+    vt_raw, sched_t = f.raw_table("vessel_type"), f.raw_table("scheduling")
+    cap = _finite_or_none(vt_raw.get("capacity_teu"))
     cap_s = _finite_or_none(sched_t.get("capacity_teu"))
     capacity = float(cap_s) if cap_s is not None else cap
+    requests: list[Request] = []
     rids: set[str] = set()
-    req_tables = rd.array_of_tables(data, "requests")
-    for i, q in enumerate(req_tables):
+    for i, q in enumerate(rd.array_of_tables(f.data, "requests")):
         where = f"requests[{i}]"
         rid = rd.ident(q, "id", where, required=True)
         if rid is not None:
@@ -739,8 +953,8 @@ def _build(data: dict, path: Path) -> Scenario:
             rids.add(rid)
             where = f"requests[{i}] (id '{rid}')"
         rd.check_keys(q, where, KEYS["requests"])
-        a = berth_ref(q, "origin", where, required=True)
-        b = berth_ref(q, "destination", where, required=True)
+        a = berths.ref(rd, q, "origin", where, required=True)
+        b = berths.ref(rd, q, "destination", where, required=True)
         if a is not None and a == b:
             rd.problem(f"{where}.destination", f"destination equals origin '{a}'; expected two different berths")
             b = None
@@ -760,102 +974,182 @@ def _build(data: dict, path: Path) -> Scenario:
         if None in (rid, a, b, vol, rel, due):
             continue
         requests.append(Request(rid, a, b, vol, rel, due))  # type: ignore[arg-type]
-    if requests and "capacity_teu" not in vt_raw and not (capacity and capacity > 0) and not given("scheduling"):
+    if requests and "capacity_teu" not in vt_raw and not (capacity and capacity > 0) and not f.given("scheduling"):
         rd.problem("vessel_type.capacity_teu", "requests need a vessel capacity; expected capacity_teu > 0")
-    # a capacity given but unreadable is reported where it is written, not again as missing
     cap_broken = (
-        not given("vessel_type")  # missing or not a table: reported as such
+        not f.given("vessel_type")  # missing or not a table: reported as such
         or "capacity_teu" in vt_raw and (cap is None or cap < 0)
         or "capacity_teu" in sched_t and cap_s is None
     )
+    return requests, capacity, cap_broken
 
-    # --- scheduling
-    scheduling = None
-    if given("scheduling"):
-        scheduling = _scheduling(rd, section("scheduling"), capacity, duration, cap_broken)
-    elif requests and "scheduling" not in data:
-        rd.problem("scheduling", "requests given but no [scheduling] section; expected speeds, service time, berth interval")
 
-    # --- fleet
-    fl = section("fleet")
-    defaults = FleetSettings()
-    fleet = FleetSettings(
-        safety_distance_m=rd.number(fl, "safety_distance_m", "fleet", default=defaults.safety_distance_m, positive=True) or defaults.safety_distance_m,
-        comm_margin_m=_or(rd.number(fl, "comm_margin_m", "fleet", default=defaults.comm_margin_m, minimum=0.0), defaults.comm_margin_m),
-        arrival_tolerance_m=rd.number(fl, "arrival_tolerance_m", "fleet", default=defaults.arrival_tolerance_m, positive=True) or defaults.arrival_tolerance_m,
-        arrival_margin_s=_or(rd.number(fl, "arrival_margin_s", "fleet", default=defaults.arrival_margin_s, minimum=0.0), defaults.arrival_margin_s),
-    )  # fmt: skip
-
-    # --- controller settings (raw, validated by each controller)
-    controller: dict[str, dict] = {}
-    ct = data.get("controller", {})
-    if isinstance(ct, dict):
-        for cname, cv in ct.items():
-            if not isinstance(cv, dict):
-                rd.problem(f"controller.{cname}", f"expected a table [controller.{cname}], got {_describe(cv)}")
-            else:
-                controller[cname] = cv
-
-    # --- replay
+def _read_replay(rd: _Reader, f: _File) -> tuple[Path | None, str]:
+    """[replay]: the force table (relative to the scenario file, must exist) and its scale."""
     replay = None
-    replay_scale = "full"
-    if given("replay"):
-        rp = section("replay")
-        csv = rd.string(rp, "csv", "replay", required=True)
-        rs = rd.string(rp, "scale", "replay", default="full")
-        if rs is not None and rs not in REPLAY_SCALES:
-            rd.problem("replay.scale", f"expected one of {', '.join(repr(m) for m in REPLAY_SCALES)}, got {_describe(rs)}")
-        elif rs is not None:
-            replay_scale = rs
-        if csv is not None:
-            p = Path(csv)
-            replay = p if p.is_absolute() else (path.parent / p)
-            if not replay.is_file():
-                rd.problem("replay.csv", f"file '{replay}' not found; expected a CSV with columns t_s, tau_u_N, tau_v_N, tau_r_Nm (paths are relative to the scenario file)")
-
-    # --- what can be checked across sections: obstacles over starts, berths and waypoints
-    # (errors), arrivals earlier than the speed limit allows and sizes (warnings or errors)
-    points: list[tuple[str, str, np.ndarray]] = [("berth", berth_where[b], berths[b].position) for b in berths]
-    points += [("junction", f"junctions.{n}", p) for n, p in junctions.items()]
-    points += [("via point", kp, p) for kp, p in via_points]
-    points += [("start position", kp, p) for kp, p in vessel_starts]
-    for (where, kp), task in zip(task_keys, tasks):
-        points += [("waypoint", f"{kp}[{j}]", p) for j, p in enumerate(task.route.waypoints)]
-    _check_obstacles(rd, obstacles, obstacle_index, points)
-    _check_arrivals(rd, vessel_type, tasks, task_keys)
-    _check_request_windows(rd, scheduling, requests, vessels, berths, lanes)
-    _check_sizes(rd, scheduling, requests, vessels)
-
-    if rd.problems:
-        raise ScenarioError(str(path), rd.problems, rd.warnings)
-    return Scenario(
-        name=name,
-        source=path,
-        description=description,
-        origin=origin,
-        sampling_time_s=float(sampling_time),  # type: ignore[arg-type]
-        duration_s=float(duration),  # type: ignore[arg-type]
-        seed=int(seed),  # type: ignore[arg-type]
-        scale=scale,
-        environment=env,
-        vessel_type=vessel_type,  # type: ignore[arg-type]
-        vessels=tuple(vessels),
-        tasks=tuple(tasks),
-        obstacles=tuple(obstacles),
-        berths=berths,
-        lanes=lanes,
-        requests=tuple(requests),
-        scheduling=scheduling,
-        fleet=fleet,
-        controller=controller,
-        replay_csv=replay,
-        replay_scale=replay_scale,
-        warnings=tuple(rd.warnings),
-    )
+    replay_scale = field_default(Scenario, "replay_scale")
+    if not f.given("replay"):
+        return replay, replay_scale
+    rp = f.section("replay")
+    csv = rd.string(rp, "csv", "replay", required=True)
+    rs = rd.string(rp, "scale", "replay", default=replay_scale)
+    if rs is not None and rs not in REPLAY_SCALES:
+        rd.problem("replay.scale", f"expected one of {', '.join(repr(m) for m in REPLAY_SCALES)}, got {_describe(rs)}")
+    elif rs is not None:
+        replay_scale = rs
+    if csv is not None:
+        p = Path(csv)
+        replay = p if p.is_absolute() else (f.path.parent / p)
+        if not replay.is_file():
+            rd.problem("replay.csv", f"file '{replay}' not found; expected a CSV with columns t_s, tau_u_N, tau_v_N, tau_r_Nm (paths are relative to the scenario file)")
+    return replay, replay_scale
 
 
-def _or(v, d):
-    return d if v is None else v
+# ---------------------------------------------------------------------- settings tables
+#: How each key of a settings table is read: key -> reader(rd, table, key, where), which returns
+#: the value, ``_MISSING`` when the key is absent (the dataclass default then holds) or None
+#: after reporting a problem. The keys are those of ``TABLE_KEYS`` (tests check both agree).
+def _num(**kw):
+    return lambda rd, t, k, w: rd.number(t, k, w, default=_MISSING, **kw)
+
+
+def _int(**kw):
+    return lambda rd, t, k, w: rd.integer(t, k, w, default=_MISSING, **kw)
+
+
+def _bool():
+    return lambda rd, t, k, w: rd.boolean(t, k, w, default=_MISSING)
+
+
+def _pick(options: tuple[str, ...]):
+    return lambda rd, t, k, w: rd.choice(t, k, w, options, default=_MISSING)
+
+
+def _diag(n: int | None, scalar: bool = False, minimum: float | None = 0.0):
+    return lambda rd, t, k, w: rd.numbers(t, k, w, n, default=_MISSING, scalar=scalar, minimum=minimum)
+
+
+_NONNEG, _POS = _num(minimum=0.0), _num(positive=True)
+TABLE_READERS: dict[str, dict[str, Any]] = {
+    "fleet": {"safety_distance_m": _POS, "comm_margin_m": _NONNEG, "arrival_tolerance_m": _POS, "arrival_margin_s": _NONNEG},
+    "controller.ppf_ata": {
+        "horizon": _int(minimum=2), "w1": _NONNEG, "w2": _diag(2, scalar=True), "w3": _NONNEG,
+        "w4": _diag(3, scalar=True), "w5": _diag(3, scalar=True), "w6": _diag(3, scalar=True), "w7": _NONNEG,
+        "w_overshoot": _POS, "corner_margin": _bool(), "arrival_tolerance_m": _POS, "arrival_speed_mps": _POS,
+        "osqp_eps": _POS, "max_nodes": _int(minimum=1), "trust_radius_m": _POS, "overshoot_window_m": _NONNEG,
+    },
+    "controller.fleet_mpc": {
+        "horizon": _int(minimum=2), "max_iterations": _int(minimum=1), "eps_abs": _POS, "eps_abs_m": _POS,
+        "eps_rel": _NONNEG, "rho0": _POS, "adaptive_rho": _bool(), "parallel": _bool(),
+        "recovery": _pick(ADMM_RECOVERIES), "safety_margin_m": _NONNEG, "fast_relax_m": _NONNEG,
+        "fast_slack_weight": _NONNEG, "projection": _pick(ADMM_PROJECTIONS), "pass_bias_rad": _num(),
+        "local": _pick(LOCAL_PROBLEMS),
+    },
+    "controller.fleet_local": {
+        **{k: _NONNEG for k in ("along", "cross", "heading", "surge", "energy", "input_rate", "input")},
+        "length_scale_m": _POS, "heading_scale_rad": _POS,
+    },
+    "controller.rdmpc": {
+        "horizon": _int(minimum=2), "Q_p": _NONNEG, "lqr_Q": _diag(NX), "lqr_Qf": _diag(NX), "lqr_R": _diag(NU),
+        "z_step": _POS, "z_max": _POS, "big_m": _POS, "eps_abs": _POS, "eps_rel": _NONNEG,
+        "feedback": _pick(RDMPC_FEEDBACKS), "solver": _pick(RDMPC_SOLVERS), "j_frac": _int(minimum=1),
+        "j_max": _int(minimum=1), "rho0": _POS, "order": _pick(RDMPC_ORDERS), "branch_on": _pick(RDMPC_BRANCH_ON),
+        "w1": _diag(None, minimum=None), "w2": _diag(None, minimum=None), "w3": _num(),
+    },
+}  # fmt: skip
+
+
+def _read_table(rd: _Reader, tbl: dict, where: str, table: str) -> dict[str, Any] | None:
+    """The keys ``tbl`` gives, read by ``TABLE_READERS[table]`` (unknown keys reported); None after a problem."""
+    rd.check_keys(tbl, where, tuple(TABLE_KEYS[table]))
+    readers = TABLE_READERS[table]
+    values: dict[str, Any] = {}
+    ok = True
+    for key in tbl:
+        if key in readers:
+            v = readers[key](rd, tbl, key, where)
+            if v is None:
+                ok = False
+            elif v is not _MISSING:
+                values[key] = v
+    return values if ok else None
+
+
+def _settings(rd: _Reader, where: str, table: str, values: dict[str, Any], base=None):
+    """The settings object of ``table`` with the fields the file ``values`` set (``TABLE_KEYS``),
+    every other field at its default; None when the dataclass refuses the combination (reported)."""
+    base = TABLE_CLASSES[table]() if base is None else base
+    top: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {}
+    for key, v in values.items():
+        path = TABLE_KEYS[table][key].field
+        if path is None:
+            continue  # read by the table's own reader
+        head, _, rest = path.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = v
+        else:
+            top[head] = v
+    try:
+        for head, sub in nested.items():
+            top[head] = replace(getattr(base, head), **sub)
+        return replace(base, **top)
+    except ValueError as exc:
+        rd.problem(where, f"{exc}; expected consistent settings")
+        return None
+
+
+def _read_fleet(rd: _Reader, f: _File) -> FleetSettings:
+    """[fleet]: D_s, alpha, d_tol of ch. 3.1.2 and the ITT punctuality margin."""
+    values = _read_table(rd, f.raw_table("fleet"), "fleet", "fleet")
+    fleet = _settings(rd, "fleet", "fleet", values) if values is not None else None
+    return fleet or FleetSettings()  # on a problem the file is refused anyway
+
+
+def _read_controller(rd: _Reader, f: _File, scale: FroudeScale) -> ControllerSettings:
+    """Every [controller.NAME] table into its settings (waterborne.scenario.settings)."""
+    ct = f.data.get("controller", {})
+    if not isinstance(ct, dict):
+        return ControllerSettings()  # reported as "expected a table [controller]"
+    out: dict[str, Any] = {}
+    for name, tbl in ct.items():
+        where = f"controller.{name}"
+        if name not in CONTROLLER_TABLES:
+            near = difflib.get_close_matches(name, list(CONTROLLER_TABLES), n=1, cutoff=0.6)
+            hint = f"; did you mean '{near[0]}'?" if near else f"; expected one of {', '.join(CONTROLLER_TABLES)}"
+            rd.problem(where, f"unknown controller table [controller.{name}]{hint}")
+            continue
+        if not isinstance(tbl, dict):
+            rd.problem(where, f"expected a table [controller.{name}], got {_describe(tbl)}")
+            continue
+        table = CONTROLLER_TABLES[name]
+        values = _read_table(rd, tbl, where, table)
+        if values is None:
+            continue
+        base = None
+        if table == "controller.ppf_ata" and "w2" in values:
+            base = _ppf_ata_w2(rd, values["w2"], where)
+            if base is None:
+                continue
+        if table == "controller.fleet_mpc" and "eps_abs" in values and "eps_abs_m" not in values:
+            # the thesis prints eps_abs in model-scale metres (ch. 5.5): converted by [scale]
+            values["eps_abs_m"] = float(scale.to_full(values["eps_abs"], "length"))
+            if not math.isfinite(values["eps_abs_m"]):
+                rd.problem(f"{where}.eps_abs", f"{_fmt(values['eps_abs'])} m at model scale overflows at full scale; expected a smaller number")
+                continue
+        settings = _settings(rd, where, table, values, base)
+        if settings is not None:
+            out[name] = settings
+    return ControllerSettings(**out)
+
+
+def _ppf_ata_w2(rd: _Reader, w2: tuple[float, float], where: str) -> PPFATASettings | None:
+    """w2 = diag(0, w2_v) of (4.31): the position weight must be 0; the speed weight sets upper.w2_v."""
+    if w2[0] != 0.0:
+        rd.problem(f"{where}.w2", f"the position weight (first entry) must be 0 as in (4.31), got {_fmt(w2[0])}; expected [0, w2_v]")
+        return None
+    base = PPFATASettings()
+    return replace(base, upper=replace(base.upper, w2_v=w2[1]))
 
 
 def _finite_or_none(v: Any) -> float | None:
@@ -1152,82 +1446,88 @@ def _vessel_type(rd: _Reader, vt: dict, present: bool, scale: FroudeScale) -> Ve
 def _scheduling(
     rd: _Reader, st: dict, capacity: float | None, duration: float | None, capacity_broken: bool = False
 ) -> SchedulingSettings | None:
-    """[scheduling]; ``capacity_broken``: a capacity_teu is written but unreadable (already reported)."""
+    """[scheduling]; ``capacity_broken``: a capacity_teu is written but unreadable (already reported).
+
+    A key the file leaves out takes the default of :class:`SchedulingSettings`, except
+    ``max_wait_s`` and ``max_delay_s``, which default to ``meta.duration_s``.
+    """
     where = "scheduling"
     umin = rd.number(st, "speed_min_mps", where, positive=True)
     umax = rd.number(st, "speed_max_mps", where, positive=True)
-    levels = None
-    if "speed_levels_mps" in st and "speed_levels" in st:
-        rd.problem(f"{where}.speed_levels", "give either speed_levels (a count n_u) or speed_levels_mps (the speeds), not both")
-    elif "speed_levels_mps" in st:
-        sl = st["speed_levels_mps"]
-        if not isinstance(sl, list) or not sl or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in sl):
-            rd.problem(f"{where}.speed_levels_mps", f"expected a non-empty array of speeds in m/s, got {_describe(sl)}")
-        elif any(not math.isfinite(x) or x <= 0 for x in sl):
-            rd.problem(f"{where}.speed_levels_mps", f"expected positive finite speeds, got {sl}")
-        else:
-            levels = tuple(sorted(float(x) for x in sl))
-            if umin is not None and levels[0] < umin - 1e-9 or umax is not None and levels[-1] > umax + 1e-9:
-                rd.problem(f"{where}.speed_levels_mps", f"speeds {list(levels)} leave [speed_min_mps, speed_max_mps]; expected them inside")
-    else:
-        n_u = rd.integer(st, "speed_levels", where, minimum=1, maximum=MAX_SPEED_LEVELS)
-        if n_u is None and "speed_levels" not in st:
-            rd.problem(f"{where}.speed_levels", "missing; expected speed_levels = n_u (with speed_min_mps, speed_max_mps) or speed_levels_mps = [...]")
-        elif n_u is not None:
-            if "speed_min_mps" not in st or "speed_max_mps" not in st:
-                rd.problem(f"{where}.speed_min_mps", "speed_levels needs speed_min_mps and speed_max_mps; expected both")
-            elif umin is None or umax is None:
-                pass  # reported where it is written
-            elif umax <= umin:
-                rd.problem(f"{where}.speed_max_mps", f"{_fmt(umax)} m/s is not above speed_min_mps {_fmt(umin)} m/s; expected speed_max_mps > speed_min_mps")
-            else:
-                # (7.3.3): n_u equal intervals of [u_min, u_max], each represented by its mid-point
-                edges = np.linspace(umin, umax, n_u + 1)
-                levels = tuple(float(x) for x in 0.5 * (edges[:-1] + edges[1:]))
+    levels = _speed_levels(rd, st, umin, umax)
     cap = rd.number(st, "capacity_teu", where, positive=True)
     cap = cap if cap is not None else capacity
     if (cap is None or cap <= 0) and not capacity_broken:
         rd.problem(f"{where}.capacity_teu", "no vessel capacity; expected capacity_teu > 0 here or in [vessel_type]")
-    service = rd.number(st, "service_time_s", where, required=True, minimum=0.0)
-    interval = rd.number(st, "berth_interval_s", where, default=0.0, minimum=0.0)
     horizon = duration if duration is not None else float("inf")
-    wmax = rd.number(st, "max_wait_s", where, default=horizon, minimum=0.0)
-    dmax = rd.number(st, "max_delay_s", where, default=horizon, minimum=0.0)
-    tl = rd.number(st, "time_limit_s", where, positive=True)
-    order_window = rd.number(st, "realtime_order_window_s", where, positive=True)
-    gap = rd.number(st, "mip_gap", where, minimum=0.0)
-    travel = st.get("travel_time_model", "thesis")
-    if travel not in TRAVEL_TIME_MODELS:
-        rd.problem(f"{where}.travel_time_model", f"expected one of {', '.join(repr(m) for m in TRAVEL_TIME_MODELS)}, got {_describe(travel)}")
-        travel = "thesis"
-    solver = st.get("solver", "milp")
-    if solver not in SCHEDULING_SOLVERS:
-        rd.problem(f"{where}.solver", f"expected one of {', '.join(repr(m) for m in SCHEDULING_SOLVERS)}, got {_describe(solver)}")
-        solver = "milp"
-    weights = dict(THESIS_WEIGHTS)
+    kw: dict[str, Any] = {
+        "service_time_s": rd.number(st, "service_time_s", where, required=True, minimum=0.0),
+        "max_wait_s": rd.number(st, "max_wait_s", where, default=horizon, minimum=0.0),
+        "max_delay_s": rd.number(st, "max_delay_s", where, default=horizon, minimum=0.0),
+        "berth_interval_s": rd.number(st, "berth_interval_s", where, default=_MISSING, minimum=0.0),
+        "time_limit_s": rd.number(st, "time_limit_s", where, default=_MISSING, positive=True),
+        "realtime_order_window_s": rd.number(st, "realtime_order_window_s", where, default=_MISSING, positive=True),
+        "mip_gap": rd.number(st, "mip_gap", where, default=_MISSING, minimum=0.0),
+        "travel_time_model": rd.choice(st, "travel_time_model", where, TRAVEL_TIME_MODELS, default=_MISSING),
+        "solver": rd.choice(st, "solver", where, SCHEDULING_SOLVERS, default=_MISSING),
+    }
+    for k in ("travel_time_model", "solver"):
+        if kw[k] is None:  # reported; its default stands in, so that the checks across sections still run
+            kw[k] = _MISSING
+    weights = field_default(SchedulingSettings, "weights")
     wt = rd.table(st, "weights", where)
     if wt is not None:
         rd.check_keys(wt, f"{where}.weights", KEYS["weights"])
         for k in wt:
-            if k in THESIS_WEIGHTS:
+            if k in weights:
                 v = rd.number(wt, k, f"{where}.weights", minimum=0.0)
                 if v is not None:
                     weights[k] = v
-    if levels is None or cap is None or cap <= 0 or None in (service, interval, wmax, dmax):
+    if levels is None or cap is None or cap <= 0 or any(v is None for v in kw.values()):
         return None
     return SchedulingSettings(
         speed_levels_mps=levels,
         capacity_teu=float(cap),
-        service_time_s=float(service),  # type: ignore[arg-type]
-        berth_interval_s=float(interval),  # type: ignore[arg-type]
         weights=weights,
-        max_wait_s=float(wmax),  # type: ignore[arg-type]
-        max_delay_s=float(dmax),  # type: ignore[arg-type]
-        time_limit_s=tl,
-        realtime_order_window_s=order_window,
-        mip_gap=gap,
         speed_min_mps=umin if umin is not None else levels[0],
         speed_max_mps=umax if umax is not None else levels[-1],
-        travel_time_model=travel,
-        solver=solver,
+        **{k: v for k, v in kw.items() if v is not _MISSING},
     )
+
+
+def _speed_levels(rd: _Reader, st: dict, umin: float | None, umax: float | None) -> tuple[float, ...] | None:
+    """The n_u speed levels of (7.3.3): ``speed_levels_mps`` as written, or the mid-points of
+    ``speed_levels`` equal intervals of [speed_min_mps, speed_max_mps]."""
+    where = "scheduling"
+    if "speed_levels_mps" in st and "speed_levels" in st:
+        rd.problem(f"{where}.speed_levels", "give either speed_levels (a count n_u) or speed_levels_mps (the speeds), not both")
+        return None
+    if "speed_levels_mps" in st:
+        sl = st["speed_levels_mps"]
+        if not isinstance(sl, list) or not sl or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in sl):
+            rd.problem(f"{where}.speed_levels_mps", f"expected a non-empty array of speeds in m/s, got {_describe(sl)}")
+            return None
+        if any(not math.isfinite(x) or x <= 0 for x in sl):
+            rd.problem(f"{where}.speed_levels_mps", f"expected positive finite speeds, got {sl}")
+            return None
+        levels = tuple(sorted(float(x) for x in sl))
+        if umin is not None and levels[0] < umin - 1e-9 or umax is not None and levels[-1] > umax + 1e-9:
+            rd.problem(f"{where}.speed_levels_mps", f"speeds {list(levels)} leave [speed_min_mps, speed_max_mps]; expected them inside")
+        return levels
+    n_u = rd.integer(st, "speed_levels", where, minimum=1, maximum=MAX_SPEED_LEVELS)
+    if n_u is None and "speed_levels" not in st:
+        rd.problem(f"{where}.speed_levels", "missing; expected speed_levels = n_u (with speed_min_mps, speed_max_mps) or speed_levels_mps = [...]")
+        return None
+    if n_u is None:
+        return None
+    if "speed_min_mps" not in st or "speed_max_mps" not in st:
+        rd.problem(f"{where}.speed_min_mps", "speed_levels needs speed_min_mps and speed_max_mps; expected both")
+        return None
+    if umin is None or umax is None:
+        return None  # reported where it is written
+    if umax <= umin:
+        rd.problem(f"{where}.speed_max_mps", f"{_fmt(umax)} m/s is not above speed_min_mps {_fmt(umin)} m/s; expected speed_max_mps > speed_min_mps")
+        return None
+    # (7.3.3): n_u equal intervals of [u_min, u_max], each represented by its mid-point
+    edges = np.linspace(umin, umax, n_u + 1)
+    return tuple(float(x) for x in 0.5 * (edges[:-1] + edges[1:]))

@@ -9,7 +9,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -18,10 +17,12 @@ from waterborne.vessel.model import Environment
 from waterborne.vessel.params import Limits, VesselParams
 from waterborne.vessel.scaling import FroudeScale
 
-#: The thesis's weights of (7.1), (7.34), (7.46) (ch. 7.5); defaults of [scheduling.weights].
-THESIS_WEIGHTS: dict[str, float] = {
-    "c1": 1e4, "c2": 1e-2, "c3": 1e2, "c4": 1e3, "c5": 1e8, "c6": 1e8, "c7": 100.0, "c8": 100.0, "c9": 1.0,
-}  # fmt: skip
+from .settings import THESIS_WEIGHTS, ControllerSettings, FleetSettings, SchedulingSettings
+
+__all__ = [
+    "THESIS_WEIGHTS", "ControllerSettings", "FleetSettings", "Request", "Scenario", "SchedulingSettings", "Task",
+    "VesselSpec", "VesselType",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -76,44 +77,6 @@ class Request:
     due_s: float
 
 
-@dataclass(frozen=True)
-class SchedulingSettings:
-    """Settings of the ch. 7 scheduling problems (7.1)-(7.29) and (7.34)-(7.42).
-
-    ``speed_levels_mps`` are the n_u mid-points u_r of the discretised speed range (7.3.3).
-    """
-
-    speed_levels_mps: tuple[float, ...]
-    capacity_teu: float
-    service_time_s: float
-    berth_interval_s: float
-    weights: dict[str, float]
-    max_wait_s: float
-    max_delay_s: float
-    time_limit_s: float | None = None
-    mip_gap: float | None = None
-    speed_min_mps: float | None = None
-    speed_max_mps: float | None = None
-    #: "thesis": a leg takes d / u (7.9); "lane-profile": d / u + the lane's time loss
-    travel_time_model: str = "thesis"
-    #: initial schedule of the main job: "milp" (exact, (7.1)-(7.29)) or "heuristic" (many requests)
-    solver: str = "milp"
-    #: closed loop: berth orders of stays further apart than this (s) in the previous real-time
-    #: schedule stay fixed in the next one (None: every order re-decided each step, as the thesis)
-    realtime_order_window_s: float | None = None
-
-
-@dataclass(frozen=True)
-class FleetSettings:
-    """Coupling of ch. 3.1.2: safety distance D_s (3.8), margin alpha of D_c, arrival tolerance d_tol (3.7);
-    the ITT leg follower's punctuality margin (it aims to arrive this long before the schedule's arrival)."""
-
-    safety_distance_m: float = 100.0
-    comm_margin_m: float = 50.0
-    arrival_tolerance_m: float = 10.0
-    arrival_margin_s: float = 0.0
-
-
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A validated scenario (see docs/scenario_format.md); build it with ``load_scenario``."""
@@ -136,7 +99,8 @@ class Scenario:
     requests: tuple[Request, ...] = ()
     scheduling: SchedulingSettings | None = None
     fleet: FleetSettings = field(default_factory=FleetSettings)
-    controller: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: every [controller.*] table, typed (waterborne.scenario.settings)
+    controller: ControllerSettings = field(default_factory=ControllerSettings)
     replay_csv: Path | None = None
     replay_scale: str = "full"  # [replay] scale: the force table at "full" or "model" scale
     #: what the loader warns about without refusing the file (an arrival earlier than the

@@ -89,7 +89,7 @@ class PlainProgress:
 
 def progress_bar(total: float, desc: str):
     """A tqdm bar on a terminal, :class:`PlainProgress` lines when stderr is a file or pipe."""
-    isatty = getattr(sys.stderr, "isatty", None)
+    isatty = getattr(sys.stderr, "isatty", None)  # stderr may be replaced by any file-like object
     if isatty is not None and isatty():
         from tqdm import tqdm
 
@@ -121,6 +121,7 @@ def simulate(
     end = float(scenario.duration_s if duration_s is None else duration_s)
     n_steps = int(np.ceil(end / ts - 1e-9))
 
+    # any object with reset/step is driven (tests pass small stubs); the protocol's name when it has one
     res = SimResult(scenario=scenario, controller=getattr(controller, "name", type(controller).__name__), sampling_time_s=ts)
     res.arrival_time_s = {vid: None for vid in ids}
     res.commanded_tau = {vid: [] for vid in ids}

@@ -29,8 +29,8 @@ from itertools import combinations
 
 import numpy as np
 
-from waterborne.guidance.path import OVERSHOOT_WINDOW_M  # noqa: F401  (re-exported for sim.itt)
 from waterborne.io import software_versions
+from waterborne.scenario.settings import OVERSHOOT_WINDOW_M  # noqa: F401  (re-exported for sim.itt)
 from waterborne.vessel.model import INPUT_NAMES, kinetic_energy
 
 #: A step violates (3.3) when ν or the commanded τ leaves its box by more than this
@@ -56,7 +56,7 @@ def speed_limit_use(nu: np.ndarray, limits) -> list[float]:
 
 
 def _task_for(scenario, vid):
-    for task in getattr(scenario, "tasks", ()):
+    for task in scenario.tasks:
         if task.vessel == vid:
             return task
     return None
@@ -116,7 +116,7 @@ def vessel_metrics(result, vid: str) -> dict:
             if np.any(window):
                 over = max(over, float(e[window].max()))
         out["max_overshoot_m"] = over
-    obstacles = getattr(scn, "obstacles", ())
+    obstacles = scn.obstacles
     if obstacles and np.any(working):
         pts = np.column_stack([rows["x_m"][working], rows["y_m"][working]])
         out["min_obstacle_clearance_m"] = float(
@@ -155,7 +155,6 @@ def run_metrics(result) -> dict:
                 "iterations_max": int(it[coupled].max()),
                 "coupled_steps": int(np.unique(np.asarray(cols["t_s"], dtype=float)[coupled]).size),
             }
-    fleet = getattr(scn, "fleet", None)
     return {
         "scenario": scn.name,
         "controller": result.controller,
@@ -170,7 +169,7 @@ def run_metrics(result) -> dict:
         },
         "vessels": {vid: vessel_metrics(result, vid) for vid in result.arrival_time_s},
         "min_pairwise_distance_m": min_pairwise_distance(result),
-        "safety_distance_m": None if fleet is None else fleet.safety_distance_m,
+        "safety_distance_m": scn.fleet.safety_distance_m,
         "admm": admm,
         "recoveries": int(result.recoveries),
         "events": [f"t={t:.1f}s: {e}" for t, e in result.events[:200]],

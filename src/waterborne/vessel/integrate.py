@@ -20,7 +20,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .model import NU, NX, Environment, _rhs
+from .model import NU, NX, Environment, rhs
 from .params import VesselParams
 
 #: Largest RK4 sub-step, full-scale seconds (≈ 0.12 s at model scale).
@@ -54,7 +54,7 @@ def build_step_function(params: VesselParams, dt: float, substeps: int) -> ca.Fu
     w = ca.SX.sym("w", NW)
 
     def f(xx):
-        return _rhs(_CasadiOps, xx, tau, w[0], w[1], w[2], w[3], w[4], params)
+        return rhs(_CasadiOps, xx, tau, w[0], w[1], w[2], w[3], w[4], params)
 
     h = dt / substeps
     xk = x

@@ -13,7 +13,7 @@ Damping opposes motion (THESIS_NOTES: the "+" before D in (3.2) is a typo). The 
 is the magnitude of a non-rotational force at angle ψ_b; in the stochastic case
 b ~ N(b̄, Σ) (3.6), drawn per control step by :meth:`Environment.sample_force`.
 
-The right-hand side is written once, in :func:`_rhs`, over an "ops" namespace so the same
+The right-hand side is written once, in :func:`rhs`, over an "ops" namespace so the same
 expression serves plain floats (simulation, reference solutions) and CasADi symbols
 (exact automatic-differentiation Jacobians for successive linearisation).
 """
@@ -86,7 +86,7 @@ class _FloatOps:
         return np.array(items, dtype=float)
 
 
-def _rhs(ops, x, tau, b, psi_b, m, cx, cy, p: VesselParams):
+def rhs(ops, x, tau, b, psi_b, m, cx, cy, p: VesselParams):
     """f(x, τ, b) of (3.9): (3.1) and (3.5) with total mass ``m`` and current (cx, cy)."""
     psi, u, v, r = x[2], x[3], x[4], x[5]
     c, s = ops.cos(psi), ops.sin(psi)
@@ -148,7 +148,7 @@ def dynamics(
     """
     cx, cy = env.current_xy
     bb = env.force_N if b is None else b
-    return _rhs(_FloatOps, x, tau, bb, env.force_direction_rad, params.m, cx, cy, params)
+    return rhs(_FloatOps, x, tau, bb, env.force_direction_rad, params.m, cx, cy, params)
 
 
 def mass_matrix(params: VesselParams) -> np.ndarray:

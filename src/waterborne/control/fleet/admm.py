@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from waterborne.control.fleet.messages import ADMMSettings, ADMMTrace, CoordinatorBroadcast, LocalQP, LocalUpdate, SeedMessage
-from waterborne.control.fleet.warm_qp import OSQP_SETTINGS, QPResult, WarmQP, _selection_layout, edge_directions, project_least_distance
+from waterborne.control.fleet.warm_qp import OSQP_SETTINGS, QPResult, WarmQP, selection_layout, edge_directions, project_least_distance
 
 #: The projection (5.11) is tiny (P = I): solve it tightly, so that the copies
 #: lie in the coupling set to the millimetre.
@@ -122,7 +122,7 @@ def _with_neighbour_rows(A: sp.csc_matrix, sel: sp.spmatrix, C: np.ndarray) -> s
     The gather from (A's data, the rows' values) to the stacked CSC data is cached on A's
     pattern, the position map and k, so a recurring stack costs one gather.
     """
-    indptr_s, cols_s, step_s, cx, cy = _selection_layout(sel)
+    indptr_s, cols_s, step_s, cx, cy = selection_layout(sel)
     k, Np, _ = C.shape
     vals = C[:, step_s, 0] * cx + C[:, step_s, 1] * cy  # (k, entries of one block), row-major
     if not (A.format == "csc" and A.has_sorted_indices):
@@ -198,6 +198,7 @@ class VesselAgent:
         self._solvers: dict[tuple, WarmQP] = {}
         self.qp: LocalQP | None = None
         self.z: np.ndarray | None = None
+        self._S_src = None  # the position map the cached sparse copies below belong to
 
     # -- problem of this control step --
     def begin(
@@ -209,7 +210,7 @@ class VesselAgent:
     ) -> SeedMessage:
         """Take the step's local QP; r̂⁰ = r⁰ (the seed), λ⁰ = ``warm_dual`` or 0."""
         self.qp = qp
-        if getattr(self, "_S_src", None) is not qp.pos_sel:  # the map is fixed per vessel
+        if self._S_src is not qp.pos_sel:  # the map is fixed per vessel
             S = sp.csc_matrix(qp.pos_sel)
             self._S_src = qp.pos_sel
             self._S = S
@@ -350,6 +351,7 @@ class Coordinator:
         #: the local trajectories must keep this distance (3.19) before the iteration stops
         self.required_distance_m = float(safety_distance_m if required_distance_m is None else required_distance_m)
         self._solvers: dict[tuple, WarmQP] = {}
+        self._nb: tuple | None = None  # (the coupling rows C, neighbour lists) they were built from
 
     def begin(
         self, members: list[str], edges: list[tuple[str, str]], seeds: dict[str, SeedMessage], fast: bool
@@ -469,7 +471,7 @@ class Coordinator:
 
     def neighbours_of(self, p: str) -> list[tuple[str, np.ndarray]]:
         """(q, C oriented q → p) for every q adjacent to p in E_s (within D_c)."""
-        nb = getattr(self, "_nb", None)
+        nb = self._nb
         if nb is None or nb[0] is not self.C:
             lists: dict[str, list[tuple[str, np.ndarray]]] = {v: [] for v in self.members}
             for (a, b), C in self.C.items():

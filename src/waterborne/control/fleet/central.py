@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from waterborne.control.fleet.messages import LocalQP
-from waterborne.control.fleet.warm_qp import QPResult, WarmQP, _selection_layout, edge_directions
+from waterborne.control.fleet.warm_qp import QPResult, WarmQP, selection_layout, edge_directions
 
 
 @dataclass
@@ -62,7 +62,7 @@ def build_central_qp(
         S0 = np.stack([qps[p].seed_positions for p in members])
         _, C = edge_directions(S0[pe], S0[qe], safety_distance_m, pass_bias_rad)  # (|E|, Np, 2)
         Np = C.shape[1]
-        layouts = [_selection_layout(qps[p].pos_sel) for p in members]
+        layouts = [selection_layout(qps[p].pos_sel) for p in members]
         ri, ci, vi = [], [], []
         for e in range(len(edges)):
             for k, sign in ((pe[e], 1.0), (qe[e], -1.0)):

@@ -23,11 +23,12 @@ from __future__ import annotations
 import math
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from waterborne.errors import WaterborneError
+from waterborne.scenario.settings import FleetMPCSettings, FleetSettings
 from waterborne.fleet import communication_range, coupling_edges, subgraphs, working_set
 from waterborne.vessel import NU, Environment, Limits, VesselParams
 
@@ -52,27 +53,36 @@ class FleetVessel:
     delay_tolerance_s: float | None = None
 
 
+#: the defaults of a fleet problem built by hand: those of the scenario tables (stated once, in
+#: :mod:`waterborne.scenario.settings`)
+_MPC, _FLEET = FleetMPCSettings(), FleetSettings()
+
+
 @dataclass(frozen=True)
 class FleetProblem:
-    """Everything the fleet controllers need, as plain data (built from a Scenario or by hand)."""
+    """Everything the fleet controllers need, as plain data (built from a Scenario or by hand).
+
+    The settings default to those of ``[controller.admm]`` (horizon, safety margin, ADMM,
+    local problem), ``[controller.fleet_local]`` (weights) and ``[fleet]`` (D_s, alpha, d_tol).
+    """
 
     vessels: tuple[FleetVessel, ...]
     params: VesselParams
     limits: Limits
     environment: Environment
     sampling_time_s: float
-    horizon: int = 20
+    horizon: int = _MPC.horizon
     hull_length_m: float = 87.85
-    safety_distance_m: float = 100.0
-    comm_margin_m: float = 50.0
-    arrival_tolerance_m: float = 10.0
-    safety_margin_m: float = 3.0
-    admm: ADMMSettings = ADMMSettings()
+    safety_distance_m: float = _FLEET.safety_distance_m
+    comm_margin_m: float = _FLEET.comm_margin_m
+    arrival_tolerance_m: float = _FLEET.arrival_tolerance_m
+    safety_margin_m: float = _MPC.safety_margin_m
+    admm: ADMMSettings = _MPC.admm
     weights: TrackingWeights = TrackingWeights()
     compare_central: bool = False
     name: str = "fleet"
-    #: the vessel-local problem: "tracking" (:mod:`.fleet_local`) or "ppf_ata" (:mod:`.fleet_ppf`)
-    local: str = "tracking"
+    #: the vessel-local problem: "tracking" (:mod:`.tracking`) or "ppf_ata" (:mod:`.ppf_planner`)
+    local: str = _MPC.local
     #: the scenario (needed by the PPF-ATA local problem)
     scenario: object = None
 
@@ -84,72 +94,21 @@ class FleetProblem:
         )
 
 
-_ADMM_KEYS = {
-    "horizon": "horizon",
-    "max_iterations": "j_max",
-    "eps_abs": None,  # model-scale metres as in ch. 5.5, converted below
-    "eps_abs_m": "eps_abs_m",
-    "eps_rel": "eps_rel",
-    "rho0": "rho0",
-    "adaptive_rho": "adaptive_rho",
-    "parallel": "parallel",
-    "recovery": "recovery",
-    "safety_margin_m": None,
-    "fast_relax_m": "fast_relax_m",
-    "fast_slack_weight": "fast_slack_weight",
-    "projection": "projection",
-    "pass_bias_rad": "pass_bias_rad",
-    "local": None,
-}
-
-
 def problem_from_scenario(scn, variant: str) -> FleetProblem:
-    """A :class:`FleetProblem` from a loaded scenario; controller keys checked by name.
+    """A :class:`FleetProblem` from a loaded scenario.
 
-    Reads ``[controller.admm]`` (ADMM), ``[controller.fast_admm]`` (fast ADMM) or
-    ``[controller.central]``: ``horizon``, ``max_iterations`` (j_max), ``eps_abs`` (the
-    thesis's model-scale metres, converted with the scenario's Froude scale) or
-    ``eps_abs_m`` (full scale), ``eps_rel``, ``rho0``, ``adaptive_rho``, ``parallel``,
-    ``recovery``, ``safety_margin_m``, ``fast_relax_m`` (β), ``fast_slack_weight``,
-    ``projection`` (``exact`` / ``osqp``), ``pass_bias_rad``; and ``[controller.fleet_local]`` weights
-    (fields of :class:`~waterborne.control.fleet.tracking.TrackingWeights`).
+    Its settings are the scenario's typed tables (read and checked by the loader):
+    ``[controller.admm]`` (ADMM), ``[controller.fast_admm]`` (fast ADMM) or
+    ``[controller.central]`` (:class:`~waterborne.scenario.settings.FleetMPCSettings`),
+    ``[controller.fleet_local]`` (:class:`~waterborne.scenario.settings.TrackingWeights`) and
+    ``[fleet]``. Every vessel needs a task (its route).
     """
-    src = getattr(scn, "source", None) or scn.name
-    section = {"admm": "admm", "fast": "fast_admm", "central": "central"}[variant]
-    cfg = dict(scn.controller.get(section, {}) or {})
-    unknown = sorted(set(cfg) - set(_ADMM_KEYS))
-    if unknown:
-        raise WaterborneError(
-            f"{src}: [controller.{section}] unknown key(s) {', '.join(unknown)}; expected some of {', '.join(sorted(_ADMM_KEYS))}"
-        )
-    kw = {}
-    for key, val in cfg.items():
-        attr = _ADMM_KEYS[key]
-        if attr and attr != "horizon":
-            kw[attr] = val
-    if "eps_abs" in cfg and "eps_abs_m" not in cfg:
-        kw["eps_abs_m"] = float(scn.scale.to_full(float(cfg["eps_abs"]), "length"))
-    try:
-        settings = ADMMSettings(**kw)
-    except (TypeError, ValueError) as exc:
-        raise WaterborneError(f"{src}: [controller.{section}]: {exc}") from None
-    local = str(cfg.get("local", "tracking"))
-    if local not in ("tracking", "ppf_ata"):
-        raise WaterborneError(f"{src}: [controller.{section}] local: expected 'tracking' or 'ppf_ata', got {local!r}")
-    horizon = int(cfg.get("horizon", 20))
-    if horizon < 2:
-        raise WaterborneError(f"{src}: [controller.{section}] horizon: expected an integer >= 2, got {horizon}")
-    wcfg = dict(scn.controller.get("fleet_local", {}) or {})
-    wnames = {f.name for f in fields(TrackingWeights)}
-    bad = sorted(set(wcfg) - wnames)
-    if bad:
-        raise WaterborneError(f"{src}: [controller.fleet_local] unknown key(s) {', '.join(bad)}; expected some of {', '.join(sorted(wnames))}")
-    weights = replace(TrackingWeights(), **{k: float(v) for k, v in wcfg.items()})
+    mpc = scn.controller.fleet_mpc(variant)
     tasks = {t.vessel: t for t in scn.tasks}
     vessels = []
     for v in scn.vessels:
         if v.id not in tasks:
-            raise WaterborneError(f"{src}: vessel {v.id} has no [[tasks]] entry; the fleet controllers need one route per vessel")
+            raise WaterborneError(f"{scn.source or scn.name}: vessel {v.id} has no [[tasks]] entry; the fleet controllers need one route per vessel")
         t = tasks[v.id]
         vessels.append(
             FleetVessel(
@@ -168,16 +127,16 @@ def problem_from_scenario(scn, variant: str) -> FleetProblem:
         limits=scn.vessel_type.limits,
         environment=scn.environment,
         sampling_time_s=float(scn.sampling_time_s),
-        horizon=horizon,
+        horizon=mpc.horizon,
         hull_length_m=float(scn.vessel_type.length_m),
         safety_distance_m=float(fl.safety_distance_m),
         comm_margin_m=float(fl.comm_margin_m),
         arrival_tolerance_m=float(fl.arrival_tolerance_m),
-        safety_margin_m=float(cfg.get("safety_margin_m", 3.0)),
-        admm=settings,
-        weights=weights,
+        safety_margin_m=float(mpc.safety_margin_m),
+        admm=mpc.admm,
+        weights=scn.controller.fleet_local,
         name=scn.name,
-        local=local,
+        local=mpc.local,
         scenario=scn,
     )
 
@@ -213,9 +172,10 @@ class FleetController:
         self.captured: list[dict] = []
         self._pool: ThreadPoolExecutor | None = None
         if problem is not None:
-            self._setup(problem)
+            self.setup(problem)
 
-    def _setup(self, problem: FleetProblem) -> None:
+    def setup(self, problem: FleetProblem) -> None:
+        """Build the planners, agents and coordinators of ``problem`` (before a run)."""
         self.problem = problem
         if problem.local == "ppf_ata":
             from waterborne.control.fleet.ppf_planner import PPFATAPlanner
@@ -269,9 +229,9 @@ class FleetController:
     def reset(self, scenario, vessel_ids: list[str]) -> None:
         """Prepare for a run; a scenario given here replaces the problem."""
         if scenario is not None:
-            self._setup(self.scenario_problem(scenario))
+            self.setup(self.scenario_problem(scenario))
         elif self.problem is not None:
-            self._setup(self.problem)
+            self.setup(self.problem)
         missing = [v for v in vessel_ids if v not in self.planners]
         if missing:
             raise WaterborneError(f"{self.name}: no task for vessel(s) {', '.join(missing)}")
@@ -429,5 +389,5 @@ def make_controller(scenario, variant: str) -> FleetController:
     """Factory for ``waterborne simulate --controller central|dppf-ata-admm|dppf-ata-fast``."""
     ctrl = FleetController(None, variant)
     if scenario is not None:
-        ctrl._setup(problem_from_scenario(scenario, variant))
+        ctrl.setup(problem_from_scenario(scenario, variant))
     return ctrl

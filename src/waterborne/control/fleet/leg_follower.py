@@ -120,6 +120,7 @@ class LegPlanner(TrackingPlanner):
         self.path, self.v_lim = self.profile.path, self.profile.v_lim
         self._s_prev = 0.0
         self.last_cruise_mps = math.nan
+        self.last_u_ref = math.nan  # u_ref(1) of the last reference (logged)
         self._box_mid = 0.5 * (planned.nu_max + planned.nu_min)
         self._box_half = 0.5 * (planned.nu_max - planned.nu_min) * f
         self._integrator = Integrator(params, env, self.Ts)
@@ -240,6 +241,11 @@ class LegPlanner(TrackingPlanner):
             self.tau_prev = benign[0].copy()
             return benign[0].copy()
         return super().fallback()
+
+    @property
+    def path_s_m(self) -> float:
+        """Arc length of the vessel's last projection on the reference path."""
+        return self._s_prev
 
     def remaining_m(self) -> float:
         """Path length left from the last projection."""
@@ -362,7 +368,7 @@ class FleetLegFollower(FleetController):
         return problem_from_scenario(_with_stub_tasks(scenario), self.variant)
 
     def reset(self, scenario, vessel_ids: list[str]) -> None:
-        self._setup(self._problem(scenario))
+        self.setup(self._problem(scenario))
         if self._weights is not None:
             self.problem = replace(self.problem, weights=self._weights)
         vt = scenario.vessel_type
@@ -429,8 +435,8 @@ class FleetLegFollower(FleetController):
             if vid not in self.held and isinstance(pl, LegPlanner):
                 row = out.log.setdefault(vid, {})
                 row["cruise_ref_mps"] = float(pl.last_cruise_mps)
-                row["u_ref_mpc_mps"] = float(getattr(pl, "last_u_ref", math.nan))
-                row["path_s_m"] = float(pl._s_prev)
+                row["u_ref_mpc_mps"] = float(pl.last_u_ref)
+                row["path_s_m"] = float(pl.path_s_m)
         return out
 
 

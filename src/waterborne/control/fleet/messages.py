@@ -26,6 +26,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+# the ADMM settings are a scenario table ([controller.admm] and friends), read by the loader
+from waterborne.scenario.settings import ADMMSettings
+
+__all__ = [
+    "ADMMSettings", "ADMMTrace", "CoordinatorBroadcast", "EdgeLinearization", "LocalQP", "LocalUpdate", "SeedMessage",
+]  # fmt: skip
+
 
 @dataclass
 class LocalQP:
@@ -79,67 +86,6 @@ class LocalQP:
             Pf = (Pu + sp.triu(Pu, k=1, format="csr").T).tocsr()
             self.__dict__["_P_full"] = Pf
         return 0.5 * float(z @ (Pf @ z)) + float(self.q @ z) + self.const
-
-
-@dataclass(frozen=True)
-class ADMMSettings:
-    """Iteration parameters of ch. 5.3.3 (defaults: the values of ch. 5.5, made full scale).
-
-    ``eps_abs_m`` is ε_abs of (5.15)–(5.16) in full-scale metres: the thesis's 1e-2 m at
-    model scale is 0.7 m at 1:70. ``rho0`` is the initial augmented-Lagrangian parameter in
-    the units of the local cost per square metre; (5.17) adapts it when ``adaptive_rho``.
-    """
-
-    j_max: int = 1000
-    eps_abs_m: float = 0.7
-    eps_rel: float = 5e-4
-    rho0: float = 0.1
-    adaptive_rho: bool = True
-    rho_factor: float = 2.0
-    rho_balance: float = 10.0
-    #: bounds of the adaptive ρ (5.17). When the local plans cannot meet the coupling (the
-    #: subgraph's problem is infeasible, e.g. a hull pushed off its plan by a disturbance)
-    #: r_pri never falls and (5.17) doubles ρ every iteration: unbounded, ρ and λ overflow
-    #: within 1000 iterations (measured on the disturbed ch. 7 open loop)
-    rho_min: float = 1e-6
-    rho_max: float = 1e4
-    parallel: bool = True
-    #: recovery when j_max is reached without consensus: "central" or "projected"
-    recovery: str = "central"
-    #: fast ADMM: the local copies (5.18) of the coupling constraint use D_s − β (metres),
-    #: so that they are slack at consensus and the fixed point is the centralized optimum
-    fast_relax_m: float = 10.0
-    #: fast ADMM: weight (local cost per metre) of one slack σ ≥ 0 per vessel that softens
-    #: its copies (5.18), C·(r_p − r̂_q) + σ ≥ D_s − β. Copies that the vessel cannot meet
-    #: (a neighbour's copy pushed within reach at the first prediction steps) otherwise
-    #: make the local QP infeasible; OSQP then spends up to max_iter proving it. The weight
-    #: is far above the constraints' multipliers, so σ = 0 whenever (5.18) can be met (an
-    #: exact penalty). 0: hard (5.18) as printed.
-    fast_slack_weight: float = 30.0
-    #: counter-clockwise turn of the linearisation direction of approaching pairs (radians),
-    #: see :func:`waterborne.control.fleet.warm_qp.edge_directions`; 0 gives plain (3.19)
-    pass_bias_rad: float = 0.7
-    #: dual residual (5.14): "thesis" Σ‖Δr̂^{j+1} − Δr̂^j‖ as printed, or "scaled" ρ·Σ‖…‖ as in [12]
-    dual_residual: str = "thesis"
-    #: λ⁰ from the previous step's final λ, shifted (see :mod:`waterborne.control.fleet.admm`)
-    warm_start_dual: bool = True
-    #: the coordinator's projection (5.11): "exact" (least-distance active set per prediction
-    #: step) or "osqp" (one QP over the horizon at 1e-7)
-    projection: str = "exact"
-
-    def __post_init__(self) -> None:
-        if self.j_max < 1:
-            raise ValueError(f"ADMMSettings.j_max must be >= 1, got {self.j_max}")
-        if not (self.eps_abs_m > 0 and self.eps_rel >= 0 and self.rho0 > 0):
-            raise ValueError("ADMMSettings: eps_abs_m and rho0 must be positive, eps_rel non-negative")
-        if not (0 < self.rho_min <= self.rho0 <= self.rho_max):
-            raise ValueError(f"ADMMSettings: expected 0 < rho_min <= rho0 <= rho_max, got {self.rho_min}, {self.rho0}, {self.rho_max}")
-        if self.dual_residual not in ("thesis", "scaled"):
-            raise ValueError(f"ADMMSettings.dual_residual must be 'thesis' or 'scaled', got {self.dual_residual!r}")
-        if self.projection not in ("exact", "osqp"):
-            raise ValueError(f"ADMMSettings.projection must be 'exact' or 'osqp', got {self.projection!r}")
-        if self.recovery not in ("central", "projected"):
-            raise ValueError(f"ADMMSettings.recovery must be 'central' or 'projected', got {self.recovery!r}")
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from waterborne.control.fleet.messages import LocalQP
-from waterborne.control.vessel.ppf_ata import PPFATASettings, PPFATAVessel, _Plan
+from waterborne.control.vessel.ppf_ata import PPFATASettings, PPFATAVessel, Plan
 from waterborne.control.vessel.ppf_ata_qp import build_local_qp
 from waterborne.vessel import NU, PSI
 from waterborne.vessel.linearize import shift_inputs
@@ -34,8 +34,7 @@ class PPFATAPlanner:
     """One vessel's PPF-ATA problem behind the fleet's prepare/commit protocol."""
 
     def __init__(self, scenario, vessel_id: str, settings: PPFATASettings | None = None) -> None:
-        where = str(getattr(scenario, "source", None) or scenario.name)
-        st = settings or PPFATASettings.from_dict(scenario.controller.get("ppf_ata"), where)
+        st = settings or scenario.controller.ppf_ata
         self.vessel_id = vessel_id
         self.v = PPFATAVessel(scenario, vessel_id, st)
         self.u_plan = np.zeros((self.v.Np, NU))
@@ -75,7 +74,7 @@ class PPFATAPlanner:
         self._ctx = (k, prob, qp, x)
         return LocalQP(P=qp.P, q=qp.q, A=qp.A, l=qp.l, u=qp.u, pos_sel=qp.pos_sel, pos_off=qp.pos_off, const=qp.constant)
 
-    def _apply(self, plan: _Plan) -> np.ndarray:
+    def _apply(self, plan: Plan) -> np.ndarray:
         v = self.v
         k, _, _, x = self._ctx
         v.plan = plan
@@ -90,17 +89,17 @@ class PPFATAPlanner:
         lay = qp.layout
         u = np.clip(lay.inputs(z, prob.seed_u), self.v.limits.tau_min, self.v.limits.tau_max)
         s_pl, v_pl = lay.lower_level(z)
-        return self._apply(_Plan(u, lay.states(z, prob.seed_x), s_pl, v_pl, dict(qp.faces)))
+        return self._apply(Plan(u, lay.states(z, prob.seed_x), s_pl, v_pl, dict(qp.faces)))
 
     def fallback(self) -> np.ndarray:
         """Recovery of ch. 4: the shifted tail of the last plan (or the seed)."""
         v = self.v
         _, prob, _, _ = self._ctx
         if v.plan is None:
-            plan = _Plan(prob.seed_u.copy(), prob.seed_x[1:], np.full(v.Np, v.s_l), np.zeros(v.Np))
+            plan = Plan(prob.seed_u.copy(), prob.seed_x[1:], np.full(v.Np, v.s_l), np.zeros(v.Np))
         else:
             p = v.plan
-            plan = _Plan(shift_inputs(p.u), np.vstack([p.x[1:], p.x[-1:]]), np.append(p.s_l[1:], p.s_l[-1]),
+            plan = Plan(shift_inputs(p.u), np.vstack([p.x[1:], p.x[-1:]]), np.append(p.s_l[1:], p.s_l[-1]),
                          np.append(p.v_l[1:], p.v_l[-1]), {})  # fmt: skip
         return self._apply(plan)
 

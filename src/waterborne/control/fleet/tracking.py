@@ -27,7 +27,6 @@ speed v_ref of :meth:`TrackingPlanner.reference`, capped at ``speed_cap`` and br
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -36,6 +35,8 @@ import scipy.sparse as sp
 from waterborne.vessel import NU, NX, PSI, U, V, R, X, Y, Environment, Limits, Linearizer, VesselParams, shift_inputs
 
 from waterborne.control.fleet.messages import LocalQP
+# the local cost weights are the scenario table [controller.fleet_local], read by the loader
+from waterborne.scenario.settings import TrackingWeights  # noqa: F401  (re-exported)
 
 
 @runtime_checkable
@@ -73,21 +74,6 @@ def first_step_speed_rows(lo: np.ndarray, hi: np.ndarray, B_nu: np.ndarray, w_lo
     reach_hi = np.maximum(a, b).sum(axis=1)
     slack = 1e-6 * (1.0 + reach_hi - reach_lo)
     return np.minimum(lo, reach_hi - slack), np.maximum(hi, reach_lo + slack)
-
-
-@dataclass(frozen=True)
-class TrackingWeights:
-    """Weights of the local cost (module docstring); all terms are dimensionless."""
-
-    along: float = 1.0
-    cross: float = 1.0
-    heading: float = 0.5
-    surge: float = 20.0
-    energy: float = 1.0
-    input_rate: float = 20.0
-    input: float = 0.1
-    length_scale_m: float = 10.0
-    heading_scale_rad: float = 0.1
 
 
 #: Scale of each state perturbation in the decision vector (x, y, ψ, u, v, r), full scale SI:
@@ -169,7 +155,8 @@ class TrackingPlanner:
         self.lin = Linearizer(params, env, self.Ts, self.Np)
         self.u_plan = np.zeros((self.Np, NU))
         self.tau_prev = np.zeros(NU)
-        self._u_seed = self.u_plan
+        #: the seed inputs u⁰(i|k) of the last :meth:`prepare`, shifted from the previous plan (3.11)
+        self.u_seed = self.u_plan
         self._s_prev = 0.0
         self._build_patterns()
         self.last_reference: np.ndarray | None = None
@@ -302,7 +289,7 @@ class TrackingPlanner:
         if not hasattr(self, "_A0"):
             self._build_index()
         u_seed = shift_inputs(self.u_plan)
-        self._u_seed = u_seed
+        self.u_seed = u_seed
         seed = self.lin.seed(x, u_seed)
         r_ref, psi_ref, u_ref = self.reference(t_s, x)
         self.last_reference = r_ref
@@ -389,7 +376,7 @@ class TrackingPlanner:
     def inputs(self, z: np.ndarray) -> np.ndarray:
         """The input sequence u⁰ + diag(τ_max) Δw of a solution, clipped to (3.3), (Np, 3)."""
         dw = np.asarray(z, float)[self.nxv :].reshape(self.Np, NU)  # inputs are not rescaled
-        return np.clip(self._u_seed + dw * self.tau_scale, self.limits.tau_min, self.limits.tau_max)
+        return np.clip(self.u_seed + dw * self.tau_scale, self.limits.tau_min, self.limits.tau_max)
 
     def commit(self, z: np.ndarray) -> np.ndarray:
         """Store the optimal sequence as the next seed and return its first element."""
@@ -399,7 +386,7 @@ class TrackingPlanner:
 
     def fallback(self) -> np.ndarray:
         """Keep the shifted previous plan (the seed) and apply its first element."""
-        self.u_plan = self._u_seed.copy()
+        self.u_plan = self.u_seed.copy()
         self.tau_prev = self.u_plan[0].copy()
         return self.tau_prev.copy()
 

@@ -135,7 +135,7 @@ class WarmQP:
 _SEL_CACHE: dict[int, tuple] = {}
 
 
-def _selection_layout(sel: sp.spmatrix) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def selection_layout(sel: sp.spmatrix) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Pattern (indptr, cols) of the union of the x and y rows of a position map, and the
     x / y coefficients on it; cached per map object (the maps are fixed per vessel)."""
     key = id(sel)
@@ -167,7 +167,7 @@ def coupling_rows(
     for sel, sign in ((sel_p, 1.0), (sel_q, -1.0)):
         if sel is None:
             continue
-        indptr, cols, rows, cx, cy = _selection_layout(sel)
+        indptr, cols, rows, cx, cy = selection_layout(sel)
         vals = sign * (C[rows, 0] * cx + C[rows, 1] * cy)
         blocks.append((vals, cols, indptr, sel.shape[1]))
     if len(blocks) == 1:

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from waterborne.errors import WaterborneError
+from waterborne.scenario.settings import RobustSettings  # [controller.rdmpc], read by the loader
 from waterborne.vessel import NU, NX
 
 from waterborne.control.base import ControlOutput
@@ -46,89 +47,6 @@ from waterborne.control.fleet.controller import FleetController, FleetProblem, p
 from waterborne.control.fleet.tracking import STATE_SCALE, TrackingPlanner
 from waterborne.control.robust.group import GroupProblem, RobustLocalQP, build_group_problem, tighten
 from waterborne.control.robust.tube import BoundGrid, bound_grid, lqr_gains, tube_widths
-
-
-@dataclass(frozen=True)
-class RobustSettings:
-    """``[controller.rdmpc]`` of a scenario (ch. 6.5 values as defaults).
-
-    ``Q_p`` weighs 1 − p in the cost units of the local tracking cost. ``feedback``: "tv"
-    (the thesis's time-varying LQR) or "dare" (one stationary gain). ``solver``: "admm"
-    (distributed node relaxations) or "central". ``j_frac`` is j'_max of ch. 6.4.2,
-    ``j_max`` the ADMM iteration limit per node, ``eps_abs`` in model-scale metres (as the
-    thesis prints it; converted with the scenario's Froude scale), ``order`` the B&B child
-    explored first. ``w1``, ``w2``, ``w3`` (the thesis's PPF-ATA path-frame weights) are
-    read for completeness; the local cost is the fleet tracking cost of ch. 5
-    (``[controller.fleet_local]``), see docs/robust_mpc.md.
-    """
-
-    horizon: int = 7
-    Q_p: float = 1e7
-    lqr_Q: tuple = (100.0, 20.0, 20.0, 0.0, 0.0, 0.0)
-    lqr_Qf: tuple = (1e4, 1e4, 1e4, 0.0, 0.0, 0.0)
-    lqr_R: tuple = (1.0, 1.0, 1.0)
-    z_step: float = 0.2
-    z_max: float = 3.9
-    big_m: float = 1e4
-    eps_abs: float = 2e-3
-    eps_rel: float = 1e-4
-    feedback: str = "tv"
-    solver: str = "admm"
-    j_frac: int = 20
-    j_max: int = 400
-    rho0: float = 0.1
-    order: str = "left"
-    branch_on: str = "coordinator"
-    w1: tuple = (100.0, 50.0, 10.0)
-    w2: tuple = (1.0, 1.0, 1.0)
-    w3: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.horizon < 2:
-            raise ValueError(f"horizon must be >= 2, got {self.horizon}")
-        if not self.Q_p >= 0:
-            raise ValueError(f"Q_p must be non-negative, got {self.Q_p}")
-        if self.feedback not in ("tv", "dare"):
-            raise ValueError(f"feedback must be 'tv' or 'dare', got {self.feedback!r}")
-        if self.solver not in ("admm", "central"):
-            raise ValueError(f"solver must be 'admm' or 'central', got {self.solver!r}")
-        if self.branch_on not in ("coordinator", "average"):
-            raise ValueError(f"branch_on must be 'coordinator' or 'average', got {self.branch_on!r}")
-        if self.order not in ("left", "right"):
-            raise ValueError(f"order must be 'left' or 'right', got {self.order!r}")
-        for name, n in (("lqr_Q", NX), ("lqr_Qf", NX), ("lqr_R", NU)):
-            v = np.asarray(getattr(self, name), float)
-            if v.shape != (n,) or np.any(v < 0):
-                raise ValueError(f"{name} must be {n} non-negative diagonal entries, got {getattr(self, name)!r}")
-        if np.any(np.asarray(self.lqr_R, float) <= 0):
-            raise ValueError("lqr_R must be positive")
-        if self.j_frac < 1 or self.j_max < self.j_frac:
-            raise ValueError(f"need 1 <= j_frac <= j_max, got {self.j_frac}, {self.j_max}")
-
-
-_TUPLE_KEYS = {"lqr_Q", "lqr_Qf", "lqr_R", "w1", "w2"}
-
-
-def settings_from_scenario(scn) -> RobustSettings:
-    """Read and check ``[controller.rdmpc]``; unknown keys and bad values name the file and key."""
-    src = getattr(scn, "source", None) or scn.name
-    cfg = dict(scn.controller.get("rdmpc", {}) or {})
-    known = {f for f in RobustSettings.__dataclass_fields__}
-    bad = sorted(set(cfg) - known)
-    if bad:
-        raise WaterborneError(f"{src}: [controller.rdmpc] unknown key(s) {', '.join(bad)}; expected some of {', '.join(sorted(known))}")
-    kw = {}
-    for k, v in cfg.items():
-        if k in _TUPLE_KEYS:
-            try:
-                v = tuple(float(x) for x in v)
-            except (TypeError, ValueError):
-                raise WaterborneError(f"{src}: [controller.rdmpc] {k}: expected a list of numbers, got {v!r}") from None
-        kw[k] = v
-    try:
-        return RobustSettings(**kw)
-    except (TypeError, ValueError) as exc:
-        raise WaterborneError(f"{src}: [controller.rdmpc]: {exc}") from None
 
 
 class _RecordingLinearizer:
@@ -219,6 +137,7 @@ class RobustFleetController(FleetController):
         self.scale = scale
         self.grid = bound_grid(settings.z_step, settings.z_max, settings.big_m)
         self.robust_records: list[StepRecord] = []
+        self._t = math.nan  # time of the step being solved (for the records of singleton subgraphs)
         super().__init__(problem, "admm")
         self.name = "rdmpc"
 
@@ -286,7 +205,7 @@ class RobustFleetController(FleetController):
                 dx = zv[: NX * Np].reshape(Np, NX) * STATE_SCALE[None, :]
                 xs = Q.nominal.copy()
                 xs[1:] += dx
-                us = self.planners[vid].base._u_seed + zv[NX * Np : Q.n_z].reshape(Np, NU) * self.planners[vid].base.tau_scale
+                us = self.planners[vid].base.u_seed + zv[NX * Np : Q.n_z].reshape(Np, NU) * self.planners[vid].base.tau_scale
                 rec.plans[vid] = dict(x=xs, u=us, x_width=Q.tube.state * zz, u_width=Q.tube.input * zz)
         for vid in gp.members:
             Q = qps[vid]
@@ -346,7 +265,7 @@ class _SingletonSolver:
         t0 = time.perf_counter()
         gp, res, _ = self.ctrl._solve_group(0.0, {self.vid: qp}, [])
         dt = time.perf_counter() - t0
-        self.ctrl._record(getattr(self.ctrl, "_t", math.nan), gp, res, {self.vid: qp}, dt, 0)
+        self.ctrl._record(self.ctrl._t, gp, res, {self.vid: qp}, dt, 0)
         status = type("S", (), {"status": res.status})()
         if res.x is None:
             return None, status
@@ -362,14 +281,13 @@ def robust_problem(scn, settings: RobustSettings) -> FleetProblem:
 
 
 def make_controller(scenario) -> RobustFleetController:
-    """Factory for ``waterborne simulate SCENARIO --controller rdmpc``."""
-    settings = settings_from_scenario(scenario)
+    """Factory for ``waterborne simulate SCENARIO --controller rdmpc``; settings from ``[controller.rdmpc]``."""
+    settings = scenario.controller.rdmpc
     env = scenario.environment
     if env.force_std_N <= 0:
-        src = getattr(scenario, "source", None) or scenario.name
-        raise WaterborneError(f"{src}: [environment] force_std_N: rdmpc needs a stochastic force (expected > 0)")
+        raise WaterborneError(f"{scenario.source or scenario.name}: [environment] force_std_N: rdmpc needs a stochastic force (expected > 0)")
     ctrl = RobustFleetController(None, settings, env.force_std_N, scenario.scale)
-    ctrl._setup(robust_problem(scenario, settings))
+    ctrl.setup(robust_problem(scenario, settings))
     return ctrl
 
 

@@ -41,10 +41,11 @@ import osqp
 
 from waterborne.control.base import ControlOutput
 from waterborne.control.vessel.ppf_ata_active_set import FAILED, OPTIMAL, CondensedStep, WarmStart, shift_active, single_threaded_blas
-from waterborne.control.vessel.ppf_ata_qp import MPCWeights, QPLayout, StepProblem
+from waterborne.control.vessel.ppf_ata_qp import QPLayout, StepProblem
 from waterborne.errors import WaterborneError
-from waterborne.guidance.arrival import ArrivalPlanner, UpperLevelWeights
-from waterborne.guidance.path import OVERSHOOT_WINDOW_M, PathFrames, wrap_angle
+from waterborne.guidance.arrival import ArrivalPlanner
+from waterborne.guidance.path import PathFrames, wrap_angle
+from waterborne.scenario.settings import PPFATASettings  # [controller.ppf_ata], read by the loader
 from waterborne.vessel.linearize import Linearizer, shift_inputs
 from waterborne.vessel.model import NU, PSI, U, V, X, Y
 
@@ -54,91 +55,6 @@ _REL_TOL = 1e-7
 _HEURISTIC_CAP_FACTOR = 50.0
 _HEURISTIC_CAP_OFFSET = 10000.0
 _BRANCH = "deepest"
-
-
-@dataclass(frozen=True)
-class PPFATASettings:
-    """Controller settings (``[controller.ppf_ata]`` of a scenario); defaults of ch. 4.6.
-
-    ``corner_margin`` applies d_s = u_max T_s / (2√2) around every obstacle (4.29g–j);
-    ``arrival_tolerance_m`` (None: the scenario's ``fleet.arrival_tolerance_m``) and
-    ``arrival_speed_mps`` define arrival: x(k) ≈ x(t_f) of (4.30), within the distance of
-    the final waypoint and slower than the speed.
-    """
-
-    horizon: int = 20
-    upper: UpperLevelWeights = UpperLevelWeights()
-    mpc: MPCWeights = MPCWeights()
-    corner_margin: bool = True
-    arrival_tolerance_m: float | None = None
-    arrival_speed_mps: float = 0.2
-    osqp_eps: float = 1e-5
-    osqp_max_iter: int = 4000
-    polish: bool = False
-    max_nodes: int = 400
-    max_obstacle_slots: int = 4
-    trust_radius_m: float | None = None
-    #: Linearisation margins: the plant (nonlinear) deviates from the linear prediction by
-    #: millimetres to centimetres per step, so the QP keeps ν this fraction of each box's
-    #: width inside its limits and obstacles this far beyond their d_s-enlarged outline.
-    nu_margin_frac: float = 0.005
-    obstacle_buffer_m: float = 0.25
-    #: Along-track window after each intermediate waypoint in which the planned excursion
-    #: to the outside of the turn is bounded by the slack σ (weight ``mpc.w_overshoot``);
-    #: 0 switches the rows off (the thesis's (4.27)–(4.29) as printed).
-    overshoot_window_m: float = OVERSHOOT_WINDOW_M
-
-    @classmethod
-    def from_dict(cls, raw: dict[str, Any] | None, source: str = "scenario") -> "PPFATASettings":
-        """Read ``[controller.ppf_ata]``; unknown keys or bad values raise WaterborneError."""
-        raw = dict(raw or {})
-        where = f"{source}: [controller.ppf_ata]"
-        known = {"horizon", "w1", "w2", "w3", "w4", "w5", "w6", "w7", "w_overshoot", "corner_margin",
-                 "arrival_tolerance_m", "arrival_speed_mps", "osqp_eps", "max_nodes", "trust_radius_m",
-                 "overshoot_window_m"}
-        bad = sorted(set(raw) - known)
-        if bad:
-            raise WaterborneError(f"{where}: unknown key(s) {bad}; expected some of {sorted(known)}")
-
-        def num(key: str, default: float, positive: bool = False) -> float:
-            v = raw.get(key, default)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (positive and v == 0):
-                raise WaterborneError(f"{where}.{key}: expected a {'positive' if positive else 'non-negative'} number, got {v!r}")
-            return float(v)
-
-        def vec(key: str, default: tuple, n: int) -> tuple:
-            v = raw.get(key, default)
-            if isinstance(v, (int, float)) and not isinstance(v, bool):
-                v = [v] * n
-            if not isinstance(v, (list, tuple)) or len(v) != n or not all(
-                isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a) and a >= 0 for a in v
-            ):
-                raise WaterborneError(f"{where}.{key}: expected {n} non-negative numbers (a diagonal), got {v!r}")
-            return tuple(float(a) for a in v)
-
-        horizon = raw.get("horizon", 20)
-        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 2:
-            raise WaterborneError(f"{where}.horizon: expected an integer >= 2, got {horizon!r}")
-        w2 = vec("w2", (0.0, 1.0), 2)
-        if w2[0] != 0.0:
-            raise WaterborneError(f"{where}.w2: the position weight (first entry) must be 0 as in (4.31); got {w2[0]}")
-        upper = UpperLevelWeights(w1=num("w1", 1.0), w2_v=w2[1], w3=num("w3", 1000.0))
-        mpc = MPCWeights(w4=vec("w4", (1000.0, 1000.0, 100.0), 3), w5=vec("w5", (1.0, 1.0, 1.0), 3),
-                         w6=vec("w6", (1.0, 1.0, 1.0), 3), w7=num("w7", 100.0),
-                         w_overshoot=num("w_overshoot", 1.0e6, positive=True))
-        cm = raw.get("corner_margin", True)
-        if not isinstance(cm, bool):
-            raise WaterborneError(f"{where}.corner_margin: expected true or false, got {cm!r}")
-        tol = raw.get("arrival_tolerance_m")
-        tol = None if tol is None else num("arrival_tolerance_m", 0.0, positive=True)
-        max_nodes = raw.get("max_nodes", 400)
-        if isinstance(max_nodes, bool) or not isinstance(max_nodes, int) or max_nodes < 1:
-            raise WaterborneError(f"{where}.max_nodes: expected a positive integer, got {max_nodes!r}")
-        return cls(horizon=horizon, upper=upper, mpc=mpc, corner_margin=cm, arrival_tolerance_m=tol,
-                   arrival_speed_mps=num("arrival_speed_mps", 0.2, positive=True),
-                   osqp_eps=num("osqp_eps", 1e-5, positive=True), max_nodes=max_nodes,
-                   trust_radius_m=None if raw.get("trust_radius_m") is None else num("trust_radius_m", 1.0, positive=True),
-                   overshoot_window_m=num("overshoot_window_m", OVERSHOOT_WINDOW_M))
 
 
 def corner_margin(u_max: float, ts: float) -> float:
@@ -160,7 +76,9 @@ class StepSolution:
 
 
 @dataclass
-class _Plan:
+class Plan:
+    """One step's plan of a vessel: inputs, states and the lower level (the next step's seed)."""
+
     u: np.ndarray  # (Np, 3) τ(i|k)
     x: np.ndarray  # (Np, 6) x(i|k), i = 1..Np
     s_l: np.ndarray  # (Np,)
@@ -279,7 +197,7 @@ class PPFATAVessel:
     def reset_state(self) -> None:
         self.j = 0
         self.psi_ref: float | None = None
-        self.plan: _Plan | None = None
+        self.plan: Plan | None = None
         self.s_l: float | None = None
         self.v_l = 0.0
         self.k = 0
@@ -290,6 +208,7 @@ class PPFATAVessel:
         self.last_iters = 0
         self.last_fallbacks = 0
         self._prev_faces: dict = {}
+        self._slots: list[int] = []
 
     # ------------------------------------------------------------------ problem data
     def _obstacle_slots(self, x: np.ndarray) -> list[int]:
@@ -411,10 +330,10 @@ class PPFATAVessel:
 
     def _shifted_faces(self) -> dict:
         """The previous step's obstacle faces one stage earlier, in this step's slots."""
-        prev = getattr(self, "_prev_faces", None)
+        prev = self._prev_faces
         if not prev:
             return {}
-        slot_of = {ob: s for s, ob in enumerate(getattr(self, "_slots", []))}
+        slot_of = {ob: s for s, ob in enumerate(self._slots)}
         return {(slot_of[ob], i - 1): f for (ob, i), f in prev.items() if i >= 1 and ob in slot_of}
 
     def _first_violation(self, prob: StepProblem, z: np.ndarray, faces: dict) -> tuple[int, int] | None:
@@ -626,7 +545,7 @@ class PPFATAVessel:
             u_plan = lay.inputs(sol.z, prob.seed_u)
             x_plan = lay.states(sol.z, prob.seed_x)
             s_pl, v_pl = lay.lower_level(sol.z)
-            self.plan = _Plan(np.clip(u_plan, self.limits.tau_min, self.limits.tau_max), x_plan, s_pl, v_pl, sol.faces)
+            self.plan = Plan(np.clip(u_plan, self.limits.tau_min, self.limits.tau_max), x_plan, s_pl, v_pl, sol.faces)
             self.last = sol
             self._prev_faces = {(self._slots[sl], i): f for (sl, i), f in sol.faces.items()}
             if sol.node_limit_hit:
@@ -634,10 +553,10 @@ class PPFATAVessel:
         else:
             recovery = 1.0
             if self.plan is None:
-                self.plan = _Plan(u_seed, prob.seed_x[1:], np.full(self.Np, self.s_l), np.zeros(self.Np))
+                self.plan = Plan(u_seed, prob.seed_x[1:], np.full(self.Np, self.s_l), np.zeros(self.Np))
             else:
                 p = self.plan
-                self.plan = _Plan(shift_inputs(p.u), np.vstack([p.x[1:], p.x[-1:]]), np.append(p.s_l[1:], p.s_l[-1]),
+                self.plan = Plan(shift_inputs(p.u), np.vstack([p.x[1:], p.x[-1:]]), np.append(p.s_l[1:], p.s_l[-1]),
                                   np.append(p.v_l[1:], p.v_l[-1]), {})
             events.append(f"recovery: vessel {self.id} step {k} infeasible, shifted tail applied")
         tau = self.plan.u[0].copy()
@@ -686,8 +605,7 @@ class PPFATAController:
         self.ts = 1.0
 
     def reset(self, scenario, vessel_ids: list[str]) -> None:
-        where = str(scenario.source or scenario.name)
-        st = self._settings or PPFATASettings.from_dict(scenario.controller.get("ppf_ata"), where)
+        st = self._settings or scenario.controller.ppf_ata
         self.ts = float(scenario.sampling_time_s)
         self.vessels = {vid: PPFATAVessel(scenario, vid, st) for vid in vessel_ids}
 
@@ -709,5 +627,4 @@ class PPFATAController:
 
 def make_controller(scenario) -> PPFATAController:
     """Factory used by ``waterborne simulate --controller ppf-ata``; settings from ``[controller.ppf_ata]``."""
-    where = str(scenario.source or scenario.name)
-    return PPFATAController(PPFATASettings.from_dict(scenario.controller.get("ppf_ata"), where))
+    return PPFATAController(scenario.controller.ppf_ata)

@@ -109,11 +109,11 @@ class ReplayController:
         self.scale = scale  # "full" | "model"; None: the scenario's [replay] scale
 
     def reset(self, scenario, vessel_ids: list[str]) -> None:
-        path = self.table_path or getattr(scenario, "replay_csv", None)
-        where = getattr(scenario, "source", None) or scenario.name
+        path = self.table_path or scenario.replay_csv
+        where = scenario.source or scenario.name
         if path is None:
             raise WaterborneError(f"{where}: replay.csv: the replay controller needs a force table; expected [replay] csv = FILE")
-        scale = self.scale or getattr(scenario, "replay_scale", "full")
+        scale = self.scale or scenario.replay_scale
         table = read_force_table(path)
         if scale == "model":
             table = force_table_to_full(table, scenario.scale)
