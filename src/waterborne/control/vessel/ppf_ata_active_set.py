@@ -81,13 +81,13 @@ def dual_active_set(
     With Ñ = L⁻¹N for the active normals N and ñ = L⁻¹n_p for the constraint p being added,
     the primal step is z = L⁻ᵀ(I − Ñ(ÑᵀÑ)⁻¹Ñᵀ)ñ and the multipliers move by
     r = (ÑᵀÑ)⁻¹Ñᵀñ (Goldfarb & Idnani 1983, with J₁R = Ñ); ÑᵀÑ is kept as a Cholesky factor,
-    extended by one row when a constraint is added and refactorised when one is dropped.
+    extended by one row when a constraint is added (:func:`_das_add`) and refactorised when
+    one is dropped (:func:`_das_drop`). Each outer iteration adds the most violated
+    constraint (:func:`_das_most_violated`); the start is :func:`_das_start`.
 
-    ``warm``: ids to start from; the equality-constrained minimiser on them is computed and
-    ids with negative multipliers dropped until the start is dual feasible (an S-pair of
-    Goldfarb–Idnani), so any list is a valid start. ``state``: the ``DASResult.state`` of a
-    problem with the same H and C whose active constraints keep their bounds here (a parent
-    node: a child adds a face row); its S-pair is taken as it is.
+    ``warm``: ids to start from (any list is a valid start); ``state``: the
+    ``DASResult.state`` of a problem with the same H and C whose active constraints keep
+    their bounds here (a parent node: a child adds a face row), taken as it is.
 
     ``cutoff`` (with ``H``): the objective ½(x − x_free)ᵀH(x − x_free) above the
     unconstrained minimum only grows along the iterations (each is the optimum of a
@@ -98,11 +98,79 @@ def dual_active_set(
     n = x_free.shape[0]
     check = H is not None and np.isfinite(cutoff)
     LinvT = Linv.T
+    x, a, Nt, b_act, Mg, Rb, lamb, ids = _das_start(LinvT, x_free, C, CL, lo, hi, warm, state, n)
+    it = 0
+    if check:
+        d = x - x_free
+        fval = 0.5 * float(d @ (H @ d))  # objective above the unconstrained minimum
+        if fval >= cutoff:
+            return _das_result(CUTOFF, x, a, ids, lamb, Rb, Nt, b_act, it)
+    while it < max_iter:
+        got = _das_most_violated(C, CL, x, lo, hi, ids, a, tol)
+        if got is None:
+            return _das_result(OPTIMAL, x, a, ids, lamb, Rb, Nt, b_act, it, True)
+        p, b_p, nt, n_p = got
+        nn = float(nt @ nt)
+        lam_p = 0.0
+        while True:
+            it += 1
+            if it > max_iter:
+                return _das_result(FAILED, x, a, ids, lamb, Rb, Nt, b_act, it)
+            if a:
+                v = Nt[:a] @ nt
+                R = Rb[:a, :a]
+                rho, _ = dtrtrs(R, v, lower=0, trans=1)
+                r, _ = dtrtrs(R, rho, lower=0)
+                zt = nt - r @ Nt[:a]
+                zn = float(zt @ zt)
+            else:
+                zt, zn, v, rho, r = nt, nn, None, None, None
+            # full step t2 (p becomes active), partial step t1 (an active multiplier reaches 0)
+            slack = float(n_p @ x - b_p)
+            t2 = -slack / zn if (zn > 1e-12 * nn and a < n) else np.inf
+            t1, k_drop = np.inf, -1
+            if a:
+                pos = np.flatnonzero(r > 1e-12)
+                if pos.size:
+                    ratios = np.maximum(lamb[pos], 0.0) / r[pos]
+                    j = int(ratios.argmin())
+                    t1, k_drop = float(ratios[j]), int(pos[j])
+            if t1 == np.inf and t2 == np.inf:
+                return _das_result(INFEASIBLE, x, a, ids, lamb, Rb, Nt, b_act, it)
+            if t2 <= t1:
+                x = x + t2 * (LinvT @ zt)
+                a = _das_add(a, t2, r, rho, v, zn, nn, lam_p, nt, b_p, p, Nt, b_act, Mg, Rb, lamb, ids)
+                if check:
+                    # Goldfarb–Idnani: f grows by t zᵀn_p (t/2 + u_p) along a primal step
+                    fval += t2 * zn * (0.5 * t2 + lam_p)
+                    if fval >= cutoff:
+                        return _das_result(CUTOFF, x, a, ids, lamb, Rb, Nt, b_act, it)
+                break
+            if t2 != np.inf:
+                x = x + t1 * (LinvT @ zt)
+                if check:
+                    fval += t1 * zn * (0.5 * t1 + lam_p)
+                    if fval >= cutoff:
+                        return _das_result(CUTOFF, x, a, ids, lamb, Rb, Nt, b_act, it)
+            lamb[:a] -= t1 * r
+            lam_p += t1
+            a, ok = _das_drop(k_drop, a, Nt, b_act, Mg, Rb, lamb, ids)
+            if not ok:
+                return _das_result(FAILED, x, a, ids, lamb, Rb, Nt, b_act, it)
+    return _das_result(FAILED, x, a, ids, lamb, Rb, Nt, b_act, it)
 
-    def sgn_row(cid: int) -> tuple[int, float, float]:
-        k = cid >> 1
-        return (k, 1.0, lo[k]) if cid & 1 == 0 else (k, -1.0, -hi[k])
 
+def _das_start(LinvT, x_free, C, CL, lo, hi, warm, state, n):
+    """The starting S-pair of :func:`dual_active_set` (Goldfarb–Idnani) in fixed-size storage.
+
+    From ``state`` as it is; otherwise the equality-constrained minimiser on the ``warm``
+    ids (those with a finite bound, at most n), dropping every id with a negative
+    multiplier and re-solving until the start is dual feasible (an empty set if the Gram
+    matrix is singular). Returns (x, a, Ñ rows, bounds, ÑᵀÑ, R, λ, ids) with a active: working
+    storage of fixed size (at most n independent active constraints) whose leading rows or
+    a×a blocks hold the rows ñ of the active normals, their bounds, the Gram matrix ÑᵀÑ
+    (= RᵀR) and its upper Cholesky factor R, the multipliers and the ids.
+    """
     Nt = np.zeros((n, n))  # rows: ñ of the active constraints
     b_act = np.zeros(n)
     if state is not None:
@@ -118,7 +186,6 @@ def dual_active_set(
             ids = ids[np.isfinite(bb)][:n]
         act = [int(c) for c in ids]
         x, lam, Rf = x_free.copy(), np.zeros(0), np.zeros((0, 0))
-        # warm start: equality-constrained minimiser on ``act``, drop negative multipliers
         while act:
             ids = np.array(act, dtype=np.int64)
             kk = ids >> 1
@@ -139,121 +206,83 @@ def dual_active_set(
             act = [c for c, lv in zip(act, lam) if lv >= 0.0]  # drop every negative one, re-solve
         if not act:
             x, lam, Rf = x_free.copy(), np.zeros(0), np.zeros((0, 0))
-
-    # working storage of fixed size (at most n independent active constraints)
     a = len(act)
-    Mg = np.zeros((n, n))  # Gram matrix ÑᵀÑ of the active normals (= RᵀR), leading a×a block
+    Mg = np.zeros((n, n))
     Mg[:a, :a] = Nt[:a] @ Nt[:a].T
-    Rb = np.zeros((n, n), order="F")  # its upper Cholesky factor R, leading a×a block
+    Rb = np.zeros((n, n), order="F")
     Rb[:a, :a] = Rf
     lamb = np.zeros(n)
     lamb[:a] = lam
     ids = np.zeros(n, dtype=np.int64)
     ids[:a] = act
-    it = 0
+    return x, a, Nt, b_act, Mg, Rb, lamb, ids
 
-    def result(status: str, with_state: bool = False) -> DASResult:
-        act_l = [int(c) for c in ids[:a]]
-        lam_a = lamb[:a].copy()
-        st = (x, tuple(act_l), lam_a, Rb[:a, :a].copy(order="F"), Nt[:a].copy(), b_act[:a].copy()) if with_state else None
-        return DASResult(status, x if status == OPTIMAL else None, act_l, lam_a, it, st)
 
-    if check:
-        d = x - x_free
-        fval = 0.5 * float(d @ (H @ d))  # objective above the unconstrained minimum
-        if fval >= cutoff:
-            return result(CUTOFF)
-    while it < max_iter:
-        Cx = C @ x
-        s_lo = Cx - lo
-        s_hi = hi - Cx
-        if a:
-            ka = ids[:a] >> 1
-            lo_side = (ids[:a] & 1) == 0
-            s_lo[ka[lo_side]] = np.inf
-            s_hi[ka[~lo_side]] = np.inf
-        j_lo = int(s_lo.argmin())
-        j_hi = int(s_hi.argmin())
-        v_lo, v_hi = s_lo[j_lo], s_hi[j_hi]
-        if not min(v_lo, v_hi) < -tol:
-            return result(OPTIMAL, True)
-        if v_lo <= v_hi:
-            p, kp, b_p = 2 * j_lo, j_lo, lo[j_lo]
-            nt, n_p = CL[kp], C[kp]
-        else:
-            p, kp, b_p = 2 * j_hi + 1, j_hi, -hi[j_hi]
-            nt, n_p = -CL[kp], -C[kp]
-        nn = float(nt @ nt)
-        lam_p = 0.0
-        while True:
-            it += 1
-            if it > max_iter:
-                return result(FAILED)
-            if a:
-                v = Nt[:a] @ nt
-                R = Rb[:a, :a]
-                rho, _ = dtrtrs(R, v, lower=0, trans=1)
-                r, _ = dtrtrs(R, rho, lower=0)
-                zt = nt - r @ Nt[:a]
-                zn = float(zt @ zt)
-            else:
-                zt, zn = nt, nn
-            slack = float(n_p @ x - b_p)
-            t2 = -slack / zn if (zn > 1e-12 * nn and a < n) else np.inf
-            t1, k_drop = np.inf, -1
-            if a:
-                pos = np.flatnonzero(r > 1e-12)
-                if pos.size:
-                    ratios = np.maximum(lamb[pos], 0.0) / r[pos]
-                    j = int(ratios.argmin())
-                    t1, k_drop = float(ratios[j]), int(pos[j])
-            if t1 == np.inf and t2 == np.inf:
-                return result(INFEASIBLE)
-            if t2 <= t1:
-                x = x + t2 * (LinvT @ zt)
-                if a:
-                    lamb[:a] -= t2 * r
-                    # extend the Cholesky factor of ÑᵀÑ by the new row: [[R, ρ], [0, √zn]]
-                    Rb[:a, a] = rho
-                    Mg[:a, a] = v
-                    Mg[a, :a] = v
-                Rb[a, a] = np.sqrt(zn)
-                Rb[a, :a] = 0.0
-                Mg[a, a] = nn
-                lamb[a] = lam_p + t2
-                Nt[a] = nt
-                b_act[a] = b_p
-                ids[a] = p
-                a += 1
-                if check:
-                    # Goldfarb–Idnani: f grows by t zᵀn_p (t/2 + u_p) along a primal step
-                    fval += t2 * zn * (0.5 * t2 + lam_p)
-                    if fval >= cutoff:
-                        return result(CUTOFF)
-                break
-            if t2 != np.inf:
-                x = x + t1 * (LinvT @ zt)
-                if check:
-                    fval += t1 * zn * (0.5 * t1 + lam_p)
-                    if fval >= cutoff:
-                        return result(CUTOFF)
-            lamb[:a] -= t1 * r
-            lam_p += t1
-            # drop constraint k: shift the working storage, refactorise the Gram block
-            k = k_drop
-            lamb[k : a - 1] = lamb[k + 1 : a]
-            ids[k : a - 1] = ids[k + 1 : a]
-            Nt[k : a - 1] = Nt[k + 1 : a]
-            b_act[k : a - 1] = b_act[k + 1 : a]
-            Mg[k : a - 1, :a] = Mg[k + 1 : a, :a]
-            Mg[:a, k : a - 1] = Mg[:a, k + 1 : a]
-            a -= 1
-            if a:
-                Rf, info = dpotrf(Mg[:a, :a], lower=0, clean=1)
-                if info != 0:
-                    return result(FAILED)
-                Rb[:a, :a] = Rf
-    return result(FAILED)
+def _das_result(status, x, a, ids, lamb, Rb, Nt, b_act, it, with_state=False) -> DASResult:
+    """The :class:`DASResult` of the first ``a`` active constraints (with the state to resume from)."""
+    act_l = [int(c) for c in ids[:a]]
+    lam_a = lamb[:a].copy()
+    st = (x, tuple(act_l), lam_a, Rb[:a, :a].copy(order="F"), Nt[:a].copy(), b_act[:a].copy()) if with_state else None
+    return DASResult(status, x if status == OPTIMAL else None, act_l, lam_a, it, st)
+
+
+def _das_most_violated(C, CL, x, lo, hi, ids, a, tol):
+    """The most violated inactive bound at x, lo_k − C_k x or C_k x − hi_k (the lower side on
+    a tie), as (id p, signed bound b_p, ñ_p = ±L⁻¹c_k, n_p = ±c_k); None when every inactive
+    constraint holds to within ``tol`` (x is optimal)."""
+    Cx = C @ x
+    s_lo = Cx - lo
+    s_hi = hi - Cx
+    if a:
+        ka = ids[:a] >> 1
+        lo_side = (ids[:a] & 1) == 0
+        s_lo[ka[lo_side]] = np.inf
+        s_hi[ka[~lo_side]] = np.inf
+    j_lo = int(s_lo.argmin())
+    j_hi = int(s_hi.argmin())
+    v_lo, v_hi = s_lo[j_lo], s_hi[j_hi]
+    if not min(v_lo, v_hi) < -tol:
+        return None
+    if v_lo <= v_hi:
+        return 2 * j_lo, lo[j_lo], CL[j_lo], C[j_lo]
+    return 2 * j_hi + 1, -hi[j_hi], -CL[j_hi], -C[j_hi]
+
+
+def _das_add(a, t, r, rho, v, zn, nn, lam_p, nt, b_p, p, Nt, b_act, Mg, Rb, lamb, ids) -> int:
+    """Full step: constraint p joins the active set. The multipliers move by −t r, p's becomes
+    u_p + t, and the Cholesky factor of ÑᵀÑ grows by the new row, [[R, ρ], [0, √zn]]
+    (ρ = R⁻ᵀÑᵀñ, zn = ‖z̃‖²). Returns the new number of active constraints."""
+    if a:
+        lamb[:a] -= t * r
+        Rb[:a, a] = rho
+        Mg[:a, a] = v
+        Mg[a, :a] = v
+    Rb[a, a] = np.sqrt(zn)
+    Rb[a, :a] = 0.0
+    Mg[a, a] = nn
+    lamb[a] = lam_p + t
+    Nt[a] = nt
+    b_act[a] = b_p
+    ids[a] = p
+    return a + 1
+
+
+def _das_drop(k, a, Nt, b_act, Mg, Rb, lamb, ids) -> tuple[int, bool]:
+    """Partial step: active constraint k (its multiplier reached zero) leaves; the working
+    storage shifts up and the Gram block is refactorised. Returns (new count, factorised)."""
+    lamb[k : a - 1] = lamb[k + 1 : a]
+    ids[k : a - 1] = ids[k + 1 : a]
+    Nt[k : a - 1] = Nt[k + 1 : a]
+    b_act[k : a - 1] = b_act[k + 1 : a]
+    Mg[k : a - 1, :a] = Mg[k + 1 : a, :a]
+    Mg[:a, k : a - 1] = Mg[:a, k + 1 : a]
+    a -= 1
+    if a:
+        Rf, info = dpotrf(Mg[:a, :a], lower=0, clean=1)
+        if info != 0:
+            return a, False
+        Rb[:a, :a] = Rf
+    return a, True
 
 
 @dataclass
