@@ -14,13 +14,8 @@ MAX_LINES = 100
 #: A docstring that keeps a long function whole must say so and give a reason ("kept whole: ...").
 KEPT_WHOLE = re.compile(r"kept whole\W+\w+", re.IGNORECASE)
 
-#: Functions allowed over the limit for now, by "path under src/waterborne::qualified name".
-EXEMPT = {
-    # being split in the typed-settings change
-    "scenario/loader.py::_build",
-    # ppf_ata.py is edited by the typed-settings change too (its settings parser); split it there
-    "control/vessel/ppf_ata.py::PPFATAVessel._solve_step",
-}
+#: Functions allowed over the limit, by "path under src/waterborne::qualified name" (none left).
+EXEMPT: set[str] = set()
 
 
 def long_functions(source: str, limit: int = MAX_LINES) -> list[tuple[str, int, int]]:

@@ -397,6 +397,51 @@ class PPFATAVessel:
             return None
         return sol[0], sol[1], None
 
+    def _incumbent_by_sides(self, prob: StepProblem, m: int, root_cost: float, root_z: np.ndarray, root_act,
+                            best: StepSolution | None) -> StepSolution | None:
+        """Incumbents for the obstacle search of one switching candidate m (a heuristic).
+
+        Seeds: the previous step's faces shifted by one stage (receding horizon), then passing
+        each obstacle on the left / right / stopping in front; the faces of (4.29g)–(4.29k) are
+        refined until no stage is inside. Their QPs are cut off at a generous cap, which only
+        saves time: the branch and bound of :meth:`_solve_step` is what proves optimality.
+        Returns the better of ``best`` and what was found.
+        """
+        hcap = _HEURISTIC_CAP_FACTOR * abs(root_cost) + _HEURISTIC_CAP_OFFSET
+
+        def better(c: float) -> bool:
+            return best is None or c < best.cost * (1 - _REL_TOL) - 1e-12
+
+        def hcut() -> float:
+            return min(np.inf if best is None else best.cost * (1 - _REL_TOL) - 1e-12, hcap)
+
+        seeds: list[tuple[dict, int]] = []
+        shifted = self._shifted_faces()
+        if shifted:
+            sides = [f for f in shifted.values() if f in (2, 3)]
+            seeds.append((shifted, max(set(sides), key=sides.count) if sides else 2))
+        seeds += [({}, 2), ({}, 3), ({}, 1)]
+        for faces, side in seeds:
+            zz, ww = root_z, root_act
+            for _ in range(6):
+                faces = self._side_faces(prob, zz, faces, side, m)
+                sol = self._qp(1, prob, m, faces, ww, hcut())
+                if sol is None:
+                    # infeasible or above the cut: when the side is out of reach for the
+                    # first stages, keep the earliest one in front
+                    first_side = sorted(k for k, f in faces.items() if f == side)
+                    if side == 1 or not first_side or best is not None:
+                        break
+                    faces = dict(faces)
+                    faces[first_side[0]] = 1
+                    continue
+                if self._first_violation(prob, sol[1], faces) is None:
+                    if better(sol[0]):
+                        best = StepSolution(sol[0], sol[1].copy(), m, dict(faces), 0, 0)
+                    break
+                zz, ww = sol[1], sol[2]
+        return best
+
     def _solve_step(self, prob: StepProblem, candidates: list[int] | None, max_nodes: int | None) -> StepSolution | None:
         st = self.settings
         node_cap = st.max_nodes if max_nodes is None else max_nodes
@@ -427,41 +472,7 @@ class PPFATAVessel:
                 best = StepSolution(cost, z.copy(), m, {}, 0, 0)
                 continue
             root_cost, root_z, root_act = cost, z, act
-            # Incumbents (heuristic; their QPs are cut off at a generous cap, which only saves
-            # time: the branch and bound below is what proves optimality): the previous
-            # step's faces shifted by one stage (receding horizon), then passing each
-            # obstacle on the left / right / stopping in front, faces refined until no stage
-            # is inside.
-            hcap = _HEURISTIC_CAP_FACTOR * abs(root_cost) + _HEURISTIC_CAP_OFFSET
-
-            def hcut() -> float:
-                return min(cutoff(), hcap)
-
-            seeds: list[tuple[dict, int]] = []
-            shifted = self._shifted_faces()
-            if shifted:
-                sides = [f for f in shifted.values() if f in (2, 3)]
-                seeds.append((shifted, max(set(sides), key=sides.count) if sides else 2))
-            seeds += [({}, 2), ({}, 3), ({}, 1)]
-            for faces, side in seeds:
-                zz, ww = root_z, root_act
-                for _ in range(6):
-                    faces = self._side_faces(prob, zz, faces, side, m)
-                    sol = self._qp(1, prob, m, faces, ww, hcut())
-                    if sol is None:
-                        # infeasible or above the cut: when the side is out of reach for the
-                        # first stages, keep the earliest one in front
-                        first_side = sorted(k for k, f in faces.items() if f == side)
-                        if side == 1 or not first_side or best is not None:
-                            break
-                        faces = dict(faces)
-                        faces[first_side[0]] = 1
-                        continue
-                    if self._first_violation(prob, sol[1], faces) is None:
-                        if better(sol[0]):
-                            best = StepSolution(sol[0], sol[1].copy(), m, dict(faces), 0, 0)
-                        break
-                    zz, ww = sol[1], sol[2]
+            best = self._incumbent_by_sides(prob, m, root_cost, root_z, root_act, best)
             # exact search: best-first over the faces of violated stages; a node is cut off
             # once its objective reaches the incumbent (a valid bound: it only grows below it)
             heap: list[tuple[float, int, dict, list | None]] = [(root_cost, 0, {}, root_act)]
