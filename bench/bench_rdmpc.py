@@ -8,7 +8,7 @@ Part 2 (Monte Carlo): ``--runs`` seeds of the stochastic force b ~ N(b̄, Σ) (t
 seed + 1000 + i), each controller on the same draws:
 
 * ``rdmpc`` (centralized node relaxations by default, ``--mc-solver``: the same optimum as
-  the distributed B&B, three times faster here — tests/test_rdmpc.py compares the two);
+  the distributed B&B, three times faster here — tests/control/robust/test_rdmpc.py compares the two);
 * ``nominal Np=7``: the same planner and horizon with the grid {0, M} and Q_p = 0 (the B&B
   then selects z = 0: no tightening) — the non-robust fleet MPC of the same problem;
 * ``dppf-ata-admm``: the ch. 5 fleet controller as shipped (N_p = 20).

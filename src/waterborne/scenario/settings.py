@@ -12,7 +12,7 @@
 
 The loader (:mod:`waterborne.scenario.loader`) reads each table into its dataclass; a key
 the file leaves out takes the field's default here, so these fields are the only place a
-default is written (``docs/scenario_format.md`` lists them; ``tests/test_scenario_settings.py``
+default is written (``docs/scenario_format.md`` lists them; ``tests/scenario/test_scenario_settings.py``
 checks that the doc and these dataclasses agree). The controllers import these classes and
 read ``scenario.controller.<table>``; none of them parses a raw table.
 

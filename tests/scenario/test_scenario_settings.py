@@ -25,7 +25,7 @@ from waterborne.scenario.settings import (
     key_default,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "scenario_format.md"
 CH4 = ROOT / "scenarios" / "ch4_route.toml"
 CH7 = ROOT / "scenarios" / "ch7_itt.toml"

@@ -16,7 +16,7 @@ from waterborne.sim.harness import simulate
 from waterborne.sim.metrics import run_metrics
 
 pytestmark = pytest.mark.slow
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 _CACHE: dict = {}
 
 

@@ -15,7 +15,7 @@ from waterborne.schedule.travel_times import itt_instance
 from waterborne.sim.itt import itt_metrics, request_table, run_itt
 from waterborne.vessel import Integrator
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CH7 = ROOT / "scenarios" / "ch7_itt.toml"
 
 

@@ -15,7 +15,7 @@ from waterborne.jobs import schedule_job
 from waterborne.schedule.validator import validate_schedule
 from waterborne.schedule.result import Schedule
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CH7 = ROOT / "scenarios" / "ch7_itt.toml"
 CHECK = Path("/work/shared/acceptance/check_outputs.py")
 

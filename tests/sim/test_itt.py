@@ -13,7 +13,7 @@ from waterborne.schedule import ITTInstance, solve_milp, validate_schedule
 from waterborne.jobs import run_job
 from waterborne.sim.itt import itt_metrics, request_table, run_itt
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CH7 = ROOT / "scenarios" / "ch7_itt.toml"
 CHECK = ROOT.parent / "shared" / "acceptance" / "check_outputs.py"
 

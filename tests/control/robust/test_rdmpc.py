@@ -17,7 +17,7 @@ from waterborne.scenario import load_scenario, scenario_from_dict
 from waterborne.sim.harness import simulate
 from waterborne.vessel import NU, NX, Integrator
 
-SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "ch6_three_vessels.toml"
+SCENARIO = Path(__file__).resolve().parents[3] / "scenarios" / "ch6_three_vessels.toml"
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ from scipy.optimize import brentq
 
 from waterborne.scenario import default_scenario_path, load_scenario, packaged_scenario, packaged_scenarios, validate_file
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "scenarios"
 NAMES = ["ch4_route", "ch4_exp1", "ch4_exp2", "ch5_five_vessels", "ch6_three_vessels", "ch7_itt"]
 

@@ -17,7 +17,7 @@ from waterborne.control.robust import rdmpc
 from waterborne.scenario import load_scenario
 from waterborne.sim.harness import simulate
 
-SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "ch6_three_vessels.toml"
+SCENARIO = Path(__file__).resolve().parents[3] / "scenarios" / "ch6_three_vessels.toml"
 
 pytestmark = pytest.mark.slow
 

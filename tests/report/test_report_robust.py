@@ -11,7 +11,7 @@ from waterborne.report.robust import plot_robust_trajectories
 from waterborne.scenario import load_scenario
 from waterborne.sim.harness import simulate
 
-CH6 = Path(__file__).resolve().parents[1] / "scenarios" / "ch6_three_vessels.toml"
+CH6 = Path(__file__).resolve().parents[2] / "scenarios" / "ch6_three_vessels.toml"
 
 
 def test_conflict_zoom_draws_without_the_fixed_limits_warning(tmp_path, caplog):

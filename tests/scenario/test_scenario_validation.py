@@ -22,7 +22,7 @@ from waterborne.schedule import ITTInstance, milp
 from waterborne.schedule.backends import HighsBackend, MilpModel
 from waterborne.schedule.instance import random_instance
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "scenarios"
 FILES = sorted(SCENARIOS.glob("*.toml"))
 

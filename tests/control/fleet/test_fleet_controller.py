@@ -10,7 +10,7 @@ from waterborne.control.base import Controller
 from waterborne.control.fleet.controller import FleetController, make_controller, problem_from_scenario
 from waterborne.errors import WaterborneError
 
-CH5 = Path(__file__).resolve().parents[1] / "scenarios" / "ch5_five_vessels.toml"
+CH5 = Path(__file__).resolve().parents[3] / "scenarios" / "ch5_five_vessels.toml"
 
 
 def test_fleet_controller_implements_the_protocol():

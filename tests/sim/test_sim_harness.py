@@ -18,7 +18,7 @@ from waterborne.sim.harness import simulate
 from waterborne.sim.metrics import run_metrics
 from waterborne.vessel import Integrator
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CH4 = ROOT / "scenarios" / "ch4_route.toml"
 CHECK = ROOT.parent / "shared" / "acceptance" / "check_outputs.py"
 

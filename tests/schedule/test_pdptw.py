@@ -22,7 +22,7 @@ from waterborne.schedule.pdptw import (
     subinstance,
 )
 
-LC101 = Path(__file__).parent / "data" / "lilim" / "lc101.txt"
+LC101 = Path(__file__).resolve().parents[1] / "data" / "lilim" / "lc101.txt"
 
 
 @pytest.fixture(scope="module")
@@ -299,7 +299,7 @@ def test_solver_names_infeasible_pair(lc101):
 
 def test_shared_published_instances_read(tmp_path):
     """Every Li & Lim file in the shared data set reads without error (no false conflicts)."""
-    folder = Path(__file__).resolve().parents[2] / "shared" / "data" / "lilim" / "instances"
+    folder = Path(__file__).resolve().parents[3] / "shared" / "data" / "lilim" / "instances"
     files = sorted(folder.glob("*.txt")) if folder.is_dir() else [LC101]
     for f in files:
         inst = read_pdptw(f)

@@ -24,7 +24,7 @@ from waterborne.cli import main
 from waterborne.errors import WaterborneError
 from waterborne.jobs.folders import MARKER, OutputFolder
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 ROUTE = REPO / "scenarios" / "ch4_route.toml"
 EXP1 = REPO / "scenarios" / "ch4_exp1.toml"
 FIVE = REPO / "scenarios" / "ch5_five_vessels.toml"
@@ -363,7 +363,7 @@ def test_guard_restores_the_signal_state():
 
 def test_simulate_prints_the_scenarios_warnings_before_computing(tmp_path, capsys):
     """A scenario whose preferred arrival no hull can make (ch4_exp2) is run, but says so first."""
-    scn = Path(__file__).resolve().parents[1] / "scenarios" / "ch4_exp2.toml"
+    scn = Path(__file__).resolve().parents[2] / "scenarios" / "ch4_exp2.toml"
     rc = main(["simulate", str(scn), "--controller", "los", "--duration", "20", "--quiet", "--out", str(tmp_path / "o")])
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("warning: ") and "earlier than the speed limit allows" in out[0]

@@ -13,7 +13,7 @@ from waterborne.errors import WaterborneError
 from waterborne.scenario import load_scenario, scenario_from_dict
 from waterborne.sim.harness import simulate
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture(scope="module")

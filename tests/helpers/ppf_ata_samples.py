@@ -16,7 +16,7 @@ def exact_vessel(scenario_name: str = "ch4_exp1", horizon: int = 10) -> PPFATAVe
     """A PPF-ATA vessel controller with tight OSQP tolerances (for comparisons with SCIP)."""
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     scn = load_scenario(root / "scenarios" / f"{scenario_name}.toml")
     st = replace(scn.controller.ppf_ata, horizon=horizon, osqp_eps=1e-9, polish=True, osqp_max_iter=200000, max_nodes=100000)
     return PPFATAVessel(scn, scn.vessels[0].id, st)

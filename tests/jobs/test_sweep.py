@@ -10,7 +10,7 @@ from waterborne.cli import main
 from waterborne.errors import WaterborneError
 from waterborne.jobs.sweep import Axis, parse_axis, run_sweep, set_key, variants
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ROUTE = ROOT / "scenarios" / "ch4_route.toml"
 
 
