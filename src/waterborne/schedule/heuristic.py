@@ -717,10 +717,10 @@ def _fixed_order_speed_assignment(
             model.col_lo[I] = model.col_hi[I] = 0.0
             fixed += 1
     t0 = time.perf_counter()
-    sol = sa._BACKEND.solve(model, time_limit_s, 1e-6)
+    sol = sa.BACKEND.solve(model, time_limit_s, 1e-6)
     if sol.x is None:
         return None
-    sched = sa._decode(inst, model, sol.x, routes, None)
+    sched = sa.decode_schedule(inst, model, sol.x, routes, None)
     return ScheduleResult(
         status=sol.status,
         schedule=sched,
@@ -762,9 +762,8 @@ def _exact_schedule(
         except Exception as exc2:  # noqa: BLE001 - logged, the search goes on with other routes
             log.error("speed assignment failed on %s: %s", inst.name, exc2)
             return None, f"speed assignment failed: {exc2}"
-    if res is None or not res.ok or res.schedule is None:
-        status = getattr(res, "status", "none")
-        return None, f"speed assignment returned {status}: {getattr(res, 'message', '')}"
+    if not res.ok or res.schedule is None:
+        return None, f"speed assignment returned {res.status}: {res.message}"
     problems = validate_schedule(inst, res.schedule, discrete_speeds=(speeds == "discrete"))
     if problems:
         log.info("speed assignment schedule for %s fails validation: %s", inst.name, problems[:3])

@@ -29,16 +29,14 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from waterborne.errors import WaterborneError
+from waterborne.scenario.model import Scenario
+from waterborne.scenario.settings import THESIS_WEIGHTS
 
-#: Weights of the objective (7.1), ch. 7.5 values.
-DEFAULT_WEIGHTS: dict[str, float] = {
-    "c1": 1e4,  # per vessel deployed
-    "c2": 1e-2,  # per kg*m of (hull + cargo) mass moved
-    "c3": 1e2,  # per (m/s)^2 * m, the speed-energy term (7.21)
-    "c4": 1e3,  # per second of vessel sojourn time
-    "c5": 1e8,  # per second of waiting (7.11)
-    "c6": 1e8,  # per second of delay (7.12)
-}
+#: Weights c1..c6 of the objective (7.1), ch. 7.5 values (stated once, in
+#: :data:`waterborne.scenario.settings.THESIS_WEIGHTS`): c1 per vessel deployed, c2 per kg*m
+#: of (hull + cargo) mass moved, c3 per (m/s)^2 * m (the speed-energy term (7.21)), c4 per
+#: second of vessel sojourn time, c5 per second of waiting (7.11), c6 per second of delay (7.12).
+DEFAULT_WEIGHTS: dict[str, float] = {c: THESIS_WEIGHTS[c] for c in ("c1", "c2", "c3", "c4", "c5", "c6")}
 
 #: Node kinds.
 START, PICKUP, DELIVERY = "start", "pickup", "delivery"
@@ -331,18 +329,18 @@ class ITTInstance:
         )
 
     @classmethod
-    def from_scenario(cls, scn: Any) -> "ITTInstance":
+    def from_scenario(cls, scn: Scenario) -> "ITTInstance":
         """Adapt a :class:`waterborne.scenario.Scenario` with ``requests`` and ``scheduling``.
 
         Berths: every berth named by a request or a vessel's ``start_berth`` (in the
         scenario's berth order); distances from ``scn.distance_matrix(ids)``.
         Empty mass m is the full-scale hull mass of ``scn.vessel_type.params``.
         """
-        where = f"scenario {getattr(scn, 'source', None) or getattr(scn, 'name', '?')}"
-        st = getattr(scn, "scheduling", None)
+        where = f"scenario {scn.source or scn.name}"
+        st = scn.scheduling
         if st is None:
             raise WaterborneError(f"{where}: key [scheduling]: expected a scheduling section for ch. 7")
-        reqs = tuple(getattr(scn, "requests", ()) or ())
+        reqs = scn.requests
         if not reqs:
             raise WaterborneError(f"{where}: key [[requests]]: expected at least one request")
         used = set()
@@ -361,15 +359,8 @@ class ITTInstance:
             raise WaterborneError(f"{where}: berths {unknown} are used but not defined under [berths]")
         dist = np.asarray(scn.distance_matrix(ids), dtype=float)
         vt = scn.vessel_type
-        params = vt.params
-        mass = None
-        for attr in ("m", "mass", "mass_kg"):
-            if hasattr(params, attr):
-                mass = float(getattr(params, attr))
-                break
-        if mass is None:
-            raise WaterborneError(f"{where}: vessel_type params carry no mass (m)")
-        cap = getattr(st, "capacity_teu", None) or getattr(vt, "capacity_teu", None)
+        mass = float(vt.params.m)
+        cap = st.capacity_teu or vt.capacity_teu
         service = float(st.service_time_s)
         return cls.from_arrays(
             name=str(scn.name),
@@ -399,7 +390,7 @@ class ITTInstance:
             weights=Weights.from_mapping(st.weights),
             speed_range_mps=(
                 None
-                if getattr(st, "speed_min_mps", None) is None or getattr(st, "speed_max_mps", None) is None
+                if st.speed_min_mps is None or st.speed_max_mps is None
                 else (float(st.speed_min_mps), float(st.speed_max_mps))
             ),
         )

@@ -413,7 +413,11 @@ def _leg(mb, inst, v, i, j, dist, prev_sig, a_col, fixed_dep, prev_s, speeds, le
     return LegColumns("continuous", dist, (tau,))
 
 
-def _decode(inst: ITTInstance, model, x: np.ndarray, routes, state) -> Schedule:
+def decode_schedule(inst: ITTInstance, model, x: np.ndarray, routes, state) -> Schedule:
+    """The :class:`Schedule` of a solution ``x`` of the speed-assignment ``model``.
+
+    One entry per fleet vessel; a vessel without a plan stays at its start node.
+    """
     lev = np.asarray(inst.speed_levels_mps, float)
     q = inst.node_load
     out = {}
@@ -456,7 +460,8 @@ def _decode(inst: ITTInstance, model, x: np.ndarray, routes, state) -> Schedule:
     return Schedule(vessels=tuple(vs_all))
 
 
-_BACKEND = HighsBackend()
+#: The LP/MILP backend of the speed assignment (also used by the heuristic's fixed-order variant).
+BACKEND = HighsBackend()
 
 
 def solve_by_branching(
@@ -523,12 +528,12 @@ def _solve(model, time_limit_s, incumbent=None):
 
     t0 = time.perf_counter()
     if model.n_integer > 24:
-        return _BACKEND.solve(model, time_limit_s, 1e-6, None if incumbent is None else incumbent[1])
+        return BACKEND.solve(model, time_limit_s, 1e-6, None if incumbent is None else incumbent[1])
     status, x, obj, nodes = solve_by_branching(model, incumbent=incumbent)
     if status in ("optimal", "infeasible"):
         return MilpSolution(status, x, obj, obj, 0.0 if x is not None else None, time.perf_counter() - t0,
                             "highs-lp-bnb", f"{status}, {nodes} LP nodes")
-    return _BACKEND.solve(model, time_limit_s, 1e-6)
+    return BACKEND.solve(model, time_limit_s, 1e-6)
 
 
 def order_hint(schedule: Schedule) -> dict[int, float]:
@@ -609,7 +614,7 @@ def assign_speeds(
             w = inst.weights
             lp = build(inst.with_settings(weights=replace(w, c5=0.0, c6=0.0)))
             lp.integrality = np.zeros_like(lp.integrality)
-            lb_sol = _BACKEND.solve(lp)
+            lb_sol = BACKEND.solve(lp)
             if lb_sol.status == "optimal":
                 gap = max(float(sol_a.objective) - float(lb_sol.objective), 0.0)
                 wcap = inst.max_wait_s if w.c5 <= 0 else min(inst.max_wait_s, gap / w.c5)
@@ -637,7 +642,7 @@ def assign_speeds(
         size["fixed_orders"] = fixed[0]
     if sol.x is None:
         return ScheduleResult(sol.status, None, None, None, None, time.perf_counter() - t0, "highs/speed", {}, sol.message, size)
-    sched = _decode(inst, model, sol.x, routes, state)
+    sched = decode_schedule(inst, model, sol.x, routes, state)
     terms = schedule_cost(inst, sched) if state is None or all(s is None for s in state) else {}
     return ScheduleResult(
         status=sol.status,

@@ -333,7 +333,7 @@ class CondensedStep:
 
     Built from the layout's assembled values (``layout.assemble(prob)``) and the same
     scaled Jacobians, so the problem is the one OSQP solves in
-    :class:`waterborne.control.vessel.ppf_ata.QPSolver` (``tests/test_ppf_ata_dense.py`` checks
+    :class:`waterborne.control.vessel.ppf_ata.QPSolver` (``tests/control/vessel/test_ppf_ata_dense.py`` checks
     that z = Z w + z_c satisfies the layout's equality rows and that the costs agree); the
     cost returned is (4.28) including the constant, in model-scale units.
 
@@ -380,7 +380,7 @@ class CondensedStep:
         # error rows of each frame: Ze w + ze (the rhs G pose⁰ + h comes from assemble)
         Gx, Gy, Gp = G[:, 0, :], G[:, 1, :], G[:, 2, :]
         self._frames = []
-        for fr, rhs in zip((prob.frame_a, prob.frame_b), lay._err_rhs):
+        for fr, rhs in zip((prob.frame_a, prob.frame_b), lay.err_rhs):
             if fr is None:
                 self._frames.append(None)
                 continue

@@ -101,8 +101,8 @@ def _switching_rows(mdl, lay: QPLayout, prob: StepProblem, row_expr) -> list:
     bp = [mdl.addVar(vtype="B", name=f"bp{i}") for i in range(Np)]
     for i in range(Np - 1):
         mdl.addCons(bp[i + 1] <= bp[i])
-    ra, rb = lay._err_rhs
-    sw = lay._sw_rhs
+    ra, rb = lay.err_rhs
+    sw = lay.sw_rhs
     for i in range(Np):
         if not has_b:
             mdl.addCons(bp[i] == 1)
@@ -128,7 +128,7 @@ def _outside_rows(mdl, lay: QPLayout, bp: list, row_expr) -> None:
     """Outside excursions past a switch, o·r(i) + c <= σ inside the window: frame j rows
     where b_p = 1, frame j+1 rows where b_p = 0 (big-M otherwise)."""
     for f in range(2):
-        rhs, window = lay._ov_rhs[f], lay._ov_window[f]
+        rhs, window = lay.ov_rhs[f], lay.ov_window[f]
         if rhs is None:
             continue
         for i in np.flatnonzero(window):
@@ -144,7 +144,7 @@ def _obstacle_rows(mdl, lay: QPLayout, row_expr) -> dict[tuple[int, int, int], o
     Np = lay.Np
     cvars: dict[tuple[int, int, int], object] = {}
     for s in range(lay.n_slots):
-        rhs = lay._obs_rhs[s]
+        rhs = lay.obs_rhs[s]
         for i in range(Np):
             cs = []
             for f in range(4):

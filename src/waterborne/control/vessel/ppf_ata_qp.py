@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from waterborne.scenario.settings import MPCWeights
 from waterborne.vessel.model import NU, NX, PSI, U, X, Y
 from waterborne.vessel.scaling import FroudeScale
 
@@ -71,19 +72,6 @@ INF = np.inf
 #: Quantities of the state and input entries, for Froude scaling.
 STATE_QUANTITIES = ("length", "length", "angle", "speed", "speed", "yaw_rate")
 INPUT_QUANTITIES = ("force", "force", "moment")
-
-
-@dataclass(frozen=True)
-class MPCWeights:
-    """w4 (3,), w5 (3,), w6 (3,), w7 of (4.28); defaults (4.31). Model-scale units."""
-
-    w4: tuple[float, float, float] = (1000.0, 1000.0, 100.0)
-    w5: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    w6: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    w7: float = 100.0
-    #: Weight of σ², the planned outside excursion past a switch (our addition; model-scale
-    #: units, 1000× the cross-track weight: σ acts as a soft constraint).
-    w_overshoot: float = 1.0e6
 
 
 @dataclass
@@ -405,7 +393,7 @@ class QPLayout:
                 k0 = self._k_obs[4 * s + f]
                 # outside through face f ⇔ A_f r ≥ b_f (the row reversed): row −A_f r ≤ −b_f
                 vals[k0 : k0 + 2 * Np] = np.tile(Ah[f], Np)
-        self._ov_rhs, self._ov_window = [None, None], [None, None]
+        self.ov_rhs, self.ov_window = [None, None], [None, None]
         for f, od in enumerate(prob.outside):
             if od is None:
                 continue
@@ -414,8 +402,8 @@ class QPLayout:
             vals[k0 : k0 + 3 * Np : 3] = o[0]
             vals[k0 + 1 : k0 + 3 * Np : 3] = o[1]
             # o·(r⁰ + L Δr) + c ≤ L σ  ⇔  o·Δr − σ ≤ −(o·r⁰ + c)/L
-            self._ov_rhs[f] = -(prob.seed_x[1:, :2] @ o + c) / L
-            self._ov_window[f] = np.asarray(window, bool)
+            self.ov_rhs[f] = -(prob.seed_x[1:, :2] @ o + c) / L
+            self.ov_window[f] = np.asarray(window, bool)
         data = vals[self._order]
 
         # linear cost and the seed quantities in model units
@@ -447,21 +435,21 @@ class QPLayout:
         u[self.r_vl : self.r_vl + Np] = self.u_max
         # error-row right-hand sides per frame: e + (−G) Δpose + [s_l,0,0] = G pose⁰ + h
         pose0 = np.column_stack([xs[:, X], xs[:, Y], xs[:, PSI]])
-        self._err_rhs = []
+        self.err_rhs = []
         for fr in frames:
             if fr is None:
-                self._err_rhs.append(None)
+                self.err_rhs.append(None)
                 continue
             G, h = fr
             hm = np.array([h[0] / L, h[1] / L, h[2]])
-            self._err_rhs.append((pose0 @ G.T + hm).ravel())
+            self.err_rhs.append((pose0 @ G.T + hm).ravel())
         t, bound = prob.switch_row
-        self._sw_rhs = bound / L - xs[:, [X, Y]] @ t  # t·Δr(i) ≤ / ≥ this
+        self.sw_rhs = bound / L - xs[:, [X, Y]] @ t  # t·Δr(i) ≤ / ≥ this
         self._has_switch = prob.frame_b is not None
-        self._obs_rhs = []
+        self.obs_rhs = []
         for Ah, bh in prob.obstacles[: self.n_slots]:
             # face f active: A_f (r⁰ + Δr) ≥ b_f  ⇔  A_f Δr ≥ b_f − A_f r⁰ (outside through face f)
-            self._obs_rhs.append(bh[None, :] / L - xs[:, [X, Y]] @ Ah.T)  # (Np, 4)
+            self.obs_rhs.append(bh[None, :] / L - xs[:, [X, Y]] @ Ah.T)  # (Np, 4)
         return data, q, l, u, pose0, const
 
     def bounds(
@@ -475,7 +463,7 @@ class QPLayout:
         Np = self.Np
         l = l.copy()
         u = u.copy()
-        ra, rb = self._err_rhs
+        ra, rb = self.err_rhs
         m = Np if rb is None else int(switch_index)
         ka = slice(self.r_ea, self.r_ea + 3 * m)
         l[ka] = ra[: 3 * m]
@@ -484,8 +472,8 @@ class QPLayout:
             kb = slice(self.r_eb + 3 * m, self.r_eb + 3 * Np)
             l[kb] = rb[3 * m :]
             u[kb] = rb[3 * m :]
-        if self._sw_rhs is not None:
-            sw = self._sw_rhs
+        if self.sw_rhs is not None:
+            sw = self.sw_rhs
             lo = np.full(Np, -INF)
             hi = np.full(Np, INF)
             if self._has_switch:
@@ -497,7 +485,7 @@ class QPLayout:
             l[self.r_sw : self.r_sw + Np] = lo
             u[self.r_sw : self.r_sw + Np] = hi
         for f, (i0, i1) in enumerate(((0, m), (m, Np))):
-            rhs, window = self._ov_rhs[f], self._ov_window[f]
+            rhs, window = self.ov_rhs[f], self.ov_window[f]
             if rhs is None:
                 continue
             idx = np.arange(i0, i1)
@@ -505,7 +493,7 @@ class QPLayout:
             u[self.r_ov[f] + idx] = rhs[idx]
         for (s, i), f in faces.items():
             r = self.r_obs + (4 * s + f) * Np + i
-            l[r] = self._obs_rhs[s][i, f]
+            l[r] = self.obs_rhs[s][i, f]
         return l, u
 
     # ------------------------------------------------------------------ outputs
