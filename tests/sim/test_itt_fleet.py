@@ -104,6 +104,39 @@ def test_ch7_fast_admm_delivers_safely(scn, fleet_runs, mode):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("mode", ["closed", "open"])
+def test_ch7_separation_breaches_are_events_and_only_near_moored_hulls(scn, fleet_runs, mode):
+    """ch. 7 default job: every breach episode is one event with both states, the pair-steps add up, and each
+    breach has a moored hull in it (two sailing hulls stay >= D_s apart); the least separation, a moored hull
+    included, is never more than the sailing-only figure; lane cross-track is reported per vessel."""
+    out, m, _ = fleet_runs[1][mode]
+    assert len(out.separation_events) == m["separation_episodes"]
+    assert sum(ev["steps"] for ev in out.separation_events) == m["separation_breaches"]
+    assert sum(e.startswith("separation breach") for _, e in out.sim.events) == m["separation_episodes"]
+    for ev in out.separation_events:
+        assert ev["distance_m"] < scn.fleet.safety_distance_m
+        assert sorted(s["sailing"] for s in ev["states"].values()) == [False, True]
+    least = m["least_separation"]
+    assert least["distance_m"] <= m["min_pairwise_distance_m"] + 1e-9  # more pairs counted, never larger
+    assert len(set(least["vessels"])) == 2 and 0.0 <= least["t_s"] <= out.sim.steps * out.sim.sampling_time_s
+    for v in m["vessels"].values():
+        lane = v["lane_cross_track_m"]
+        assert 0.0 <= lane["mean"] <= lane["p95"] <= lane["max"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "issue 13 item 3, controller side open: on ch7_itt 38 closed / 37 open pair-steps below D_s in 4 episodes "
+    "each, all a sailing hull near a moored one (leaving berth 1 where the other two start on the same point; "
+    "V1 passing berth 6 at 13-22 m while V3 is moored there); remove this mark when the controller keeps them"))
+@pytest.mark.parametrize("mode", ["closed", "open"])
+def test_ch7_keeps_separation_from_sailing_and_moored_hulls(scn, fleet_runs, mode):
+    """ch. 7 default job: no pair-step below D_s among hulls not both moored (a moored hull is an obstacle)."""
+    _, m, _ = fleet_runs[1][mode]
+    assert m["separation_breaches"] == 0
+
+
+@pytest.mark.slow
 def test_ch7_fast_admm_closed_loop_no_worse(scn, fleet_runs):
     """Closed-loop non-performance is no worse than the open loop.
 

@@ -25,7 +25,7 @@ from waterborne.schedule import solve_heuristic, solve_milp, validate_schedule
 from waterborne.sim.api import never_arrived
 from waterborne.schedule.travel_times import itt_instance
 from waterborne.control.registry import LEG_FOLLOWERS, check_controller
-from waterborne.sim.itt import itt_metrics, limit_violations, run_itt, undelivered
+from waterborne.sim.itt import itt_events, itt_metrics, limit_violations, run_itt, undelivered
 from waterborne.sim.results import table_csv
 
 
@@ -111,7 +111,8 @@ def _job_metrics(scenario, inst, initial, t_sched: float, violations: list[str],
                        "validator_ok": not violations, "violations": violations},
         "constraint_violations": limit_violations(m_closed),
         "open_loop": {**{k: m_open[k] for k in ("non_performance_rate", "delayed_teu", "min_berth_interval_s",
-                                                "max_load_teu", "min_pairwise_distance_m", "recoveries", "requests")},
+                                                "max_load_teu", "min_pairwise_distance_m", "separation_breaches",
+                                                "separation_episodes", "least_separation", "recoveries", "requests")},
                       "constraint_violations": limit_violations(m_open)},
         "timing_s": {"total": time.perf_counter() - t_job, "scheduling": t_sched, "closed_loop": timings["closed"],
                      "open_loop": timings["open"], "closed_speed_assignment": speed_s,
@@ -124,7 +125,8 @@ def _job_metrics(scenario, inst, initial, t_sched: float, violations: list[str],
 
 def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes: dict, timings: dict,
                    all_metrics: tuple[dict, dict, dict], controller: str) -> None:
-    """The folder: both results tables, schedule.json, requests.json, events.json, the figures
+    """The folder: both results tables and events.json (separation breaches with both vessels'
+    states, :func:`~waterborne.sim.itt.itt_events`), schedule.json, requests.json, the figures
     (:func:`_figures`), metrics.json, then report.html with the summary table
     (:func:`_summary_rows`), the schedule and an interactive replay."""
     closed, opened = outcomes["closed"], outcomes["open"]
@@ -134,7 +136,8 @@ def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes:
     write_json(out / "schedule.json", {"status": initial.status, "objective": initial.objective,
                                        **initial.schedule.to_dict(inst)})
     write_json(out / "requests.json", {"closed": m_closed["requests"], "open": m_open["requests"]})
-    write_json(out / "events.json", [{"t_s": t, "event": e} for t, e in closed.sim.events])
+    write_json(out / "events.json", itt_events(closed))
+    write_json(out / "open_loop" / "events.json", itt_events(opened))
     figs = _figures(out, inst, initial, outcomes)
     write_json(out / "metrics.json", metrics)
     summary = _summary_rows(scenario, inst, initial, t_sched, timings, all_metrics, controller)
@@ -182,6 +185,12 @@ def _summary_rows(scenario, inst, initial, t_sched: float, timings: dict, all_me
          "thesis": "≤ 4 TEU"},
         {"figure": "least distance between sailing vessels", "closed loop": _fmt_m(m_closed["min_pairwise_distance_m"]),
          "open loop": _fmt_m(m_open["min_pairwise_distance_m"]), "thesis": f"≥ D_s = {scenario.fleet.safety_distance_m:g} m"},
+        {"figure": "separation breaches (pair-steps < D_s, hulls not both moored; episodes)",
+         "closed loop": _fmt_breaches(m_closed), "open loop": _fmt_breaches(m_open), "thesis": "0"},
+        {"figure": "least separation, a moored hull included (pair, time)", "closed loop": _fmt_least(m_closed),
+         "open loop": _fmt_least(m_open), "thesis": f"≥ D_s = {scenario.fleet.safety_distance_m:g} m"},
+        {"figure": "largest cross-track off the lane centreline (mean / max)", "closed loop": _fmt_lane(m_closed),
+         "open loop": _fmt_lane(m_open), "thesis": "–"},
         {"figure": "limit violations (steps with ν or τ outside (3.3))", "closed loop": str(limit_violations(m_closed)),
          "open loop": str(limit_violations(m_open)), "thesis": "none"},
         {"figure": "largest share of a speed limit used (u / v / r)", "closed loop": _fmt_use(m_closed),
@@ -199,6 +208,27 @@ def _summary_rows(scenario, inst, initial, t_sched: float, timings: dict, all_me
 def _fmt_use(metrics: dict) -> str:
     use = [max(v["speed_limit_use"][c] for v in metrics["vessels"].values()) for c in ("u", "v", "r")]
     return " / ".join(f"{100 * x:.1f} %" for x in use)
+
+
+def _fmt_breaches(metrics: dict) -> str:
+    return f"{metrics['separation_breaches']} ({metrics['separation_episodes']} episodes)"
+
+
+def _fmt_least(metrics: dict) -> str:
+    least = metrics.get("least_separation")
+    if least is None:
+        return "–"
+    a, b = least["vessels"]
+    return f"{least['distance_m']:.1f} m, {a}–{b} at t = {least['t_s']:.0f} s"
+
+
+def _fmt_lane(metrics: dict) -> str:
+    """The largest per-vessel mean and the largest per-vessel max of ``lane_cross_track_m``, with their vessels."""
+    lanes = {vid: v["lane_cross_track_m"] for vid, v in metrics["vessels"].items() if "lane_cross_track_m" in v}
+    if not lanes:
+        return "–"
+    vm, vx = max(lanes, key=lambda v: lanes[v]["mean"]), max(lanes, key=lambda v: lanes[v]["max"])
+    return f"{lanes[vm]['mean']:.1f} m ({vm}) / {lanes[vx]['max']:.1f} m ({vx})"
 
 
 def _fmt_s(v):

@@ -34,7 +34,7 @@ from waterborne.control.registry import check_controller
 from waterborne.errors import WaterborneError
 from waterborne.schedule.travel_times import itt_instance, lane_profiles, lane_time_loss
 from waterborne.sim.berth_service import AT_START, FINISHED, SAILING, BerthService, Mission, NodeRecord
-from waterborne.sim.metrics import OVERSHOOT_WINDOW_M
+from waterborne.sim.metrics import OVERSHOOT_WINDOW_M, breach_event_text, lane_cross_track, separation_metrics
 from waterborne.vessel.model import U, X, Y
 
 @dataclass
@@ -52,6 +52,9 @@ class ITTOutcome:
     recoveries: int
     rt_validated: int = 0  # real-time schedules checked by the validator
     rt_violations: list = field(default_factory=list)  # (t, violations) of those that failed
+    #: one dict per separation-breach episode (:func:`~waterborne.sim.metrics.separation_metrics`),
+    #: its line also in ``sim.events``
+    separation_events: list = field(default_factory=list)
 
 
 class ITTController:
@@ -325,11 +328,35 @@ def run_itt(
     ctrl = ITTController(scenario, inst, initial, _leg_follower(scenario, controller), mode=mode, profiles=profiles)
     res = simulate(scenario, ctrl, progress=progress, duration_s=duration_s, mass_fn=ctrl.mass)
     res.controller = f"itt-{mode}-{controller}"
+    breaches = _log_separation_breaches(res, scenario.fleet.safety_distance_m)
     return ITTOutcome(
         mode=mode, sim=res, instance=inst, initial=initial, missions=ctrl.missions, schedules=ctrl.schedules,
         berth_log=ctrl.berth_log, speed_times_ms=ctrl.speed_times_ms, recoveries=ctrl.recoveries,
-        rt_validated=ctrl.rt_validated, rt_violations=ctrl.rt_violations,
+        rt_validated=ctrl.rt_validated, rt_violations=ctrl.rt_violations, separation_events=breaches,
     )
+
+
+def _log_separation_breaches(res, safety_distance_m) -> list[dict]:
+    """Each separation-breach episode of the finished run (pair-steps < D_s among hulls not both
+    moored, :func:`~waterborne.sim.metrics.separation_metrics`) as one event in ``res.events`` at its
+    worst step, in time order; returns the episodes with both vessels' states. Measured on the
+    logged table after the run: the controller does not see them."""
+    breaches = separation_metrics(res, safety_distance_m)["breach_events"]
+    for ev in breaches:
+        ev["event"] = breach_event_text(ev)
+    res.events = sorted(res.events + [(ev["t_s"], ev["event"]) for ev in breaches], key=lambda e: e[0])
+    return breaches
+
+
+def itt_events(out: ITTOutcome) -> list[dict]:
+    """events.json of an ITT run: {"t_s", "event"} per event in time order; a separation breach
+    also carries its pair, distance, episode and both vessels' states (``kind`` "separation_breach")."""
+    detail = {(ev["t_s"], ev["event"]): ev for ev in out.separation_events}
+    rows = []
+    for t, e in out.sim.events:
+        ev = detail.get((t, e))
+        rows.append({"t_s": float(t), "event": e} if ev is None else {"kind": "separation_breach", **ev})
+    return rows
 
 
 def request_table(out: ITTOutcome) -> list[dict]:
@@ -389,6 +416,7 @@ def itt_metrics(out: ITTOutcome) -> dict:
         vm["max_cross_track_m"] = float(e[ok].max()) if np.any(ok) else 0.0
         aw = ok & (track.get("after_waypoint", np.zeros_like(e)) > 0)
         vm["max_overshoot_m"] = float(e[aw].max()) if np.any(aw) else 0.0
+        vm["lane_cross_track_m"] = lane_cross_track(track)
     # separation only between sailing vessels (moored vessels are not in the working set (3.7))
     sail = {vid: np.asarray(out.sim.columns["sailing"], float)[np.asarray(out.sim.columns["vessel"]) == vid] for vid in out.missions}
     tracks = {vid: out.sim.vessel(vid) for vid in out.missions}
@@ -401,6 +429,8 @@ def itt_metrics(out: ITTOutcome) -> dict:
             if np.any(both):
                 d = np.hypot(tracks[a]["x_m"][:n] - tracks[b]["x_m"][:n], tracks[a]["y_m"][:n] - tracks[b]["y_m"][:n])[both]
                 dmin = min(dmin, float(d.min()))
+    # ... and among all hulls not both moored: a moored hull is an obstacle to a sailing one
+    sep = separation_metrics(out.sim, out.sim.scenario.fleet.safety_distance_m)
     loads = np.asarray(out.sim.columns["load_teu"], float)
     base.update({
         "mode": out.mode,
@@ -412,6 +442,9 @@ def itt_metrics(out: ITTOutcome) -> dict:
         "max_load_teu": float(loads.max()) if loads.size else 0.0,
         "capacity_teu": float(out.instance.capacity_teu),
         "min_pairwise_distance_m": dmin if math.isfinite(dmin) else None,
+        "separation_breaches": sep["separation_breaches"],
+        "separation_episodes": sep["separation_episodes"],
+        "least_separation": sep["least_separation"],
         "realtime_schedules": {"validated": out.rt_validated, "failing": len(out.rt_violations),
                                "first_failure": (out.rt_violations[0][1][0] if out.rt_violations else None)},
         "speed_assignment_ms": {

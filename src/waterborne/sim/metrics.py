@@ -15,7 +15,13 @@ what a controller believes about itself:
 * ``speed_limit_use``: for each of u, v, r the largest fraction of its speed limit reached
   while working, ν_j/ν_max,j (or ν_j/ν_min,j on the negative side); 1 − this is the margin
   the controller kept to the box (3.3) — a figure that shows how close a run came to a
-  violation, not only whether it had one.
+  violation, not only whether it had one;
+* separation (:func:`separation_metrics`, the ITT run's metrics): ``separation_breaches``, the
+  (pair, step)s with distance < D_s among hulls not both moored (a sailing hull near a moored
+  one counts), their episodes (runs of consecutive breach steps of one pair, each an event with
+  both vessels' states at its worst step) and ``least_separation`` with its pair and time;
+* ``lane_cross_track_m`` (ITT run): mean / p95 / max distance to the current leg's lane
+  polyline while sailing (:func:`lane_cross_track`).
 
 ``software`` (:func:`waterborne.io.software_versions`) records the library versions that produced a run:
 solver results, and so the closed loop, depend on them.
@@ -24,7 +30,7 @@ solver results, and so the closed loop, depend on them.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from itertools import combinations
 
 import numpy as np
@@ -175,3 +181,131 @@ def run_metrics(result) -> dict:
         "events": [f"t={t:.1f}s: {e}" for t, e in result.events[:200]],
         "software": software_versions(),
     }
+
+
+# ---------------------------------------------------------------- separation (ch. 3.1.2, (3.8))
+#: The hull states a separation-breach event records for both vessels, at the breach's worst step.
+BREACH_STATE_NAMES = ("x_m", "y_m", "psi_rad", "u_mps", "v_mps")
+
+
+def fleet_arrays(result, names=("x_m", "y_m")) -> tuple[list[str], np.ndarray, dict[str, np.ndarray]]:
+    """The results table as (vessel ids, step times (T,), {column: (V, T) array}).
+
+    Rows are placed by their step k = round(t / t_s); a (vessel, step) the table lacks, or a
+    column it lacks, is NaN.
+    """
+    tab = result.table()
+    ids = list(dict.fromkeys(str(v) for v in tab["vessel"]))
+    ts = float(result.sampling_time_s)
+    k = np.rint(tab["t_s"] / ts).astype(int) if len(tab["t_s"]) else np.zeros(0, int)
+    n = int(k.max()) + 1 if k.size else 0
+    index = {vid: i for i, vid in enumerate(ids)}
+    row = np.array([index[str(v)] for v in tab["vessel"]], dtype=int)
+    out = {}
+    for name in names:
+        a = np.full((len(ids), n), np.nan)
+        if name in tab:
+            a[row, k] = tab[name]
+        out[name] = a
+    return ids, np.arange(n) * ts, out
+
+
+@dataclass(frozen=True)
+class SeparationReport:
+    """Separation of a fleet over a run, among hulls not both moored.
+
+    ``breaches``: pair-steps with distance < D_s; ``least``: (distance, i, j, k) of the least
+    such distance or None; ``episodes``: (i, j, k_first, k_last, k_worst) per run of
+    consecutive breach steps of one pair (vessel indices i < j, step indices).
+    """
+
+    breaches: int
+    least: tuple[float, int, int, int] | None
+    episodes: list[tuple[int, int, int, int, int]]
+
+
+def separation(x: np.ndarray, y: np.ndarray, sailing: np.ndarray, safety_distance_m: float | None) -> SeparationReport:
+    """Pairwise separation on (V, T) arrays of positions and the ``sailing`` flag (1 sailing, 0 moored).
+
+    A pair-step counts when the two hulls are not both moored and both positions are known: a
+    sailing hull near a moored one counts (a moored hull is an obstacle), two moored hulls at
+    neighbouring berths do not. A breach is a counted pair-step with distance < D_s (none when
+    D_s is None). Vectorised over the later vessels and all steps for each first vessel, so
+    memory stays O(V T).
+    """
+    x, y = np.atleast_2d(np.asarray(x, float)), np.atleast_2d(np.asarray(y, float))
+    moored = ~(np.nan_to_num(np.atleast_2d(np.asarray(sailing, float)), nan=0.0) > 0)
+    n_v = x.shape[0]
+    ds = -math.inf if safety_distance_m is None else float(safety_distance_m)
+    breaches, least, episodes = 0, None, []
+    for i in range(n_v - 1):
+        d = np.hypot(x[i + 1:] - x[i], y[i + 1:] - y[i])  # (V-i-1, T)
+        counted = ~(moored[i] & moored[i + 1:]) & np.isfinite(d)
+        if not np.any(counted):
+            continue
+        dc = np.where(counted, d, np.inf)
+        p, k = np.unravel_index(int(np.argmin(dc)), dc.shape)
+        if least is None or dc[p, k] < least[0]:
+            least = (float(dc[p, k]), i, i + 1 + int(p), int(k))
+        bad = dc < ds
+        breaches += int(bad.sum())
+        if not np.any(bad):
+            continue
+        edges = np.diff(np.pad(bad.astype(np.int8), ((0, 0), (1, 1))), axis=1)
+        (p0, k0), (_, k1) = np.nonzero(edges == 1), np.nonzero(edges == -1)  # row-major: starts and ends pair up
+        for q, a, b in zip(p0, k0, k1):
+            episodes.append((i, i + 1 + int(q), int(a), int(b) - 1, int(a) + int(np.argmin(dc[q, a:b]))))
+    episodes.sort(key=lambda e: (e[4], e[0], e[1]))
+    return SeparationReport(breaches, least, episodes)
+
+
+def separation_metrics(result, safety_distance_m: float | None) -> dict:
+    """``separation_breaches``, ``separation_episodes`` and ``least_separation`` of a run, and its
+    breach events (:func:`separation`; without a ``sailing`` column every hull counts as sailing).
+
+    ``least_separation`` is {"distance_m", "vessels": [a, b], "t_s"} or None; ``breach_events``
+    one dict per episode: the worst step's time, the pair, the distance, the episode's first and
+    last step times, its length in steps and both vessels' states (:data:`BREACH_STATE_NAMES`,
+    and whether each was sailing) at the worst step.
+    """
+    ids, t, a = fleet_arrays(result, BREACH_STATE_NAMES + ("sailing",))
+    sail = a["sailing"] if "sailing" in result.columns else np.ones_like(a["x_m"])
+    rep = separation(a["x_m"], a["y_m"], sail, safety_distance_m)
+    least = None
+    if rep.least is not None:
+        d, i, j, k = rep.least
+        least = {"distance_m": d, "vessels": [ids[i], ids[j]], "t_s": float(t[k])}
+    events = []
+    for i, j, k0, k1, kw in rep.episodes:
+        states = {ids[v]: {**{n: float(a[n][v, kw]) for n in BREACH_STATE_NAMES}, "sailing": bool(sail[v, kw] > 0)}
+                  for v in (i, j)}
+        events.append({"t_s": float(t[kw]), "vessels": [ids[i], ids[j]],
+                       "distance_m": float(np.hypot(a["x_m"][i, kw] - a["x_m"][j, kw], a["y_m"][i, kw] - a["y_m"][j, kw])),
+                       "safety_distance_m": safety_distance_m, "start_s": float(t[k0]), "end_s": float(t[k1]),
+                       "steps": k1 - k0 + 1, "states": states})
+    return {"separation_breaches": rep.breaches, "separation_episodes": len(rep.episodes), "least_separation": least,
+            "breach_events": events}
+
+
+def breach_event_text(ev: dict) -> str:
+    """One line for a breach event of :func:`separation_metrics` (events.json, metrics "events")."""
+    a, b = ev["vessels"]
+
+    def st(v):
+        s = ev["states"][v]
+        return (f"{v} {'sailing' if s['sailing'] else 'moored'} (x, y, psi, u, v) = ({s['x_m']:.1f} m, {s['y_m']:.1f} m, "
+                f"{s['psi_rad']:.3f} rad, {s['u_mps']:.2f} m/s, {s['v_mps']:.2f} m/s)")
+
+    return (f"separation breach: {a}-{b} {ev['distance_m']:.1f} m < D_s = {ev['safety_distance_m']:g} m at "
+            f"t={ev['t_s']:.0f}s ({ev['steps']} steps, t={ev['start_s']:.0f}-{ev['end_s']:.0f}s); {st(a)}; {st(b)}")
+
+
+def lane_cross_track(track: dict[str, np.ndarray]) -> dict:
+    """{"mean", "p95", "max"} of |leg_cross_track_m| (distance to the current leg's lane polyline)
+    over the vessel's sailing steps; zeros when it never sailed."""
+    sail = np.asarray(track.get("sailing", np.ones(len(track.get("leg_cross_track_m", ())))), float) > 0
+    e = np.abs(np.asarray(track.get("leg_cross_track_m", np.full(sail.shape, np.nan)), float))
+    e = e[sail & np.isfinite(e)]
+    if e.size == 0:
+        return {"mean": 0.0, "p95": 0.0, "max": 0.0}
+    return {"mean": float(e.mean()), "p95": float(np.percentile(e, 95)), "max": float(e.max())}
