@@ -72,7 +72,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("scenario", help="scenario TOML file")
     c.add_argument("--out", default="out/schedule", help="output folder (default: out/schedule)")
     c.add_argument("--solver", choices=["milp", "heuristic"], default="milp", help="exact MILP (HiGHS) or the large-scale heuristic")
-    c.add_argument("--time-limit", type=_positive_seconds, default=None, help="solver time limit in seconds")
+    c.add_argument("--time-limit", type=_positive_seconds, default=None, help="solver time limit in seconds (the heuristic: a safety cap on its iteration budget)")
     c.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
 
     r = sub.add_parser("run", help="the main job: schedule, closed-loop simulation, open-loop comparison, report.html")

@@ -126,9 +126,107 @@ def test_schedule_warm_starts_the_milp():
     from waterborne.schedule.milp import build_milp, encode
 
     inst = random_instance(np.random.default_rng(1), n_requests=7, n_vessels=3, n_berths=5)
-    res = solve_heuristic(inst, 2.0, speeds="discrete")
+    res = solve_heuristic(inst, 60.0, speeds="discrete", iterations=3000, evaluations=20)  # a budget, not the load
     assert res.ok
     model = build_milp(inst)
     x = encode(inst, model, res.schedule)
     assert x is not None and model.violations(x) == []
     assert model.objective(x) == pytest.approx(res.objective, rel=1e-6)
+
+
+# ---------------------------------------------------------------- reproducible schedules (issue 13, item 4)
+def _fingerprint(res):
+    """Routes, every visit's times and speeds, and the objective, exactly."""
+    return (
+        res.objective,
+        tuple(
+            (vs.vessel, tuple(vs.route), tuple((v.node, v.arrival_s, v.service_start_s, v.departure_s) for v in vs.visits))
+            for vs in res.schedule.vessels
+        ),
+    )
+
+
+def _repro_instance():
+    return random_instance(np.random.default_rng(1), n_requests=7, n_vessels=3, n_berths=5)
+
+
+def test_same_seed_same_schedule_on_a_slow_machine(monkeypatch):
+    """Same instance and seed, solved normally and then with every exact timing slowed down
+    and another (unreached) time cap: identical routes, times and objective; stopped by the
+    budget. A wall-clock stop would do fewer iterations and timings in the slow run."""
+    import time as _time
+
+    from waterborne.schedule import heuristic as H
+
+    inst = _repro_instance()
+    budget = dict(seed=3, iterations=600, evaluations=12)
+    first = solve_heuristic(inst, 120.0, **budget)
+    assert first.ok and first.stopped_by == "budget" and "budget" in first.message
+    real = H._exact_schedule
+
+    def slow(*args, **kw):
+        _time.sleep(0.05)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(H, "_exact_schedule", slow)
+    real_step = H.RouteModel.step
+
+    def slow_step(self, *args):  # the route search too
+        _time.sleep(2e-6)
+        return real_step(self, *args)
+
+    monkeypatch.setattr(H.RouteModel, "step", slow_step)
+    second = solve_heuristic(inst, 300.0, **budget)
+    assert second.stopped_by == "budget"
+    assert second.solve_time_s > first.solve_time_s
+    assert _fingerprint(second) == _fingerprint(first)
+    assert second.cost_terms == first.cost_terms
+
+
+def test_budget_is_respected(monkeypatch):
+    """At most ``evaluations`` exact timings and ``iterations`` ruin-and-recreate iterations."""
+    from waterborne.schedule import heuristic as H
+
+    calls = {"exact": 0, "ruin": 0}
+    real_exact, real_ruin = H._exact_schedule, H._ruin
+
+    def counting_exact(*args, **kw):
+        calls["exact"] += 1
+        return real_exact(*args, **kw)
+
+    def counting_ruin(*args, **kw):
+        calls["ruin"] += 1
+        return real_ruin(*args, **kw)
+
+    monkeypatch.setattr(H, "_exact_schedule", counting_exact)
+    monkeypatch.setattr(H, "_ruin", counting_ruin)
+    res = solve_heuristic(_repro_instance(), 120.0, seed=0, iterations=400, evaluations=7)
+    assert res.ok and res.stopped_by == "budget"
+    assert 1 <= calls["exact"] <= 7
+    assert 1 <= calls["ruin"] <= 400
+    assert validate_schedule(_repro_instance(), res.schedule, discrete_speeds=True) == []
+
+
+def test_tiny_time_cap_still_holds():
+    """A time cap far below what the budget needs: a valid schedule, stopped_by time_limit, said in the message."""
+    inst = random_instance(np.random.default_rng(4), n_requests=5, n_vessels=2, n_berths=4)
+    res = solve_heuristic(inst, 0.2, seed=0, iterations=10**7, evaluations=10**6)
+    assert res.ok, res.message
+    assert res.stopped_by == "time_limit" and "time limit" in res.message
+    assert validate_schedule(inst, res.schedule, discrete_speeds=True) == []
+    # past the cap only: a route search with requests unserved (<= 1 s), the first exact timing (>= 1 s)
+    assert res.solve_time_s < 0.2 + 3.0
+
+
+def test_wall_clock_search_reports_time_limit():
+    """Without a budget (iterations=None) the earlier search by time runs; stopped_by says so."""
+    res = solve_heuristic(_repro_instance(), 0.5, seed=0, iterations=None)
+    assert res.ok and res.stopped_by == "time_limit"
+
+
+def test_budget_must_be_positive_whole_number():
+    """iterations=0 or a fraction is refused with WaterborneError."""
+    with pytest.raises(WaterborneError, match="iterations"):
+        solve_heuristic(_repro_instance(), 1.0, iterations=0)
+    with pytest.raises(WaterborneError, match="evaluations"):
+        solve_heuristic(_repro_instance(), 1.0, evaluations=2.5)

@@ -63,7 +63,7 @@ def _initial_schedule(scenario, inst, time_limit_s: float | None, log: Callable[
     if scenario.scheduling.solver == "heuristic":
         limit = 60.0 if limit is None else float(limit)
         log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (large-neighbourhood heuristic, {limit:g} s) ...")
-        initial = solve_heuristic(inst, limit, seed=int(scenario.seed or 0))
+        initial = solve_heuristic(inst, limit, seed=int(scenario.seed or 0), iterations=scenario.scheduling.heuristic_iterations, evaluations=scenario.scheduling.heuristic_evaluations)
     else:
         log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (MILP, HiGHS) ...")
         initial = solve_milp(inst, time_limit_s=limit)

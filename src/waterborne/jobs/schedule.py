@@ -87,6 +87,7 @@ def write_outputs(
         "capacity_teu": inst.capacity_teu,
         "model_size": res.model_size,
         "message": res.message,
+        "stopped_by": res.stopped_by,
         "requests": rows,
         "complete": True,  # written only when the solve ended (an interrupted one writes nothing)
     }
@@ -129,7 +130,8 @@ def schedule_job(scenario_path: str | Path, out_dir: str | Path, solver: str = "
         st = scn.scheduling
         tl = time_limit_s if time_limit_s is not None else st.time_limit_s
         t0 = time.perf_counter()
-        res = run_solver(inst, solver, tl, st.mip_gap)
+        res = run_solver(inst, solver, tl, st.mip_gap, seed=int(scn.seed or 0),
+                         iterations=st.heuristic_iterations, evaluations=st.heuristic_evaluations)
         if res.status == "infeasible":
             raise WaterborneError(
                 f"{scenario_path}: no schedule serves all requests: " + "; ".join(diagnose_conflicts(inst))

@@ -1466,6 +1466,8 @@ def _scheduling(
         "max_delay_s": rd.number(st, "max_delay_s", where, default=horizon, minimum=0.0),
         "berth_interval_s": rd.number(st, "berth_interval_s", where, default=_MISSING, minimum=0.0),
         "time_limit_s": rd.number(st, "time_limit_s", where, default=_MISSING, positive=True),
+        "heuristic_iterations": rd.integer(st, "heuristic_iterations", where, default=_MISSING, minimum=1),
+        "heuristic_evaluations": rd.integer(st, "heuristic_evaluations", where, default=_MISSING, minimum=1),
         "realtime_order_window_s": rd.number(st, "realtime_order_window_s", where, default=_MISSING, positive=True),
         "mip_gap": rd.number(st, "mip_gap", where, default=_MISSING, minimum=0.0),
         "travel_time_model": rd.choice(st, "travel_time_model", where, TRAVEL_TIME_MODELS, default=_MISSING),

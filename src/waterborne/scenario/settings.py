@@ -62,6 +62,13 @@ RDMPC_BRANCH_ON = ("coordinator", "average")
 
 
 # ====================================================================== ch. 7: [scheduling]
+#: Default budget of the large-neighbourhood heuristic (schedule/heuristic.py): ruin-and-recreate
+#: iterations of the route search and route sets handed to the exact timing layer. Sized so
+#: that ch7_busy_port.toml and ch7_itt.toml get schedules as good as the earlier wall-clock
+#: search (60 s and 10 s) in about that time here (BENCHMARKS.md, "Reproducible heuristic").
+HEURISTIC_ITERATIONS = 16000
+HEURISTIC_EVALUATIONS = 24
+
 @dataclass(frozen=True)
 class SchedulingSettings:
     """Settings of the ch. 7 scheduling problems (7.1)-(7.29) and (7.34)-(7.42).
@@ -90,6 +97,11 @@ class SchedulingSettings:
     #: closed loop: berth orders of stays further apart than this (s) in the previous real-time
     #: schedule stay fixed in the next one (None: every order re-decided each step, as the thesis)
     realtime_order_window_s: float | None = None
+    #: heuristic solver: ruin-and-recreate iterations of the route search; with
+    #: ``heuristic_evaluations`` the budget it stops on (``time_limit_s`` is then only a cap)
+    heuristic_iterations: int = HEURISTIC_ITERATIONS
+    #: heuristic solver: route sets handed to the exact timing layer (7.34)-(7.42)
+    heuristic_evaluations: int = HEURISTIC_EVALUATIONS
 
 
 # ====================================================================== ch. 3.1.2: [fleet]
@@ -372,6 +384,8 @@ TABLE_KEYS: dict[str, dict[str, Key]] = {
         "max_wait_s": Key("max_wait_s", "`meta.duration_s`"),
         "max_delay_s": Key("max_delay_s", "`meta.duration_s`"),
         "time_limit_s": Key("time_limit_s", "none (no limit)"),
+        "heuristic_iterations": Key("heuristic_iterations"),
+        "heuristic_evaluations": Key("heuristic_evaluations"),
         "mip_gap": Key("mip_gap", "none (the solver's)"),
         "realtime_order_window_s": Key("realtime_order_window_s", "none (every order re-decided)"),
         "travel_time_model": Key("travel_time_model"),

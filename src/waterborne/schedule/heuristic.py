@@ -47,6 +47,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from waterborne.errors import WaterborneError
+from waterborne.scenario.settings import HEURISTIC_EVALUATIONS, HEURISTIC_ITERATIONS
 from waterborne.schedule.instance import ITTInstance
 from waterborne.schedule.result import Schedule, ScheduleResult, schedule_cost
 
@@ -56,6 +57,35 @@ INF = math.inf
 _EPS = 1e-7
 #: proxy penalty per request left unserved (far above any real route cost)
 UNSERVED_PENALTY = 1e15
+#: the exact phase tries at most this many moves per exact timing of its budget
+EXACT_TRIES_PER_EVALUATION = 5
+#: a route search with requests still unserved may run this long (s) past the time cap
+CAP_GRACE_S = 1.0
+EXACT_TRIES_PER_EVALUATION = 5
+
+
+class _Cap:
+    """A wall-clock deadline used as a safety cap: :meth:`expired` says whether it has
+    passed and remembers (``hit``) that it cut something short, so that the result can say
+    it depends on the machine's speed (``ScheduleResult.stopped_by = "time_limit"``)."""
+
+    __slots__ = ("deadline", "hit")
+
+    def __init__(self, deadline: float) -> None:
+        self.deadline, self.hit = deadline, False
+
+    def left(self) -> float:
+        return self.deadline - time.perf_counter()
+
+    def expired(self, margin_s: float = 0.0) -> bool:
+        if time.perf_counter() > self.deadline - margin_s:
+            self.hit = True
+            return True
+        return False
+
+
+def _as_cap(deadline: "float | _Cap") -> _Cap:
+    return deadline if isinstance(deadline, _Cap) else _Cap(float(deadline))
 
 
 class RouteModel:
@@ -432,11 +462,11 @@ class LNSState:
         for r in requests:
             drop.add(m.K + r)
             drop.add(m.K + m.n + r)
-        touched = set()
+        touched = []  # in vessel order: the order of ``unserved`` feeds the seeded shuffles
         for v, route in enumerate(self.routes):
             if any(nd in drop for nd in route):
                 self.routes[v] = [nd for nd in route if nd not in drop]
-                touched.add(v)
+                touched.append(v)
         removed = list(requests)
         for v in touched:
             # removing a visit can leave a gap longer than slow steaming plus w_max can
@@ -485,14 +515,16 @@ def _recreate(
     state: LNSState,
     rng: np.random.Generator,
     regret: bool,
-    deadline: float,
+    deadline: "float | _Cap",
     noise: float = 0.0,
     forbid: dict[int, int] | None = None,
 ) -> None:
     """Insert the unserved requests: greedy (random order) or regret-2, with cost noise.
 
-    ``forbid`` maps a request to a vessel it must not go to (greedy mode only).
+    ``forbid`` maps a request to a vessel it must not go to (greedy mode only). Stops
+    early (requests left unserved) only when the ``deadline`` (a time or a :class:`_Cap`) passes.
     """
+    cap = _as_cap(deadline)
     m = state.model
     K = m.K
     order = list(state.unserved)
@@ -523,7 +555,7 @@ def _recreate(
 
     if not regret:
         for r in order:
-            if time.perf_counter() > deadline:
+            if cap.expired():
                 break
             best = None
             for v in vessels_to_try():
@@ -540,7 +572,7 @@ def _recreate(
         table[r] = [None] * K
         for v in vessels_to_try():
             table[r][v] = cand(r, v)
-    while pending and time.perf_counter() <= deadline:
+    while pending and not cap.expired():
         best_r, best_ins, best_score = None, None, -INF
         for r in pending:
             opts = sorted((c for c in table[r] if c is not None), key=lambda c: c.cost)
@@ -611,15 +643,22 @@ def lns_routes(
     on_improve: Callable[[LNSState], None] | None = None,
     max_iter: int | None = None,
     initial: list[list[int]] | None = None,
+    cap: _Cap | None = None,
 ) -> tuple[LNSState, list[LNSState]]:
     """Ruin-and-recreate search over the routes by proxy cost, simulated-annealing acceptance.
 
+    With ``max_iter`` it stops after that many iterations and the temperature falls with
+    the iteration count, so the search depends only on the model and ``rng``; the time
+    limit (``cap`` when given, else ``time_limit_s`` from now) then only cuts it short.
+    Without ``max_iter`` it runs until the time limit, temperature falling with the time.
     Returns the best state and a pool of the best distinct states (best first).
     """
     t_start = time.perf_counter()
-    deadline = t_start + time_limit_s
+    cap = cap if cap is not None else _Cap(t_start + time_limit_s)
+    # while some request is still unserved, the search may go on up to 1 s past the cap
+    grace = _Cap(cap.deadline + CAP_GRACE_S)
     cur = LNSState(model, initial)
-    _recreate(cur, rng, regret=True, deadline=deadline)
+    _recreate(cur, rng, regret=True, deadline=INF)  # the start is built whole, whatever the time
     best = cur.copy()
     pool: dict[tuple, LNSState] = {best.key(): best}
     if on_improve is not None and not best.unserved:
@@ -627,9 +666,15 @@ def lns_routes(
     n = model.n
     temp0 = 0.002 * max(cur.total(), 1.0) if not cur.unserved else 0.0
     it = 0
-    while time.perf_counter() < deadline and (max_iter is None or it < max_iter):
+    while max_iter is None or it < max_iter:
+        if cap.expired() and (not best.unserved or grace.expired()):
+            break
+        deadline = grace if best.unserved else cap
         it += 1
-        frac = (time.perf_counter() - t_start) / max(time_limit_s, 1e-9)
+        if max_iter is not None:
+            frac = (it - 1) / max(max_iter, 1)
+        else:
+            frac = (time.perf_counter() - t_start) / max(time_limit_s, 1e-9)
         temp = temp0 * max(1e-3, 1.0 - frac)
         cand = cur.copy()
         k = int(rng.integers(1, max(2, min(n, max(4, int(0.3 * n)))) + 1))
@@ -821,28 +866,41 @@ class _ExactTimer:
     """The exact layer as the search sees it: times a route set once (:func:`_exact_schedule`)
     and keeps the cheapest schedule by (7.1) (``best``, ``best_cost``).
 
-    Once a schedule exists the time limit holds (no timing starts with < 0.05 s left);
-    before that the first exact timing gets at least 1 s even past the limit.
+    ``budget``: at most that many exact timings (``solves``: MILP solves; a route set
+    already timed is looked up, not solved again); None: no budget.
+    Once a schedule exists the time cap holds (no timing starts with < 0.05 s left; a
+    timing the cap cuts short marks ``cap.hit``); before that the first exact timing gets
+    at least 1 s even past the cap.
     """
 
-    def __init__(self, inst: ITTInstance, speeds: str, deadline: float) -> None:
-        self.inst, self.speeds, self.deadline = inst, speeds, deadline
+    def __init__(self, inst: ITTInstance, speeds: str, cap: _Cap, budget: int | None = None) -> None:
+        self.inst, self.speeds, self.cap, self.budget = inst, speeds, cap, budget
         self.evaluated: dict[tuple, tuple[float, ScheduleResult | None, str]] = {}
         self.best: ScheduleResult | None = None
         self.best_cost = INF
+        self.solves = 0
+
+    def spent(self) -> bool:
+        """The evaluation budget is used up."""
+        return self.budget is not None and self.solves >= self.budget
 
     def __call__(self, state: LNSState) -> None:
         """Time ``state``'s routes exactly (once per distinct route set)."""
+        if self.spent():
+            return
+        if self.best is not None and self.cap.expired(0.05):
+            return  # a schedule exists: the time cap holds
         key = state.key()
         if key in self.evaluated:
             return
-        left = self.deadline - time.perf_counter()
-        if self.best is not None and left < 0.05:
-            return  # a schedule exists: the time limit holds
-        # the first exact timing gets at least 1 s even past the limit (else there is no schedule)
-        left = max(left, 0.05 if self.best is not None else 1.0)
+        # the first exact timing gets at least 1 s even past the cap (else there is no schedule)
+        left = max(self.cap.left(), 0.05 if self.best is not None else 1.0)
+        left = None if math.isinf(left) else left
         te = time.perf_counter()
+        self.solves += 1
         res, why = _exact_schedule(self.inst, state.routes, self.speeds, left)
+        if (res is None or res.status != "optimal") and self.cap.left() <= 0.0:
+            self.cap.hit = True  # the MILP ran into the cap: its answer depends on the machine
         cost = INF if res is None else schedule_cost(self.inst, res.schedule)["total"]
         self.evaluated[key] = (cost, res, why)
         log.debug("exact timing of a route set: %.2f s, cost %.6g (proxy %.6g) %s",
@@ -851,11 +909,50 @@ class _ExactTimer:
             self.best, self.best_cost = res, cost
 
 
+@dataclass(frozen=True)
+class _Budget:
+    """How far the search goes. ``iterations`` (ruin-and-recreate iterations of the route
+    search) and ``evaluations`` (exact timings of distinct route sets) set, the search
+    depends on the instance and the seed only; both None: by time, the route search for
+    ``search_fraction`` of ``time_limit_s``, the exact phase until the limit."""
+
+    iterations: int | None
+    evaluations: int | None
+    time_limit_s: float
+    search_fraction: float
+
+    @property
+    def by_time(self) -> bool:
+        return self.iterations is None
+
+    def phase(self, share: float, used: int = 0, time_share: float | None = None) -> tuple[int | None, float]:
+        """(iterations, seconds) of a route-search phase: up to ``share`` of the iterations
+        (None by time) and ``time_share`` (default ``share``) of the search time, the
+        search's slice of the cap."""
+        secs = (share if time_share is None else time_share) * self.search_fraction * self.time_limit_s
+        if self.by_time:
+            return None, secs
+        return max(0, int(round(share * self.iterations)) - used), secs
+
+
+def _run_lns(model: RouteModel, secs: float, rng: np.random.Generator, n_it: int | None, cap: _Cap, **kw):
+    """:func:`lns_routes` for ``n_it`` iterations (None: by time) within ``secs`` (its slice
+    of the time cap; a slice that runs out marks ``cap.hit``)."""
+    if n_it is None:
+        return lns_routes(model, secs, rng, **kw)
+    phase_cap = _Cap(min(time.perf_counter() + secs, cap.deadline))
+    out = lns_routes(model, secs, rng, max_iter=n_it, cap=phase_cap, **kw)
+    cap.hit = cap.hit or phase_cap.hit
+    return out
+
+
 def solve_heuristic(
     inst: ITTInstance,
-    time_limit_s: float,
+    time_limit_s: float | None = None,
     *,
     seed: int = 0,
+    iterations: int | None = HEURISTIC_ITERATIONS,
+    evaluations: int | None = HEURISTIC_EVALUATIONS,
     search_fraction: float = 0.6,
     exact_during_search: bool | None = None,
     speeds: str | None = None,
@@ -864,14 +961,31 @@ def solve_heuristic(
     """Schedule ``inst`` by LNS over routes plus the exact timing/speed/berth repair.
 
     Objective: (7.1), evaluated on the finished schedule (``cost_terms``, ``objective``).
-    Steps: (1) LNS on routes for ``search_fraction`` of the time limit, with due times as
-    hard limits, falling back to the soft limit due + d_max if some request cannot be
-    placed (:func:`_search_routes`); (2) :func:`waterborne.schedule.assign_speeds` on the
-    best distinct route sets (best proxy first) until the time limit, keeping the cheapest
-    schedule that passes :func:`waterborne.schedule.validate_schedule`
-    (:class:`_ExactTimer`), then moves around it (:func:`_exact_phase`). On small
-    instances (<= 12 requests by default) every improvement found during the search is
-    also evaluated exactly.
+    Steps: (1) LNS on routes with due times as hard limits, falling back to the soft limit
+    due + d_max if some request cannot be placed (:func:`_search_routes`); (2)
+    :func:`waterborne.schedule.assign_speeds` on the best distinct route sets (best proxy
+    first), keeping the cheapest schedule that passes
+    :func:`waterborne.schedule.validate_schedule` (:class:`_ExactTimer`), then moves
+    around it (:func:`_exact_phase`). On small instances (<= 12 requests by default)
+    every improvement found during the search is also evaluated exactly.
+
+    **Budget.** The search stops after ``iterations`` ruin-and-recreate iterations of the
+    route search in all (70 % with the margin, up to 85 % after unserved requests lose it,
+    the rest with delays allowed: a restart if requests are still unserved, on small
+    instances a second search) and ``evaluations`` exact timings of distinct route sets (the pool, the
+    improvements on small instances and the exact phase's moves; the exact phase also
+    stops after ``EXACT_TRIES_PER_EVALUATION x evaluations`` moves tried, since on small
+    instances its moves soon lead only to route sets timed before).
+    Everything random is drawn from ``np.random.default_rng(seed)``, so the same instance
+    and seed give the same schedule on any machine (``stopped_by = "budget"``).
+    ``time_limit_s`` (None: no cap) is a safety cap only: if it is reached first the
+    search is cut short there and the result depends on the machine's speed
+    (``stopped_by = "time_limit"``, said in ``message`` too); a route search that has not
+    placed every request yet may run ``CAP_GRACE_S`` past it, the first exact timing 1 s. ``iterations=None`` or
+    ``evaluations=None``: the earlier search by time (route search for
+    ``search_fraction`` of the limit, the exact phase until the limit; always
+    ``"time_limit"``).
+
     ``speeds="discrete"`` sails at the levels (7.21) like the MILP (default up to 20
     requests); ``"continuous"`` allows any speed in [u_min, u_max] (7.19) (default above,
     where the discrete repair is too slow). ``margin_s`` (default 2 T) is kept between a
@@ -885,21 +999,22 @@ def solve_heuristic(
     """
     from waterborne.schedule.diagnose import diagnose_instance
 
-    if not (time_limit_s > 0):
-        raise WaterborneError(f"time_limit_s: expected a positive number of seconds, got {time_limit_s}")
+    by_time = _check_budget(time_limit_s, iterations, evaluations)
     problems = diagnose_instance(inst)
     if problems:
         raise WaterborneError(f"ITT instance {inst.name!r} cannot be scheduled: " + "; ".join(problems))
     t0 = time.perf_counter()
-    deadline = t0 + time_limit_s
+    limit = INF if time_limit_s is None else float(time_limit_s)
+    cap = _Cap(t0 + limit)
+    budget = _Budget(None if by_time else int(iterations), None if by_time else int(evaluations), limit, search_fraction)
     rng = np.random.default_rng(seed)
     if speeds is None:
         speeds = "discrete" if inst.n_requests <= 20 else "continuous"
     if exact_during_search is None:
         exact_during_search = inst.n_requests <= 12
-    timer = _ExactTimer(inst, speeds, deadline)
+    timer = _ExactTimer(inst, speeds, cap, budget.evaluations)
     on_improve = timer if exact_during_search else None
-    best, pool, mode = _search_routes(inst, time_limit_s, t0, deadline, rng, search_fraction, margin_s, on_improve)
+    best, pool, mode, used = _search_routes(inst, budget, cap, rng, margin_s, on_improve)
     if best.unserved:
         names = [inst.request_ids[r] for r in sorted(best.unserved)]
         return ScheduleResult(
@@ -911,59 +1026,93 @@ def solve_heuristic(
                 f"no route set serves requests {names} with the {inst.n_vessels} vessels "
                 f"(waits <= w_max, capacity, {mode})"
             ),
+            stopped_by=_stopped_by(budget, cap),
         )
     if exact_during_search and mode != "delays allowed":
         # small instances: the optimum may trade a delay for distance; search that side too
         dmodel = RouteModel(inst, allow_delay=True)
-        rest = max(0.05, search_fraction * time_limit_s - (time.perf_counter() - t0))
-        _, dpool = lns_routes(dmodel, rest, rng, on_improve=on_improve)
+        n_it, secs = budget.phase(1.0, used)
+        secs = max(0.05, secs - (time.perf_counter() - t0))
+        _, dpool = _run_lns(dmodel, secs, rng, n_it, cap, on_improve=on_improve)
         pool = pool + dpool
-    candidates = [best] + [s for s in pool if s.key() != best.key()]
+    candidates = [best] + [s for s in pool if s.key() != best.key() and not s.unserved]
     for k, state in enumerate(candidates):
-        if k > 0 and time.perf_counter() > deadline:
+        if k > 0 and (timer.spent() or cap.expired()):
             break
         timer(state)
-    n_exact_moves = _exact_phase(inst, timer, rng, deadline)
-    return _heuristic_result(inst, timer, best, mode, n_exact_moves, time.perf_counter() - t0)
+    n_exact_moves = _exact_phase(inst, timer, rng, cap)
+    return _heuristic_result(inst, timer, best, mode, n_exact_moves, time.perf_counter() - t0, _stopped_by(budget, cap))
 
 
-def _search_routes(inst, time_limit_s, t0, deadline, rng, search_fraction, margin_s, on_improve):
+def _check_budget(time_limit_s: float | None, iterations: int | None, evaluations: int | None) -> bool:
+    """Refuse a bad limit or budget (WaterborneError); True when the search goes by time."""
+    by_time = iterations is None or evaluations is None
+    if by_time and time_limit_s is None:
+        raise WaterborneError("solve_heuristic: without an iteration and evaluation budget a time limit is needed")
+    if time_limit_s is not None and not (time_limit_s > 0):
+        raise WaterborneError(f"time_limit_s: expected a positive number of seconds, got {time_limit_s}")
+    for name, val in (("iterations", iterations), ("evaluations", evaluations)):
+        if not by_time and (isinstance(val, bool) or int(val) != val or val < 1):
+            raise WaterborneError(f"{name}: expected a positive whole number, got {val!r}")
+    return by_time
+
+
+def _stopped_by(budget: _Budget, cap: _Cap) -> str:
+    return "time_limit" if budget.by_time or cap.hit else "budget"
+
+
+def _search_routes(inst, budget: _Budget, cap: _Cap, rng, margin_s, on_improve):
     """Step (1): the LNS over routes (:func:`lns_routes`) with the due times hard.
 
-    First with the margin kept before the due times, for 0.7 ``search_fraction`` of the
-    limit; requests left unserved then lose their margin and the search goes on until
-    ``search_fraction``; if some are still unserved, delays up to d_max are allowed (7.12).
-    Returns (best state, pool of distinct route sets by proxy cost, mode in words).
+    First with the margin kept before the due times, for 70 % of the search (iterations or
+    time, ``budget``); requests left unserved then lose their margin and the search goes
+    on (up to 85 % of the iterations; by time: to the end of the search time); if some are
+    still unserved, delays up to d_max are allowed (7.12), a new search with the
+    iterations left (by time: ``search_fraction`` of the time left). Returns (best state,
+    pool of distinct route sets by proxy cost, mode in words, iterations used).
     """
+    t0 = time.perf_counter()
     margin = margin_s if margin_s is not None else 2.0 * inst.berth_interval_s
     model = RouteModel(inst, allow_delay=False, margin_s=margin)
-    best, pool = lns_routes(model, 0.7 * search_fraction * time_limit_s, rng, on_improve=on_improve)
+    n_it, secs = budget.phase(0.7)
+    best, pool = _run_lns(model, secs, rng, n_it, cap, on_improve=on_improve)
+    used = n_it or 0
     mode = f"due times hard, margin {margin:g} s"
     if best.unserved and margin > 0:
         # requests that cannot keep the margin get their full windows, the search goes on
         n_relaxed = len(best.unserved)
         model.drop_margin(best.unserved)
-        rest = max(0.05, search_fraction * time_limit_s - (time.perf_counter() - t0))
-        best, pool2 = lns_routes(model, rest, rng, on_improve=on_improve, initial=best.routes)
+        n_it, secs = budget.phase(0.85, used, time_share=1.0)
+        secs = max(0.05, secs - (time.perf_counter() - t0))
+        best, pool2 = _run_lns(model, secs, rng, n_it, cap, on_improve=on_improve, initial=best.routes)
+        used += n_it or 0
         pool = sorted({s_.key(): s_ for s_ in pool + pool2}.values(), key=lambda s_: s_.total())
         mode = f"due times hard, margin {margin:g} s ({n_relaxed} requests without margin)"
     if best.unserved:
         log.info("%s: %d requests cannot meet their due times; allowing delays up to d_max", inst.name, len(best.unserved))
         model = RouteModel(inst, allow_delay=True)
-        rest = max(0.05, search_fraction * (deadline - time.perf_counter()))
-        best, pool = lns_routes(model, rest, rng, on_improve=on_improve)
+        n_it, _ = budget.phase(1.0, used)
+        secs = max(0.05, budget.search_fraction * cap.left())
+        best, pool = _run_lns(model, secs, rng, n_it, cap, on_improve=on_improve)
         mode = "delays allowed"
-    return best, pool, mode
+    return best, pool, mode, used
 
 
-def _exact_phase(inst: ITTInstance, timer: _ExactTimer, rng: np.random.Generator, deadline: float) -> int:
+def _exact_phase(inst: ITTInstance, timer: _ExactTimer, rng: np.random.Generator, cap: _Cap) -> int:
     """Step (2), second phase: the berth intervals and the sojourn/speed terms are only seen
-    by the exact layer, so search around the best exact schedule until the time limit:
-    remove 1-3 requests (those that wait or are late with probability 0.7), re-insert them
-    (half of them away from their vessel) and time the result. Returns the moves timed."""
+    by the exact layer, so search around the best exact schedule until the evaluation
+    budget (at most ``EXACT_TRIES_PER_EVALUATION`` x the budget moves tried) or the time
+    cap: remove 1-3 requests (those that wait or are late with probability 0.7), re-insert
+    them (half of them away from their vessel) and time the result (once per distinct
+    route set). Returns the moves timed."""
     n_exact_moves = 0
+    tries = 0
+    max_tries = None if timer.budget is None else EXACT_TRIES_PER_EVALUATION * timer.budget
     xmodel = RouteModel(inst, allow_delay=True)
-    while timer.best is not None and time.perf_counter() < deadline - 0.05:
+    while timer.best is not None and not timer.spent() and not cap.expired(0.05):
+        if max_tries is not None and tries >= max_tries:
+            break
+        tries += 1
         cur_res = timer.best
         cur_routes = cur_res.schedule.routes()
         trial = LNSState(xmodel, cur_routes)
@@ -982,7 +1131,7 @@ def _exact_phase(inst: ITTInstance, timer: _ExactTimer, rng: np.random.Generator
                     owner[nd - inst.n_vessels] = v
         trial.remove(pick)
         forbid = {r: owner[r] for r in pick if rng.random() < 0.5 and r in owner}
-        _recreate(trial, rng, regret=False, deadline=deadline, noise=0.2 * rng.random(), forbid=forbid)
+        _recreate(trial, rng, regret=False, deadline=cap, noise=0.2 * rng.random(), forbid=forbid)
         if trial.unserved:
             continue
         n_exact_moves += 1
@@ -991,10 +1140,13 @@ def _exact_phase(inst: ITTInstance, timer: _ExactTimer, rng: np.random.Generator
 
 
 def _heuristic_result(
-    inst: ITTInstance, timer: _ExactTimer, best: LNSState, mode: str, n_exact_moves: int, elapsed: float
+    inst: ITTInstance, timer: _ExactTimer, best: LNSState, mode: str, n_exact_moves: int, elapsed: float,
+    stopped_by: str,
 ) -> ScheduleResult:
     """The cheapest exact schedule (vessels in canonical order) costed by (7.1), or
     "no_solution" with the reasons the exact layer gave."""
+    how = ("stopped by its budget (depends on the instance and seed only)" if stopped_by == "budget"
+           else "stopped by the time limit (the result depends on the machine's speed)")
     res = timer.best
     if res is None:
         reasons = sorted({why for _, r, why in timer.evaluated.values() if r is None})
@@ -1003,7 +1155,8 @@ def _heuristic_result(
             schedule=None,
             solve_time_s=elapsed,
             solver="heuristic",
-            message="routes found, but no timing met every rule: " + " | ".join(reasons[:3]),
+            message="routes found, but no timing met every rule: " + " | ".join(reasons[:3]) + f"; {how}",
+            stopped_by=stopped_by,
         )
     sched = canonical_vessel_order(inst, res.schedule)
     terms = schedule_cost(inst, sched)
@@ -1015,9 +1168,10 @@ def _heuristic_result(
         solver="heuristic (LNS routes + speed assignment)",
         cost_terms=terms,
         message=(
-            f"{len(timer.evaluated)} route sets timed exactly ({n_exact_moves} in the exact phase); "
-            f"best proxy {best.total():.6g}; {mode}"
+            f"{len(timer.evaluated)} route sets timed exactly ({n_exact_moves} in the exact phase, "
+            f"{timer.solves} exact timings); best proxy {best.total():.6g}; {mode}; {how}"
         ),
+        stopped_by=stopped_by,
     )
 
 

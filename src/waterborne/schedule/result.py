@@ -127,6 +127,9 @@ class ScheduleResult:
     proven optimal), "infeasible" (proven: no schedule exists), "no_solution" (stopped
     without a schedule, e.g. time limit), "error" (the solver failed; see ``message``).
     ``objective`` is the model's objective; ``cost_terms`` the c1..c6 contributions.
+    ``stopped_by`` (the heuristic): "budget" when it ran its iteration/evaluation budget
+    (the schedule depends only on the instance and the seed), "time_limit" when the time
+    cap stopped it first (the schedule depends on the machine's speed); None for the MILP.
     """
 
     status: str
@@ -139,6 +142,7 @@ class ScheduleResult:
     cost_terms: dict[str, float] = field(default_factory=dict)
     message: str = ""
     model_size: dict[str, int] = field(default_factory=dict)
+    stopped_by: str | None = None
 
     @property
     def ok(self) -> bool:

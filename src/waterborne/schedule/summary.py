@@ -75,8 +75,21 @@ def request_rows(inst: ITTInstance, schedule: Schedule) -> list[dict[str, Any]]:
     return rows
 
 
-def run_solver(inst: ITTInstance, solver: str, time_limit_s: float | None, mip_gap: float | None) -> ScheduleResult:
-    """Dispatch to the MILP or the heuristic (if installed)."""
+def run_solver(
+    inst: ITTInstance,
+    solver: str,
+    time_limit_s: float | None,
+    mip_gap: float | None,
+    *,
+    seed: int = 0,
+    iterations: int | None = None,
+    evaluations: int | None = None,
+) -> ScheduleResult:
+    """Dispatch to the MILP or the heuristic (if installed).
+
+    The heuristic stops on its budget (``iterations``, ``evaluations``; None: its
+    defaults, the ``[scheduling]`` defaults) with ``time_limit_s`` (60 s when None) as a
+    safety cap, seeded by ``seed``."""
     if solver == "milp":
         from waterborne.schedule.milp import solve_milp
 
@@ -86,5 +99,6 @@ def run_solver(inst: ITTInstance, solver: str, time_limit_s: float | None, mip_g
             from waterborne.schedule.heuristic import solve_heuristic
         except ImportError as exc:
             raise WaterborneError(f"--solver heuristic: the heuristic is not available ({exc})") from exc
-        return solve_heuristic(inst, 60.0 if time_limit_s is None else float(time_limit_s))
+        budget = {k: v for k, v in (("iterations", iterations), ("evaluations", evaluations)) if v is not None}
+        return solve_heuristic(inst, 60.0 if time_limit_s is None else float(time_limit_s), seed=int(seed), **budget)
     raise WaterborneError(f"--solver {solver!r}: expected 'milp' or 'heuristic'")
