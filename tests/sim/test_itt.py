@@ -134,6 +134,7 @@ def test_run_job_schedules_with_the_heuristic_when_asked(tmp_path, runs):
     metrics = run_job(heur, tmp_path, progress=False, controller="los", log=lambda s: None)
     sched = metrics["scheduling"]
     assert sched["solver"] == "heuristic" and sched["status"] == "feasible" and sched["validator_ok"]
+    assert sched["stopped_by"] in ("budget", "time_limit")  # recorded: a time-capped schedule is machine-dependent
     assert sched["solve_time_s"] < 15.0
     assert all(r["delivered"] for r in metrics["requests"])
 
