@@ -220,8 +220,11 @@ def test_tiny_time_cap_still_holds():
 
 def test_wall_clock_search_reports_time_limit():
     """Without a budget (iterations=None) the earlier search by time runs; stopped_by says so."""
-    res = solve_heuristic(_repro_instance(), 0.5, seed=0, iterations=None)
-    assert res.ok and res.stopped_by == "time_limit"
+    res = solve_heuristic(_repro_instance(), 2.0, seed=0, iterations=None)
+    # what it found within the wall clock depends on the machine (CI under load found nothing in
+    # 0.5 s); that it stopped by the time limit, and says so, does not
+    assert res.stopped_by == "time_limit" and "time limit" in res.message
+    assert res.ok or res.status == "no_solution"
 
 
 def test_budget_must_be_positive_whole_number():
