@@ -21,7 +21,8 @@ from waterborne.jobs.simulate import run_simulation
 from waterborne.report import itt as rep
 from waterborne.report.schedule import plot_berth_gantt, plot_cargo_on_board, plot_vessel_timeline
 from waterborne.scenario import default_scenario_path, load_scenario
-from waterborne.schedule import solve_heuristic, solve_milp, validate_schedule
+from waterborne.schedule import validate_schedule
+from waterborne.schedule.summary import run_solver
 from waterborne.sim.api import never_arrived
 from waterborne.schedule.travel_times import itt_instance
 from waterborne.control.registry import LEG_FOLLOWERS, check_controller
@@ -58,15 +59,17 @@ def _initial_schedule(scenario, inst, time_limit_s: float | None, log: Callable[
     (HiGHS, the scenario's or the given time limit) or the large-neighbourhood heuristic
     (60 s by default, seeded by the scenario), checked by the independent validator.
     Returns (result, solve time s, violations); raises when no schedule came back."""
-    limit = time_limit_s if time_limit_s is not None else scenario.scheduling.time_limit_s
-    t0 = time.perf_counter()
-    if scenario.scheduling.solver == "heuristic":
-        limit = 60.0 if limit is None else float(limit)
-        log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (large-neighbourhood heuristic, {limit:g} s) ...")
-        initial = solve_heuristic(inst, limit, seed=int(scenario.seed or 0), iterations=scenario.scheduling.heuristic_iterations, evaluations=scenario.scheduling.heuristic_evaluations)
+    st = scenario.scheduling
+    limit = time_limit_s if time_limit_s is not None else st.time_limit_s
+    if st.solver == "heuristic":
+        log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (large-neighbourhood heuristic, "
+            f"{60.0 if limit is None else limit:g} s) ...")
     else:
         log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (MILP, HiGHS) ...")
-        initial = solve_milp(inst, time_limit_s=limit)
+    t0 = time.perf_counter()
+    # the schedule job's dispatch; the main job solves the MILP to its default gap (mip_gap None)
+    initial = run_solver(inst, st.solver, limit, None, seed=int(scenario.seed or 0),
+                         iterations=st.heuristic_iterations, evaluations=st.heuristic_evaluations)
     t_sched = time.perf_counter() - t0
     if not initial.ok:
         raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")

@@ -26,7 +26,7 @@ import numpy as np
 from waterborne.control.fleet.messages import LocalQP
 from waterborne.control.vessel.ppf_ata import PPFATASettings, PPFATAVessel, Plan
 from waterborne.control.vessel.ppf_ata_qp import build_local_qp
-from waterborne.vessel import NU, PSI
+from waterborne.vessel import NU
 from waterborne.vessel.linearize import shift_inputs
 
 
@@ -46,14 +46,7 @@ class PPFATAPlanner:
         x = np.asarray(x, float)
         k = int(round(t_s / v.ts))
         fr = v.frames
-        j_new = fr.locate(x[:2], v.j)
-        if v.psi_ref is None:
-            v.psi_ref = fr.heading_reference(x[PSI], j_new)
-        else:
-            while v.j < j_new:
-                v.psi_ref = fr.next_heading_reference(v.psi_ref, v.j)
-                v.j += 1
-        v.j = j_new
+        v.advance_frame(x)
         if v.s_l is None:
             xp = fr.to_frame(x[:2], v.j)
             v.s_l = float(np.clip(fr.along_track(xp[0], v.j), 0.0, v.s_tf))

@@ -515,6 +515,22 @@ class PPFATAVessel:
         best.qps, best.nodes, best.node_limit_hit = ctx["qps"], nodes, limit_hit
         return best
 
+    def advance_frame(self, x: np.ndarray) -> list[int]:
+        """The path frame (Definition 4.1) of the measured position and the heading
+        representative (4.4) carried along each switch; returns the segments switched to."""
+        fr = self.frames
+        j_new = fr.locate(x[:2], self.j)
+        switched: list[int] = []
+        if self.psi_ref is None:
+            self.psi_ref = fr.heading_reference(x[PSI], j_new)
+        else:
+            while self.j < j_new:
+                self.psi_ref = fr.next_heading_reference(self.psi_ref, self.j)
+                self.j += 1
+                switched.append(self.j)
+        self.j = j_new
+        return switched
+
     # ------------------------------------------------------------------ control step
     def step(self, k: int, x: np.ndarray) -> tuple[np.ndarray, dict[str, float], list[str]]:
         events: list[str] = []
@@ -525,15 +541,8 @@ class PPFATAVessel:
         if k < self.departure_step:
             return np.zeros(NU), {"recovery": 0.0}, events
         # 1. path frame (Definition 4.1) and heading representative (4.4)
-        j_new = fr.locate(x[:2], self.j)
-        if self.psi_ref is None:
-            self.psi_ref = fr.heading_reference(x[PSI], j_new)
-        else:
-            while self.j < j_new:
-                self.psi_ref = fr.next_heading_reference(self.psi_ref, self.j)
-                self.j += 1
-                events.append(f"switch: vessel {self.id} step {k} to segment {self.j}")
-        self.j = j_new
+        for j in self.advance_frame(x):
+            events.append(f"switch: vessel {self.id} step {k} to segment {j}")
         # lower level initial state: the start of the path at rest (4.6: the task covers the
         # whole path length s_tf from the origin terminal, whatever the vessel's offset)
         if self.s_l is None:
