@@ -17,12 +17,14 @@ once from the hull (:meth:`LaneProfileSettings.for_hull`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 #: sample spacing of the rounded reference path (metres)
 PATH_DS_M = 2.0
+#: how fast the starboard offset may return after a berth it keeps clear of (metres per metre)
+CLEARANCE_TAPER = 0.15
 
 class RoundedPath:
     """A polyline whose corners are rounded by tangent circular arcs, sampled every ~2 m.
@@ -34,7 +36,8 @@ class RoundedPath:
     ``keep_right_m`` the path is moved to starboard away from the berths (see the code).
     """
 
-    def __init__(self, waypoints: np.ndarray, radius_m: float, keep_right_m: float = 0.0, ramp_m: float = 300.0) -> None:
+    def __init__(self, waypoints: np.ndarray, radius_m: float, keep_right_m: float = 0.0, ramp_m: float = 300.0,
+                 avoid_points=(), clearance_m: float = 0.0, obstacles=(), obstacle_clearance_m: float = 0.0) -> None:
         w = _merge_collinear(np.asarray(waypoints, float).reshape(-1, 2))
         self.waypoints = w
         d = np.diff(w, axis=0)
@@ -73,7 +76,10 @@ class RoundedPath:
         self.xy = np.vstack(pts)
         self.curvature = np.concatenate(kap)
         self._arc_length()
-        if keep_right_m > 0.0 and self.length > 0.0:
+        #: the rounded centre line, before any starboard offset
+        self.centre = self.xy.copy()
+        obstacles = [np.asarray(p, float).reshape(2) for p in obstacles] if obstacle_clearance_m > 0.0 else []
+        if (keep_right_m > 0.0 or obstacles) and self.length > 0.0:
             # keep to starboard (COLREG rule 9, narrow channels): shift the path to the right
             # by d(s) = d_r sin²(π/2 · min(1, (δ(s) − 45 m)⁺/L_r)), L_r = ramp_m, δ the distance
             # to the nearer berth, zero at both berths, then averaged over ±20 samples, so that
@@ -92,6 +98,9 @@ class RoundedPath:
             off = keep_right_m * np.sin(0.5 * np.pi * ramp) ** 2
             win = np.ones(41) / 41.0  # ±40 m moving average: no kink where a ramp starts
             off = np.convolve(np.pad(off, 20, mode="edge"), win, mode="valid")
+            off = self._clear_of(off, avoid_points, clearance_m)
+            # stationary hulls beside the lane (moored, holding): passed on the far side, either way
+            off = self._clear_of(off, obstacles, obstacle_clearance_m, cross=True)
             right = np.column_stack([np.sin(self.heading), -np.cos(self.heading)])
             self.xy = self.xy + off[:, None] * right
             self._arc_length()
@@ -99,6 +108,61 @@ class RoundedPath:
             k = np.gradient(self.heading, self.s)
             w = np.ones(11) / 11.0
             self.curvature = np.convolve(np.pad(k, 5, mode="edge"), w, mode="valid")
+
+    def _clear_of(self, off: np.ndarray, points, clearance_m: float, cross: bool = False) -> np.ndarray:
+        """The starboard offset ``off`` (per sample) bounded so that the path keeps ``clearance_m``
+        from the points of ``points`` that it does not start or end at.
+
+        ``cross=False`` (berth points a lane passes, ``[berth_zones] lane_clearance_m``): only
+        reduced where it would bring the path within the clearance of a point on the starboard
+        side — there the path keeps to the centre line, or as far to starboard as leaves the
+        clearance; it never moves towards a berth, nor beyond the keep-right offset, so the lane
+        lengths (and the schedule's times) hardly change. For a point at (along a, right l > 0)
+        of sample j with |a| < c: o_j ≤ max(l − √(c² − a²), 0).
+
+        ``cross=True`` (hulls moored or holding beside the lane, the leg follower's obstacles):
+        the path passes each point on the side of the centre line away from it, across the
+        centre line if need be: o_j ≤ l − √(c² − a²) for a point on the right, o_j ≥ l + √(c² − a²)
+        for one on the left; squeezed between two, midway.
+
+        The bounds taper at ``CLEARANCE_TAPER`` per metre either side (the path leaves and
+        rejoins its offset gently: a sharp S-bend has a curvature the turn rate limits the speed
+        on); the offset is bounded, averaged over ±20 samples (no kinks) and bounded again.
+        """
+        pts = [np.asarray(p, float) for p in points]
+        ends = (self.xy[0], self.xy[-1])
+        pts = [p for p in pts if min(np.hypot(*(p - e)) for e in ends) > 1.0]
+        if clearance_m <= 0.0 or not pts:
+            return off
+        t = np.column_stack([np.cos(self.heading), np.sin(self.heading)])
+        n = np.column_stack([np.sin(self.heading), -np.cos(self.heading)])
+        lo = np.full(len(off), -np.inf)
+        hi = np.full(len(off), np.inf)
+        for p in pts:
+            rel = p[None, :] - self.xy
+            a, lat = np.einsum("ij,ij->i", rel, t), np.einsum("ij,ij->i", rel, n)
+            half = np.sqrt(np.maximum(clearance_m**2 - a**2, 0.0))
+            near = np.abs(a) < clearance_m
+            right = near & (lat > 0.0)
+            hi = np.where(right, np.minimum(hi, lat - half if cross else np.maximum(lat - half, 0.0)), hi)
+            if cross:
+                lo = np.where(near & (lat <= 0.0), np.maximum(lo, lat + half), lo)
+        ds = np.diff(self.s)
+        for j in range(1, len(hi)):  # forward taper, then backward
+            hi[j] = min(hi[j], hi[j - 1] + CLEARANCE_TAPER * ds[j - 1])
+            lo[j] = max(lo[j], lo[j - 1] - CLEARANCE_TAPER * ds[j - 1])
+        for j in range(len(hi) - 2, -1, -1):
+            hi[j] = min(hi[j], hi[j + 1] + CLEARANCE_TAPER * ds[j])
+            lo[j] = max(lo[j], lo[j + 1] - CLEARANCE_TAPER * ds[j])
+        squeezed = lo > hi
+        mid = 0.5 * (np.where(squeezed, lo, 0.0) + np.where(squeezed, hi, 0.0))
+
+        def bound(o: np.ndarray) -> np.ndarray:
+            return np.where(squeezed, mid, np.clip(o, lo, np.where(squeezed, lo, hi)))
+
+        win = np.ones(41) / 41.0
+        o = np.convolve(np.pad(bound(off), 20, mode="edge"), win, mode="valid")
+        return bound(o)
 
     def _arc_length(self) -> None:
         dd = np.diff(self.xy, axis=0)
@@ -158,8 +222,10 @@ class LaneProfile:
 
     def __init__(self, waypoints: np.ndarray, *, speed_cap_mps: float, brake_mps2: float, accel_mps2: float,
                  turn_rate_radps: float, corner_radius_m: float, keep_right_m: float = 0.0,
-                 final_speed_mps: float = 0.3) -> None:
-        self.path = RoundedPath(waypoints, corner_radius_m, keep_right_m)
+                 final_speed_mps: float = 0.3, avoid_points=(), clearance_m: float = 0.0, obstacles=(),
+                 obstacle_clearance_m: float = 0.0) -> None:
+        self.path = RoundedPath(waypoints, corner_radius_m, keep_right_m, avoid_points=avoid_points,
+                                clearance_m=clearance_m, obstacles=obstacles, obstacle_clearance_m=obstacle_clearance_m)
         self.speed_cap, self.brake, self.accel = float(speed_cap_mps), float(brake_mps2), float(accel_mps2)
         self.turn_rate, self.v_final = float(turn_rate_radps), float(final_speed_mps)
         kap = np.abs(self.path.curvature)
@@ -199,6 +265,15 @@ class LaneProfileSettings:
     corner_radius_m: float = 150.0
     keep_right_m: float = 0.0
     final_speed_mps: float = 0.3
+    #: points the lanes keep ``clearance_m`` from where they do not start or end there (the
+    #: berth points: a moored hull is an obstacle to a passing one)
+    avoid_points: tuple = ()
+    clearance_m: float = 0.0
+
+    def clear_of(self, points, clearance_m: float) -> "LaneProfileSettings":
+        """These settings with lanes that keep ``clearance_m`` from ``points`` (:meth:`RoundedPath._clear_of`)."""
+        return replace(self, avoid_points=tuple(tuple(float(c) for c in np.asarray(p, float).reshape(2)) for p in points),
+                       clearance_m=float(clearance_m))
 
     @classmethod
     def for_hull(cls, params, limits, safety_distance_m: float, *, brake_fraction: float = 0.9,
@@ -235,4 +310,5 @@ class LaneProfileSettings:
         return LaneProfile(np.asarray(waypoints, float), speed_cap_mps=self.speed_cap_mps, brake_mps2=self.brake_mps2,
                            accel_mps2=self.accel_mps2, turn_rate_radps=self.turn_rate_radps,
                            corner_radius_m=self.corner_radius_m, keep_right_m=self.keep_right_m,
-                           final_speed_mps=self.final_speed_mps)
+                           final_speed_mps=self.final_speed_mps, avoid_points=self.avoid_points,
+                           clearance_m=self.clearance_m)

@@ -20,6 +20,9 @@ class Berth:
     position: np.ndarray
     lat: float | None = None
     lon: float | None = None
+    #: holding points given by the scenario (east, north) metres; empty: derived from the lanes
+    #: (:func:`waterborne.guidance.berth_zones.berth_zones`)
+    holding_points: tuple = ()
 
     def __post_init__(self) -> None:
         p = np.array(self.position, dtype=float).reshape(-1)
@@ -27,6 +30,10 @@ class Berth:
             raise ValueError(f"berth {self.id!r} position must be two finite numbers, got {self.position!r}")
         p.setflags(write=False)
         object.__setattr__(self, "position", p)
+        holds = tuple(np.array(h, dtype=float).reshape(2) for h in self.holding_points)
+        for h in holds:
+            h.setflags(write=False)
+        object.__setattr__(self, "holding_points", holds)
         object.__setattr__(self, "id", str(self.id))
 
     def __eq__(self, other: object) -> bool:
@@ -34,7 +41,8 @@ class Berth:
             return NotImplemented
         return (self.id, self.name, self.lat, self.lon) == (other.id, other.name, other.lat, other.lon) and np.array_equal(
             self.position, other.position
-        )
+        ) and len(self.holding_points) == len(other.holding_points) and all(
+            np.array_equal(a, b) for a, b in zip(self.holding_points, other.holding_points))
 
     def __hash__(self) -> int:
         return hash((self.id, self.name))

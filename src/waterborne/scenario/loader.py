@@ -40,6 +40,7 @@ from .settings import (
     TABLE_KEYS,
     TRAVEL_TIME_MODELS,
     ControllerSettings,
+    BerthZoneSettings,
     FleetSettings,
     PPFATASettings,
     SchedulingSettings,
@@ -75,6 +76,7 @@ SECTIONS = {
     "requests": "array of tables",
     "scheduling": "table",
     "fleet": "table",
+    "berth_zones": "table",
     "controller": "table",
     "replay": "table",
 }
@@ -95,7 +97,7 @@ KEYS: dict[str, tuple[str, ...]] = {
         "delay_tolerance_s", "final_heading_deg",
     ),
     "obstacles": ("name", "center", "center_latlon", "length_m", "width_m", "heading_deg"),
-    "berths": ("id", "name", "position", "lat_deg", "lon_deg"),
+    "berths": ("id", "name", "position", "lat_deg", "lon_deg", "holding_points"),
     "junction": ("position", "lat_deg", "lon_deg"),
     "lanes": ("from", "to", "via"),
     "requests": ("id", "origin", "destination", "volume_teu", "release_s", "due_s"),
@@ -103,6 +105,7 @@ KEYS: dict[str, tuple[str, ...]] = {
     "scheduling": tuple(TABLE_KEYS["scheduling"]),
     "weights": tuple(TABLE_KEYS["scheduling.weights"]),
     "fleet": tuple(TABLE_KEYS["fleet"]),
+    "berth_zones": tuple(TABLE_KEYS["berth_zones"]),
     "replay": ("csv", "scale"),
 }  # fmt: skip
 
@@ -454,6 +457,7 @@ def _build(data: dict, path: Path) -> Scenario:
     elif requests and "scheduling" not in data:
         rd.problem("scheduling", "requests given but no [scheduling] section; expected speeds, service time, berth interval")
     fleet = _read_fleet(rd, f)
+    berth_zones = _read_berth_zones(rd, f)
     controller = _read_controller(rd, f, meta.scale)
     replay, replay_scale = _read_replay(rd, f)
 
@@ -491,6 +495,7 @@ def _build(data: dict, path: Path) -> Scenario:
         requests=tuple(requests),
         scheduling=scheduling,
         fleet=fleet,
+        berth_zones=berth_zones,
         controller=controller,
         replay_csv=replay,
         replay_scale=replay_scale,
@@ -690,7 +695,11 @@ def _read_berths(rd: _Reader, f: _File, frame: _Frame) -> _Berths:
         pos, lat, lon = frame.position(b, where)
         if bid is None or pos is None:
             continue
-        out.berths[bid] = Berth(bid, bname, pos, lat, lon)
+        holds = ()
+        if "holding_points" in b:
+            pts = rd.points(b["holding_points"], f"{where}.holding_points")
+            holds = () if pts is None else tuple(pts)
+        out.berths[bid] = Berth(bid, bname, pos, lat, lon, holds)
         out.where[bid] = f"{where}.{'position' if 'position' in b else 'lat_deg'}"
     return out
 
@@ -1038,6 +1047,10 @@ TABLE_READERS: dict[str, dict[str, Any]] = {
         "w_overshoot": _POS, "corner_margin": _bool(), "arrival_tolerance_m": _POS, "arrival_speed_mps": _POS,
         "osqp_eps": _POS, "max_nodes": _int(minimum=1), "trust_radius_m": _POS, "overshoot_window_m": _NONNEG,
     },
+    "berth_zones": {
+        "enabled": _bool(), "radius_m": _POS, "holding_distance_m": _POS, "holding_points": _int(minimum=1),
+        "lane_clearance_m": _NONNEG, "lane_width_m": _POS,
+    },
     "controller.fleet_mpc": {
         "horizon": _int(minimum=2), "max_iterations": _int(minimum=1), "eps_abs": _POS, "eps_abs_m": _POS,
         "eps_rel": _NONNEG, "rho0": _POS, "adaptive_rho": _bool(), "parallel": _bool(),
@@ -1104,6 +1117,13 @@ def _read_fleet(rd: _Reader, f: _File) -> FleetSettings:
     values = _read_table(rd, f.raw_table("fleet"), "fleet", "fleet")
     fleet = _settings(rd, "fleet", "fleet", values) if values is not None else None
     return fleet or FleetSettings()  # on a problem the file is refused anyway
+
+
+def _read_berth_zones(rd: _Reader, f: _File) -> BerthZoneSettings:
+    """[berth_zones]: the berth approach protocol (zones, holding points, lane clearance and width)."""
+    values = _read_table(rd, f.raw_table("berth_zones"), "berth_zones", "berth_zones")
+    zones = _settings(rd, "berth_zones", "berth_zones", values) if values is not None else None
+    return zones or BerthZoneSettings()
 
 
 def _read_controller(rd: _Reader, f: _File, scale: FroudeScale) -> ControllerSettings:

@@ -17,7 +17,7 @@ from waterborne.vessel.model import Environment
 from waterborne.vessel.params import Limits, VesselParams
 from waterborne.vessel.scaling import FroudeScale
 
-from .settings import THESIS_WEIGHTS, ControllerSettings, FleetSettings, SchedulingSettings
+from .settings import THESIS_WEIGHTS, BerthZoneSettings, ControllerSettings, FleetSettings, SchedulingSettings
 
 __all__ = [
     "THESIS_WEIGHTS", "ControllerSettings", "FleetSettings", "Request", "Scenario", "SchedulingSettings", "Task",
@@ -99,6 +99,8 @@ class Scenario:
     requests: tuple[Request, ...] = ()
     scheduling: SchedulingSettings | None = None
     fleet: FleetSettings = field(default_factory=FleetSettings)
+    #: the berth approach protocol ([berth_zones], beyond the thesis)
+    berth_zones: BerthZoneSettings = field(default_factory=BerthZoneSettings)
     #: every [controller.*] table, typed (waterborne.scenario.settings)
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     replay_csv: Path | None = None
@@ -177,7 +179,8 @@ class Scenario:
         obstacles = tuple(
             RectObstacle(move(o.center), o.length_m, o.width_m, o.heading_rad + angle_rad, o.name) for o in self.obstacles
         )
-        berths = {k: Berth(b.id, b.name, move(b.position), None, None) for k, b in self.berths.items()}
+        berths = {k: Berth(b.id, b.name, move(b.position), None, None, tuple(move(h) for h in b.holding_points))
+                  for k, b in self.berths.items()}
         lanes = {k: r.transformed(angle_rad, off) for k, r in self.lanes.items()}
         env = replace(
             self.environment,

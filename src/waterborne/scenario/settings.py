@@ -116,6 +116,56 @@ class FleetSettings:
     arrival_margin_s: float = 0.0
 
 
+# ====================================================================== beyond the thesis: [berth_zones]
+@dataclass(frozen=True)
+class BerthZoneSettings:
+    """The berth approach protocol of the ITT closed loop (beyond the thesis, docs/berth_zones.md).
+
+    Each berth has a zone, a circle of ``radius_m`` about its berth point, that at most one
+    vessel holds at a time (arriving, being served, leaving), and ``holding_points`` holding
+    points ``holding_distance_m`` from the berth, off the lanes, where a vessel bound for a
+    held zone keeps station until the zone is clear. With ``lane_clearance_m`` > 0 the lane
+    references reduce their starboard offset near the berth points they pass; a lane is
+    ``lane_width_m`` wide and vessels keep to its starboard half (COLREG rule 9). None stands
+    for a default derived from D_s (``[fleet] safety_distance_m``, see the methods).
+    """
+
+    enabled: bool = True
+    radius_m: float | None = None
+    holding_distance_m: float | None = None
+    holding_points: int = 2
+    lane_clearance_m: float = 0.0
+    lane_width_m: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.holding_points < 1:
+            raise ValueError(f"holding_points = {self.holding_points}: at least one holding point per berth")
+        if self.radius_m is not None and self.holding_distance_m is not None and self.holding_distance_m <= self.radius_m:
+            raise ValueError(f"holding_distance_m = {self.holding_distance_m:g} inside the zone radius_m = {self.radius_m:g}")
+
+    def radius(self, safety_distance_m: float) -> float:
+        """Zone radius: D_s by default (a hull outside the zone is >= D_s from a moored one)."""
+        return float(safety_distance_m if self.radius_m is None else self.radius_m)
+
+    def holding_distance(self, safety_distance_m: float) -> float:
+        """Distance of the holding points from the berth point: 1.5 x the zone radius by default."""
+        return float(1.5 * self.radius(safety_distance_m) if self.holding_distance_m is None else self.holding_distance_m)
+
+    def clearance(self, safety_distance_m: float) -> float:
+        """Lane reference clearance from berth points the lane does not end at (0: the lanes keep
+        their starboard offset; the fleet MPC's obstacle rows keep D_s from a moored hull)."""
+        return float(self.lane_clearance_m)
+
+    def holding_clearance(self, safety_distance_m: float) -> float:
+        """Clearance a holding point should have from the lanes, berths and other holding points: 1.15 D_s."""
+        return float(1.15 * safety_distance_m)
+
+    def width(self, safety_distance_m: float) -> float:
+        """Lane width: 2.4 D_s by default (the starboard half holds the 0.6 D_s keep-right offset
+        with D_s / 2 either side of it)."""
+        return float(2.4 * safety_distance_m if self.lane_width_m is None else self.lane_width_m)
+
+
 # ====================================================================== ch. 4: [controller.ppf_ata]
 @dataclass(frozen=True)
 class UpperLevelWeights:
@@ -394,6 +444,14 @@ TABLE_KEYS: dict[str, dict[str, Key]] = {
     },
     "scheduling.weights": {c: Key(f"weights.{c}") for c in THESIS_WEIGHTS},
     "fleet": _same(FleetSettings),
+    "berth_zones": {
+        "enabled": Key("enabled"),
+        "radius_m": Key("radius_m", "`fleet.safety_distance_m`"),
+        "holding_distance_m": Key("holding_distance_m", "1.5 × `radius_m`"),
+        "holding_points": Key("holding_points"),
+        "lane_clearance_m": Key("lane_clearance_m"),
+        "lane_width_m": Key("lane_width_m", "2.4 × `fleet.safety_distance_m`"),
+    },
     "controller.ppf_ata": {
         "horizon": Key("horizon"),
         "w1": Key("upper.w1"),
@@ -448,6 +506,7 @@ CONTROLLER_TABLES: dict[str, str] = {
 #: file's speeds and service time and is read by its own reader
 TABLE_CLASSES: dict[str, type] = {
     "fleet": FleetSettings,
+    "berth_zones": BerthZoneSettings,
     "controller.ppf_ata": PPFATASettings,
     "controller.fleet_mpc": FleetMPCSettings,
     "controller.fleet_local": TrackingWeights,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from waterborne.errors import WaterborneError
+from waterborne.guidance.berth_zones import zone_lane_settings
 from waterborne.guidance.lanes import LaneProfile, LaneProfileSettings
 from waterborne.scenario.loader import TRAVEL_TIME_MODELS
 from waterborne.schedule.instance import ITTInstance
@@ -19,7 +20,7 @@ from waterborne.schedule.instance import ITTInstance
 def lane_settings(scn) -> LaneProfileSettings:
     """The lane profile limits of ``scn``'s hull (those of the ch. 7 leg follower)."""
     vt = scn.vessel_type
-    return LaneProfileSettings.for_hull(vt.params, vt.limits, scn.fleet.safety_distance_m)
+    return zone_lane_settings(scn, LaneProfileSettings.for_hull(vt.params, vt.limits, scn.fleet.safety_distance_m))
 
 
 def lane_profiles(scn, inst: ITTInstance, settings: LaneProfileSettings | None = None) -> dict[tuple[int, int], LaneProfile]:

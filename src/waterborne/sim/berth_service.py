@@ -18,8 +18,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable
 
-#: Phases of a vessel's mission.
+#: Phases of a vessel's mission. HOLDING: keeping station at a holding point for a berth zone
+#: (stationary, like a moored hull); PARKING: sailing off a berth to a holding point to free its
+#: zone (after the last service, or before a late first departure) — see
+#: :mod:`waterborne.sim.berth_traffic`.
 AT_START, SAILING, AT_BERTH, FINISHED = "at_start", "sailing", "at_berth", "finished"
+HOLDING, PARKING = "holding", "parking"
+#: phases in which the hull is under way (the results table's ``sailing`` = 1)
+UNDER_WAY = (SAILING, PARKING)
 
 
 @dataclass
@@ -27,6 +33,7 @@ class NodeRecord:
     """What actually happened at one request node."""
 
     node: int
+    hold_s: float | None = None  # turned off to a holding point for the berth's zone (None: went straight in)
     arrival_s: float | None = None  # reached the berth
     berthing_s: float | None = None  # service start (berth free and request released)
     departure_s: float | None = None  # service end
@@ -51,6 +58,13 @@ class Mission:
     stay_start_s: float | None = None  # berthing time of the current stay
     leg_key: tuple[int, int] | None = None  # (from, to) berth indices of the current leg
     leg_s: float = 0.0  # arc length along the current leg's reference profile
+    # --- berth approach protocol (waterborne.sim.berth_traffic)
+    stage: str = "lane"  # while SAILING: "lane", "to_hold" (diverted), "approach" (cleared, from a hold)
+    bound_for: str | None = None  # the berth of the current leg
+    cleared: bool = False  # cleared into bound_for's zone
+    hold_key: tuple[str, int] | None = None  # reserved holding point
+    hold_xy: object | None = None  # its position, while reserved
+    after_park: str | None = None  # the phase a PARKING vessel returns to
 
 
 class BerthService:

@@ -33,7 +33,9 @@ from waterborne.control.base import ControlOutput, Leg
 from waterborne.control.registry import check_controller
 from waterborne.errors import WaterborneError
 from waterborne.schedule.travel_times import itt_instance, lane_profiles, lane_time_loss
-from waterborne.sim.berth_service import AT_START, FINISHED, SAILING, BerthService, Mission, NodeRecord
+from waterborne.sim.berth_service import (AT_BERTH, AT_START, FINISHED, HOLDING, PARKING, SAILING, UNDER_WAY, BerthService,
+                                          Mission, NodeRecord)
+from waterborne.sim.berth_traffic import BerthTraffic, start_layout
 from waterborne.sim.metrics import OVERSHOOT_WINDOW_M, breach_event_text, lane_cross_track, separation_metrics
 from waterborne.vessel.model import U, X, Y
 
@@ -63,7 +65,7 @@ class ITTController:
     name = "itt"
 
     def __init__(self, scenario, instance, initial, inner, mode: str = "closed", snapshot_times=(750.0,),
-                 profiles: dict | None = None):
+                 profiles: dict | None = None, zones: dict | None = None, start_holds: dict | None = None):
         if mode not in ("closed", "open"):
             raise WaterborneError(f"ITT mode {mode!r}: expected 'closed' or 'open'")
         self.scn, self.inst, self.initial, self.inner, self.mode = scenario, instance, initial, inner, mode
@@ -95,6 +97,10 @@ class ITTController:
             self.rt_instance = replace(self.rt_instance, due_s=self.rt_instance.due_s - margin)
         self._speed_of = self._speeds_by_node(initial.schedule)
         self._arrival_of = self._arrivals_by_node(initial.schedule)
+        #: the berth approach protocol (None: the thesis's executor, vessels wait at the berth point)
+        self.zones = zones
+        self.start_holds = dict(start_holds or {})
+        self.no_plan_steps = 0
 
     # ---------------------------------------------------------------- set-up
     def _speeds_by_node(self, schedule) -> dict[int, float]:
@@ -117,7 +123,15 @@ class ITTController:
         vt = self.scn.vessel_type
         self.berths = BerthService(inst, self.missions, vt.params.m, vt.container_mass_kg)
         self.inner.reset(scenario, vessel_ids)
+        self.traffic = None if self.zones is None else BerthTraffic(self.zones)
         for vid, m in self.missions.items():
+            if self.traffic is not None and vid in self.start_holds:
+                m.hold_key = self.start_holds[vid]
+                m.hold_xy = self.traffic.claim_hold(vid, m.hold_key)
+                self.inner.hold(vid, m.hold_xy, self._heading_to(m.hold_xy, self._berth_xy(m.berth)))
+                continue
+            if self.traffic is not None:
+                self.traffic.take(vid, m.berth)
             self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
         self._inner_done: dict[str, bool] = {}
 
@@ -136,6 +150,10 @@ class ITTController:
     def _berth_xy(self, berth: str) -> np.ndarray:
         return np.asarray(self.scn.berths[berth].position, dtype=float)
 
+    @staticmethod
+    def _heading_to(a, b) -> float:
+        return float(math.atan2(float(b[1]) - float(a[1]), float(b[0]) - float(a[0])))
+
     def mass(self, t: float, vid: str) -> float:
         """The plant's hull mass with the cargo on board (7.47)."""
         return self.berths.mass(vid)
@@ -148,18 +166,137 @@ class ITTController:
         depart = lambda m, when: self._start_leg(m, when, events)  # noqa: E731
         for vid, m in self.missions.items():
             if m.phase == AT_START and t + 1e-9 >= self._planned_start_departure(m):
-                if berths.berth_of(m.nodes[0]) == m.berth:
-                    berths.arrive(m, t)
-                else:
+                if berths.berth_of(m.nodes[0]) != m.berth:
                     m.phase = SAILING
                     self._start_leg(m, t, events)
-            if m.phase == SAILING and self._inner_done.get(vid, False) and m.leg_route is not None:
-                m.berth = berths.berth_of(m.leg_to)
-                m.leg_route = None
-                berths.arrive(m, t)
-                self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
-                events.append(f"arrival: vessel {vid} at berth {m.berth}")
+                elif m.hold_xy is None:
+                    berths.arrive(m, t)
+                else:  # its first service is at the start berth, and it starts at a holding point
+                    self._hold_for(m, m.berth, t, states[vid], events)
+            if self.traffic is not None:
+                self._keep_zones(t, m, states[vid], events)
+            if m.phase in UNDER_WAY and self._inner_done.get(vid, False) and m.leg_route is not None:
+                self._reached(t, m, events)
             berths.serve(m, t, depart, events)
+        if self.traffic is not None:
+            self._vacate(t, states, events)
+
+    def _reached(self, t: float, m: Mission, events: list[str]) -> None:
+        """The leg follower found the vessel at the end of its leg: a berth, or a holding point."""
+        vid = m.vessel
+        if m.phase == PARKING:
+            m.phase, m.after_park, m.leg_route = m.after_park or FINISHED, None, None
+            self.inner.hold(vid, m.hold_xy, self._heading_to(m.hold_xy, self._berth_xy(m.berth)))
+            events.append(f"parked: vessel {vid} at a holding point of berth {m.berth}")
+            return
+        if m.stage == "to_hold":
+            m.phase, m.leg_route = HOLDING, None
+            self.inner.hold(vid, m.hold_xy, self._heading_to(m.hold_xy, self._berth_xy(m.bound_for)))
+            events.append(f"holding: vessel {vid} for berth {m.bound_for}")
+            return
+        m.berth = self.berths.berth_of(m.leg_to)
+        m.leg_route = None
+        m.stage, m.bound_for = "lane", None
+        self.berths.arrive(m, t)
+        self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
+        events.append(f"arrival: vessel {vid} at berth {m.berth}")
+
+    # ---------------------------------------------------------------- berth approach protocol
+    def _request_distance(self, u: float) -> float:
+        """Distance to go at which a vessel asks for its berth's zone: the zone radius plus 1.5 x
+        its braking distance at speed ``u`` plus 30 m, so that a vessel not cleared can still stop
+        and turn off to a holding point before the zone."""
+        zone = next(iter(self.zones.values()))
+        a_b = float(getattr(self.inner, "brake_mps2", 0.2))
+        return zone.radius_m + 1.5 * u * u / (2.0 * a_b) + 30.0
+
+    def _keep_zones(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
+        """One step of the protocol for one vessel: release zones it has left, ask for the zone of
+        the berth it sails for, turn off to a holding point or come in from one."""
+        vid, tr = m.vessel, self.traffic
+        keep = {m.berth} if m.phase in (AT_BERTH, AT_START, FINISHED, HOLDING) and m.hold_xy is None else set()
+        if m.bound_for is not None and m.cleared:
+            keep.add(m.bound_for)
+        for b in tr.release_left(vid, x, keep):
+            events.append(f"zone clear: vessel {vid} left berth {b}'s zone")
+        if m.phase == HOLDING:
+            if tr.enter(vid, m.bound_for):
+                self._approach(t, m, x, events)
+            return
+        if m.phase != SAILING or m.bound_for is None or m.cleared:
+            return
+        if m.stage == "to_hold":
+            if tr.enter(vid, m.bound_for):
+                self._approach(t, m, x, events)
+            return
+        s, _, _ = m.leg_route.project((x[X], x[Y]))
+        if m.leg_route.length - s > self._request_distance(max(float(x[U]), 0.0)):
+            return
+        if tr.enter(vid, m.bound_for):
+            m.cleared = True
+            return
+        self._hold_for(m, m.bound_for, t, x, events)
+
+    def _hold_for(self, m: Mission, berth: str, t: float, x: np.ndarray, events: list[str]) -> None:
+        """Turn off to a holding point of ``berth`` (its zone is held by another vessel)."""
+        from waterborne.port import Route
+
+        m.bound_for, m.cleared = berth, False
+        if m.nodes:
+            rec = m.records[m.nodes[0]]
+            rec.hold_s = t if rec.hold_s is None else rec.hold_s
+        if m.hold_xy is None or m.hold_key is None or m.hold_key[0] != berth:
+            got = self.traffic.reserve_hold(m.vessel, berth, x[:2])
+            if got is not None:
+                m.hold_key, m.hold_xy = got
+        if m.hold_xy is None or float(np.hypot(*(np.asarray(x[:2], float) - m.hold_xy))) < 2.0 * self.scn.fleet.arrival_tolerance_m:
+            m.phase, m.leg_route, m.stage = HOLDING, None, "to_hold"
+            self.inner.hold(m.vessel, m.hold_xy if m.hold_xy is not None else np.asarray(x[:2], float),
+                            self._heading_to(x[:2], self._berth_xy(berth)))
+            events.append(f"holding: vessel {m.vessel} for berth {berth}")
+            return
+        route = Route(np.array([np.asarray(x[:2], float), m.hold_xy]))
+        m.phase, m.stage, m.leg_route, m.leg_key = SAILING, "to_hold", route, None
+        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
+        events.append(f"to hold: vessel {m.vessel} turns off for berth {berth} (zone held by {self.traffic.holder[berth]})")
+
+    def _approach(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
+        """Cleared into the zone: sail straight from where the vessel is to the berth point."""
+        from waterborne.port import Route
+
+        berth = m.bound_for
+        self.traffic.free_hold(m.vessel)
+        m.hold_key = m.hold_xy = None
+        m.cleared, m.stage, m.phase = True, "approach", SAILING
+        route = Route(np.array([np.asarray(x[:2], float), self._berth_xy(berth)]))
+        m.leg_route, m.leg_key, m.leg_s = route, None, 0.0
+        if m.leg_to is None or self.berths.berth_of(m.leg_to) != berth:
+            m.leg_to = m.nodes[0]
+        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=self._speed_of.get(m.leg_to),
+                                            preferred_arrival_s=self._arrival_of.get(m.leg_to)))
+        events.append(f"approach: vessel {m.vessel} cleared into berth {berth}'s zone")
+
+    def _vacate(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
+        """A stationary holder with no service there now (finished, or before a later first
+        departure) that another vessel waits for moves off to a holding point of its berth."""
+        from waterborne.port import Route
+
+        for berth, waiting in list(self.traffic.wanted.items()):
+            vid = self.traffic.holder.get(berth)
+            m = self.missions.get(vid) if vid is not None else None
+            if m is None or m.phase not in (FINISHED, AT_START) or m.hold_xy is not None or m.berth != berth:
+                continue
+            if m.phase == AT_START and m.nodes and self.berths.berth_of(m.nodes[0]) == berth:
+                continue  # its own first service is here
+            got = self.traffic.reserve_hold(vid, berth, states[vid][:2])
+            if got is None:
+                continue
+            m.hold_key, m.hold_xy = got
+            route = Route(np.array([np.asarray(states[vid][:2], float), m.hold_xy]))
+            m.after_park, m.phase, m.leg_route, m.leg_key = m.phase, PARKING, route, None
+            self.inner.assign_leg(vid, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
+            events.append(f"parking: vessel {vid} frees berth {berth}'s zone for {waiting}")
+        self.traffic.wanted.clear()
 
     def _planned_start_departure(self, m: Mission) -> float:
         if self.mode == "open":
@@ -172,8 +309,16 @@ class ITTController:
         to_node = m.nodes[0]
         dest = inst.berths[inst.node_berth[to_node]]
         route = self.scn.route_between(m.berth, dest)
-        m.leg_route, m.leg_to = route, to_node
-        m.leg_key, m.leg_s = (inst.berths.index(m.berth), int(inst.node_berth[to_node])), 0.0
+        m.leg_key = (inst.berths.index(m.berth), int(inst.node_berth[to_node]))
+        if m.hold_xy is not None:  # leaving from a holding point: join the lane after its first waypoint
+            from waterborne.port import Route
+
+            route = Route(np.vstack([m.hold_xy, route.waypoints[1:]]))
+            m.leg_key = None
+            self.traffic.free_hold(m.vessel)
+            m.hold_key = m.hold_xy = None
+        m.leg_route, m.leg_to, m.leg_s = route, to_node, 0.0
+        m.stage, m.bound_for, m.cleared = "lane", dest, False
         speed = self._speed_of.get(to_node)
         self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=speed,
                                             preferred_arrival_s=self._arrival_of.get(to_node)))
@@ -191,12 +336,11 @@ class ITTController:
                 vstates.append(VesselState(time_s=t))
                 continue
             routes.append(list(m.nodes))
-            if m.phase == AT_START:
+            if m.phase == AT_START or (m.phase == PARKING and m.after_park == AT_START):
                 vstates.append(None)
-            elif m.phase == SAILING:
+            elif m.phase in (SAILING, HOLDING):
                 x = states[vid]
-                s, _, _ = m.leg_route.project((x[X], x[Y]))
-                rem = max(m.leg_route.length - s, 0.0)
+                rem = self._distance_to_go(m, x)
                 vstates.append(VesselState(time_s=t, remaining_distance_m=rem, remaining_loss_s=self._loss_ahead(m, x, rem),
                                            load_teu=m.load_teu))
             else:
@@ -205,16 +349,44 @@ class ITTController:
                 vstates.append(VesselState(time_s=t, at_berth=True, arrival_s=m.arrived_s, service_elapsed_s=elapsed, load_teu=m.load_teu))
         return routes, vstates
 
+    def _distance_to_go(self, m: Mission, x: np.ndarray) -> float:
+        """Distance to the berth of the vessel's next node: along its leg; via its holding point
+        when it has turned off to one; straight in from a holding point."""
+        if m.phase == HOLDING or m.leg_route is None:
+            return float(np.hypot(*(np.asarray(x[:2], float) - self._berth_xy(m.bound_for or m.berth))))
+        s, _, _ = m.leg_route.project((x[X], x[Y]))
+        rem = max(m.leg_route.length - s, 0.0)
+        if m.stage == "to_hold":
+            rem += float(np.hypot(*(m.hold_xy - self._berth_xy(m.bound_for))))
+        return rem
+
     def _loss_ahead(self, m: Mission, x: np.ndarray, remaining_m: float) -> float:
         """The lane time loss still ahead of a sailing vessel: its profile's time to go at the
-        top speed u_hi minus remaining / u_hi (0 in the thesis's model)."""
+        top speed u_hi minus remaining / u_hi (0 in the thesis's model). Off the lanes (to and
+        from a holding point) the loss of a straight run from rest to rest."""
         prof = self.profiles.get(m.leg_key)
         if prof is None:
+            if m.phase == HOLDING or m.stage in ("to_hold", "approach"):
+                return self._straight_loss(remaining_m, 0.0 if m.phase == HOLDING else float(x[U]))
             return 0.0
         u_hi = float(self.inst.speed_range_mps[1])
         reach = max(float(x[U]), 1.0) * self.scn.sampling_time_s * 3.0 + 30.0
         m.leg_s = max(prof.path.project(np.asarray(x[:2], float), m.leg_s - 5.0, m.leg_s + reach), m.leg_s - 5.0)
         return max(0.0, prof.time_to_go(m.leg_s, max(float(x[U]), 0.0), u_hi) - remaining_m / u_hi)
+
+    def _straight_loss(self, d: float, u0: float) -> float:
+        """Time loss of a straight run of ``d`` metres from speed ``u0`` to rest against d / u_hi:
+        the ramps of the lane profile (accelerate at a_a, brake at a_b)."""
+        ls = getattr(self.inner, "lane_settings", None)
+        if ls is None or d <= 0.0:
+            return 0.0
+        u_hi = float(self.inst.speed_range_mps[1])
+        a_a, a_b = ls.accel_mps2, ls.brake_mps2
+        # time on a trapezoid (or triangle) profile u0 -> v -> 0 minus d / u_hi
+        v = min(u_hi, math.sqrt(max((2.0 * a_a * a_b * d + a_b * u0 * u0) / (a_a + a_b), u0 * u0)))
+        up, down = max(v - u0, 0.0) / a_a, v / a_b
+        cruise = max(d - (v * v - u0 * u0) / (2.0 * a_a) - v * v / (2.0 * a_b), 0.0) / max(v, 1e-6)
+        return max(0.0, up + down + cruise - d / u_hi)
 
     def _reassign(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
         from waterborne.schedule.speed_assignment import assign_speeds, order_hint
@@ -253,7 +425,7 @@ class ITTController:
         self._arrival_of.update(self._arrivals_by_node(res.schedule))
         u_hi = float(self.inst.speed_range_mps[1])
         for vid, m in self.missions.items():
-            if m.phase == SAILING and m.leg_to in self._speed_of:
+            if m.phase == SAILING and m.stage != "to_hold" and m.leg_to in self._speed_of:
                 arrival = self._arrival_of.get(m.leg_to)
                 if self._speed_of[m.leg_to] >= u_hi * (1.0 - 1e-6):
                     arrival = t  # the schedule's fastest is not fast enough: as fast as the vessel can
@@ -269,7 +441,7 @@ class ITTController:
         if self.mode == "closed":
             self._reassign(t_s, states, events)
         out = self.inner.step(t_s, states)
-        self._inner_done = {vid: bool(out.done.get(vid)) and self.missions[vid].phase == SAILING for vid in self.missions}
+        self._inner_done = {vid: bool(out.done.get(vid)) and self.missions[vid].phase in UNDER_WAY for vid in self.missions}
         if any(self._inner_done.values()):
             # the follower found (3.7) on the state measured at t_s: the vessel arrived at t_s
             # (berths, and service if the berth is free and the request released), not a step later
@@ -279,9 +451,10 @@ class ITTController:
             row = out.log.setdefault(vid, {})
             row["load_teu"] = m.load_teu
             row["mass_kg"] = self.mass(t_s, vid)
-            row["sailing"] = 1.0 if m.phase == SAILING else 0.0
+            row["sailing"] = 1.0 if m.phase in UNDER_WAY else 0.0
+            row["holding"] = 1.0 if m.phase == HOLDING or (m.phase in UNDER_WAY and m.stage == "to_hold") else 0.0
             row["u_ref_mps"] = float(self._speed_of.get(m.leg_to, math.nan)) if m.phase == SAILING else 0.0
-            if m.phase == SAILING and m.leg_route is not None:
+            if m.phase in UNDER_WAY and m.leg_route is not None:
                 x = states[vid]
                 s_leg, e_leg, _ = m.leg_route.project((x[X], x[Y]))
                 after = np.any((s_leg >= m.leg_route.cumulative[1:-1]) & (s_leg <= m.leg_route.cumulative[1:-1] + OVERSHOOT_WINDOW_M))
@@ -325,7 +498,15 @@ def run_itt(
         initial = solve_milp(inst, time_limit_s=time_limit_s)
     if not initial.ok:
         raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")
-    ctrl = ITTController(scenario, inst, initial, _leg_follower(scenario, controller), mode=mode, profiles=profiles)
+    inner = _leg_follower(scenario, controller)
+    zones, starts = None, {}
+    if scenario.berth_zones.enabled:
+        from waterborne.guidance.berth_zones import berth_zones
+        from waterborne.schedule.travel_times import lane_settings
+
+        zones = berth_zones(scenario, getattr(inner, "lane_settings", None) or lane_settings(scenario))
+        scenario, starts = start_layout(scenario, zones, _start_priority(inst, initial.schedule))
+    ctrl = ITTController(scenario, inst, initial, inner, mode=mode, profiles=profiles, zones=zones, start_holds=starts)
     res = simulate(scenario, ctrl, progress=progress, duration_s=duration_s, mass_fn=ctrl.mass)
     res.controller = f"itt-{mode}-{controller}"
     breaches = _log_separation_breaches(res, scenario.fleet.safety_distance_m)
@@ -334,6 +515,18 @@ def run_itt(
         berth_log=ctrl.berth_log, speed_times_ms=ctrl.speed_times_ms, recoveries=ctrl.recoveries,
         rt_validated=ctrl.rt_validated, rt_violations=ctrl.rt_violations, separation_events=breaches,
     )
+
+
+def _start_priority(inst, schedule) -> dict[str, float]:
+    """Who of the vessels on one start berth stays moored there (:func:`start_layout`): one whose
+    first service is at that berth, else the one that leaves last."""
+    out = {}
+    for vs in schedule.vessels:
+        vid = inst.vessel_ids[vs.vessel]
+        first_here = bool(vs.route) and int(inst.node_berth[vs.route[0]]) == int(inst.start_berth[vs.vessel])
+        dep = vs.visits[0].departure_s if vs.visits else 0.0
+        out[vid] = (1e12 if first_here else 0.0) + float(dep)
+    return out
 
 
 def _log_separation_breaches(res, safety_distance_m) -> list[dict]:

@@ -148,6 +148,10 @@ def _with_neighbour_rows(A: sp.csc_matrix, sel: sp.spmatrix, C: np.ndarray) -> s
     return out
 
 
+#: public name of the row stacker: the leg planner's obstacle rows use it too
+with_position_rows = _with_neighbour_rows
+
+
 def _kkt_guess(
     V: np.ndarray, G: np.ndarray, slack: np.ndarray, act: np.ndarray, Ds: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -46,6 +46,7 @@ from waterborne.control.base import ControlOutput, Leg
 from waterborne.control.fleet.controller import FleetController, FleetProblem, problem_from_scenario
 from waterborne.control.fleet.tracking import TrackingPlanner, TrackingWeights
 from waterborne.errors import WaterborneError
+from waterborne.guidance.berth_zones import zone_lane_settings
 from waterborne.guidance.lanes import LaneProfile, LaneProfileSettings
 from waterborne.vessel import NU, U, Environment, Integrator, Limits
 from waterborne.vessel.linearize import shift_inputs
@@ -61,6 +62,14 @@ from waterborne.vessel.linearize import shift_inputs
 #: five short cornered legs lost 147 s against their profiles with the ch. 5 weights, 30 s with
 #: these (``bench/bench_leg_lag.py``, docs/fleet_legs.md).
 LEG_WEIGHTS = TrackingWeights(heading=0.03, input_rate=5.0)
+#: stationary hulls (moored, holding) a leg planner keeps clear of at once, the nearest first
+MAX_OBSTACLES = 2
+#: outward acceleration the obstacle rows ask for where the seed is already too close (m/s²)
+OBSTACLE_PUSH_MPS2 = 0.05
+#: distance the QP rows keep from a stationary hull beyond D_s: linearisation error (metres)
+OBSTACLE_MARGIN_M = 10.0
+#: distance the reference passes a stationary hull at beyond D_s: tracking error (metres)
+OBSTACLE_CLEARANCE_M = 30.0
 
 
 class _SeedOnce:
@@ -96,7 +105,7 @@ class LegPlanner(TrackingPlanner):
                  arrival_s, arrival_tolerance_m, weights: TrackingWeights, *, speed_cap_mps: float,
                  brake_mps2: float, accel_mps2: float, turn_rate_radps: float, corner_radius_m: float, keep_right_m: float = 0.0,
                  u_low_mps: float = 0.05, speed_box_fraction: float = 0.98, final_speed_mps: float = 0.3,
-                 sway_margin: float = 0.93) -> None:
+                 sway_margin: float = 0.93, avoid_points=(), clearance_m: float = 0.0) -> None:
         f = speed_box_fraction
         lo, hi = float(u_low_mps), f * float(limits.nu_max[0])
         # (3.3) planned as mid ± f·half of the box: choose the surge range so that the planned
@@ -113,11 +122,14 @@ class LegPlanner(TrackingPlanner):
         self.true_limits = limits
         self.u_max = float(limits.nu_max[0])  # weight scaling as in the ch. 5 planner
         self.turn_rate = float(turn_rate_radps)
-        self.profile = LaneProfile(waypoints, speed_cap_mps=self.speed_cap, brake_mps2=brake_mps2,
-                                   accel_mps2=accel_mps2, turn_rate_radps=self.turn_rate,
-                                   corner_radius_m=corner_radius_m, keep_right_m=keep_right_m,
-                                   final_speed_mps=final_speed_mps)
+        self._profile_args = dict(speed_cap_mps=self.speed_cap, brake_mps2=brake_mps2, accel_mps2=accel_mps2,
+                                  turn_rate_radps=self.turn_rate, corner_radius_m=corner_radius_m,
+                                  keep_right_m=keep_right_m, final_speed_mps=final_speed_mps,
+                                  avoid_points=avoid_points, clearance_m=clearance_m)
+        self.waypoints = np.asarray(waypoints, float)
+        self.profile = LaneProfile(self.waypoints, **self._profile_args)
         self.path, self.v_lim = self.profile.path, self.profile.v_lim
+        self.lane_centre = self.path.centre  # the rounded centre line (the lane without offsets)
         self._s_prev = 0.0
         self.last_cruise_mps = math.nan
         self.last_u_ref = math.nan  # u_ref(1) of the last reference (logged)
@@ -128,6 +140,66 @@ class LegPlanner(TrackingPlanner):
         self.seed_repairs = 0
         self._last_state: np.ndarray | None = None
         self._last_t = 0.0
+        #: stationary hulls to keep clear of: (position, water-side unit vector), set every step
+        #: by the follower (:meth:`set_obstacles`); ``obstacle_distance_m`` the distance kept
+        self.obstacles: list[tuple[np.ndarray, np.ndarray]] = []
+        self.obstacle_distance_m = 0.0
+
+    def set_obstacles(self, points, distance_m: float, clearance_m: float) -> None:
+        """Keep clear of the stationary hulls (moored, holding) at ``points``.
+
+        The reference is rebuilt (:class:`~waterborne.guidance.lanes.RoundedPath` with
+        ``obstacles``) to pass every hull within ``clearance_m`` of the lane's centre line at
+        ``clearance_m``, on the side of the centre line away from it (a berth lies on the quay:
+        the lane runs on the water beside it), whenever that set of hulls changes; the nearest
+        ``MAX_OBSTACLES`` become rows of the QP that keep ``distance_m`` (:meth:`_obstacle_rows`).
+        """
+        pts = [np.asarray(p, float).reshape(2) for p in points]
+        c = self.lane_centre
+        beside = [p for p in pts if float(np.min(np.hypot(c[:, 0] - p[0], c[:, 1] - p[1]))) < clearance_m + 20.0]
+        key = tuple(sorted((round(float(p[0]) / 5.0), round(float(p[1]) / 5.0)) for p in beside))
+        if key != getattr(self, "_obstacle_key", ()):
+            self._obstacle_key = key
+            s_old = self._s_prev
+            self.profile = LaneProfile(self.waypoints, obstacles=beside, obstacle_clearance_m=clearance_m,
+                                       **self._profile_args)
+            self.path, self.v_lim = self.profile.path, self.profile.v_lim
+            if self._last_state is not None:  # the same place on the new path
+                self._s_prev = self.path.project(self._last_state[:2], s_old - 100.0, s_old + 100.0)
+        self.obstacles = pts[:MAX_OBSTACLES]
+        self.obstacle_distance_m = float(distance_m)
+
+    def _obstacle_rows(self, qp):
+        """Append the obstacle rows to ``qp``: n̂(i)·(r(i) − p) ≥ D for each stationary hull p.
+
+        n̂(i) = (r⁰(i) − p)/‖r⁰(i) − p‖, the direction from the hull to the seed position: the
+        linearisation (3.19) of the coupling rows with a neighbour that stands still, and as
+        there an inner approximation (n̂ is a unit vector, so n̂·(r − p) ≥ D implies ‖r − p‖ ≥ D at
+        every prediction step). The reference already passes the hull at the clearance
+        (:meth:`set_obstacles`), so the seed does too and the rows are the safety net for the
+        tracking error. Where the seed is inside D the bound is lowered to what an outward push
+        of ``OBSTACLE_PUSH_MPS2`` reaches by step i, ½ a ((i − 1) T_s)² beyond the seed (r(1)
+        does not depend on the inputs), so that the rows never make the QP infeasible. Unused
+        rows (fewer hulls than ``MAX_OBSTACLES``) have infinite bounds: the pattern stays.
+        """
+        from waterborne.control.fleet.admm import with_position_rows
+
+        Np = self.Np
+        r0 = qp.pos_off.reshape(Np, 2)
+        C = np.zeros((MAX_OBSTACLES, Np, 2))
+        C[:, :, 0] = 1.0
+        lo = np.full((MAX_OBSTACLES, Np), -np.inf)
+        push = 0.5 * OBSTACLE_PUSH_MPS2 * (self.Ts * np.arange(Np)) ** 2  # 0 at i = 1: r(1) is fixed
+        for k, p in enumerate(self.obstacles):
+            rel = r0 - p[None, :]
+            d = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-6)
+            C[k] = rel / d[:, None]
+            need = self.obstacle_distance_m - d
+            lo[k] = np.where(need > 0.0, np.minimum(need, push), need)
+        qp.A = with_position_rows(qp.A, qp.pos_sel, C)
+        qp.l = np.concatenate([qp.l, lo.ravel()])
+        qp.u = np.concatenate([qp.u, np.full(MAX_OBSTACLES * Np, np.inf)])
+        return qp
 
     def time_to_go(self, s0: float, u0: float, v_c: float) -> float:
         """Time to sail the rest of the path with cruise speed v_c (:class:`LaneProfile`)."""
@@ -231,7 +303,7 @@ class LegPlanner(TrackingPlanner):
             self.seed_repairs += 1
         else:
             self.lin.keep(x, u_seed, seed)
-        return super().prepare(t_s, x)
+        return self._obstacle_rows(super().prepare(t_s, x))
 
     def fallback(self) -> np.ndarray:
         """No usable solution: apply the first input of the tame plan (and seed from it)."""
@@ -350,6 +422,8 @@ class FleetLegFollower(FleetController):
             accel_mps2=base.accel_mps2 if accel_mps2 is None else float(accel_mps2),
             keep_right_m=base.keep_right_m if keep_right_m is None else float(keep_right_m),
         )
+        # lanes keep clear of the berths they pass ([berth_zones] lane_clearance_m)
+        self.lane_settings = zone_lane_settings(scenario, self.lane_settings)
         ls = self.lane_settings
         self.brake_mps2, self.accel_mps2, self.turn_rate = ls.brake_mps2, ls.accel_mps2, ls.turn_rate_radps
         self.corner_radius_m, self.keep_right_m, self.final_speed_mps = ls.corner_radius_m, ls.keep_right_m, ls.final_speed_mps
@@ -388,6 +462,7 @@ class FleetLegFollower(FleetController):
             speed_cap_mps=self.speed_cap_mps, brake_mps2=self.brake_mps2,
             accel_mps2=self.accel_mps2, turn_rate_radps=self.turn_rate, corner_radius_m=self.corner_radius_m,
             keep_right_m=self.keep_right_m, final_speed_mps=self.final_speed_mps,
+            avoid_points=self.lane_settings.avoid_points, clearance_m=self.lane_settings.clearance_m,
         )  # fmt: skip
 
     def assign_leg(self, vessel: str, leg: Leg | None) -> None:
@@ -423,7 +498,25 @@ class FleetLegFollower(FleetController):
         self.departures[i] = math.inf  # not working: the fleet MPC gives no force
         self.done[vessel] = True
 
+    def _set_obstacles(self, states: dict[str, np.ndarray]) -> None:
+        """Each sailing vessel keeps D_s + ``OBSTACLE_MARGIN_M`` from the stationary hulls (moored
+        or holding: the vessels this follower holds) within reach of its horizon, nearest first;
+        a hull within D_s of the leg's destination is left out (it cannot be avoided there)."""
+        pb = self.problem
+        ds = float(self._scenario.fleet.safety_distance_m)
+        reach = ds + float(pb.limits.nu_max[0]) * pb.sampling_time_s * pb.horizon + 50.0
+        still = {vid: np.asarray(states[vid][:2], float) for vid in self.held}
+        for vid, pl in self.planners.items():
+            if vid in self.held or not isinstance(pl, LegPlanner):
+                continue
+            here = np.asarray(states[vid][:2], float)
+            dest = pl.path.xy[-1]
+            near = sorted((float(np.hypot(*(p - here))), o) for o, p in still.items()
+                          if o != vid and np.hypot(*(p - here)) < reach and np.hypot(*(p - dest)) >= ds)
+            pl.set_obstacles([still[o] for _, o in near], ds + OBSTACLE_MARGIN_M, ds + OBSTACLE_CLEARANCE_M)
+
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
+        self._set_obstacles(states)
         out = super().step(t_s, states)
         for vid, (pos, heading) in self.held.items():
             tau = self._keeper.force(np.asarray(states[vid], float), pos, heading)

@@ -1,0 +1,144 @@
+"""Berth zones and holding points: where a vessel waits for a berth that another one holds.
+
+Beyond the thesis (issue 13; docs/berth_zones.md). The berth interval T of (7.13)–(7.15)
+keeps two stays at a berth apart in time, not a leaving hull from an arriving one, nor a
+waiting hull from the one being served. The approach protocol gives each berth
+
+* a **zone**, the circle of radius R_z about its berth point (default D_s): at most one
+  vessel holds it, from the moment it is cleared to enter until it has left the circle,
+  so a hull outside every zone but its own is ≥ R_z ≥ D_s from every moored hull;
+* **holding points** outside the zone, at the holding distance R_h (default 1.5 R_z) or
+  further out, off the lanes: a vessel bound for a held zone keeps station at one.
+
+Holding points not given in the scenario (``[[berths]] holding_points``) are chosen here:
+candidates on rings of radius R_h, 1.25 R_h, …, 3 R_h every 5° about the berth point; a
+candidate's clearance is its least distance to every lane reference path (both directions,
+as the leg follower sails them), to every berth point and to the holding points chosen so
+far; the first candidate (smallest ring, then largest clearance) whose clearance reaches the
+lane clearance c (default 1.15 D_s) is taken, preferring the side the berth's lanes leave by (a
+vessel cleared from there, or leaving from there, does not cross the berth), else the one with
+the largest clearance. So two
+holding vessels, a holding and a moored one, and a holding and a passing one are c apart
+wherever the port leaves room for it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from waterborne.guidance.lanes import LaneProfileSettings, RoundedPath
+
+#: ring radii of the holding-point search, as multiples of the holding distance R_h
+HOLDING_RINGS = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
+#: angular step of the holding-point search (degrees)
+HOLDING_STEP_DEG = 5.0
+
+
+@dataclass(frozen=True)
+class BerthZone:
+    """One berth's zone (radius about ``position``) and its holding points, full scale SI."""
+
+    berth: str
+    position: np.ndarray
+    radius_m: float
+    holding_points: tuple[np.ndarray, ...]
+
+    def inside(self, xy) -> bool:
+        """Whether a hull at ``xy`` is inside the zone."""
+        return bool(math.hypot(float(xy[0]) - self.position[0], float(xy[1]) - self.position[1]) < self.radius_m)
+
+    def distance(self, xy) -> float:
+        return float(math.hypot(float(xy[0]) - self.position[0], float(xy[1]) - self.position[1]))
+
+
+def zone_lane_settings(scn, settings: LaneProfileSettings) -> LaneProfileSettings:
+    """``settings`` with lanes that keep the lane clearance from the berth points they pass
+    (``[berth_zones] lane_clearance_m``), when the protocol is on; else unchanged."""
+    bz = scn.berth_zones
+    if not bz.enabled or bz.clearance(scn.fleet.safety_distance_m) <= 0.0:
+        return settings
+    ds = scn.fleet.safety_distance_m
+    return settings.clear_of([b.position for b in scn.berths.values()], bz.clearance(ds))
+
+
+def lane_paths(scn, settings: LaneProfileSettings) -> list[np.ndarray]:
+    """The reference path (n, 2) of every lane in both directions, as the leg follower sails them."""
+    out = []
+    for (a, b), route in scn.lanes.items():
+        for w in (route.waypoints, route.waypoints[::-1]):
+            out.append(RoundedPath(w, settings.corner_radius_m, settings.keep_right_m, avoid_points=settings.avoid_points,
+                                   clearance_m=settings.clearance_m).xy)
+    return out
+
+
+def _clearance(cands: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+    """Least distance of each candidate (k, 2) to a set of points (n, 2)."""
+    if obstacles.size == 0:
+        return np.full(len(cands), np.inf)
+    d = np.full(len(cands), np.inf)
+    for lo in range(0, len(obstacles), 4096):  # bounded memory for long lanes
+        chunk = obstacles[lo:lo + 4096]
+        dd = np.hypot(cands[:, None, 0] - chunk[None, :, 0], cands[:, None, 1] - chunk[None, :, 1])
+        d = np.minimum(d, dd.min(axis=1))
+    return d
+
+
+def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
+    """Every berth's zone and holding points (module docstring); ``settings`` are the lane
+    settings the vessels sail by (with the berth clearance of :func:`zone_lane_settings`)."""
+    bz = scn.berth_zones
+    ds = float(scn.fleet.safety_distance_m)
+    r_z, r_h, want = bz.radius(ds), bz.holding_distance(ds), bz.holding_clearance(ds)
+    lanes = lane_paths(scn, settings)
+    lane_pts = np.vstack(lanes) if lanes else np.zeros((0, 2))
+    berth_pts = np.array([b.position for b in scn.berths.values()]).reshape(-1, 2)
+    chosen: list[np.ndarray] = [np.asarray(h, float) for b in scn.berths.values() for h in b.holding_points]
+    angles = np.deg2rad(np.arange(0.0, 360.0, HOLDING_STEP_DEG))
+    out = {}
+    for bid, b in scn.berths.items():
+        holds = [np.asarray(h, float) for h in b.holding_points]
+        p = np.asarray(b.position, float)
+        base = np.minimum(_clearance(_rings(p, r_h, angles), lane_pts), _clearance(_rings(p, r_h, angles), berth_pts))
+        out_dir = _lanes_out(scn, bid)
+        ahead = (_rings(p, r_h, angles) - p[None, :]) @ out_dir > 0.0
+        while len(holds) < bz.holding_points:
+            cands = _rings(p, r_h, angles)
+            score = np.minimum(base, _clearance(cands, np.array(chosen).reshape(-1, 2)))
+            ring = np.repeat(np.arange(len(HOLDING_RINGS)), len(angles))
+            ok = score >= want
+            if np.any(ok):
+                first = ring[ok].min()
+                pick = np.flatnonzero(ok & (ring == first))
+                fore = pick[ahead[pick]]  # on the side the lanes leave by, if any
+                pick = fore if fore.size else pick
+                k = int(pick[np.argmax(score[pick])])
+            else:
+                k = int(np.argmax(score))
+            holds.append(cands[k].copy())
+            chosen.append(cands[k].copy())
+        out[bid] = BerthZone(bid, p.copy(), r_z, tuple(holds))
+    return out
+
+
+def _lanes_out(scn, bid: str) -> np.ndarray:
+    """Mean direction in which the lanes leave berth ``bid`` (unit vector; zero without lanes)."""
+    dirs = []
+    for (a, b), route in scn.lanes.items():
+        if bid in (a, b):
+            w = route.waypoints if a == bid else route.waypoints[::-1]
+            d = w[1] - w[0]
+            dirs.append(d / max(float(np.hypot(*d)), 1e-9))
+    if not dirs:
+        return np.zeros(2)
+    m = np.mean(dirs, axis=0)
+    return m / max(float(np.hypot(*m)), 1e-9)
+
+
+def _rings(p: np.ndarray, r_h: float, angles: np.ndarray) -> np.ndarray:
+    """Candidate holding points: rings ``HOLDING_RINGS`` × ``r_h`` about ``p``, (rings × angles, 2)."""
+    r = np.repeat(np.asarray(HOLDING_RINGS) * r_h, len(angles))
+    a = np.tile(angles, len(HOLDING_RINGS))
+    return np.column_stack([p[0] + r * np.cos(a), p[1] + r * np.sin(a)])
