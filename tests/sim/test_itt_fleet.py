@@ -105,35 +105,63 @@ def test_ch7_fast_admm_delivers_safely(scn, fleet_runs, mode):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", ["closed", "open"])
-def test_ch7_separation_breaches_are_events_and_only_near_moored_hulls(scn, fleet_runs, mode):
-    """ch. 7 default job: every breach episode is one event with both states, the pair-steps add up, and each
-    breach has a moored hull in it (two sailing hulls stay >= D_s apart); the least separation, a moored hull
-    included, is never more than the sailing-only figure; lane cross-track is reported per vessel."""
+def test_ch7_keeps_separation_from_sailing_and_moored_hulls(scn, fleet_runs, mode):
+    """ch. 7 default job: no pair-step below D_s among hulls not both moored (a moored or holding hull is an
+    obstacle; was 38 closed / 37 open before the berth approach protocol), so no breach event either; the
+    least separation, a moored hull included, is >= D_s and never more than the sailing-only figure; lane
+    cross-track is reported per vessel."""
     out, m, _ = fleet_runs[1][mode]
-    assert len(out.separation_events) == m["separation_episodes"]
-    assert sum(ev["steps"] for ev in out.separation_events) == m["separation_breaches"]
-    assert sum(e.startswith("separation breach") for _, e in out.sim.events) == m["separation_episodes"]
-    for ev in out.separation_events:
-        assert ev["distance_m"] < scn.fleet.safety_distance_m
-        assert sorted(s["sailing"] for s in ev["states"].values()) == [False, True]
+    assert m["separation_breaches"] == 0 and m["separation_episodes"] == 0
+    assert out.separation_events == [] and not any(e.startswith("separation breach") for _, e in out.sim.events)
     least = m["least_separation"]
-    assert least["distance_m"] <= m["min_pairwise_distance_m"] + 1e-9  # more pairs counted, never larger
+    assert scn.fleet.safety_distance_m <= least["distance_m"] <= m["min_pairwise_distance_m"] + 1e-9
     assert len(set(least["vessels"])) == 2 and 0.0 <= least["t_s"] <= out.sim.steps * out.sim.sampling_time_s
     for v in m["vessels"].values():
         lane = v["lane_cross_track_m"]
         assert 0.0 <= lane["mean"] <= lane["p95"] <= lane["max"]
 
 
+def _zone_occupancy(out, zones) -> int:
+    """Steps at which two hulls are inside one berth zone at once (results table)."""
+    ids = list(out.missions)
+    xy = {v: np.column_stack([out.sim.vessel(v)["x_m"], out.sim.vessel(v)["y_m"]]) for v in ids}
+    n = min(len(a) for a in xy.values())
+    worst = 0
+    for z in zones.values():
+        inside = np.array([np.hypot(*(xy[v][:n] - z.position).T) < z.radius_m - 1.0 for v in ids])
+        worst += int(np.sum(inside.sum(axis=0) >= 2))
+    return worst
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 13 item 3, controller side open: on ch7_itt 38 closed / 37 open pair-steps below D_s in 4 episodes "
-    "each, all a sailing hull near a moored one (leaving berth 1 where the other two start on the same point; "
-    "V1 passing berth 6 at 13-22 m while V3 is moored there); remove this mark when the controller keeps them"))
 @pytest.mark.parametrize("mode", ["closed", "open"])
-def test_ch7_keeps_separation_from_sailing_and_moored_hulls(scn, fleet_runs, mode):
-    """ch. 7 default job: no pair-step below D_s among hulls not both moored (a moored hull is an obstacle)."""
-    _, m, _ = fleet_runs[1][mode]
-    assert m["separation_breaches"] == 0
+def test_ch7_never_two_hulls_in_one_berth_zone(scn, fleet_runs, mode):
+    """The berth approach protocol: at no step are two hulls inside one berth's zone (radius D_s); the three
+    vessels that share berth 1 start one at the berth and two at its holding points."""
+    from waterborne.guidance.berth_zones import berth_zones
+    from waterborne.schedule.travel_times import lane_settings
+
+    out, _, _ = fleet_runs[1][mode]
+    zones = berth_zones(scn, lane_settings(scn))
+    assert _zone_occupancy(out, zones) == 0
+    starts = [np.array([out.sim.vessel(v)["x_m"][0], out.sim.vessel(v)["y_m"][0]]) for v in out.missions]
+    at_berth = [np.hypot(*(p - zones["1"].position)) < 1.0 for p in starts]
+    assert sum(at_berth) == 1
+    holds = [h for h in zones["1"].holding_points]
+    assert all(any(np.hypot(*(p - h)) < 1.0 for h in holds) for p, b in zip(starts, at_berth) if not b)
+
+
+@pytest.mark.slow
+def test_without_the_protocol_the_moored_hulls_are_passed_too_close(scn, fleet_runs):
+    """Ablation: the same schedule with ``[berth_zones] enabled = false`` (the thesis's executor, all three
+    vessels on berth 1's point, waiting at the berth point) breaks D_s near moored hulls: the protocol, not
+    the schedule, keeps the separation."""
+    from dataclasses import replace
+
+    inst, runs = fleet_runs
+    off = replace(scn, berth_zones=replace(scn.berth_zones, enabled=False))
+    out = run_itt(off, "closed", initial=runs["closed"][0].initial, controller="dppf-ata-fast", instance=inst)
+    assert itt_metrics(out)["separation_breaches"] > 0
 
 
 @pytest.mark.slow

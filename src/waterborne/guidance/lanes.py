@@ -25,6 +25,8 @@ import numpy as np
 PATH_DS_M = 2.0
 #: how fast the starboard offset may return after a berth it keeps clear of (metres per metre)
 CLEARANCE_TAPER = 0.15
+#: ... and after a stationary hull it passes (a manoeuvre while the hull is there: steeper, ~19°)
+OBSTACLE_TAPER = 0.35
 
 class RoundedPath:
     """A polyline whose corners are rounded by tangent circular arcs, sampled every ~2 m.
@@ -125,7 +127,7 @@ class RoundedPath:
         centre line if need be: o_j ≤ l − √(c² − a²) for a point on the right, o_j ≥ l + √(c² − a²)
         for one on the left; squeezed between two, midway.
 
-        The bounds taper at ``CLEARANCE_TAPER`` per metre either side (the path leaves and
+        The bounds taper at ``CLEARANCE_TAPER`` (``OBSTACLE_TAPER`` for hulls) per metre either side (the path leaves and
         rejoins its offset gently: a sharp S-bend has a curvature the turn rate limits the speed
         on); the offset is bounded, averaged over ±20 samples (no kinks) and bounded again.
         """
@@ -147,13 +149,13 @@ class RoundedPath:
             hi = np.where(right, np.minimum(hi, lat - half if cross else np.maximum(lat - half, 0.0)), hi)
             if cross:
                 lo = np.where(near & (lat <= 0.0), np.maximum(lo, lat + half), lo)
-        ds = np.diff(self.s)
+        ds = np.diff(self.s) * (OBSTACLE_TAPER if cross else CLEARANCE_TAPER)
         for j in range(1, len(hi)):  # forward taper, then backward
-            hi[j] = min(hi[j], hi[j - 1] + CLEARANCE_TAPER * ds[j - 1])
-            lo[j] = max(lo[j], lo[j - 1] - CLEARANCE_TAPER * ds[j - 1])
+            hi[j] = min(hi[j], hi[j - 1] + ds[j - 1])
+            lo[j] = max(lo[j], lo[j - 1] - ds[j - 1])
         for j in range(len(hi) - 2, -1, -1):
-            hi[j] = min(hi[j], hi[j + 1] + CLEARANCE_TAPER * ds[j])
-            lo[j] = max(lo[j], lo[j + 1] - CLEARANCE_TAPER * ds[j])
+            hi[j] = min(hi[j], hi[j + 1] + ds[j])
+            lo[j] = max(lo[j], lo[j + 1] - ds[j])
         squeezed = lo > hi
         mid = 0.5 * (np.where(squeezed, lo, 0.0) + np.where(squeezed, hi, 0.0))
 

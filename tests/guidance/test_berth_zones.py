@@ -1,0 +1,86 @@
+"""Berth zones, holding points and lanes that pass stationary hulls on their water side (issue 13)."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from waterborne.guidance.berth_zones import berth_zones, lane_paths, zone_lane_settings
+from waterborne.guidance.lanes import RoundedPath
+from waterborne.port.berth import Berth
+from waterborne.scenario import load_scenario
+from waterborne.schedule.travel_times import lane_settings
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def scn():
+    return load_scenario(ROOT / "scenarios" / "ch7_itt.toml")
+
+
+def test_holding_points_are_outside_the_zone_and_clear_of_lanes_berths_and_each_other(scn):
+    """ch. 7 port: two holding points per berth, each >= 1.5 R_z from its berth and >= 1.15 D_s from every
+    lane reference path (both directions), every berth point and every other holding point."""
+    ls = lane_settings(scn)
+    zones = berth_zones(scn, ls)
+    ds = scn.fleet.safety_distance_m
+    lanes = np.vstack(lane_paths(scn, ls))
+    holds = [(b, h) for b, z in zones.items() for h in z.holding_points]
+    assert set(zones) == set(scn.berths) and all(len(z.holding_points) == 2 for z in zones.values())
+    for b, h in holds:
+        z = zones[b]
+        assert z.radius_m == ds and not z.inside(h)
+        assert np.hypot(*(h - z.position)) >= 1.5 * z.radius_m - 1e-6
+        assert np.min(np.hypot(*(lanes - h).T)) >= 1.15 * ds
+        assert min(np.hypot(*(bb.position - h)) for bb in scn.berths.values()) >= 1.15 * ds
+        others = [g for c, g in holds if g is not h]
+        assert min(np.hypot(*(g - h)) for g in others) >= 1.15 * ds
+
+
+def test_holding_points_a_berth_gives_are_kept_and_the_rest_derived(scn):
+    given = np.array([-300.0, -300.0])
+    b1 = scn.berths["1"]
+    berths = dict(scn.berths)
+    berths["1"] = Berth(b1.id, b1.name, b1.position, b1.lat, b1.lon, (given,))
+    s2 = replace(scn, berths=berths, berth_zones=replace(scn.berth_zones, holding_points=3))
+    zones = berth_zones(s2, lane_settings(s2))
+    assert np.array_equal(zones["1"].holding_points[0], given)
+    assert len(zones["1"].holding_points) == 3 and all(len(z.holding_points) == 3 for z in zones.values())
+
+
+def test_a_lane_passes_a_stationary_hull_on_the_far_side_of_its_centre_line():
+    """A straight lane with a hull 2 m to starboard of the centre line (the keep-right offset would run over
+    it): the path passes it at the clearance on the port side, and far from it keeps its 60 m offset."""
+    w = np.array([[0.0, 0.0], [2000.0, 0.0]])
+    hull = np.array([1000.0, -2.0])  # heading east: starboard is south
+    plain = RoundedPath(w, 150.0, keep_right_m=60.0)
+    clear = RoundedPath(w, 150.0, keep_right_m=60.0, obstacles=[hull], obstacle_clearance_m=130.0)
+    assert np.min(np.hypot(*(plain.xy - hull).T)) < 60.0
+    d = np.hypot(*(clear.xy - hull).T)
+    assert np.min(d) >= 130.0 - 1e-6
+    j = int(np.argmin(np.abs(clear.xy[:, 0] - 1000.0)))
+    assert clear.xy[j, 1] > 100.0  # across the centre line, away from the hull
+    far = np.abs(clear.xy[:, 0] - 400.0) < 2.0
+    assert np.allclose(clear.xy[far, 1], -60.0, atol=1.0)
+    assert clear.length < plain.length + 120.0  # tapered, not a sharp detour
+
+
+def test_berth_clearance_of_the_lanes_never_moves_towards_a_berth():
+    """``lane_clearance_m`` (cross=False): the starboard offset is only reduced near a berth on the
+    starboard side, never beyond the centre line nor beyond the keep-right offset."""
+    w = np.array([[0.0, 0.0], [2000.0, 0.0]])
+    berth = np.array([1000.0, -58.0])
+    path = RoundedPath(w, 150.0, keep_right_m=60.0, avoid_points=[berth], clearance_m=115.0)
+    y = path.xy[:, 1]
+    assert np.all(y <= 1e-6) and np.all(y >= -60.0 - 1e-6)
+    j = int(np.argmin(np.abs(path.xy[:, 0] - 1000.0)))
+    assert abs(y[j]) < 1.0  # on the centre line abeam the berth (58 m off: as close as it may go)
+
+
+def test_zone_lane_settings_are_unchanged_without_a_clearance(scn):
+    ls = lane_settings(scn)
+    assert zone_lane_settings(scn, ls) == ls
+    on = replace(scn, berth_zones=replace(scn.berth_zones, lane_clearance_m=115.0))
+    assert zone_lane_settings(on, ls).clearance_m == 115.0 and len(zone_lane_settings(on, ls).avoid_points) == 6

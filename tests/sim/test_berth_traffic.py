@@ -1,0 +1,65 @@
+"""The berth approach protocol's bookkeeping: zone holders, holding points, the start layout (issue 13)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from waterborne.errors import WaterborneError
+from waterborne.guidance.berth_zones import BerthZone, berth_zones
+from waterborne.scenario import load_scenario
+from waterborne.schedule.travel_times import lane_settings
+from waterborne.sim.berth_traffic import BerthTraffic, start_layout
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _zones():
+    a = BerthZone("A", np.array([0.0, 0.0]), 100.0, (np.array([0.0, 150.0]), np.array([0.0, -150.0])))
+    b = BerthZone("B", np.array([1000.0, 0.0]), 100.0, (np.array([1000.0, 150.0]),))
+    return {"A": a, "B": b}
+
+
+def test_one_vessel_per_zone_until_it_has_left_the_circle():
+    tr = BerthTraffic(_zones())
+    assert tr.enter("V1", "A") and tr.enter("V1", "A")  # asking again keeps it
+    assert not tr.enter("V2", "A") and tr.wanted == {"A": "V2"}
+    assert tr.release_left("V1", (50.0, 0.0), keep=set()) == []  # still inside
+    assert tr.release_left("V1", (300.0, 0.0), keep={"A"}) == []  # kept while bound there
+    assert tr.release_left("V1", (300.0, 0.0), keep=set()) == ["A"]
+    assert tr.enter("V2", "A") and tr.holder["A"] == "V2" and "A" not in tr.wanted
+
+
+def test_holding_points_are_reserved_nearest_first_then_at_the_nearest_other_berth():
+    tr = BerthTraffic(_zones())
+    (k1, p1), (k2, p2) = tr.reserve_hold("V1", "A", (0.0, 400.0)), tr.reserve_hold("V2", "A", (0.0, 400.0))
+    assert k1 == ("A", 0) and np.allclose(p1, [0, 150]) and k2 == ("A", 1)
+    k3, p3 = tr.reserve_hold("V3", "A", (0.0, 0.0))
+    assert k3 == ("B", 0)
+    assert tr.reserve_hold("V4", "A", (0.0, 0.0)) is None
+    tr.free_hold("V1")
+    assert tr.reserve_hold("V4", "A", (0.0, 0.0))[0] == ("A", 0)
+
+
+def test_start_layout_keeps_one_hull_on_a_shared_start_berth():
+    """ch7_itt: V1-V3 all start on berth 1. The one of highest priority stays on the berth point, the others
+    start at rest at its holding points facing the berth; the scenario's vessel order is kept."""
+    scn = load_scenario(ROOT / "scenarios" / "ch7_itt.toml")
+    zones = berth_zones(scn, lane_settings(scn))
+    moved_scn, moved = start_layout(scn, zones, {"V1": 0.0, "V2": 5.0, "V3": 1.0})
+    assert [v.id for v in moved_scn.vessels] == ["V1", "V2", "V3"]
+    assert sorted(moved) == ["V1", "V3"] and moved["V3"] == ("1", 0) and moved["V1"] == ("1", 1)
+    x = {v.id: np.asarray(v.initial_state) for v in moved_scn.vessels}
+    assert np.allclose(x["V2"][:2], zones["1"].position)
+    for vid, (b, k) in moved.items():
+        assert np.allclose(x[vid][:2], zones[b].holding_points[k]) and np.allclose(x[vid][3:], 0.0)
+        to_berth = zones[b].position - x[vid][:2]
+        assert abs(np.arctan2(to_berth[1], to_berth[0]) - x[vid][2]) < 1e-9
+
+
+def test_more_vessels_on_a_start_berth_than_holding_points_is_refused():
+    scn = load_scenario(ROOT / "scenarios" / "ch7_itt.toml")
+    zones = {b: BerthZone(b, z.position, z.radius_m, z.holding_points[:1])
+             for b, z in berth_zones(scn, lane_settings(scn)).items()}
+    with pytest.raises(WaterborneError, match=r"ch7_itt.toml: vessels: 3 vessels start at berth '1'.*holding_points"):
+        start_layout(scn, zones)
