@@ -64,6 +64,29 @@ def zone_lane_settings(scn, settings: LaneProfileSettings) -> LaneProfileSetting
     return settings.clear_of([b.position for b in scn.berths.values()], bz.clearance(ds))
 
 
+def zone_crossing_times(scn, settings: LaneProfileSettings, radius_m: float) -> tuple[float, float]:
+    """(t_exit, t_enter): the longest time a hull takes, on any lane's reference profile at full
+    cruise, from rest at a berth until it is ``radius_m`` from the berth point, and from
+    ``radius_m`` out until it stops at the berth. A berth interval T ≥ t_exit + t_enter between
+    two vessels' stays (departure → next arrival) has the first out of the zone before the next
+    comes in (docs/berth_zones.md)."""
+    t_exit = t_enter = 0.0
+    for route in scn.lanes.values():
+        for w in (route.waypoints, route.waypoints[::-1]):
+            prof = settings.profile(w)
+            s, v = prof.speeds(0.0, 0.0, settings.speed_cap_mps)
+            vm = np.maximum(0.5 * (v[1:] + v[:-1]), 0.05)
+            t = np.concatenate([[0.0], np.cumsum(np.diff(s) / vm)])
+            xy, _ = prof.path.at(s)
+            d0 = np.hypot(*(xy - w[0]).T)
+            d1 = np.hypot(*(xy - w[-1]).T)
+            if np.any(d0 >= radius_m):
+                t_exit = max(t_exit, float(t[int(np.argmax(d0 >= radius_m))]))
+            if np.any(d1 >= radius_m):
+                t_enter = max(t_enter, float(t[-1] - t[len(d1) - 1 - int(np.argmax(d1[::-1] >= radius_m))]))
+    return t_exit, t_enter
+
+
 def lane_paths(scn, settings: LaneProfileSettings) -> list[np.ndarray]:
     """The reference path (n, 2) of every lane in both directions, as the leg follower sails them."""
     out = []

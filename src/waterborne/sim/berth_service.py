@@ -102,7 +102,8 @@ class BerthService:
         """The vessel reached the berth of its next node (at the start berth or after a leg)."""
         m.phase = AT_BERTH
         m.arrived_s = t
-        m.records[m.nodes[0]].arrival_s = t
+        rec = m.records[m.nodes[0]]
+        rec.arrival_s = t if rec.arrival_s is None else rec.arrival_s  # the first time (it may yield and come back)
 
     def serve(self, m: Mission, t: float, depart: Callable[[Mission, float], None], events: list[str]) -> None:
         """Serve the nodes at the vessel's berth as far as time allows; ``depart(m, t)`` when it is

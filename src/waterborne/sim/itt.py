@@ -186,6 +186,8 @@ class ITTController:
         vid = m.vessel
         if m.phase == PARKING:
             m.phase, m.after_park, m.leg_route = m.after_park or FINISHED, None, None
+            if m.phase == AT_BERTH:  # it gave up the berth it waits for: it holds for it now
+                m.phase, m.bound_for, m.cleared, m.stage = HOLDING, m.berth, False, "to_hold"
             self.inner.hold(vid, m.hold_xy, self._heading_to(m.hold_xy, self._berth_xy(m.berth)))
             events.append(f"parked: vessel {vid} at a holding point of berth {m.berth}")
             return
@@ -284,10 +286,8 @@ class ITTController:
         for berth, waiting in list(self.traffic.wanted.items()):
             vid = self.traffic.holder.get(berth)
             m = self.missions.get(vid) if vid is not None else None
-            if m is None or m.phase not in (FINISHED, AT_START) or m.hold_xy is not None or m.berth != berth:
+            if m is None or m.hold_xy is not None or m.berth != berth or not self._yields(t, m, berth, waiting):
                 continue
-            if m.phase == AT_START and m.nodes and self.berths.berth_of(m.nodes[0]) == berth:
-                continue  # its own first service is here
             got = self.traffic.reserve_hold(vid, berth, states[vid][:2])
             if got is None:
                 continue
@@ -297,6 +297,26 @@ class ITTController:
             self.inner.assign_leg(vid, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
             events.append(f"parking: vessel {vid} frees berth {berth}'s zone for {waiting}")
         self.traffic.wanted.clear()
+
+    def _yields(self, t: float, m: Mission, berth: str, waiting: str) -> bool:
+        """Whether the stationary holder ``m`` of ``berth``'s zone gives it up for ``waiting``: when
+        it has finished, waits to leave for another berth, or waits for a service here that cannot
+        start (request not released) before the other vessel could be served and gone (its service
+        plus two berth intervals); never while it is being served."""
+        if m.phase == FINISHED:
+            return True
+        here = bool(m.nodes) and self.berths.berth_of(m.nodes[0]) == berth
+        if m.phase == AT_START and not here:
+            return True
+        if m.phase not in (AT_START, AT_BERTH) or m.service_start_s is not None:
+            return False
+        other = self.missions[waiting]
+        node = next((n for n in other.nodes if self.berths.berth_of(n) == berth), None)
+        need = (float(self.inst.node_service[node]) if node is not None else 0.0) + 2.0 * self.inst.berth_interval_s
+        start = max(t, float(self.inst.node_release[m.nodes[0]]))
+        if m.phase == AT_START:
+            start = max(start, self._planned_start_departure(m))
+        return start - t > need
 
     def _planned_start_departure(self, m: Mission) -> float:
         if self.mode == "open":

@@ -178,8 +178,8 @@ class LegPlanner(TrackingPlanner):
         every prediction step). The reference already passes the hull at the clearance
         (:meth:`set_obstacles`), so the seed does too and the rows are the safety net for the
         tracking error. Where the seed is inside D the bound is lowered to what an outward push
-        of ``OBSTACLE_PUSH_MPS2`` reaches by step i, ½ a ((i − 1) T_s)² beyond the seed (r(1)
-        does not depend on the inputs), so that the rows never make the QP infeasible. Unused
+        of ``OBSTACLE_PUSH_MPS2`` reaches by step i, ½ a ((i − 2)⁺ T_s)² beyond the seed (r(1)
+        does not depend on the inputs, r(2) hardly), so that the rows never make the QP infeasible. Unused
         rows (fewer hulls than ``MAX_OBSTACLES``) have infinite bounds: the pattern stays.
         """
         from waterborne.control.fleet.admm import with_position_rows
@@ -189,7 +189,7 @@ class LegPlanner(TrackingPlanner):
         C = np.zeros((MAX_OBSTACLES, Np, 2))
         C[:, :, 0] = 1.0
         lo = np.full((MAX_OBSTACLES, Np), -np.inf)
-        push = 0.5 * OBSTACLE_PUSH_MPS2 * (self.Ts * np.arange(Np)) ** 2  # 0 at i = 1: r(1) is fixed
+        push = 0.5 * OBSTACLE_PUSH_MPS2 * (self.Ts * np.maximum(np.arange(Np) - 1, 0)) ** 2  # 0 at i = 1, 2
         for k, p in enumerate(self.obstacles):
             rel = r0 - p[None, :]
             d = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-6)
