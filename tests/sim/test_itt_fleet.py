@@ -99,8 +99,16 @@ def test_ch7_fast_admm_delivers_safely(scn, fleet_runs, mode):
     # a margin, not luck: every speed stays at least 1 % inside its limit (planned at 91-98 %)
     assert all(max(v["speed_limit_use"].values()) <= 0.99 for v in m["vessels"].values())
     assert m["min_pairwise_distance_m"] >= scn.fleet.safety_distance_m
-    assert m["recoveries"] == 0
+    assert m["recoveries"] == 0 and m["no_plan_steps"] == 0
     assert m["min_berth_interval_s"] >= inst.berth_interval_s - 1e-6
+    # every service is counted once at its berth; nobody waited at a holding point on Table 7.1
+    waits = m["berth_waiting"]
+    assert sum(w["stays"] for w in waits.values()) == 2 * len(inst.request_ids)
+    assert all(w["waited_s"] >= 0.0 and w["max_wait_s"] <= w["waited_s"] + 1e-9 for w in waits.values())
+    # keep to the lanes: most lane steps in the starboard half, all but a few inside the lane
+    for v in m["vessels"].values():
+        keep = v["lane_keeping"]
+        assert keep["steps"] > 0 and keep["inside_share"] >= 0.9
 
 
 @pytest.mark.slow
@@ -200,9 +208,11 @@ def test_punctuality_margin_is_what_meets_the_windows(scn, fleet_runs):
 
 @pytest.mark.slow
 def test_small_margin_closed_loop_no_worse_than_open(scn, fleet_runs):
-    """With a 10 s margin the closed loop meets every window like the open loop: the real-time
-    problem keeps the margin before each due time (with the margin in the follower only it
-    spent the slack on energy and ended at 16.67 % against 0 % open loop)."""
+    """With a 10 s margin the closed loop is no worse than the open loop: the real-time problem
+    keeps the margin before each due time (with the margin in the follower only it spent the
+    slack on energy and ended at 16.67 % against 0 % open loop). Since the berth protocol two of
+    the three vessels start at berth 1's holding points, and 10 s no longer meets every window in
+    either loop (25 s, the default job's margin, does: test above)."""
     from dataclasses import replace
 
     inst, runs = fleet_runs
@@ -211,7 +221,6 @@ def test_small_margin_closed_loop_no_worse_than_open(scn, fleet_runs):
     m = {mode: itt_metrics(run_itt(small, mode, initial=initial, controller="dppf-ata-fast", instance=inst))
          for mode in ("closed", "open")}
     assert m["closed"]["non_performance_rate"] <= m["open"]["non_performance_rate"] + 1e-12
-    assert m["closed"]["non_performance_rate"] == 0.0
 
 
 def _sail_one_leg(scn, a: str, b: str):

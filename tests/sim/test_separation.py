@@ -145,3 +145,18 @@ def test_lane_cross_track_counts_sailing_steps_only():
     assert lane["mean"] == pytest.approx(20.0) and lane["max"] == pytest.approx(30.0)
     assert lane["p95"] == pytest.approx(np.percentile([10.0, 20.0, 30.0], 95))
     assert lane_cross_track({"sailing": np.zeros(3)}) == {"mean": 0.0, "p95": 0.0, "max": 0.0}
+
+
+def test_lane_keeping_counts_lane_steps_in_the_starboard_half_and_inside():
+    """Signed cross-track (+ to port): with W = 240 m the starboard half is [-120, 0] m; steps off a lane
+    leg (to or from a holding point) are not counted."""
+    from waterborne.sim.metrics import lane_keeping
+
+    e = np.array([-60.0, -10.0, 5.0, -130.0, 200.0, -60.0])
+    on = np.array([1, 1, 1, 1, 1, 0], float)
+    k = lane_keeping({"leg_cross_track_m": e, "on_lane": on}, 240.0)
+    assert k["steps"] == 5
+    assert k["starboard_share"] == pytest.approx(2 / 5)  # -60, -10
+    assert k["inside_share"] == pytest.approx(3 / 5)  # -60, -10, 5
+    assert k["max_outside_m"] == pytest.approx(80.0)
+    assert lane_keeping({"leg_cross_track_m": e, "on_lane": 0 * on}, 240.0)["steps"] == 0

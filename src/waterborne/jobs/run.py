@@ -116,7 +116,8 @@ def _job_metrics(scenario, inst, initial, t_sched: float, violations: list[str],
         "constraint_violations": limit_violations(m_closed),
         "open_loop": {**{k: m_open[k] for k in ("non_performance_rate", "delayed_teu", "min_berth_interval_s",
                                                 "max_load_teu", "min_pairwise_distance_m", "separation_breaches",
-                                                "separation_episodes", "least_separation", "recoveries", "requests")},
+                                                "separation_episodes", "least_separation", "recoveries", "berth_waiting",
+                                                "requests")},
                       "constraint_violations": limit_violations(m_open)},
         "timing_s": {"total": time.perf_counter() - t_job, "scheduling": t_sched, "closed_loop": timings["closed"],
                      "open_loop": timings["open"], "closed_speed_assignment": speed_s,
@@ -195,6 +196,12 @@ def _summary_rows(scenario, inst, initial, t_sched: float, timings: dict, all_me
          "open loop": _fmt_least(m_open), "thesis": f"≥ D_s = {scenario.fleet.safety_distance_m:g} m"},
         {"figure": "largest cross-track off the lane centreline (mean / max)", "closed loop": _fmt_lane(m_closed),
          "open loop": _fmt_lane(m_open), "thesis": "–"},
+        {"figure": "lane keeping: lane steps in the starboard half / inside the lane (worst vessel)",
+         "closed loop": _fmt_keeping(m_closed), "open loop": _fmt_keeping(m_open), "thesis": "–"},
+        {"figure": "waiting for a berth (total; stays that held at a holding point)", "closed loop": _fmt_wait(m_closed),
+         "open loop": _fmt_wait(m_open), "thesis": "–"},
+        {"figure": "control steps without a validated real-time plan", "closed loop": str(m_closed["no_plan_steps"]),
+         "open loop": "– (initial schedule)", "thesis": "–"},
         {"figure": "limit violations (steps with ν or τ outside (3.3))", "closed loop": str(limit_violations(m_closed)),
          "open loop": str(limit_violations(m_open)), "thesis": "none"},
         {"figure": "largest share of a speed limit used (u / v / r)", "closed loop": _fmt_use(m_closed),
@@ -233,6 +240,22 @@ def _fmt_lane(metrics: dict) -> str:
         return "–"
     vm, vx = max(lanes, key=lambda v: lanes[v]["mean"]), max(lanes, key=lambda v: lanes[v]["max"])
     return f"{lanes[vm]['mean']:.1f} m ({vm}) / {lanes[vx]['max']:.1f} m ({vx})"
+
+
+def _fmt_keeping(metrics: dict) -> str:
+    keep = {vid: v["lane_keeping"] for vid, v in metrics["vessels"].items() if "lane_keeping" in v}
+    if not keep:
+        return "–"
+    vs, vi = min(keep, key=lambda v: keep[v]["starboard_share"]), min(keep, key=lambda v: keep[v]["inside_share"])
+    return f"{100 * keep[vs]['starboard_share']:.0f} % ({vs}) / {100 * keep[vi]['inside_share']:.0f} % ({vi})"
+
+
+def _fmt_wait(metrics: dict) -> str:
+    rows = metrics.get("berth_waiting") or {}
+    total = sum(r["waited_s"] for r in rows.values())
+    held = sum(r["held"] for r in rows.values())
+    stays = sum(r["stays"] for r in rows.values())
+    return f"{total:.0f} s; {held} of {stays} stays"
 
 
 def _fmt_s(v):

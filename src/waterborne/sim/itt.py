@@ -36,7 +36,8 @@ from waterborne.schedule.travel_times import itt_instance, lane_profiles, lane_t
 from waterborne.sim.berth_service import (AT_BERTH, AT_START, FINISHED, HOLDING, PARKING, SAILING, UNDER_WAY, BerthService,
                                           Mission, NodeRecord)
 from waterborne.sim.berth_traffic import BerthTraffic, start_layout
-from waterborne.sim.metrics import OVERSHOOT_WINDOW_M, breach_event_text, lane_cross_track, separation_metrics
+from waterborne.sim.metrics import (OVERSHOOT_WINDOW_M, breach_event_text, lane_cross_track, lane_keeping,
+                                    separation_metrics)
 from waterborne.vessel.model import U, X, Y
 
 @dataclass
@@ -57,6 +58,9 @@ class ITTOutcome:
     #: one dict per separation-breach episode (:func:`~waterborne.sim.metrics.separation_metrics`),
     #: its line also in ``sim.events``
     separation_events: list = field(default_factory=list)
+    #: closed-loop control steps that had no validated real-time plan (the speed assignment found
+    #: none, failed, or its schedule failed the validator); must be 0
+    no_plan_steps: int = 0
 
 
 class ITTController:
@@ -263,7 +267,8 @@ class ITTController:
         events.append(f"to hold: vessel {m.vessel} turns off for berth {berth} (zone held by {self.traffic.holder[berth]})")
 
     def _approach(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
-        """Cleared into the zone: sail straight from where the vessel is to the berth point."""
+        """Cleared into the zone: sail straight from where the vessel is to the berth point, as fast
+        as the approach allows (not paced to the schedule: the others wait for the zone)."""
         from waterborne.port import Route
 
         berth = m.bound_for
@@ -274,8 +279,8 @@ class ITTController:
         m.leg_route, m.leg_key, m.leg_s = route, None, 0.0
         if m.leg_to is None or self.berths.berth_of(m.leg_to) != berth:
             m.leg_to = m.nodes[0]
-        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=self._speed_of.get(m.leg_to),
-                                            preferred_arrival_s=self._arrival_of.get(m.leg_to)))
+        # in as soon as it can: the zone is its own now, and the others wait for it
+        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"approach: vessel {m.vessel} cleared into berth {berth}'s zone")
 
     def _vacate(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
@@ -300,9 +305,10 @@ class ITTController:
 
     def _yields(self, t: float, m: Mission, berth: str, waiting: str) -> bool:
         """Whether the stationary holder ``m`` of ``berth``'s zone gives it up for ``waiting``: when
-        it has finished, waits to leave for another berth, or waits for a service here that cannot
-        start (request not released) before the other vessel could be served and gone (its service
-        plus two berth intervals); never while it is being served."""
+        it has finished, waits to leave for another berth, or waits for a service here that the
+        current schedule puts after the other vessel's, or that cannot start (request not released)
+        before the other vessel could be served and gone (its service plus two berth intervals);
+        never while it is being served."""
         if m.phase == FINISHED:
             return True
         here = bool(m.nodes) and self.berths.berth_of(m.nodes[0]) == berth
@@ -312,6 +318,9 @@ class ITTController:
             return False
         other = self.missions[waiting]
         node = next((n for n in other.nodes if self.berths.berth_of(n) == berth), None)
+        mine, theirs = self._arrival_of.get(m.nodes[0]), None if node is None else self._arrival_of.get(node)
+        if mine is not None and theirs is not None and theirs < mine - 1e-6:
+            return True  # the schedule serves the other one here first
         need = (float(self.inst.node_service[node]) if node is not None else 0.0) + 2.0 * self.inst.berth_interval_s
         start = max(t, float(self.inst.node_release[m.nodes[0]]))
         if m.phase == AT_START:
@@ -426,10 +435,12 @@ class ITTController:
             self.recoveries += 1
         self.speed_times_ms.append((time.perf_counter() - c0) * 1e3)
         if res is None:
+            self.no_plan_steps += 1
             return
         if not res.ok:
             events.append(f"recovery: speed assignment {res.status} at t={t:.0f}s; previous speeds kept")
             self.recoveries += 1
+            self.no_plan_steps += 1
             return
         self.current = res.schedule
         if self.validate:
@@ -440,12 +451,13 @@ class ITTController:
             self.rt_validated += 1
             if viol:
                 self.rt_violations.append((t, viol))
+                self.no_plan_steps += 1
                 events.append(f"real-time schedule at t={t:.0f}s fails the validator: {viol[0]}")
         self._speed_of.update(self._speeds_by_node(res.schedule))
         self._arrival_of.update(self._arrivals_by_node(res.schedule))
         u_hi = float(self.inst.speed_range_mps[1])
         for vid, m in self.missions.items():
-            if m.phase == SAILING and m.stage != "to_hold" and m.leg_to in self._speed_of:
+            if m.phase == SAILING and m.stage == "lane" and m.leg_to in self._speed_of:
                 arrival = self._arrival_of.get(m.leg_to)
                 if self._speed_of[m.leg_to] >= u_hi * (1.0 - 1e-6):
                     arrival = t  # the schedule's fastest is not fast enough: as fast as the vessel can
@@ -474,6 +486,7 @@ class ITTController:
             row["sailing"] = 1.0 if m.phase in UNDER_WAY else 0.0
             row["holding"] = 1.0 if m.phase == HOLDING or (m.phase in UNDER_WAY and m.stage == "to_hold") else 0.0
             row["u_ref_mps"] = float(self._speed_of.get(m.leg_to, math.nan)) if m.phase == SAILING else 0.0
+            row["on_lane"] = 1.0 if m.phase == SAILING and m.stage == "lane" and m.leg_key is not None else 0.0
             if m.phase in UNDER_WAY and m.leg_route is not None:
                 x = states[vid]
                 s_leg, e_leg, _ = m.leg_route.project((x[X], x[Y]))
@@ -534,18 +547,19 @@ def run_itt(
         mode=mode, sim=res, instance=inst, initial=initial, missions=ctrl.missions, schedules=ctrl.schedules,
         berth_log=ctrl.berth_log, speed_times_ms=ctrl.speed_times_ms, recoveries=ctrl.recoveries,
         rt_validated=ctrl.rt_validated, rt_violations=ctrl.rt_violations, separation_events=breaches,
+        no_plan_steps=ctrl.no_plan_steps,
     )
 
 
 def _start_priority(inst, schedule) -> dict[str, float]:
-    """Who of the vessels on one start berth stays moored there (:func:`start_layout`): one whose
-    first service is at that berth, else the one that leaves last."""
+    """Who of the vessels on one start berth stays moored there (:func:`start_layout`): the one whose
+    first service there is the earliest, else (none is served there first) the one that leaves last."""
     out = {}
     for vs in schedule.vessels:
         vid = inst.vessel_ids[vs.vessel]
         first_here = bool(vs.route) and int(inst.node_berth[vs.route[0]]) == int(inst.start_berth[vs.vessel])
-        dep = vs.visits[0].departure_s if vs.visits else 0.0
-        out[vid] = (1e12 if first_here else 0.0) + float(dep)
+        dep = float(vs.visits[0].departure_s) if vs.visits else 0.0
+        out[vid] = 2e12 - float(vs.visits[1].arrival_s) if first_here and len(vs.visits) > 1 else dep
     return out
 
 
@@ -630,6 +644,7 @@ def itt_metrics(out: ITTOutcome) -> dict:
         aw = ok & (track.get("after_waypoint", np.zeros_like(e)) > 0)
         vm["max_overshoot_m"] = float(e[aw].max()) if np.any(aw) else 0.0
         vm["lane_cross_track_m"] = lane_cross_track(track)
+        vm["lane_keeping"] = lane_keeping(track, out.sim.scenario.berth_zones.width(out.sim.scenario.fleet.safety_distance_m))
     # separation only between sailing vessels (moored vessels are not in the working set (3.7))
     sail = {vid: np.asarray(out.sim.columns["sailing"], float)[np.asarray(out.sim.columns["vessel"]) == vid] for vid in out.missions}
     tracks = {vid: out.sim.vessel(vid) for vid in out.missions}
@@ -658,6 +673,8 @@ def itt_metrics(out: ITTOutcome) -> dict:
         "separation_breaches": sep["separation_breaches"],
         "separation_episodes": sep["separation_episodes"],
         "least_separation": sep["least_separation"],
+        "no_plan_steps": int(out.no_plan_steps),
+        "berth_waiting": berth_waiting(out),
         "realtime_schedules": {"validated": out.rt_validated, "failing": len(out.rt_violations),
                                "first_failure": (out.rt_violations[0][1][0] if out.rt_violations else None)},
         "speed_assignment_ms": {
@@ -669,6 +686,27 @@ def itt_metrics(out: ITTOutcome) -> dict:
         "requests": rows,
     })
     return base
+
+
+def berth_waiting(out: ITTOutcome) -> dict[str, dict]:
+    """Per berth: how long vessels waited for it before their service started, counted from when
+    they turned off to a holding point (or reached the berth, if earlier) to the service start;
+    ``stays`` the services that started there, ``waited_s`` the summed wait, ``max_wait_s`` the
+    longest, ``held`` how many of them waited at a holding point."""
+    inst = out.instance
+    rows: dict[str, dict] = {b: {"stays": 0, "waited_s": 0.0, "max_wait_s": 0.0, "held": 0} for b in inst.berths}
+    for m in out.missions.values():
+        for node, rec in m.records.items():
+            if rec.berthing_s is None:
+                continue
+            row = rows[inst.berths[inst.node_berth[node]]]
+            came = min(t for t in (rec.hold_s, rec.arrival_s, rec.berthing_s) if t is not None)
+            wait = max(0.0, rec.berthing_s - came)
+            row["stays"] += 1
+            row["waited_s"] += wait
+            row["max_wait_s"] = max(row["max_wait_s"], wait)
+            row["held"] += int(rec.hold_s is not None)
+    return rows
 
 
 def limit_violations(metrics: dict) -> int:

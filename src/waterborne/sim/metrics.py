@@ -21,7 +21,8 @@ what a controller believes about itself:
   one counts), their episodes (runs of consecutive breach steps of one pair, each an event with
   both vessels' states at its worst step) and ``least_separation`` with its pair and time;
 * ``lane_cross_track_m`` (ITT run): mean / p95 / max distance to the current leg's lane
-  polyline while sailing (:func:`lane_cross_track`).
+  polyline while sailing (:func:`lane_cross_track`); ``lane_keeping``: the share of the lane
+  steps in the lane's starboard half and inside the lane (:func:`lane_keeping`).
 
 ``software`` (:func:`waterborne.io.software_versions`) records the library versions that produced a run:
 solver results, and so the closed loop, depend on them.
@@ -309,3 +310,23 @@ def lane_cross_track(track: dict[str, np.ndarray]) -> dict:
     if e.size == 0:
         return {"mean": 0.0, "p95": 0.0, "max": 0.0}
     return {"mean": float(e.mean()), "p95": float(np.percentile(e, 95)), "max": float(e.max())}
+
+
+def lane_keeping(track: dict[str, np.ndarray], lane_width_m: float) -> dict:
+    """How a vessel keeps to its lanes (COLREG rule 9), over its steps on a lane leg (``on_lane``;
+    legs to and from holding points are not lanes): ``starboard_share``, the share of those steps
+    in the starboard half of the lane (signed cross-track e, + to port, in [−W/2, 0]);
+    ``inside_share``, within the lane (|e| ≤ W/2); ``max_outside_m``, the furthest beyond its
+    edge (0 when always inside); ``steps``, how many steps were counted."""
+    e = np.asarray(track.get("leg_cross_track_m", ()), float)
+    on = np.asarray(track.get("on_lane", np.zeros(e.shape)), float) > 0
+    e = e[on & np.isfinite(e)]
+    half = 0.5 * float(lane_width_m)
+    if e.size == 0:
+        return {"starboard_share": 1.0, "inside_share": 1.0, "max_outside_m": 0.0, "steps": 0}
+    return {
+        "starboard_share": float(np.mean((e <= 0.0) & (e >= -half))),
+        "inside_share": float(np.mean(np.abs(e) <= half)),
+        "max_outside_m": float(max(np.abs(e).max() - half, 0.0)),
+        "steps": int(e.size),
+    }
