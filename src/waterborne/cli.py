@@ -6,6 +6,7 @@
     waterborne run [SCENARIO]                        the main job: schedule + closed loop + report
     waterborne pdptw INSTANCE --time-limit S         solve a Li & Lim PDPTW instance
     waterborne sweep SCENARIO --set KEY=VALUES       run many variants of a scenario in parallel
+    waterborne make-port PORT --out FILE             a port file's berths with a generated fleet and requests
 
 Exit status: 0 done, 1 an error (the message names the file, key or option), 2 bad
 arguments, 3 simulate/run ended with a vessel that never arrived (said on the last line),
@@ -42,6 +43,73 @@ def _positive_seconds(text: str) -> float:
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got {text}")
     return value
+
+
+def _int_at_least(lo: int):
+    """argparse type: an integer >= ``lo``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {text!r}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {value}")
+        return value
+    return parse
+
+
+def _number_list(text: str) -> list[tuple[str, float | None]]:
+    """argparse type: ``a,b`` or ``a:w,b:w`` -> [(a, w or None), ...] (labels kept as written)."""
+    out: list[tuple[str, float | None]] = []
+    for item in text.split(","):
+        label, sep, weight = item.strip().partition(":")
+        if not label or (sep and not weight):
+            raise argparse.ArgumentTypeError(f"expected LABEL or LABEL:WEIGHT items separated by commas, got {text!r}")
+        try:
+            out.append((label, float(weight) if sep else None))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number after ':' in {item!r}") from None
+    return out
+
+
+def _range_pair(text: str) -> tuple[float, float]:
+    """argparse type: ``MIN:MAX`` seconds."""
+    lo, sep, hi = text.partition(":")
+    try:
+        return float(lo), float(hi if sep else lo)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected MIN:MAX seconds, got {text!r}") from None
+
+
+def _add_make_port(sub) -> None:
+    """The make-port subcommand's options (defaults: the busy port, scenarios/ch7_busy_port.toml)."""
+    g = sub.add_parser("make-port", help="write a scenario: a port file's berths and lanes with a generated fleet and "
+                                         "requests (docs/port_generator.md)")
+    g.add_argument("port", help="port file: any scenario TOML with [[berths]], [[lanes]] and [scheduling]")
+    g.add_argument("--out", required=True, help="scenario file to write (.toml)")
+    g.add_argument("--vessels", type=_int_at_least(1), default=6, help="fleet size >= 1 (default 6)")
+    g.add_argument("--requests", type=_int_at_least(1), default=24, help="number of requests >= 1 (default 24)")
+    g.add_argument("--horizon", type=_positive_seconds, default=3600.0, help="scheduling horizon in s (default 3600)")
+    g.add_argument("--seed", type=_int_at_least(0), default=11, help="seed of the draws and meta.seed (default 11)")
+    g.add_argument("--name", default=None, help="meta.name (default: the stem of --out)")
+    g.add_argument("--teu", type=_number_list, default=None,
+                   help="volumes in TEU, optionally weighted: 1,2 (default, equally likely) or 1:3,2:1")
+    g.add_argument("--origin-weights", type=_number_list, default=None, metavar="BERTH:W,...",
+                   help="relative weight of berths as origins (unnamed berths 1, 0 excludes; default uniform)")
+    g.add_argument("--destination-weights", type=_number_list, default=None, metavar="BERTH:W,...",
+                   help="relative weight of berths as destinations (as --origin-weights)")
+    g.add_argument("--release-fraction", type=float, default=0.75,
+                   help="releases uniform in [0, FRACTION * horizon] (default 0.75)")
+    g.add_argument("--slack", type=_range_pair, default=(600.0, 1500.0), metavar="MIN:MAX",
+                   help="due-time slack uniform in [MIN, MAX] s (default 600:1500)")
+    g.add_argument("--planning-speed", type=float, default=4.0,
+                   help="due times allow d_od / this speed in m/s of sailing (default 4)")
+    g.add_argument("--margin", type=float, default=120.0, help="due times add this many s (default 120)")
+    g.add_argument("--time-limit", type=_positive_seconds, default=None,
+                   help="[scheduling] time_limit_s, the heuristic's safety cap (default max(60, 2.5 s per request))")
+    g.add_argument("--max-wait", type=float, default=None, help="[scheduling] max_wait_s, w_max (default: the port file's)")
+    g.add_argument("--max-delay", type=float, default=None, help="[scheduling] max_delay_s, d_max (default: the port file's)")
+    g.add_argument("--overwrite", action="store_true", help="replace --out when it exists")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -101,6 +169,8 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--out", default="out/sweep", help="output folder (default: out/sweep)")
     w.add_argument("--summary-only", action="store_true", help="write only the sweep table and figure, not each variant's outputs")
     w.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+
+    _add_make_port(sub)
 
     d = sub.add_parser("pdptw", help="solve a Li & Lim PDPTW instance; last line is a JSON summary")
     d.add_argument("instance", help="instance file in the Li & Lim format")
@@ -232,8 +302,45 @@ def _pdptw(args) -> int:
     return 0 if sol.feasible else 1
 
 
+def _weights(items, option: str) -> dict[str, float] | None:
+    if items is None:
+        return None
+    missing = [label for label, w in items if w is None]
+    if missing:
+        raise WaterborneError(f"{option}: berth '{missing[0]}' has no weight; expected BERTH:WEIGHT items, e.g. 1:2,5:0.5")
+    return {label: w for label, w in items}
+
+
+def _make_port(args) -> int:
+    from waterborne.jobs.make_port import make_port_job
+    from waterborne.scenario.generate import DemandMix, SchedulingOverrides
+
+    teu = {}
+    if args.teu is not None:
+        try:
+            sizes = tuple(float(label) for label, _ in args.teu)
+        except ValueError:
+            raise WaterborneError(f"--teu: expected numbers of TEU, got {','.join(lb for lb, _ in args.teu)}") from None
+        weights = [w for _, w in args.teu]
+        if any(w is not None for w in weights) and any(w is None for w in weights):
+            raise WaterborneError("--teu: give a weight to every size (1:3,2:1) or to none (1,2)")
+        teu = {"teu_sizes": sizes, "teu_weights": None if weights[0] is None else tuple(weights)}
+    demand = DemandMix(**teu, origin_weights=_weights(args.origin_weights, "--origin-weights"),
+                       destination_weights=_weights(args.destination_weights, "--destination-weights"),
+                       release_fraction=args.release_fraction, slack_s=args.slack,
+                       planning_speed_mps=args.planning_speed, margin_s=args.margin)
+    overrides = SchedulingOverrides(args.time_limit, args.max_wait, args.max_delay)
+    done = make_port_job(args.port, args.out, args.vessels, args.requests, args.horizon, args.seed, demand,
+                         scheduling=overrides, name=args.name, overwrite=args.overwrite)
+    for w in done.warnings:
+        print(f"warning: {w}")
+    print(f"wrote {done.path}: {done.name}, {done.vessels} vessels, {done.requests} requests")
+    return 0
+
+
 #: command -> its handler (validate is answered before any solver library is imported)
-COMMANDS = {"simulate": _simulate, "schedule": _schedule, "run": _run, "sweep": _sweep, "pdptw": _pdptw}
+COMMANDS = {"simulate": _simulate, "schedule": _schedule, "run": _run, "sweep": _sweep, "pdptw": _pdptw,
+            "make-port": _make_port}
 
 
 if __name__ == "__main__":  # pragma: no cover
