@@ -41,8 +41,9 @@ def _line_instance(**kw) -> ITTInstance:
 
 
 def test_step_interval_by_hand():
-    """A 1000 m leg at 2..4 m/s from departures [0, 10] gives service starts [250, 560], the last 50 s waited."""
-    inst = _line_instance()
+    """A 1000 m leg at 2..4 m/s from departures [0, 10] gives service starts [250, 560], the last 50 s waited
+    (arrival-only waiting, the thesis's (7.9))."""
+    inst = _line_instance(waiting="arrival-only")
     m = RouteModel(inst)
     p1 = inst.pickup(0)  # at B, release 0, latest start 2000 - 100
     lo, knee, hi, wait = m.step((0.0, 10.0, 10.0, 0.0), 0, p1)
@@ -51,9 +52,11 @@ def test_step_interval_by_hand():
 
 
 def test_step_rejects_release_beyond_slow_steaming_and_wait():
-    """A release later than the slowest arrival plus w_max cannot be met: no idle time in (7.9)."""
+    """A release later than the slowest arrival plus w_max cannot be met: no idle time in (7.9)
+    (arrival-only waiting)."""
     inst = _line_instance(
         requests=[{"id": "1", "origin": "B", "destination": "C", "volume_teu": 1, "release_s": 900.0, "due_s": 3000.0}],
+        waiting="arrival-only",
     )
     m = RouteModel(inst)
     p = inst.pickup(0)
@@ -62,10 +65,26 @@ def test_step_rejects_release_beyond_slow_steaming_and_wait():
     # departing at 0 but a release 520 s: arrive at 500 at the slowest, wait 20 s
     inst2 = _line_instance(
         requests=[{"id": "1", "origin": "B", "destination": "C", "volume_teu": 1, "release_s": 520.0, "due_s": 3000.0}],
+        waiting="arrival-only",
     )
     assert RouteModel(inst2).step((0.0, 0.0, 0.0, 0.0), 0, p)[3] == pytest.approx(20.0)
     # from the start node the vessel may leave later: feasible without waiting
     assert m.route_wait(0, [p, inst.delivery(0)]) == pytest.approx(0.0)
+
+
+def test_free_waiting_step_holds_instead_of_waiting():
+    """With free waiting a vessel holds before the berth: the release 900 s that (7.9) cannot
+    meet from a departure at 0 is met (service 900-1000 s), any later departure too, no wait."""
+    inst = _line_instance(
+        requests=[{"id": "1", "origin": "B", "destination": "C", "volume_teu": 1, "release_s": 900.0, "due_s": 3000.0}],
+    )
+    m = RouteModel(inst)
+    p, d = inst.pickup(0), inst.delivery(0)
+    assert m.step((0.0, 0.0, 0.0, 0.0), 0, p) == (1000.0, float("inf"), float("inf"), 0.0)
+    assert m.step((0.0, 10.0, 10.0, 0.0), 0, inst.pickup(0)) == pytest.approx((1000.0, float("inf"), float("inf"), 0.0))
+    # backward: the delivery must start by 3000 - 100, so the departure from B is at most 2900 - 250
+    G = m.back_step((-float("inf"), -float("inf"), float("inf"), 0.0), 1, d)
+    assert G[2] == pytest.approx(2900.0 - 250.0) and G[3] == 0.0
 
 
 def test_capacity_blocks_third_request():
@@ -166,7 +185,8 @@ def test_lns_serves_all_and_beats_plan():
 
 
 def _lp_least_wait(inst, v, route):
-    """Least total wait of one route by an LP in (departure, gap) variables (scipy, independent)."""
+    """Least total wait of one route by an LP in (departure, gap) variables (scipy, independent);
+    with free waiting a leg may take longer than d / u_min (a hold), so only its lower end binds."""
     from scipy.optimize import linprog
 
     u_lo, u_hi = inst.speed_range_mps
@@ -187,15 +207,18 @@ def _lp_least_wait(inst, v, route):
         tmin, tmax = d / u_hi, d / u_lo
         # S_k - w_k - (S_prev + s_prev) in [tmin, tmax]
         row = np.zeros(nv); row[S] = 1; row[w] = -1; row[prev_S] = -1
-        A.append(row.copy()); b.append(tmax + prev_s)
+        if not inst.free_waiting:
+            A.append(row.copy()); b.append(tmax + prev_s)
         A.append(-row); b.append(-(tmin + prev_s))
         prev_b, prev_S, prev_s = L[node], S, srv[node]
     res = linprog(c, A_ub=np.array(A), b_ub=np.array(b), bounds=bounds, method="highs")
     return res.fun if res.status == 0 else None
 
 
-def test_least_wait_matches_lp():
-    """The O(n) two-slope recursion gives the LP's least total wait of a route (or both infeasible)."""
+@pytest.mark.parametrize("waiting", ["arrival-only", "free"])
+def test_least_wait_matches_lp(waiting):
+    """The O(n) two-slope recursion gives the LP's least total wait of a route (or both infeasible);
+    with free waiting the least wait is 0 wherever the route is feasible."""
     checked = infeasible = 0
     for seed, trial in itertools.product(range(4), range(10)):
         base, plan = planted_port_instance(np.random.default_rng(seed), 16, 2, n_berths=5, slack_s=(0.0, 800.0),
@@ -204,7 +227,7 @@ def test_least_wait_matches_lp():
         # later releases (kept inside the windows) force waiting, or make the plan's order infeasible
         shift = rng.uniform(0.0, 600.0, size=base.n_requests)
         rel = np.minimum(base.release_s + shift, base.due_s - 2 * base.service_s - 1.0)
-        inst = base.with_settings(release_s=np.maximum(rel, base.release_s))
+        inst = base.with_settings(release_s=np.maximum(rel, base.release_s), waiting=waiting)
         m = RouteModel(inst)
         for v, route in enumerate(plan.routes()):
             mine = m.route_wait(v, route)
@@ -214,5 +237,5 @@ def test_least_wait_matches_lp():
                 infeasible += 1
             else:
                 assert mine == pytest.approx(lp, abs=1e-5)
-                checked += 1 if lp > 1.0 else 0
+                checked += 1 if lp > 1.0 or waiting == "free" else 0
     assert checked >= 3 and infeasible >= 3

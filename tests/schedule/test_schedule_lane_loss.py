@@ -39,16 +39,18 @@ def small():
 
 
 def test_milp_legs_take_distance_over_speed_plus_loss(small):
-    """Every MILP leg on the lossy instance lasts d/u + 30 s; the validator agrees, and rejects the
-    same schedule on the loss-free instance (its legs are 30 s too long there)."""
+    """Every MILP leg on the lossy instance lasts d/u + 30 s; the validator agrees, and with
+    arrival-only waiting rejects the same schedule on the loss-free instance (its legs are 30 s
+    too long there); with free waiting the 30 s read as a hold before the berth."""
     inst, inst_l = small
     res = solve_milp(inst_l, time_limit_s=60)
     assert res.ok
     for d, u, tt in legs(inst_l, res.schedule):
         assert tt == pytest.approx(d / u + 30.0, abs=1e-5)
     assert validate_schedule(inst_l, res.schedule) == []
-    bad = validate_schedule(inst, res.schedule)
+    bad = validate_schedule(inst.with_settings(waiting="arrival-only"), res.schedule)
     assert bad and all("takes" in m for m in bad)
+    assert validate_schedule(inst, res.schedule) == []
 
 
 @pytest.mark.slow

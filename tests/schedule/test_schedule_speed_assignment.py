@@ -129,12 +129,13 @@ def test_rolling_berth_order_keeps_the_optimum_of_its_own_schedule(seed):
 @pytest.mark.slow
 def test_rolling_berth_order_falls_back_when_the_hint_is_infeasible():
     """A hint whose orders cannot be kept (every stay reversed in time) does not fail the solve:
-    it is solved again with every order free, to the exact optimum."""
+    it is solved again with every order free (recorded as the "order_hint" relaxation), to the
+    exact optimum."""
     inst = random_instance(np.random.default_rng(11), 6, 3, 5)
     routes = solve_milp(inst, time_limit_s=60).schedule.routes()
     exact = assign_speeds(inst, routes)
     reversed_hint = {n: -t for n, t in order_hint(exact.schedule).items()}
     out = assign_speeds(inst, routes, order_hint=reversed_hint, order_window_s=0.0)
-    assert "fixed_orders" not in out.model_size  # the result of the solve with every order free
+    assert out.relaxed == ("order_hint",) and out.model_size["fixed_orders"] == 0  # every order free
     assert out.ok and out.objective == pytest.approx(exact.objective, rel=1e-6)
     assert validate_schedule(inst, out.schedule) == []

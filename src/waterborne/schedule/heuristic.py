@@ -10,10 +10,13 @@ Same problem and objective as the MILP (7.1)-(7.29), solved in two layers:
      tau in [d/u_max, d/u_min] (zero for a zero-length leg, (7.23)); service starts
      S_j in [max(a_j, t_j,min), a_j + w_max] (7.10)-(7.11) and must end by
      t_j,max (+ d_max when delays are allowed) (7.12); departure S_j + s_j (7.9): no
-     idle time except the wait. The least total wait of a route prefix as a function of
-     the departure time is a two-slope convex function (see :class:`RouteModel`), and so
-     is that of a suffix, so feasibility and the exact least wait cost O(length), and a
-     pickup/delivery insertion is tested and costed in O(1) per position pair;
+     idle time except the wait (``waiting = "arrival-only"``). The least total wait of a
+     route prefix as a function of the departure time is a two-slope convex function (see
+     :class:`RouteModel`), and so is that of a suffix, so feasibility and the exact least
+     wait cost O(length), and a pickup/delivery insertion is tested and costed in O(1) per
+     position pair. With free waiting (the default) a vessel may hold before a berth and
+     stay after a service, so it never needs to wait: a prefix is feasible from its
+     earliest departure on with no wait, a suffix up to its latest departure;
    - capacity 0 <= y <= Q at every node (7.16)-(7.18), pickup before delivery on the same
      vessel (7.3), (7.8);
    - proxy cost: c1 per vessel used + c2 sum (m + m_c y_j) d_ij (exact for the route)
@@ -93,7 +96,8 @@ class RouteModel:
 
     Nodes are numbered as in :class:`ITTInstance` (starts 0..K-1, pickups K+r,
     deliveries K+n+r). ``allow_delay`` uses the soft latest end t_max + d_max of (7.12);
-    otherwise the route must meet every due time.
+    otherwise the route must meet every due time. ``free`` (``inst.waiting == "free"``):
+    departures and holds before a berth are free, so the states below carry no wait.
     """
 
     def __init__(
@@ -129,6 +133,7 @@ class RouteModel:
         self.tmin = (D / self.u_hi + loss).tolist()
         self.tmax = (D / self.u_lo + loss).tolist()
         self.wmax = float(inst.max_wait_s)
+        self.free = inst.free_waiting
         self.Q = float(inst.capacity_teu)
         self.t0 = float(inst.start_time_s)
         w = inst.weights
@@ -155,7 +160,9 @@ class RouteModel:
     # the least wait of a route suffix as a function of the departure D from the node before
     # it: v + (knee - D) on [lo, knee], v on [knee, hi]. Both stay two-slope functions under
     # the leg/window recursion, so one step is O(1) and the pair (F, G) at a junction gives
-    # the exact least wait of the whole route.
+    # the exact least wait of the whole route. With free waiting the vessel holds before a
+    # berth (or stays at the previous one) instead of waiting, so F = (earliest departure,
+    # inf, inf, 0): any later departure at no wait, and G = (-inf, -inf, latest departure, 0).
     def leg_times(self, b_from: int, b_to: int) -> tuple[float, float]:
         """(tau_min, tau_max) of a leg; (0, 0) between nodes at one berth (7.23)."""
         return self.tmin[b_from][b_to], self.tmax[b_from][b_to]
@@ -169,8 +176,11 @@ class RouteModel:
         """
         lo, knee, hi, v = F
         a, b = self.leg_times(b_from, self.berth[node])
-        lo, knee, hi = lo + a, knee + b, hi + b + self.wmax
         r, ls = self.release[node], self.latest_start[node]
+        if self.free:  # earliest service start; later ones by holding, no wait
+            lo = lo + a if lo + a > r else r
+            return None if lo > ls + _EPS else (lo + self.service[node], INF, INF, v)
+        lo, knee, hi = lo + a, knee + b, hi + b + self.wmax
         if r > lo:
             lo = r
         if ls < hi:
@@ -192,6 +202,9 @@ class RouteModel:
         sv = self.service[node]
         lo, knee, hi = lo - sv, knee - sv, hi - sv
         r, ls = self.release[node], self.latest_start[node]
+        if self.free:  # latest service start; the departure before it is at most that - tau_min
+            hi = ls if ls < hi else hi
+            return None if r > hi + _EPS else (-INF, -INF, hi - self.leg_times(b_from, self.berth[node])[0], v)
         if r > lo:
             lo = r
         if ls < hi:
@@ -707,7 +720,9 @@ def service_intervals(model: RouteModel, v: int, route: Sequence[int]) -> list[t
     """For the start and each node of a route: [earliest arrival, latest departure] over all
     feasible timings of this vessel alone (joined forward and backward states); None if the
     route is infeasible. With ``model.allow_delay`` these bound every schedule the speed
-    assignment (7.34)-(7.42) can return for the route."""
+    assignment (7.34)-(7.42) can return for the route. With free waiting a node's departure
+    is its service end where a leg to another berth or nothing follows (the speed
+    assignment's delta_i = sigma_i + s_i there), so it is at most the latest start + s_i."""
     fw = model.forward(v, route)
     if fw is None:
         return None
@@ -722,7 +737,9 @@ def service_intervals(model: RouteModel, v: int, route: Sequence[int]) -> list[t
         F, G = fw[k + 1], bw[k]
         lo, hi = max(F[0], G[0]), min(F[2], G[2])
         s_lo = lo - model.service[node]
-        out.append((s_lo - model.wmax, hi))
+        if model.free and (k + 1 == len(route) or model.berth[route[k + 1]] != model.berth[node]):
+            hi = min(hi, model.latest_start[node] + model.service[node])
+        out.append((s_lo - (0.0 if model.free else model.wmax), hi))
     return out
 
 
@@ -852,12 +869,12 @@ def canonical_vessel_order(inst: ITTInstance, schedule: Schedule) -> Schedule:
 
 
 def _troubled_requests(inst: ITTInstance, schedule: Schedule, tol_s: float = 0.5) -> list[int]:
-    """Requests with a node that waits or ends after its due time in the schedule."""
-    due = inst.node_due
+    """Requests with a node that waits or whose service ends after its due time in the schedule."""
+    due, srv = inst.node_due, inst.node_service
     out = set()
     for vs in schedule.vessels:
         for v in vs.visits[1:]:
-            if v.service_start_s - v.arrival_s > tol_s or v.departure_s - due[v.node] > tol_s:
+            if v.service_start_s - v.arrival_s > tol_s or v.service_start_s + srv[v.node] - due[v.node] > tol_s:
                 out.add(inst.node_request(v.node))
     return sorted(out)
 

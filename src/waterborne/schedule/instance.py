@@ -19,6 +19,14 @@ Time windows per node (our reading of (7.10), both nodes of a request share the 
 the request): service may start at ``release_s`` at the earliest and must be complete by
 ``due_s``; ``max_wait_s`` bounds the time a vessel may wait at a node before service starts
 (7.11) and ``max_delay_s`` bounds the time the service may finish after ``due_s`` (7.12).
+
+Waiting (``ITTInstance.waiting``, beyond the thesis): ``"free"`` (default) makes the departure
+delta_i a decision, delta_i >= sigma_i + s_i (the vessel may stay at the berth after its
+service), and lets a vessel hold before a berth, a_j >= delta_i + d_ij / u + loss (it holds
+outside the berth zone); a stay occupies its berth from a_i to delta_i. ``"arrival-only"`` is
+the thesis's (7.9): delta_i = sigma_i + s_i and a_j = delta_i + d_ij / u + loss, so a vessel
+waits only on arrival. A leg between two nodes at one berth takes no time either way,
+a_j = delta_i (the vessel stays at the berth).
 """
 
 from __future__ import annotations
@@ -40,6 +48,10 @@ DEFAULT_WEIGHTS: dict[str, float] = {c: THESIS_WEIGHTS[c] for c in ("c1", "c2", 
 
 #: Node kinds.
 START, PICKUP, DELIVERY = "start", "pickup", "delivery"
+
+#: ``ITTInstance.waiting``: "free" (departure a decision, holding before a berth) or
+#: "arrival-only" (the thesis's (7.9): the only wait is on arrival, before service)
+WAITING_MODES = ("free", "arrival-only")
 
 
 def speed_levels(u_min: float, u_max: float, n_levels: int) -> np.ndarray:
@@ -226,6 +238,19 @@ class ITTInstance:
     # up from rest, braking to rest, slowing for corners): a leg of d > 0 at speed u takes
     # d / u + loss. None: no loss, the thesis's model (7.9).
     lane_loss_s: np.ndarray | None = None
+    # "free": departure >= service end and holding before a berth; "arrival-only": (7.9)
+    waiting: str = "free"
+
+    def __post_init__(self) -> None:
+        if self.waiting not in WAITING_MODES:
+            raise WaterborneError(
+                f"ITT instance {self.name!r}: waiting = {self.waiting!r}: expected one of {', '.join(WAITING_MODES)}"
+            )
+
+    @property
+    def free_waiting(self) -> bool:
+        """True when departures are decisions and vessels may hold before a berth (``waiting = "free"``)."""
+        return self.waiting == "free"
 
     @property
     def speed_range_mps(self) -> tuple[float, float]:
@@ -262,6 +287,7 @@ class ITTInstance:
         name: str = "itt",
         start_time_s: float = 0.0,
         speed_range_mps: tuple[float, float] | None = None,
+        waiting: str = "free",
     ) -> "ITTInstance":
         """Build and validate an instance from berth ids and plain sequences.
 
@@ -298,6 +324,8 @@ class ITTInstance:
             {"berth_interval_s": berth_interval_s, "max_wait_s": max_wait_s, "max_delay_s": max_delay_s},
             problems,
         )
+        if waiting not in WAITING_MODES:
+            problems.append(f"waiting: expected one of {', '.join(WAITING_MODES)}, got {waiting!r}")
         if problems:
             raise WaterborneError(f"ITT instance {name!r}: " + "; ".join(problems))
         if not isinstance(weights, Weights):
@@ -326,6 +354,7 @@ class ITTInstance:
             start_time_s=float(start_time_s),
             speed_min_mps=None if speed_range_mps is None else float(speed_range_mps[0]),
             speed_max_mps=None if speed_range_mps is None else float(speed_range_mps[1]),
+            waiting=str(waiting),
         )
 
     @classmethod

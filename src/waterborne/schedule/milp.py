@@ -31,9 +31,20 @@ S_ij, Y_ij = I_ij S_ij and X_ijv = x_ijv y_j with (7.24)-(7.26), and big-M const
 - load as an arc flow f_ij (so c2 needs no product variables), with lifted bounds
   max(q_i^+, q_j^-) x_ij <= f_ij <= (Q - ...) x_ij;
 - the sojourn of all vessels written as the sum of the legs' travel times, waits and
-  services (exact, since (7.9) leaves no idle time between nodes);
+  services (exact, since (7.9) leaves no idle time between nodes), and with free waiting
+  the holds h_j and the stays after service (below);
 - the berth interval with one binary per unordered pair and a continuous "different
   vessels" indicator S_ij >= z_r(i),v - z_r(j),v:  dep_i + T S_ij <= a_j + M (1 - I_ij).
+
+Waiting (``inst.waiting``, :mod:`waterborne.schedule.instance`): "arrival-only" is the
+thesis's (7.9), dep_i = sigma_i + s_i and a_j = dep_i + d_ij / u + loss on a used arc.
+"free" (default) makes the departure delta_i >= sigma_i + s_i a column and lets a vessel
+hold before a berth, a_j >= delta_i + d_ij / u + loss on an arc of positive length (a
+zero-length arc keeps a_j = delta_i: the vessel stays at the berth); the berth interval
+counts from delta_i. A vessel then never waits on arrival (w_i = 0, a_i = sigma_i): a hold
+outside the berth costs nothing but sojourn and frees the berth, so a wait is never better.
+The strong model prices the sojourn with one hold column h_j >= a_j - delta_i - tau per
+request node (its predecessor's leg); the thesis model reads it off the end nodes.
 
 Both formulations allow, for a vessel that serves nothing, the arc start -> end (the
 thesis's arc set omits it, which would force every vessel into use and make c1 a
@@ -46,7 +57,7 @@ import logging
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar, NamedTuple
 
 import numpy as np
@@ -174,7 +185,9 @@ class MilpIndex:
     ``arrival[i]`` is a_i and ``service_start[i]`` sigma_i (a start node has one column,
     its departure t_v, in both); ``delay[i]`` the delay d_i (7.12) of a request node;
     ``assign[r, v]`` is z_rv (7.2)-(7.4), request r rides vessel v; ``load_flow[i, j]`` the
-    load f_ij on the arc i -> j between request nodes (7.16)-(7.18).
+    load f_ij on the arc i -> j between request nodes (7.16)-(7.18). With free waiting
+    ``departure[i]`` is delta_i (a start node: t_v; -1 everywhere with arrival-only waiting,
+    where delta_i = sigma_i + s_i) and ``hold[j]`` the hold h_j before request node j.
     """
 
     arrival: np.ndarray
@@ -184,6 +197,8 @@ class MilpIndex:
     load_flow: Mapping[tuple[int, int], int]
     assign: np.ndarray
     berth_pairs: tuple[BerthPair, ...]
+    departure: np.ndarray | None = None
+    hold: Mapping[int, int] | None = None
 
     formulation: ClassVar[str] = "strong"
 
@@ -197,7 +212,8 @@ class ThesisIndex:
     vessel's return A_end); ``service_start[i]``: sigma_i (start and request nodes);
     ``arcs``: the arc set (i, j) of ch. 7.3.1 plus start -> own end; ``x[i, j, v]``: the arc
     binary x_ijv; ``speed[i, j, v]``: (column, level r) of the speed binaries b_ijrv of
-    (7.21)-(7.23) (empty for zero-length arcs).
+    (7.21)-(7.23) (empty for zero-length arcs); ``departure[i]``: delta_i of a request node
+    with free waiting (empty with arrival-only waiting, where delta_i = sigma_i + s_i).
     """
 
     n_nodes: int
@@ -206,6 +222,7 @@ class ThesisIndex:
     arcs: tuple[tuple[int, int], ...]
     x: Mapping[tuple[int, int, int], int]
     speed: Mapping[tuple[int, int, int], tuple[tuple[int, int], ...]]
+    departure: Mapping[int, int] = field(default_factory=dict)
 
     formulation: ClassVar[str] = "thesis"
 
@@ -237,16 +254,30 @@ class _StrongData:
     ES: np.ndarray
     LS: np.ndarray
     EA: np.ndarray
+    free: bool
+    LD: np.ndarray
 
     @classmethod
     def of(cls, inst: ITTInstance) -> _StrongData:
-        """The node data and propagated bounds of ``inst``."""
+        """The node data and propagated bounds of ``inst``; LD, the latest departure:
+        LS_i + s_i, and with free waiting at least the latest service start LS_j of every
+        other request node at the same berth (a vessel stays at the berth after a service
+        only for a next one there; before a leg to another berth it holds instead)."""
         lev = np.asarray(inst.speed_levels_mps, float)
         nb = node_bounds(inst, float(lev[-1]))
+        ES, LS = nb.earliest_start, nb.latest_start
+        s = inst.node_service
+        LD = LS + s
+        EA = nb.earliest_arrival
+        if inst.free_waiting:  # no wait on arrival: a_i = sigma_i >= ES_i
+            L, K = inst.node_berth, inst.n_vessels
+            EA = np.where(np.arange(inst.n_nodes) >= K, np.maximum(EA, ES), EA)
+            for i in range(K, inst.n_nodes):
+                same = [LS[j] for j in range(K, inst.n_nodes) if j != i and L[j] == L[i]]
+                LD[i] = max([LD[i]] + same)
         return cls(
             inst, inst.n_vessels, inst.n_requests, inst.n_nodes, inst.node_distance(), inst.node_loss(),
-            inst.node_load, inst.node_service, inst.node_due, lev,
-            nb.earliest_start, nb.latest_start, nb.earliest_arrival,
+            inst.node_load, s, inst.node_due, lev, ES, LS, EA, inst.free_waiting, LD,
         )
 
 
@@ -261,19 +292,27 @@ def _build_strong(inst: ITTInstance) -> MilpModel:
     d = _StrongData.of(inst)
     mb = ModelBuilder()
     a, sig, dly = _strong_node_times(d, mb)
+    dep, hold = _strong_departures(d, mb, a, sig)
     arcs, flow = _strong_arcs(d, mb)
     _strong_degrees(d, mb, arcs)
     _strong_load_conservation(d, mb, flow)
     z = _strong_assignment(d, mb, arcs)
     _strong_symmetry(d, mb, z)
-    _strong_time_propagation(d, mb, arcs, a, sig)
+    _strong_time_propagation(d, mb, arcs, a, (sig, dep), hold)
     _strong_precedence(d, mb, a, sig)
-    pairs = _strong_berth_intervals(d, mb, arcs, a, sig, z)
+    pairs = _strong_berth_intervals(d, mb, arcs, a, (sig, dep), z)
     index = MilpIndex(
         arrival=_frozen(a), service_start=_frozen(sig), delay=dly, arcs=tuple(arcs), load_flow=flow,
-        assign=_frozen(z), berth_pairs=tuple(pairs),
+        assign=_frozen(z), berth_pairs=tuple(pairs), departure=_frozen(dep), hold=hold,
     )
     return mb.build(index)
+
+
+def _dep(d, i: int, sig_dep: tuple[np.ndarray, np.ndarray]) -> tuple[int, float]:
+    """(column, offset) of node i's departure delta_i: its own column (free waiting; a start
+    node's t_v), or sigma_i with the offset s_i (arrival-only waiting, (7.9))."""
+    sig, dep = sig_dep
+    return (int(dep[i]), 0.0) if dep[i] >= 0 else (int(sig[i]), float(d.s[i]))
 
 
 def _strong_node_times(d: _StrongData, mb: ModelBuilder) -> tuple[np.ndarray, np.ndarray, dict[int, int]]:
@@ -284,7 +323,8 @@ def _strong_node_times(d: _StrongData, mb: ModelBuilder) -> tuple[np.ndarray, np
     rows: 0 <= w_i = sigma_i - a_i <= w_max (7.10)-(7.11) and
     d_i >= sigma_i + s_i - t_i,max (7.12). The wait w_i is priced c5 and is part of the
     sojourn (c4), so sigma_i gets c5 + c4 and a_i -(c5 + c4); the services add the
-    constant c4 sum_i s_i. Returns the columns (a, sigma, delay).
+    constant c4 sum_i s_i. With free waiting w_i = 0 (module docstring) and the sojourn
+    is priced by :func:`_strong_departures` instead. Returns the columns (a, sigma, delay).
     """
     inst, K, N, s, due = d.inst, d.K, d.N, d.s, d.due
     w = inst.weights
@@ -298,13 +338,40 @@ def _strong_node_times(d: _StrongData, mb: ModelBuilder) -> tuple[np.ndarray, np
         a[i] = mb.var(f"a[{i}]", d.EA[i], d.LS[i])
         sig[i] = mb.var(f"sigma[{i}]", d.ES[i], d.LS[i])
         dly[i] = mb.var(f"delay[{i}]", 0.0, inst.max_delay_s, cost=w.c6)
-        mb.row([(sig[i], 1.0), (a[i], -1.0)], 0.0, inst.max_wait_s, f"wait[{i}]")
+        mb.row([(sig[i], 1.0), (a[i], -1.0)], 0.0, 0.0 if d.free else inst.max_wait_s, f"wait[{i}]")
         mb.row([(dly[i], 1.0), (sig[i], -1.0)], s[i] - due[i], math.inf, f"delay_def[{i}]")
+    if d.free:
+        return a, sig, dly
     for i in range(K, N):
         mb.cost[sig[i]] += w.c5 + w.c4
         mb.cost[a[i]] -= w.c5 + w.c4
     mb.offset += w.c4 * float(np.sum(s[K:]))
     return a, sig, dly
+
+
+def _strong_departures(
+    d: _StrongData, mb: ModelBuilder, a: np.ndarray, sig: np.ndarray
+) -> tuple[np.ndarray, dict[int, int] | None]:
+    """Free waiting: departure delta_i in [ES_i + s_i, LD_i] with delta_i >= sigma_i + s_i, and
+    the hold h_j in [0, LS_j - t_0] before each request node j; the sojourn of (7.1) as
+    c4 sum_arcs tau + c4 sum_j (h_j + delta_j - a_j) (telescoping along each route to
+    delta_last - t_v). Arrival-only waiting: no columns (delta_i = sigma_i + s_i).
+    Returns (departure columns, a start node's t_v and -1 with arrival-only; holds or None).
+    """
+    K, N, s = d.K, d.N, d.s
+    dep = np.full(N, -1)
+    dep[:K] = a[:K]
+    if not d.free:
+        return dep, None
+    c4 = d.inst.weights.c4
+    t0 = d.inst.start_time_s
+    hold = {}
+    for i in range(K, N):
+        dep[i] = mb.var(f"delta[{i}]", d.ES[i] + s[i], max(d.LD[i], d.ES[i] + s[i]), cost=c4)
+        mb.row([(int(dep[i]), 1.0), (int(sig[i]), -1.0)], s[i], math.inf, f"departure[{i}]")
+        hold[i] = mb.var(f"h[{i}]", 0.0, max(d.LS[i] - t0, 0.0), cost=c4)
+        mb.cost[a[i]] -= c4
+    return dep, hold
 
 
 def _strong_arcs(d: _StrongData, mb: ModelBuilder) -> tuple[list[Arc], dict[tuple[int, int], int]]:
@@ -347,8 +414,10 @@ def _strong_arc_binaries(d: _StrongData, mb: ModelBuilder, i: int, j: int) -> li
 
     A level is left out when the leg is too slow to reach j within its window,
     ES_i + s_i + tau_r > LS_j, or so fast that the wait would exceed w_max,
-    LS_i + s_i + tau_r < EA_j. A zero-length arc (same berth) has one unpriced binary,
-    kept when its windows overlap; an arc into the sink one unpriced binary.
+    LS_i + s_i + tau_r < EA_j; with free waiting the vessel holds instead of waiting, so of
+    those too fast only the slowest is kept (a faster one sails at more cost into a longer
+    hold). A zero-length arc (same berth) has one unpriced binary, kept when its windows
+    overlap (the latest departure LD_i against EA_j); an arc into the sink one unpriced binary.
     """
     inst, D, s, ES, LS, EA = d.inst, d.D, d.s, d.ES, d.LS, d.EA
     w = inst.weights
@@ -358,16 +427,19 @@ def _strong_arc_binaries(d: _StrongData, mb: ModelBuilder, i: int, j: int) -> li
         return cols
     dij = float(D[i, j])
     if dij == 0.0:
-        if ES[i] + s[i] > LS[j] + 1e-9 or LS[i] + s[i] < EA[j] - 1e-9:
+        if ES[i] + s[i] > LS[j] + 1e-9 or d.LD[i] < EA[j] - 1e-9:
             return cols
         cols.append((mb.binary(f"x[{i},{j}]", 0.0), -1))
         return cols
+    held = False  # free waiting: the slowest level that is too fast is kept (levels go slow to fast)
     for r, ur in enumerate(d.lev):
         tau = dij / ur + float(d.DL[i, j])
         if ES[i] + s[i] + tau > LS[j] + 1e-9:
             continue  # too slow to arrive in time
         if LS[i] + s[i] + tau < EA[j] - 1e-9:
-            continue  # so fast that the wait would exceed w_max
+            if not d.free or held:
+                continue  # so fast that the wait would exceed w_max (free: a faster hold is dominated)
+            held = True
         cost = w.c2 * inst.empty_mass_kg * dij + w.c3 * ur * ur * dij + w.c4 * tau
         cols.append((mb.binary(f"b[{i},{j},{r}]", cost), r))
     return cols
@@ -476,25 +548,32 @@ def _strong_symmetry(d: _StrongData, mb: ModelBuilder, z: np.ndarray) -> None:
                 mb.row(terms, -math.inf, 0.0, f"sym[{r},{v}]")
 
 
-def _strong_time_propagation(d: _StrongData, mb: ModelBuilder, arcs: list[Arc], a: np.ndarray, sig: np.ndarray) -> None:
+def _strong_time_propagation(
+    d: _StrongData, mb: ModelBuilder, arcs: list[Arc], a: np.ndarray, sig_dep: tuple, hold: dict[int, int] | None
+) -> None:
     """Time propagation (7.9), (7.22), (7.27) on every arc i -> j, exact when the arc is used:
 
-        -M_lo (1 - x_ij) <= a_j - sigma_i - s_i - sum_r tau_r b_ij,r <= M_hi (1 - x_ij)
+        -M_lo (1 - x_ij) <= a_j - delta_i - sum_r tau_r b_ij,r (- h_j) <= M_hi (1 - x_ij)
 
-    with the per-arc big-M M_lo = max(LS_i + s_i - EA_j, 0), M_hi = max(LS_j - ES_i - s_i, 0)
-    from the node bounds, tau_r = d_ij / u_r + loss_ij (0 on a zero-length arc).
+    (delta_i = sigma_i + s_i with arrival-only waiting; with free waiting the hold h_j >= 0
+    on an arc of positive length, so a_j >= delta_i + tau) with the per-arc big-M
+    M_lo = max(LD_i - EA_j, 0), M_hi = max(LS_j - ES_i - s_i, 0) from the node bounds,
+    tau_r = d_ij / u_r + loss_ij (0 on a zero-length arc).
     """
     D, DL, s, lev, ES, LS, EA = d.D, d.DL, d.s, d.lev, d.ES, d.LS, d.EA
     for i, j, cols in arcs:
         if j == SINK:
             continue
-        Mlo = max(LS[i] + s[i] - EA[j], 0.0)
+        dc, do = _dep(d, i, sig_dep)
+        Mlo = max(d.LD[i] - EA[j], 0.0)
         Mhi = max(LS[j] - ES[i] - s[i], 0.0)
         taus = [(c, (float(D[i, j]) / lev[r] + float(DL[i, j])) if r >= 0 else 0.0) for c, r in cols]
-        terms = [(int(a[j]), 1.0), (int(sig[i]), -1.0)] + [(c, -tau - Mlo) for c, tau in taus]
-        mb.row(terms, s[i] - Mlo, math.inf, f"time_lo[{i},{j}]")
-        terms = [(int(a[j]), 1.0), (int(sig[i]), -1.0)] + [(c, -tau + Mhi) for c, tau in taus]
-        mb.row(terms, -math.inf, s[i] + Mhi, f"time_hi[{i},{j}]")
+        terms = [(int(a[j]), 1.0), (dc, -1.0)] + [(c, -tau - Mlo) for c, tau in taus]
+        mb.row(terms, do - Mlo, math.inf, f"time_lo[{i},{j}]")
+        terms = [(int(a[j]), 1.0), (dc, -1.0)] + [(c, -tau + Mhi) for c, tau in taus]
+        if hold is not None and float(D[i, j]) > 0.0:
+            terms.append((hold[j], -1.0))
+        mb.row(terms, -math.inf, do + Mhi, f"time_hi[{i},{j}]")
 
 
 def _strong_precedence(d: _StrongData, mb: ModelBuilder, a: np.ndarray, sig: np.ndarray) -> None:
@@ -509,7 +588,7 @@ def _strong_precedence(d: _StrongData, mb: ModelBuilder, a: np.ndarray, sig: np.
 
 
 def _strong_berth_intervals(
-    d: _StrongData, mb: ModelBuilder, arcs: list[Arc], a: np.ndarray, sig: np.ndarray, z: np.ndarray
+    d: _StrongData, mb: ModelBuilder, arcs: list[Arc], a: np.ndarray, sig_dep: tuple, z: np.ndarray
 ) -> list[BerthPair]:
     """Berth intervals (7.13)-(7.15) for every pair i < j of stays at one berth.
 
@@ -517,11 +596,12 @@ def _strong_berth_intervals(
     where they allow none) and a continuous S_ij >= |z_r(i),v - z_r(j),v| for every v
     ("different vessels"; a start node's z is the constant [v = its vessel]):
 
-        sigma_i + s_i + T S_ij <= a_j + M1 (1 - I_ij) + M1 u,   M1 = max(LS_i + s_i + T - EA_j, 0)
-        sigma_j + s_j + T S_ij <= a_i + M2 I_ij + M2 u,         M2 = max(LS_j + s_j + T - EA_i, 0)
+        delta_i + T S_ij <= a_j + M1 (1 - I_ij) + M1 u,   M1 = max(LD_i + T - EA_j, 0)
+        delta_j + T S_ij <= a_i + M2 I_ij + M2 u,         M2 = max(LD_j + T - EA_i, 0)
 
-    where u sums the "unused" arcs start -> sink of the start nodes among i, j (an unused
-    vessel's start is no stay).
+    (delta_i = sigma_i + s_i with arrival-only waiting, LD_i = LS_i + s_i), where u sums the
+    "unused" arcs start -> sink of the start nodes among i, j (an unused vessel's start is
+    no stay).
     """
     inst, K, N, s, ES, LS, EA = d.inst, d.K, d.N, d.s, d.ES, d.LS, d.EA
     L = inst.node_berth
@@ -569,12 +649,13 @@ def _strong_berth_intervals(
                     continue
                 mb.row(terms, const, math.inf, f"S[{i},{j},{v},{sign:+.0f}]")
         relax = [unused[node] for node in (i, j) if node in unused]
-        M1 = max(LS[i] + s[i] + T - EA[j], 0.0)
-        M2 = max(LS[j] + s[j] + T - EA[i], 0.0)
-        terms = [(int(sig[i]), 1.0), (S, T), (int(a[j]), -1.0), (I, M1)] + [(c, -M1) for c in relax]
-        mb.row(terms, -math.inf, M1 - s[i], f"berth[{i}<{j}]")
-        terms = [(int(sig[j]), 1.0), (S, T), (int(a[i]), -1.0), (I, -M2)] + [(c, -M2) for c in relax]
-        mb.row(terms, -math.inf, -s[j], f"berth[{j}<{i}]")
+        M1 = max(d.LD[i] + T - EA[j], 0.0)
+        M2 = max(d.LD[j] + T - EA[i], 0.0)
+        (di, oi), (dj, oj) = _dep(d, i, sig_dep), _dep(d, j, sig_dep)
+        terms = [(di, 1.0), (S, T), (int(a[j]), -1.0), (I, M1)] + [(c, -M1) for c in relax]
+        mb.row(terms, -math.inf, M1 - oi, f"berth[{i}<{j}]")
+        terms = [(dj, 1.0), (S, T), (int(a[i]), -1.0), (I, -M2)] + [(c, -M2) for c in relax]
+        mb.row(terms, -math.inf, -oj, f"berth[{j}<{i}]")
         out.append(BerthPair(i, j, I, S))
     return out
 
@@ -625,17 +706,17 @@ def _build_thesis(inst: ITTInstance) -> MilpModel:
     """
     d = _ThesisData.of(inst)
     mb = ModelBuilder()
-    a, sig = _thesis_node_times(d, mb)
+    a, sig, dep = _thesis_node_times(d, mb)
     y = _thesis_loads(d, mb)
     arc_set = _thesis_arc_set(d)
     x, bvars = _thesis_arcs(d, mb, arc_set, y)
     z = _thesis_assignment(d, mb, arc_set, x)
     _thesis_precedence(d, mb, a)
-    _thesis_propagation(d, mb, arc_set, x, bvars, a, sig, y)
-    _thesis_berth_intervals(d, mb, x, a, sig, z)
+    _thesis_propagation(d, mb, arc_set, x, bvars, a, (sig, dep), y)
+    _thesis_berth_intervals(d, mb, x, a, (sig, dep), z)
     index = ThesisIndex(
         n_nodes=d.N, arrival=a, service_start=sig, arcs=tuple(arc_set), x=x,
-        speed={k: tuple(v) for k, v in bvars.items()},
+        speed={k: tuple(v) for k, v in bvars.items()}, departure=dep,
     )
     return mb.build(index)
 
@@ -648,7 +729,9 @@ def _thesis_node_times(d: _ThesisData, mb: ModelBuilder) -> tuple[dict[int, int]
     [t_i,min, t_i,max + d_max - s_i], the wait w_i = sigma_i - a_i in [0, w_max] priced c5
     ((7.10) with the max() of (7.9) as sigma_i >= max(a_i, t_i,min)) and the delay
     d_i >= sigma_i + s_i - t_i,max in [0, d_max] priced c6. c4 prices the sojourn
-    sum_v (A_end,v - t_v). Returns the columns (a, sigma) by node.
+    sum_v (A_end,v - t_v). With free waiting w_i = 0 (the vessel holds before the berth
+    instead) and the departure delta_i >= sigma_i + s_i in [t_i,min + s_i, H] is a column.
+    Returns the columns (a, sigma, delta) by node (delta: request nodes, free waiting only).
     """
     inst, K, N, s = d.inst, d.K, d.N, d.s
     w = inst.weights
@@ -656,20 +739,25 @@ def _thesis_node_times(d: _ThesisData, mb: ModelBuilder) -> tuple[dict[int, int]
     wmax, dmax, H = inst.max_wait_s, inst.max_delay_s, d.H
     a: dict[int, int] = {}
     sig: dict[int, int] = {}
+    dep: dict[int, int] = {}
+    free = inst.free_waiting
     for v in range(K):
         a[v] = sig[v] = mb.var(f"t[{v}]", inst.start_time_s, H)
         a[N + v] = mb.var(f"a_end[{v}]", inst.start_time_s, H)
     for i in range(K, N):
         a[i] = mb.var(f"a[{i}]", rel[i] - wmax, due[i] + dmax - s[i])
         sig[i] = mb.var(f"sigma[{i}]", rel[i], due[i] + dmax - s[i])
-        wv = mb.var(f"w[{i}]", 0.0, wmax, cost=w.c5)
+        wv = mb.var(f"w[{i}]", 0.0, 0.0 if free else wmax, cost=w.c5)
         dly = mb.var(f"d[{i}]", 0.0, dmax, cost=w.c6)
         mb.row([(wv, 1.0), (sig[i], -1.0), (a[i], 1.0)], 0.0, 0.0, f"wait[{i}]")
         mb.row([(dly, 1.0), (sig[i], -1.0)], s[i] - due[i], math.inf, f"delay[{i}]")
+        if free:
+            dep[i] = mb.var(f"delta[{i}]", rel[i] + s[i], H)
+            mb.row([(dep[i], 1.0), (sig[i], -1.0)], s[i], math.inf, f"departure[{i}]")
     for v in range(K):
         mb.cost[a[N + v]] += w.c4
         mb.cost[a[v]] -= w.c4
-    return a, sig
+    return a, sig, dep
 
 
 def _thesis_loads(d: _ThesisData, mb: ModelBuilder) -> dict[int, int]:
@@ -770,27 +858,32 @@ def _thesis_precedence(d: _ThesisData, mb: ModelBuilder, a: dict[int, int]) -> N
 
 def _thesis_propagation(
     d: _ThesisData, mb: ModelBuilder, arc_set: list[tuple[int, int]], x: dict, bvars: dict,
-    a: dict[int, int], sig: dict[int, int], y: dict[int, int],
+    a: dict[int, int], sig_dep: tuple[dict[int, int], dict[int, int]], y: dict[int, int],
 ) -> None:
     """Time and load along every used arc, big-M M = 2 H:
 
-        |sigma_i + s_i + sum_r tau_r b_ijrv - a_j| <= M (1 - x_ijv)              (7.27)
+        |delta_i + sum_r tau_r b_ijrv - a_j| <= M (1 - x_ijv)                   (7.27)
         y_i + q_i - y_j <= M2 (1 - x_ijv),  y_i + q_i - y_j >= m2 (1 - x_ijv)    (7.28)
 
-    with tau_r = d_ij / u_r + loss_ij (loss only between request/start nodes),
-    M2 = Q + q_i, m2 = q_i - Q (Q, -Q out of an end node).
+    with delta_i = sigma_i + s_i (arrival-only waiting; with free waiting the column, and on
+    an arc of positive length only a_j >= delta_i + tau: the vessel may hold), tau_r =
+    d_ij / u_r + loss_ij (loss only between request/start nodes), M2 = Q + q_i, m2 = q_i - Q
+    (Q, -Q out of an end node).
     """
     K, N, DL, q, s, lev, M1 = d.K, d.N, d.DL, d.q, d.s, d.lev, d.M
     Q = d.inst.capacity_teu
+    sig, dep = sig_dep
     for v in range(K):
         for (i, j) in arc_set:
             xc = x[i, j, v]
             dij = d.dist(i, j)
+            di, oi = (dep[i], 0.0) if i in dep else (sig[i], s[i])
             taus = [(c, dij / lev[r] + (float(DL[i, j]) if (i < N and j < N) else 0.0)) for c, r in bvars[i, j, v]]
-            terms = [(sig[i], 1.0)] + [(c, tau) for c, tau in taus] + [(a[j], -1.0), (xc, M1)]
-            mb.row(terms, -math.inf, M1 - s[i])
-            terms = [(sig[i], 1.0)] + [(c, tau) for c, tau in taus] + [(a[j], -1.0), (xc, -M1)]
-            mb.row(terms, -M1 - s[i], math.inf)
+            terms = [(di, 1.0)] + [(c, tau) for c, tau in taus] + [(a[j], -1.0), (xc, M1)]
+            mb.row(terms, -math.inf, M1 - oi)
+            if not (d.inst.free_waiting and dij > 0):  # a_j <= delta_i + tau too: no hold
+                terms = [(di, 1.0)] + [(c, tau) for c, tau in taus] + [(a[j], -1.0), (xc, -M1)]
+                mb.row(terms, -M1 - oi, math.inf)
             M2, m2 = Q + q[i] if i < N else Q, q[i] - Q if i < N else -Q
             qi = q[i] if i < N else 0.0
             mb.row([(y[i], 1.0), (y[j], -1.0), (xc, M2)], -math.inf, M2 - qi)
@@ -798,18 +891,20 @@ def _thesis_propagation(
 
 
 def _thesis_berth_intervals(
-    d: _ThesisData, mb: ModelBuilder, x: dict, a: dict[int, int], sig: dict[int, int], z: dict[tuple[int, int], int]
+    d: _ThesisData, mb: ModelBuilder, x: dict, a: dict[int, int], sig_dep: tuple, z: dict[tuple[int, int], int]
 ) -> None:
     """Berth intervals over each berth cluster C_b (start nodes included, ends have no location):
 
         I_ij + I_ji = 1                                           (7.13)
         S_ij + sum_v Z_ijv = 1,  Z_ijv = z_iv z_jv                 (7.14), (7.25)
         Y_fg = I_fg S_ij                                          (7.26)
-        sigma_f + s_f + T <= a_g + M (1 - Y_fg) (+ M per unused start)   (7.15), (7.29)
+        delta_f + T <= a_g + M (1 - Y_fg) (+ M per unused start)   (7.15), (7.29)
 
-    the products linearised by the usual three rows each.
+    (delta_f = sigma_f + s_f with arrival-only waiting), the products linearised by the
+    usual three rows each.
     """
     inst, K, N, s, M1 = d.inst, d.K, d.N, d.s, d.M
+    sig, dep = sig_dep
     L = inst.node_berth
     T = inst.berth_interval_s
     unused = {v: x[v, N + v, v] for v in range(K)}
@@ -840,8 +935,9 @@ def _thesis_berth_intervals(
                     mb.row([(Y, 1.0), (Sij, -1.0)], -math.inf, 0.0)
                     mb.row([(Ivar[f, g], 1.0), (Sij, 1.0), (Y, -1.0)], -math.inf, 1.0)
                     relax = [(unused[k], -M1) for k in (f, g) if k < K]
-                    # (7.29): sigma_f + s_f + T <= a_g + M (1 - Y_fg)
-                    mb.row([(sig[f], 1.0), (a[g], -1.0), (Y, M1)] + relax, -math.inf, M1 - s[f] - T)
+                    # (7.29): delta_f + T <= a_g + M (1 - Y_fg)
+                    df, of = (dep[f], 0.0) if f in dep else (sig[f], s[f])
+                    mb.row([(df, 1.0), (a[g], -1.0), (Y, M1)] + relax, -math.inf, M1 - of - T)
 
 
 # --------------------------------------------------------------------------- decode
@@ -882,8 +978,26 @@ def decode(inst: ITTInstance, model: MilpModel, xval: np.ndarray) -> Schedule:
             # an unused vessel: its start time is meaningless in the model
             t0 = inst.start_time_s
             visits = [Visit(node=v, arrival_s=t0, service_start_s=t0, departure_s=t0)]
+        elif inst.free_waiting:
+            visits = settle_departures(inst, visits)
         vessels.append(VesselSchedule(vessel=v, visits=tuple(visits)))
     return Schedule(vessels=tuple(vessels))
+
+
+def settle_departures(inst: ITTInstance, visits: list[Visit]) -> list[Visit]:
+    """Free waiting: each request visit's departure as the model means it, where its value is
+    not determined by the cost: the service end before a leg to another berth or at the end
+    of the route (a later departure there is a hold before the next berth, same cost, or
+    sojourn), the next visit's arrival before a visit at the same berth (the vessel stays)."""
+    L, s = inst.node_berth, inst.node_service
+    out = list(visits)
+    for k in range(len(out) - 1, 0, -1):
+        v = out[k]
+        nxt = out[k + 1] if k + 1 < len(out) else None
+        end = v.service_start_s + float(s[v.node])
+        dep = max(nxt.arrival_s, end) if nxt is not None and L[nxt.node] == L[v.node] else end
+        out[k] = Visit(v.node, v.arrival_s, v.service_start_s, dep, v.load_on_arrival_teu, v.speed_in_mps)
+    return out
 
 
 def _strong_successors(inst: ITTInstance, index: MilpIndex, xval: np.ndarray) -> dict:
@@ -934,7 +1048,7 @@ def encode(inst: ITTInstance, model: MilpModel, schedule: Schedule) -> np.ndarra
             return None
         x[index.assign[r, v]] = 1.0
     for i, c in index.delay.items():
-        x[c] = max(0.0, times[i][2] - inst.node_due[i])
+        x[c] = max(0.0, times[i][1] + inst.node_service[i] - inst.node_due[i])  # from the service end
     _encode_berth_pairs(inst, index, schedule, vessel_of, times, x)
     return x
 
@@ -945,7 +1059,9 @@ def _encode_routes(
     """Arc, speed, load-flow and time columns of every vessel's route written into ``x``.
 
     Returns ({node: vessel}, {node: (arrival, service start, departure)}), or None when a
-    leg uses an arc or speed level the model does not have.
+    leg uses an arc or speed level the model does not have. With free waiting the departures
+    and holds are written too, and a wait on arrival after a leg of positive length becomes
+    a hold (the model has w = 0).
     """
     lev = inst.speed_levels_mps
     L = inst.node_berth
@@ -966,6 +1082,7 @@ def _encode_routes(
             cols = colmap.get((i, j))
             if not cols:
                 return None
+            r = -1
             if j == SINK or L[i] == L[j]:
                 col = cols[0][0]
             else:
@@ -980,11 +1097,29 @@ def _encode_routes(
                 x[flow[(i, j)]] = visits[k].load_on_arrival_teu + q[i]
             if j != SINK:
                 vis = visits[k + 1]
-                x[a[j]] = vis.arrival_s
+                arr = vis.arrival_s
+                if index.hold is not None:
+                    arr = _encode_hold(inst, index, visits[k], vis, r, x)
+                x[a[j]] = arr
                 x[sig[j]] = vis.service_start_s
                 vessel_of[j] = v
-                times[j] = (vis.arrival_s, vis.service_start_s, vis.departure_s)
+                times[j] = (arr, vis.service_start_s, vis.departure_s)
     return vessel_of, times
+
+
+def _encode_hold(inst: ITTInstance, index: MilpIndex, prev: Visit, vis: Visit, r: int, x: np.ndarray) -> float:
+    """Free waiting: delta and h of ``vis`` written into ``x`` (the leg prev -> vis sailed at
+    level ``r``, -1 for a zero-length leg); returns the arrival to encode (the service start
+    after a leg of positive length, where the model has w = 0)."""
+    j = vis.node
+    x[index.departure[j]] = vis.departure_s
+    L = inst.node_berth
+    dist = float(inst.distance_m[L[prev.node], L[j]])
+    if dist <= 0.0 or r < 0:
+        return vis.arrival_s
+    tau = dist / float(inst.speed_levels_mps[r]) + float(inst.lane_loss[L[prev.node], L[j]])
+    x[index.hold[j]] = max(0.0, vis.service_start_s - prev.departure_s - tau)
+    return vis.service_start_s
 
 
 def _encode_berth_pairs(

@@ -2,9 +2,11 @@
 
 A :class:`Schedule` lists, for every vessel, the visits it makes in order. A visit is one
 numbered node of the instance (start, pickup or delivery, see
-:mod:`waterborne.schedule.instance`) with its arrival time a_i, service start
-max(a_i, t_i,min) (or later, if the vessel waits), departure time (service start + s_i),
-the load on board on arrival y_i and the speed u_ij sailed on the leg into the visit.
+:mod:`waterborne.schedule.instance`) with its arrival time a_i at the berth, service start
+max(a_i, t_i,min) (or later, if the vessel waits), departure time delta_i (service start +
+s_i; later when the vessel stays at the berth after its service, ``waiting = "free"``),
+the load on board on arrival y_i and the speed u_ij sailed on the leg into the visit (a
+vessel that arrives later than departure + d_ij / u_ij + loss held before the berth).
 The first visit of each vessel is its start node; its departure time is the time the
 vessel leaves its start berth. A vessel whose only visit is its start node is not used.
 
@@ -130,6 +132,10 @@ class ScheduleResult:
     ``stopped_by`` (the heuristic): "budget" when it ran its iteration/evaluation budget
     (the schedule depends only on the instance and the seed), "time_limit" when the time
     cap stopped it first (the schedule depends on the machine's speed); None for the MILP.
+    ``relaxed`` (the real-time speed assignment): the relaxations it needed to return a
+    schedule, in the order they were applied: "order_hint" (the berth orders fixed by the
+    order hint were freed), "windows" (w_max and d_max dropped), "fallback" (the solver
+    returned nothing; the schedule is the deterministic forward plan); () when none.
     """
 
     status: str
@@ -143,6 +149,7 @@ class ScheduleResult:
     message: str = ""
     model_size: dict[str, int] = field(default_factory=dict)
     stopped_by: str | None = None
+    relaxed: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -158,13 +165,15 @@ def schedule_cost(inst: ITTInstance, schedule: Schedule) -> dict[str, float]:
     - c3: sum over legs of u_ij^2 * d_ij (7.21);
     - c4: sojourn, sum over used vessels of (last departure - start departure);
     - c5: waiting, sum over request nodes of (service start - arrival);
-    - c6: delay, sum over request nodes of max(0, departure - due).
+    - c6: delay, sum over request nodes of max(0, service end - due), the service end
+      being service start + s_i (the departure may be later, ``waiting = "free"``).
 
     Returns a dict with the weighted terms "c1".."c6" and their sum "total".
     """
     w = inst.weights
     L = inst.node_berth
     due = inst.node_due
+    srv = inst.node_service
     used = 0
     mass_dist = speed_energy = sojourn = wait = delay = 0.0
     for vs in schedule.vessels:
@@ -182,7 +191,7 @@ def schedule_cost(inst: ITTInstance, schedule: Schedule) -> dict[str, float]:
                     u = dij / max(cur.arrival_s - prev.departure_s, 1e-9)
                 speed_energy += u * u * dij
             wait += max(0.0, cur.service_start_s - cur.arrival_s)
-            delay += max(0.0, cur.departure_s - due[cur.node])
+            delay += max(0.0, cur.service_start_s + srv[cur.node] - due[cur.node])
     terms = {
         "c1": w.c1 * used,
         "c2": w.c2 * mass_dist,

@@ -4,13 +4,24 @@ Given each vessel's remaining node list N_v(k), where it stands now (distance le
 current leg, or being served at a berth) and its load, solve
 
     min  c3 sum u_l^2 d_l + c4 sum_v (last departure_v - now_v) + c5 sum w + c6 sum d   (7.34)
-    s.t. a_next = max(a_i, t_i,min) + s_i + d_l / u_l along every route              (7.35)
+    s.t. a_next = delta_i + d_l / u_l,  delta_i = max(a_i, t_i,min) + s_i             (7.35)
          t_min - w <= a,  service end <= t_max + d,  0 <= w <= w_max, 0 <= d <= d_max  (7.36)-(7.38)
          I_ij + I_ji = 1 for nodes i, j of different vessels at one berth             (7.39)
-         I_ij = 1  =>  departure_i + T <= a_j                                         (7.40)
+         I_ij = 1  =>  delta_i + T <= a_j                                             (7.40)
          u_min <= u_l <= u_max                                                        (7.41)
 
-with the I_ij the only binaries (7.42). Speeds are continuous by default: the leg's travel
+with the I_ij the only binaries (7.42). That is ``inst.waiting = "arrival-only"``, the
+thesis. With ``"free"`` (default) waiting is a decision: delta_i >= sigma_i + s_i (the vessel
+may stay at the berth after its service) and a_next >= delta_i + d_l / u_l (it may hold
+before the berth, outside its zone); a leg between two stays at one berth still takes no
+time, a_next = delta_i. Holding costs nothing but what it adds to the sojourn (c4), so a
+vessel never waits on arrival (w = 0, a = sigma: the hold is no dearer and frees the berth)
+except at the berth it is at now, where the wait keeps its price c5 (and w_max does not
+apply, it happened already). A departure column delta_i exists only where
+it can matter: before a zero-length leg and at the berth the vessel is at now (delta >=
+now); elsewhere delta_i = sigma_i + s_i loses nothing, since an earlier departure only
+loosens the next leg (the hold absorbs it) and the berth order rows, and c4 reads only the
+last departure. Speeds are continuous by default: the leg's travel
 time tau_l = d_l / u_l is the variable and its energy u_l^2 d_l = d_l^3 / tau_l^2 (convex in
 tau) is bounded from below by tangent cuts, so the model is an MILP; the reported energy is
 evaluated at the chosen speed. ``speeds="discrete"`` instead picks one of the levels (7.21)
@@ -18,6 +29,10 @@ per leg with binaries, which makes the result consistent with the scheduling MIL
 the exact timing/speed/berth-interval repair of a heuristic's routes.
 
 The matrices are assembled as coordinate arrays and passed to HiGHS in one ``passModel``.
+
+:func:`assign_speeds` always returns a schedule for valid input: when the problem has no
+solution it frees the hinted berth orders, then drops w_max/d_max, and when the solver
+still returns nothing it returns :func:`fallback_plan` (``ScheduleResult.relaxed`` says which).
 """
 
 from __future__ import annotations
@@ -66,13 +81,21 @@ def _tangent_points(u_lo: float, u_hi: float, n: int) -> np.ndarray:
 
 class RouteStay(NamedTuple):
     """One stay of a route in the speed-assignment model: ``kind`` "start" (a vessel's start
-    node, one column, its departure, as both ``arrival`` and ``service_start``) or "node"."""
+    node, one column, its departure, as ``arrival``, ``service_start`` and ``departure``) or
+    "node". ``departure`` is the column of delta_i (free waiting: before a zero-length leg or
+    at the berth the vessel is at now), -1 where delta_i = sigma_i + s_i."""
 
     kind: str
     node: int
     arrival: int
     service_start: int
     service_s: float
+    departure: int = -1
+
+    @property
+    def dep(self) -> tuple[int, float]:
+        """(column, offset) of the departure: delta_i = x[column] + offset."""
+        return (self.departure, 0.0) if self.departure >= 0 else (self.service_start, self.service_s)
 
 
 class LegColumns(NamedTuple):
@@ -128,6 +151,7 @@ class _SpeedData:
     inst: ITTInstance
     speeds: str
     relax_windows: bool
+    free: bool
     L: np.ndarray
     s_node: np.ndarray
     rel: np.ndarray
@@ -154,8 +178,9 @@ class _SpeedData:
         H = inst.horizon_s + 10 * T + leg_max * (inst.n_nodes + 1)
         if relax_windows:
             H *= 4
-        return cls(inst, speeds, relax_windows, inst.node_berth, inst.node_service, inst.node_release, inst.node_due,
-                   lev, u_lo, u_hi, wmax, dmax, H, _tangent_points(u_lo, u_hi, n_tangents))
+        return cls(inst, speeds, relax_windows, inst.free_waiting, inst.node_berth, inst.node_service,
+                   inst.node_release, inst.node_due, lev, u_lo, u_hi, wmax, dmax, H,
+                   _tangent_points(u_lo, u_hi, n_tangents))
 
 
 def build_speed_assignment(
@@ -175,7 +200,8 @@ def build_speed_assignment(
     free departure time (the initial schedule). ``relax_windows`` drops w_max and d_max.
     A leg between berths a, b takes d / u + ``inst.lane_loss[a, b]`` (the lane's time loss,
     zero in the thesis's model (7.35)); a leg under way takes remaining / u + the state's
-    ``remaining_loss_s``. Each route is built by :func:`_route_plan`, then the berth order
+    ``remaining_loss_s``. With ``inst.waiting = "free"`` departures and holds are decisions
+    (module docstring). Each route is built by :func:`_route_plan`, then the berth order
     between vessels by :func:`_berth_order`.
     """
     if speeds not in ("continuous", "discrete"):
@@ -190,7 +216,7 @@ def build_speed_assignment(
         raise WaterborneError(f"assign_speeds: {Kr} routes but {len(state)} states")
     d = _SpeedData.of(inst, speeds, n_tangents, relax_windows)
     mb = ModelBuilder()
-    stays: dict[int, list[tuple[int, int, int, float, int]]] = {}  # berth -> (vessel k, a, sig, s, node)
+    stays: dict[int, list[tuple[int, int, int, float, int]]] = {}  # berth -> (vessel k, a, dep col, dep off, node)
     plans = [_route_plan(d, mb, k, vessels[k], route, st, stays) for k, (route, st) in enumerate(zip(routes, state))]
     pairs = _berth_order(d, mb, stays, vessels)
     return mb.build(SpeedIndex(tuple(plans), tuple(pairs), speeds))
@@ -205,8 +231,8 @@ def _route_plan(
 
     From its start (``st`` None) the vessel has a free departure t_v >= t_0; with a state the
     first stay is reached from where the vessel is (:func:`_first_leg_from_state`). Every
-    stay is recorded in ``stays`` by berth for the berth order. None for an empty route
-    under way.
+    stay is recorded in ``stays`` by berth for the berth order, with its departure (column,
+    offset). None for an empty route under way.
     """
     inst = d.inst
     w = inst.weights
@@ -218,26 +244,30 @@ def _route_plan(
     now = inst.start_time_s if st is None else float(st.time_s)
     if st is None:
         t0 = mb.var(f"t[{v}]", inst.start_time_s, d.H)
-        entries.append(RouteStay("start", v, t0, t0, 0.0))
-        prev = (t0, 0.0, int(inst.start_berth[v]), v)  # sigma column, service, berth, node
-        chain = [(t0, t0, 0.0, 0.0, None)]
+        entries.append(RouteStay("start", v, t0, t0, 0.0, t0))
+        prev = (t0, 0.0, int(inst.start_berth[v]), v)  # departure column, offset, berth, node
+        chain = [(t0, t0, 0.0, 0.0, None, t0, 0.0)]
     else:
         t0, prev, chain = None, None, []
-    for node in route:
+    for pos, node in enumerate(route):
         if inst.node_kind(node) == START:
             raise WaterborneError(f"route of vessel {inst.vessel_ids[v]} contains a start node")
-        a, sg, wait_row = _stay_columns(d, mb, v, node)
+        berth = int(d.L[node])
+        here_now = prev is None and st.at_berth
+        # free waiting: a departure column where a zero-length leg follows or the vessel is at the berth now
+        own_dep = d.free and (here_now or (pos + 1 < len(route) and int(d.L[route[pos + 1]]) == berth))
+        a, sg, wait_row, dep_col = _stay_columns(d, mb, v, node, own_dep, not d.free or here_now)
         sv = float(d.s_node[node])
         if prev is None:
-            leg, link = _first_leg_from_state(d, mb, v, node, st, a, sg, wait_row)
+            leg, link = _first_leg_from_state(d, mb, v, node, st, a, sg, wait_row, dep_col)
         else:
             leg, link = _route_leg(d, mb, v, prev, node, a)
+        stay = RouteStay("node", node, a, sg, sv, dep_col)
         legs.append(leg)
-        chain.append((a, sg, sv) + link)
-        entries.append(RouteStay("node", node, a, sg, sv))
-        berth = int(d.L[node])
-        stays.setdefault(berth, []).append((k, a, sg, sv, node))
-        prev = (sg, sv, berth, node)
+        chain.append((a, sg, sv) + link + stay.dep)
+        entries.append(stay)
+        stays.setdefault(berth, []).append((k, a) + stay.dep + (node,))
+        prev = stay.dep + (berth, node)
     if st is None and route:
         stays.setdefault(int(inst.start_berth[v]), []).append((k, t0, t0, 0.0, v))
     if route:
@@ -253,11 +283,16 @@ def _route_plan(
     return VesselPlan(v, tuple(entries), tuple(legs), st)
 
 
-def _stay_columns(d: _SpeedData, mb: ModelBuilder, v: int, node: int) -> tuple[int, int, int]:
+def _stay_columns(
+    d: _SpeedData, mb: ModelBuilder, v: int, node: int, own_dep: bool = False, may_wait: bool = True
+) -> tuple[int, int, int, int]:
     """Arrival a, service start sigma and delay of one stay with its windows (7.36)-(7.38):
     a >= t_min - w_max, t_min <= sigma <= t_max + d_max - s, 0 <= w = sigma - a <= w_max
-    (priced c5), delay >= sigma + s - t_max in [0, d_max] (priced c6).
-    Returns (a, sigma, the wait row)."""
+    (priced c5), delay >= sigma + s - t_max in [0, d_max] (priced c6); with ``own_dep`` the
+    departure delta >= sigma + s (free waiting). Without ``may_wait`` w = 0: with free
+    waiting a vessel holds outside the berth rather than wait in it (holding costs nothing
+    and frees the berth, so a = sigma loses nothing), except at the berth it is at now.
+    Returns (a, sigma, the wait row, the departure column or -1)."""
     inst = d.inst
     w = inst.weights
     rel, due, s = d.rel[node], d.due[node], d.s_node[node]
@@ -265,23 +300,30 @@ def _stay_columns(d: _SpeedData, mb: ModelBuilder, v: int, node: int) -> tuple[i
     a = mb.var(f"a[{v},{node}]", lo_a, d.H)
     sg = mb.var(f"sigma[{v},{node}]", rel, min(d.H, due + d.dmax - s))
     dl = mb.var(f"delay[{v},{node}]", 0.0, d.dmax, cost=w.c6)
-    wait_row = mb.row([(sg, 1.0), (a, -1.0)], 0.0, d.wmax, f"wait[{v},{node}]")
-    mb.cost[sg] += w.c5
-    mb.cost[a] -= w.c5
+    wait_row = mb.row([(sg, 1.0), (a, -1.0)], 0.0, d.wmax if may_wait else 0.0, f"wait[{v},{node}]")
+    if may_wait:
+        mb.cost[sg] += w.c5
+        mb.cost[a] -= w.c5
     mb.row([(dl, 1.0), (sg, -1.0)], s - due, math.inf, f"delay_def[{v},{node}]")
-    return a, sg, wait_row
+    dep = -1
+    if own_dep:
+        dep = mb.var(f"delta[{v},{node}]", -math.inf, d.H)  # lower bounds: the row and _tighten_chain
+        mb.row([(dep, 1.0), (sg, -1.0)], s, math.inf, f"departure[{v},{node}]")
+    return a, sg, wait_row, dep
 
 
 def _first_leg_from_state(
-    d: _SpeedData, mb: ModelBuilder, v: int, node: int, fs: VesselState, a: int, sg: int, wait_row: int
+    d: _SpeedData, mb: ModelBuilder, v: int, node: int, fs: VesselState, a: int, sg: int, wait_row: int,
+    dep: int = -1,
 ) -> tuple[LegColumns | None, tuple[float, float]]:
     """The first stay of a vessel with a state (ch. 7.4.2).
 
     At the berth: the arrival is fixed to the state's, and the service start too once
     service began (otherwise sigma >= now); the wait already happened, so its row loses the
-    w_max bound; no leg. Under way: a = now + remaining loss + remaining / u (7.35), a leg
-    of the remaining distance. Returns (leg, (min travel, fixed lower bound on a)) for the
-    time-bound chain.
+    w_max bound; no leg; with free waiting the departure delta >= now (a service that has
+    ended does not leave in the past). Under way: a = now + remaining loss + remaining / u
+    (7.35) (a >= that with free waiting: the vessel may hold), a leg of the remaining
+    distance. Returns (leg, (min travel, fixed lower bound on a)) for the time-bound chain.
     """
     if fs.at_berth:
         arr = fs.time_s if fs.arrival_s is None else float(fs.arrival_s)
@@ -295,25 +337,28 @@ def _first_leg_from_state(
         mb.lo[sg] = min(mb.lo[sg], mb.hi[sg])
         mb.r_hi[wait_row] = math.inf
         mb.hi[sg] = max(mb.hi[sg], mb.lo[sg])
+        if dep >= 0:
+            mb.lo[dep] = max(mb.lo[dep], fs.time_s)
         return None, (0.0, mb.lo[a])
     dist = float(fs.remaining_distance_m)
-    dep = fs.time_s + float(fs.remaining_loss_s)
-    leg = _leg(mb, d.inst, v, -1, node, dist, None, a, dep, 0.0, d.speeds, d.lev, d.ug, d.u_lo, d.u_hi)
-    return leg, (0.0, dep + (dist / d.u_hi if dist > 0 else 0.0))
+    depart = fs.time_s + float(fs.remaining_loss_s)
+    leg = _leg(mb, d, v, -1, node, dist, None, a, depart, 0.0, d.free)
+    return leg, (0.0, depart + (dist / d.u_hi if dist > 0 else 0.0))
 
 
 def _route_leg(
     d: _SpeedData, mb: ModelBuilder, v: int, prev: tuple[int, float, int, int], node: int, a: int
 ) -> tuple[LegColumns, tuple[float, None]]:
-    """The leg from the previous stay ``prev`` = (sigma column, service, berth, node) into
-    ``node``: a = sigma_prev + s_prev + loss + d / u (7.35), with the lane's time loss on a
-    leg of positive length. Returns (leg, (min travel, None)) for the time-bound chain."""
+    """The leg from the previous stay ``prev`` = (departure column, offset, berth, node) into
+    ``node``: a = delta_prev + loss + d / u (7.35) (a >= that with free waiting), with the
+    lane's time loss on a leg of positive length; a zero-length leg has a = delta_prev.
+    Returns (leg, (min travel, None)) for the time-bound chain."""
     inst = d.inst
-    p_sig, p_s, p_berth, p_node = prev
+    p_dep, p_off, p_berth, p_node = prev
     b = int(d.L[node])
     dist = float(inst.distance_m[p_berth, b])
     oh = float(inst.lane_loss[p_berth, b]) if dist > 0.0 else 0.0
-    leg = _leg(mb, inst, v, p_node, node, dist, p_sig, a, None, p_s + oh, d.speeds, d.lev, d.ug, d.u_lo, d.u_hi)
+    leg = _leg(mb, d, v, p_node, node, dist, p_dep, a, None, p_off + oh, d.free and dist > 0.0)
     return leg, ((dist / d.u_hi if dist > 0 else 0.0) + oh, None)
 
 
@@ -322,10 +367,11 @@ def _berth_order(
 ) -> list[StayPair]:
     """Berth order between stays of different vessels at one berth (7.39)-(7.40):
 
-        I = 1:  sigma_i + s_i + T <= a_j,     I = 0:  sigma_j + s_j + T <= a_i
+        I = 1:  delta_i + T <= a_j,     I = 0:  delta_j + T <= a_i
 
-    with per-pair big-M from the propagated time bounds, M1 = max(hi(sigma_i) + s_i + T -
-    lo(a_j), 0) and likewise M2; I fixed where the bounds allow one order only.
+    (delta_i = sigma_i + s_i where the stay has no departure column) with per-pair big-M
+    from the propagated time bounds, M1 = max(hi(delta_i) + T - lo(a_j), 0) and likewise
+    M2; I fixed where the bounds allow one order only.
     """
     T = d.inst.berth_interval_s
     pairs = []
@@ -353,63 +399,74 @@ def _tighten_chain(mb: ModelBuilder, chain: list, wmax: float) -> None:
     """Propagate time bounds along one route: forward earliest, backward latest (valid bounds).
 
     ``chain`` entries: (a col, sigma col, service s, min travel into the node from the
-    previous departure, fixed lower bound on the arrival or None). The start node has
-    a col == sigma col.
+    previous departure, fixed lower bound on the arrival or None, departure column, its
+    offset), the departure delta = x[column] + offset (sigma col and s where the stay has no
+    departure column). The start node has a col == sigma col == departure col.
     """
     prev = None
-    for a, sg, s, mt, fixed in chain:
-        lb = fixed if fixed is not None else (mb.lo[prev[1]] + prev[2] + mt if prev is not None else -math.inf)
+    for a, sg, s, mt, fixed, dc, do in chain:
+        lb = fixed if fixed is not None else (mb.lo[prev[0]] + prev[1] + mt if prev is not None else -math.inf)
         if a != sg:
             mb.lo[a] = max(mb.lo[a], lb)
             mb.lo[sg] = max(mb.lo[sg], mb.lo[a])
             mb.lo[a] = max(mb.lo[a], mb.lo[sg] - wmax)
             mb.hi[a] = min(mb.hi[a], mb.hi[sg])
-        prev = (a, sg, s)
+            if dc != sg:
+                mb.lo[dc] = max(mb.lo[dc], mb.lo[sg] + s)
+        prev = (dc, do)
     for k in range(len(chain) - 2, -1, -1):
-        a1, sg1, s1, mt1, fixed1 = chain[k + 1]
+        a1, sg1, s1, mt1, fixed1, _, _ = chain[k + 1]
         if fixed1 is not None:
             continue
-        a0, sg0, s0, _, _ = chain[k]
-        mb.hi[sg0] = min(mb.hi[sg0], mb.hi[a1] - s0 - mt1)
+        a0, sg0, s0, _, _, dc0, do0 = chain[k]
+        mb.hi[dc0] = min(mb.hi[dc0], mb.hi[a1] - do0 - mt1)
+        if dc0 != sg0:
+            mb.hi[sg0] = min(mb.hi[sg0], mb.hi[dc0] - s0)
         if a0 != sg0:
             mb.hi[a0] = min(mb.hi[a0], mb.hi[sg0])
 
 
-def _leg(mb, inst, v, i, j, dist, prev_sig, a_col, fixed_dep, prev_s, speeds, lev, ug, u_lo, u_hi):
-    """One leg into node j, a_j = departure + tau (7.35); returns its :class:`LegColumns` for decoding.
+def _leg(mb, d: _SpeedData, v, i, j, dist, prev_dep, a_col, fixed_dep, prev_off, hold: bool = False):
+    """One leg into node j, a_j = departure + tau (7.35), a_j >= departure + tau with ``hold``
+    (free waiting); returns its :class:`LegColumns` for decoding. The departure is the
+    column ``prev_dep`` plus ``prev_off`` (which carries the lane loss), or ``fixed_dep``.
 
     Discrete speeds (7.21): one binary per level, tau = sum_r (d / u_r) b_r, energy
     c3 sum_r u_r^2 d b_r. Continuous (7.41): tau in [d / u_hi, d / u_lo] and the energy
-    e >= d^3 / tau^2 (= u^2 d) by tangent cuts at the points ``ug``, priced c3.
+    e >= d^3 / tau^2 (= u^2 d) by tangent cuts at the points ``d.ug``, priced c3.
     """
-    w = inst.weights
+    w = d.inst.weights
+
+    def arrival_row(terms, rhs):
+        mb.row(terms, rhs, math.inf if hold else rhs)
+
     if dist <= 0.0:
-        if prev_sig is None:
-            mb.row([(a_col, 1.0)], fixed_dep, fixed_dep)
+        if prev_dep is None:
+            arrival_row([(a_col, 1.0)], fixed_dep)
         else:
-            mb.row([(a_col, 1.0), (prev_sig, -1.0)], prev_s, prev_s)
+            arrival_row([(a_col, 1.0), (prev_dep, -1.0)], prev_off)
         return LegColumns("none", dist, ())
-    if speeds == "discrete":
-        cols = [mb.binary(f"b[{v},{j},{r}]", w.c3 * u * u * dist) for r, u in enumerate(lev)]
+    if d.speeds == "discrete":
+        cols = [mb.binary(f"b[{v},{j},{r}]", w.c3 * u * u * dist) for r, u in enumerate(d.lev)]
         mb.row([(c, 1.0) for c in cols], 1.0, 1.0)
-        terms = [(a_col, 1.0)] + [(c, -dist / u) for c, u in zip(cols, lev)]
-        if prev_sig is None:
-            mb.row(terms, fixed_dep, fixed_dep)
+        terms = [(a_col, 1.0)] + [(c, -dist / u) for c, u in zip(cols, d.lev)]
+        if prev_dep is None:
+            arrival_row(terms, fixed_dep)
         else:
-            mb.row(terms + [(prev_sig, -1.0)], prev_s, prev_s)
+            arrival_row(terms + [(prev_dep, -1.0)], prev_off)
         return LegColumns("discrete", dist, tuple(cols))
-    tau = mb.var(f"tau[{v},{j}]", dist / u_hi, dist / u_lo)
+    tau = mb.var(f"tau[{v},{j}]", dist / d.u_hi, dist / d.u_lo)
     e = mb.var(f"energy[{v},{j}]", 0.0, math.inf, cost=w.c3)
     # tangents of g(tau) = d^3 / tau^2 at tau_k = d / u_k:  e >= g(tau_k) + g'(tau_k)(tau - tau_k)
-    for u in ug:
+    for u in d.ug:
         tk = dist / u
         g = dist ** 3 / tk ** 2
         gp = -2.0 * dist ** 3 / tk ** 3
         mb.row([(e, 1.0), (tau, -gp)], g - gp * tk, math.inf)
-    if prev_sig is None:
-        mb.row([(a_col, 1.0), (tau, -1.0)], fixed_dep, fixed_dep)
+    if prev_dep is None:
+        arrival_row([(a_col, 1.0), (tau, -1.0)], fixed_dep)
     else:
-        mb.row([(a_col, 1.0), (tau, -1.0), (prev_sig, -1.0)], prev_s, prev_s)
+        arrival_row([(a_col, 1.0), (tau, -1.0), (prev_dep, -1.0)], prev_off)
     return LegColumns("continuous", dist, (tau,))
 
 
@@ -437,7 +494,8 @@ def decode_schedule(inst: ITTInstance, model, x: np.ndarray, routes, state) -> S
             visits.append(Visit(node=v, arrival_s=t, service_start_s=t, departure_s=t))
             load = float(st.load_teu)
             nodes = p.stays
-        for (_kind, node, a, sg, sv), leg in zip(nodes, p.legs):
+        for stay, leg in zip(nodes, p.legs):
+            node, a, sg, sv = stay.node, stay.arrival, stay.service_start, stay.service_s
             speed = None
             if leg is not None:
                 kind, dist, cols = leg
@@ -447,7 +505,8 @@ def decode_schedule(inst: ITTInstance, model, x: np.ndarray, routes, state) -> S
                 elif kind == "continuous":
                     speed = dist / float(x[cols[0]])
             arr, st_ = float(x[a]), float(x[sg])
-            visits.append(Visit(node, arr, st_, st_ + sv, load, speed))
+            dep = st_ + sv if stay.departure < 0 else max(float(x[stay.departure]), st_ + sv)
+            visits.append(Visit(node, arr, st_, dep, load, speed))
             load += float(q[node])
         out[v] = VesselSchedule(vessel=v, visits=tuple(visits))
     vs_all = []
@@ -472,7 +531,8 @@ def solve_by_branching(
     The speed assignment has few binaries (the berth orders I_ij) and its LP relaxation is
     often integral already, so re-solving one LP with changed column bounds (dual simplex
     hot start) is much cheaper than a general MIP solve. Returns
-    (status, x, objective, nodes); status "optimal", "infeasible" or "node_limit".
+    (status, x, objective, nodes); status "optimal", "infeasible", "node_limit" or
+    "unknown" (some LP ended neither optimal nor infeasible, so nothing is proven).
     """
     import highspy
 
@@ -485,6 +545,7 @@ def solve_by_branching(
     best, best_x = (math.inf, None) if incumbent is None else (float(incumbent[0]), incumbent[1])
     stack = [(lo0, hi0)]
     nodes = 0
+    unsure = False
     while stack:
         if nodes >= node_limit:
             return "node_limit", best_x, (best if best_x is not None else None), nodes
@@ -493,7 +554,11 @@ def solve_by_branching(
         if ints.size:
             h.changeColsBounds(int(ints.size), ints, lo, hi)
         h.run()
-        if h.getModelStatus() != S.kOptimal:
+        ms = h.getModelStatus()
+        if ms != S.kOptimal:
+            # an LP that ends neither optimal nor infeasible (numerical trouble) leaves its subtree
+            # unexplored: optimality is no longer proven
+            unsure = unsure or ms != S.kInfeasible
             continue
         obj = float(h.getInfo().objective_function_value)
         if obj >= best - 1e-9 * max(1.0, abs(best)):
@@ -517,6 +582,8 @@ def solve_by_branching(
         else:
             stack.append((up_lo, hi))
             stack.append((lo, down_hi))
+    if unsure:
+        return "unknown", best_x, (best if best_x is not None else None), nodes
     if best_x is None:
         return "infeasible", None, None, nodes
     return "optimal", best_x, best, nodes
@@ -533,7 +600,7 @@ def _solve(model, time_limit_s, incumbent=None):
     if status in ("optimal", "infeasible"):
         return MilpSolution(status, x, obj, obj, 0.0 if x is not None else None, time.perf_counter() - t0,
                             "highs-lp-bnb", f"{status}, {nodes} LP nodes")
-    return BACKEND.solve(model, time_limit_s, 1e-6)
+    return BACKEND.solve(model, time_limit_s, 1e-6, x)
 
 
 def order_hint(schedule: Schedule) -> dict[int, float]:
@@ -562,6 +629,55 @@ def _fix_far_orders(model, hint: Mapping[int, float], window_s: float) -> int:
     return n
 
 
+#: The relaxations :func:`assign_speeds` applies in turn when the problem has no solution, as
+#: recorded in ``ScheduleResult.relaxed``: the hinted berth orders freed, w_max and d_max
+#: dropped, the deterministic :func:`fallback_plan`.
+RELAXATIONS = ("order_hint", "windows", "fallback")
+
+
+def _safe_solve(model, time_limit_s, incumbent=None):
+    """:func:`_solve`, a solver exception reported as status "error" (the caller relaxes next)."""
+    from waterborne.schedule.backends import MilpSolution
+
+    try:
+        return _solve(model, time_limit_s, incumbent)
+    except Exception as exc:  # noqa: BLE001 - solver trouble at run time: the next relaxation decides
+        log.error("speed assignment: the solver failed (%s)", exc)
+        return MilpSolution("error", None, None, None, None, 0.0, "highs/speed", f"solver failed: {exc}")
+
+
+def _solve_windows_kept(inst: ITTInstance, build, time_limit_s, tighten: bool):
+    """(7.34)-(7.42) with w_max and d_max kept; returns (model, solution).
+
+    With ``tighten``, exact window tightening as in :func:`~waterborne.schedule.milp.solve_milp`:
+    (A) no wait / no delay gives UB; every better schedule has c5 w_i, c6 d_i <= UB - LB
+    (LB: the LP with c5 = c6 = 0); (B) re-solve with w_max, d_max cut to that, starting from
+    (A)'s solution (same columns). ``build(inst_x, **extra)`` builds the model of ``inst_x``.
+    """
+    from dataclasses import replace
+
+    if tighten and (inst.max_wait_s > 0 or inst.max_delay_s > 0):
+        model_a = build(inst.with_settings(max_wait_s=0.0, max_delay_s=0.0))
+        sol_a = _safe_solve(model_a, time_limit_s)
+        if sol_a.status == "optimal":
+            w = inst.weights
+            lp = build(inst.with_settings(weights=replace(w, c5=0.0, c6=0.0)))
+            lp.integrality = np.zeros_like(lp.integrality)
+            lb_sol = BACKEND.solve(lp)
+            if lb_sol.status == "optimal":
+                gap = max(float(sol_a.objective) - float(lb_sol.objective), 0.0)
+                wcap = inst.max_wait_s if w.c5 <= 0 else min(inst.max_wait_s, gap / w.c5)
+                dcap = inst.max_delay_s if w.c6 <= 0 else min(inst.max_delay_s, gap / w.c6)
+                if wcap <= 1e-9 and dcap <= 1e-9:
+                    return model_a, sol_a
+                model = build(inst.with_settings(max_wait_s=wcap, max_delay_s=dcap))
+                sol = _safe_solve(model, time_limit_s, incumbent=(float(sol_a.objective), sol_a.x))
+                if sol.x is not None:
+                    return model, sol
+    model = build(inst)
+    return model, _safe_solve(model, time_limit_s)
+
+
 def assign_speeds(
     inst: ITTInstance,
     routes: Sequence[Sequence[int]],
@@ -577,85 +693,256 @@ def assign_speeds(
 ) -> ScheduleResult:
     """Solve (7.34)-(7.42) for fixed routes; see :func:`build_speed_assignment` for arguments.
 
-    Returns a :class:`ScheduleResult`; its schedule has one entry per fleet vessel (vessels
-    without a route stay at their start). With a ``state`` the first visit of a vessel
-    stands for its position at ``state.time_s``, not for a berth stay. If the windows
-    cannot be kept (a vessel already too late), the problem is solved again without
-    w_max/d_max and the result says so in ``message`` (status stays "optimal"/"feasible").
+    Returns a :class:`ScheduleResult` with a schedule for every valid input; the schedule
+    has one entry per fleet vessel (vessels without a route stay at their start). With a
+    ``state`` the first visit of a vessel stands for its position at ``state.time_s``, not
+    for a berth stay.
 
     Rolling berth order (beyond the thesis, for many requests): with ``order_hint`` (a time
     per node, e.g. the arrivals of the previous real-time schedule; a start node's is its
     departure) and ``order_window_s``, the binary I_ij of (7.39)-(7.40) of two stays whose
     hinted times differ by more than the window is fixed to the hinted order; only the
-    stays close in time are re-decided. Not exact; if the fixed problem has no solution it
-    is solved again with every order free. The result's ``model_size["fixed_orders"]``
-    counts the fixed binaries.
+    stays close in time are re-decided. Not exact. ``model_size["fixed_orders"]`` counts the
+    fixed binaries of the model that gave the schedule.
+
+    When the problem has no solution, it is relaxed in the order of :data:`RELAXATIONS`,
+    each step recorded in the result's ``relaxed`` (and ``message``, and logged):
+    "order_hint", the hinted orders freed (every I_ij free again, windows kept);
+    "windows", w_max and d_max dropped; "fallback", the solver still returned nothing (time
+    limit, failure), so the schedule is :func:`fallback_plan` (status "feasible", solver
+    "fallback"). The status of a relaxed solve stays "optimal"/"feasible".
     """
     t0 = time.perf_counter()
     kw = dict(speeds=speeds, n_tangents=n_tangents, vessels=vessels)
+    hinted = order_hint is not None and order_window_s is not None
     fixed = [0]
 
-    def build(inst_x, **extra):
-        model = build_speed_assignment(inst_x, routes, state, **kw, **extra)
-        if order_hint is not None and order_window_s is not None:
-            fixed[0] = _fix_far_orders(model, order_hint, float(order_window_s))
-        return model
+    def builder(fix: bool):
+        def build(inst_x, **extra):
+            model = build_speed_assignment(inst_x, routes, state, **kw, **extra)
+            fixed[0] = _fix_far_orders(model, order_hint, float(order_window_s)) if fix else 0
+            return model
 
-    model = sol = None
-    if tighten and (inst.max_wait_s > 0 or inst.max_delay_s > 0):
-        # exact window tightening as in solve_milp: (A) no wait / no delay gives UB; every
-        # better schedule has c5 w_i, c6 d_i <= UB - LB (LB: LP with c5 = c6 = 0); (B) re-solve
-        # with w_max, d_max cut to that, starting from (A)'s solution (same columns).
-        from dataclasses import replace
+        return build
 
-        model_a = build(inst.with_settings(max_wait_s=0.0, max_delay_s=0.0))
-        sol_a = _solve(model_a, time_limit_s)
-        if sol_a.status == "optimal":
-            w = inst.weights
-            lp = build(inst.with_settings(weights=replace(w, c5=0.0, c6=0.0)))
-            lp.integrality = np.zeros_like(lp.integrality)
-            lb_sol = BACKEND.solve(lp)
-            if lb_sol.status == "optimal":
-                gap = max(float(sol_a.objective) - float(lb_sol.objective), 0.0)
-                wcap = inst.max_wait_s if w.c5 <= 0 else min(inst.max_wait_s, gap / w.c5)
-                dcap = inst.max_delay_s if w.c6 <= 0 else min(inst.max_delay_s, gap / w.c6)
-                if wcap <= 1e-9 and dcap <= 1e-9:
-                    model, sol = model_a, sol_a
-                else:
-                    model = build(inst.with_settings(max_wait_s=wcap, max_delay_s=dcap))
-                    sol = _solve(model, time_limit_s, incumbent=(float(sol_a.objective), sol_a.x))
-    if sol is None:
-        model = build(inst)
-        sol = _solve(model, time_limit_s)
-    msg = ""
-    if sol.x is None and sol.status in ("infeasible", "no_solution"):
-        model = build(inst, relax_windows=True)
-        sol = _solve(model, time_limit_s)
-        msg = "windows relaxed: the maximum wait or delay cannot be kept"
-        log.info("speed assignment: %s", msg)
-    if sol.x is None and order_hint is not None and order_window_s is not None:
-        # the hinted orders made it infeasible: every order free again
-        return assign_speeds(inst, routes, state, speeds=speeds, vessels=vessels, time_limit_s=time_limit_s,
-                             n_tangents=n_tangents, tighten=tighten)
+    relaxed: list[str] = []
+    model, sol = _solve_windows_kept(inst, builder(hinted), time_limit_s, tighten)
+    if sol.x is None and hinted:
+        relaxed.append("order_hint")
+        model, sol = _solve_windows_kept(inst, builder(False), time_limit_s, tighten)
+    if sol.x is None:
+        relaxed.append("windows")
+        model = builder(False)(inst, relax_windows=True)
+        sol = _safe_solve(model, time_limit_s)
     size = {"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer}
-    if order_hint is not None and order_window_s is not None:
+    if hinted:
         size["fixed_orders"] = fixed[0]
     if sol.x is None:
-        return ScheduleResult(sol.status, None, None, None, None, time.perf_counter() - t0, "highs/speed", {}, sol.message, size)
-    sched = decode_schedule(inst, model, sol.x, routes, state)
+        relaxed.append("fallback")
+        sched = fallback_plan(inst, routes, state, vessels=vessels, order_hint=order_hint, speeds=speeds)
+        status, solver, bound, gap = "feasible", "fallback", None, None
+    else:
+        sched = decode_schedule(inst, model, sol.x, routes, state)
+        status, solver, bound, gap = sol.status, f"highs/speed-{speeds}", sol.bound, sol.mip_gap
+    msg = "; ".join(_RELAXED_MESSAGES[r] for r in relaxed)
+    if relaxed:
+        (log.warning if "fallback" in relaxed else log.info)("speed assignment at t = %.1f s: %s",
+                                                             inst.start_time_s, msg)
     terms = schedule_cost(inst, sched) if state is None or all(s is None for s in state) else {}
     return ScheduleResult(
-        status=sol.status,
+        status=status,
         schedule=sched,
-        objective=sol.objective,
-        bound=sol.bound,
-        mip_gap=sol.mip_gap,
+        objective=sol.objective if sol.x is not None else terms.get("total"),
+        bound=bound,
+        mip_gap=gap,
         solve_time_s=time.perf_counter() - t0,
-        solver=f"highs/speed-{speeds}",
+        solver=solver,
         cost_terms=terms,
         message=msg or sol.message,
         model_size=size,
+        relaxed=tuple(relaxed),
     )
+
+
+_RELAXED_MESSAGES = {
+    "order_hint": "hinted berth orders freed: the fixed orders admit no schedule",
+    "windows": "windows relaxed: the maximum wait or delay cannot be kept",
+    "fallback": "fallback plan: the solver returned no schedule; routes kept, earliest times in the hinted berth order",
+}
+
+
+def fallback_plan(
+    inst: ITTInstance,
+    routes: Sequence[Sequence[int]],
+    state: Sequence[VesselState | None] | None = None,
+    *,
+    vessels: Sequence[int] | None = None,
+    order_hint: Mapping[int, float] | None = None,
+    speeds: str = "continuous",
+) -> Schedule:
+    """A deterministic schedule for fixed routes without a solver, the last resort of :func:`assign_speeds`.
+
+    The routes are kept, each split into blocks (a vessel's consecutive stays at one berth,
+    its start stay with them); blocks are placed one at a time, each time the vessel's next
+    block with the smallest key: a block at the berth the vessel is at now first, then the
+    ``order_hint`` time of its first node (the vessel's earliest arrival where the hint has
+    none); ties by vessel. At every berth the stays of different vessels come in that
+    order, and each block takes the earliest times forward: the arrival
+    a = max(departure + loss + d / u_max, t_min, delta_prev + T) of the stays placed before
+    it at that berth by other vessels (7.40); with free waiting the vessel sails the slowest
+    speed that makes it and holds before the berth, and stays at a berth after a service
+    until the next service there can start, so it never waits on arrival; every service
+    starts as soon as it can. Such times always exist with free waiting (the order is
+    acyclic: each vessel's blocks in route order, the berths in placement order), and the
+    schedule passes :func:`~waterborne.schedule.validator.validate_schedule` with the
+    states unless a window cannot be kept in that order. With ``waiting = "arrival-only"``
+    the vessel cannot hold: it arrives as late as the slowest speed allows, so a berth
+    interval may be broken (best effort).
+    """
+    Kr = len(routes)
+    vessels = list(range(Kr)) if vessels is None else list(vessels)
+    state = [None] * Kr if state is None else list(state)
+    plan = _FallbackPlan(inst, speeds, order_hint or {})
+    for k, (route, st) in enumerate(zip(routes, state)):
+        plan.add_vessel(k, vessels[k], [int(i) for i in route], st)
+    plan.place_all()
+    t0 = inst.start_time_s
+    by_vessel = {vessels[k]: VesselSchedule(vessels[k], tuple(vis)) for k, vis in plan.visits.items()}
+    return Schedule(vessels=tuple(by_vessel.get(v, VesselSchedule(v, (Visit(v, t0, t0, t0),)))
+                                  for v in range(inst.n_vessels)))
+
+
+class _FallbackPlan:
+    """The block placement of :func:`fallback_plan`: per vessel its pending blocks, where it
+    is (departure time, berth, or the state's leg), its visits and load; per berth the last
+    departure of each vessel there."""
+
+    def __init__(self, inst: ITTInstance, speeds: str, hint: Mapping[int, float]):
+        self.inst, self.hint, self.free = inst, hint, inst.free_waiting
+        lev = np.asarray(inst.speed_levels_mps, float)
+        self.lev = lev if speeds == "discrete" else None
+        self.u_lo, self.u_hi = (float(lev[0]), float(lev[-1])) if speeds == "discrete" else inst.speed_range_mps
+        self.L, self.s, self.rel = inst.node_berth, inst.node_service, inst.node_release
+        self.blocks: dict[int, list[list[int]]] = {}
+        self.where: dict[int, tuple] = {}  # k -> (departure time, berth, distance, loss) of the next leg
+        self.visits: dict[int, list[Visit]] = {}
+        self.load: dict[int, float] = {}
+        self.at_berth: dict[int, VesselState] = {}
+        self.berth_dep: dict[int, dict[int, float]] = {}  # berth -> {vessel k: last departure}
+
+    def add_vessel(self, k: int, v: int, route: list[int], st: VesselState | None) -> None:
+        """Vessel ``k`` (fleet index ``v``): its blocks, first visit and starting point."""
+        inst = self.inst
+        if not route and st is not None:
+            return
+        nodes = ([v] if st is None else []) + route
+        blocks: list[list[int]] = []
+        for node in nodes:
+            if blocks and self.L[blocks[-1][-1]] == self.L[node]:
+                blocks[-1].append(node)
+            else:
+                blocks.append([node])
+        self.blocks[k] = blocks if route else []
+        if st is None:
+            t = inst.start_time_s
+            self.visits[k], self.load[k] = [], 0.0
+            self.where[k] = (t, int(self.L[v]), 0.0, 0.0)
+            if not route:
+                self.visits[k] = [Visit(v, t, t, t)]
+            return
+        t = float(st.time_s)
+        self.visits[k], self.load[k] = [Visit(v, t, t, t)], float(st.load_teu)
+        if st.at_berth:
+            self.at_berth[k] = st
+            self.where[k] = (t, int(self.L[route[0]]), 0.0, 0.0)
+        else:
+            self.where[k] = (t + float(st.remaining_loss_s), None, float(st.remaining_distance_m), 0.0)
+
+    def _leg(self, k: int, node: int) -> tuple[float, float, float]:
+        """(departure, distance, loss) of vessel k's leg into ``node``."""
+        dep, b, dist, loss = self.where[k]
+        if b is None:
+            return dep, dist, loss
+        bn = int(self.L[node])
+        dist = float(self.inst.distance_m[b, bn])
+        return dep, dist, float(self.inst.lane_loss[b, bn]) if dist > 0 else 0.0
+
+    def _key(self, k: int) -> tuple:
+        first = self.blocks[k][0][0]
+        if k in self.at_berth:  # it is at that berth now
+            return (0, -math.inf, k)
+        if first in self.hint:
+            return (1, float(self.hint[first]), k)
+        dep, dist, loss = self._leg(k, first)
+        return (1, dep + loss + dist / self.u_hi, k)
+
+    def _ready(self, k: int, berth: int) -> float:
+        T = self.inst.berth_interval_s
+        return max((t + T for kk, t in self.berth_dep.get(berth, {}).items() if kk != k), default=-math.inf)
+
+    def place_all(self) -> None:
+        """Place every pending block, smallest key first (:meth:`_key`)."""
+        while True:
+            todo = [k for k, b in self.blocks.items() if b]
+            if not todo:
+                return
+            k = min(todo, key=self._key)
+            self._place(k, self.blocks[k].pop(0))
+
+    def _speed(self, dist: float, travel: float) -> float:
+        """The slowest speed that covers ``dist`` within ``travel`` (a level with discrete speeds)."""
+        if self.lev is not None:
+            ok = [u for u in self.lev if dist / u <= travel + 1e-9]
+            return float(ok[0]) if ok else float(self.lev[-1])
+        return float(min(max(dist / travel, self.u_lo), self.u_hi)) if travel > 0 else self.u_hi
+
+    def _arrive(self, k: int, node: int, ready: float) -> tuple[float, float | None]:
+        """Arrival and speed of the leg into the first node of a block."""
+        dep, dist, loss = self._leg(k, node)
+        if dist <= 0.0:  # under way with nothing left to sail: it may hold with free waiting
+            return (max(dep, ready, self.rel[node]) if self.free else dep), None
+        earliest = dep + loss + dist / self.u_hi
+        target = max(earliest, ready, self.rel[node])
+        if not self.free:
+            target = min(target, dep + loss + dist / self.u_lo)
+        u = self._speed(dist, target - dep - loss)
+        return (target if self.free else max(earliest, dep + loss + dist / u)), u
+
+    def _place(self, k: int, block: list[int]) -> None:
+        """Times of one block (module maths in :func:`fallback_plan`), the berth's departures updated."""
+        inst, s, rel = self.inst, self.s, self.rel
+        berth = int(self.L[block[0]])
+        ready = self._ready(k, berth)
+        st = self.at_berth.pop(k, None)
+        vis = self.visits[k]
+        for pos, node in enumerate(block):
+            if pos == 0 and inst.node_kind(node) == START:
+                t = max(inst.start_time_s, ready)
+                vis.append(Visit(node, t, t, t))
+                continue
+            if pos == 0 and st is not None:
+                a = st.time_s if st.arrival_s is None else float(st.arrival_s)
+                sg = st.time_s - st.service_elapsed_s if st.service_elapsed_s > 0 else max(st.time_s, rel[node])
+                u = None
+            elif pos == 0:  # reached by a leg from another berth or from where the vessel is
+                a, u = self._arrive(k, node, ready)
+                sg = max(a, rel[node])
+            else:
+                prev = vis[-1]
+                a = prev.departure_s
+                if self.free:  # stay at the berth after the previous service until this one can start
+                    a = max(a, rel[node])
+                    vis[-1] = Visit(prev.node, prev.arrival_s, prev.service_start_s, a, prev.load_on_arrival_teu,
+                                    prev.speed_in_mps)
+                sg, u = max(a, rel[node]), None
+            dep = sg + float(s[node])
+            if st is not None and pos == 0 and self.free:
+                dep = max(dep, float(st.time_s))
+            vis.append(Visit(node, a, sg, dep, self.load[k], u))
+            self.load[k] += float(inst.node_load[node])
+        last = vis[-1]
+        self.where[k] = (last.departure_s, berth, 0.0, 0.0)
+        self.berth_dep.setdefault(berth, {})[k] = last.departure_s
 
 
 def planned_state(
@@ -666,7 +953,9 @@ def planned_state(
     Returns ``(inst_t, routes, states, vessels)`` ready for :func:`assign_speeds`: vessels
     that have not left their start yet get state None and ``inst_t.start_time_s = t_s``
     (free departure from then on); vessels on a leg get the remaining distance pro rata of
-    the leg's time; vessels at a berth get their arrival and elapsed service. Vessels that
+    the leg's sailing time (with free waiting the leg is sailed at its speed, d / u + loss,
+    and the rest of it is a hold before the berth: remaining 0); vessels at a berth (until
+    their departure, which may be after the service end) get their arrival and elapsed service. Vessels that
     have finished are left out. The closed loop replaces the "as planned" position by the
     measured projection onto the route (7.33).
     """
@@ -690,6 +979,9 @@ def planned_state(
                 d = float(inst.distance_m[L[prev.node], L[cur.node]])
                 loss = float(inst.lane_loss[L[prev.node], L[cur.node]])
                 frac = (cur.arrival_s - t_s) / max(cur.arrival_s - prev.departure_s, 1e-9)
+                if inst.free_waiting and d > 0 and cur.speed_in_mps:  # it sails d / u + loss, then holds
+                    sail = d / cur.speed_in_mps + loss
+                    frac = min(max(prev.departure_s + sail - t_s, 0.0) / max(sail, 1e-9), 1.0)
                 states.append(VesselState(time_s=t_s, remaining_distance_m=d * frac, remaining_loss_s=loss * frac,
                                           load_teu=load))
                 routes.append([v.node for v in visits[k:]])

@@ -64,7 +64,9 @@ def request_rows(inst: ITTInstance, schedule: Schedule) -> list[dict[str, Any]]:
                 pickup_departure_s=p[1].departure_s,
                 delivery_arrival_s=d[1].arrival_s,
                 delivery_departure_s=d[1].departure_s,
-                delay_s=max(0.0, d[1].departure_s - inst.due_s[r], p[1].departure_s - inst.due_s[r]),
+                # the delay counts from the service end (the departure may be later with free waiting)
+                delay_s=max(0.0, d[1].service_start_s + inst.service_s[r] - inst.due_s[r],
+                            p[1].service_start_s + inst.service_s[r] - inst.due_s[r]),
             )
             row["window_met"] = bool(
                 row["delay_s"] <= 1e-6 and p[1].service_start_s >= inst.release_s[r] - 1e-6

@@ -14,16 +14,18 @@ Rules checked (thesis constraint in brackets):
 3. load on board never negative and never above Q, and the stated load on arrival matches
    the load the route implies [(7.16)-(7.18)];
 4. time windows: service starts no earlier than release and no earlier than arrival; the
-   wait before service is at most w_max; the service ends no later than due + d_max
-   (with ``hard_windows=True``: no later than due) [(7.10)-(7.12)];
-5. service times: departure = service start + s_i [(7.9)];
+   wait before service is at most w_max; the service (service start + s_i) ends no later
+   than due + d_max (with ``hard_windows=True``: no later than due) [(7.10)-(7.12)];
+5. service times: departure = service start + s_i [(7.9)]; with ``inst.waiting = "free"``
+   departure >= service start + s_i (the vessel may stay at the berth after its service);
 6. travel: arrival = previous departure + d_ij / u_ij (+ the lane's time loss when the
    instance carries one) with u_ij within the speed range
-   (and, with ``discrete_speeds=True``, one of the speed levels); zero-length legs take
-   no time [(7.9), (7.19), (7.22), (7.23)];
+   (and, with ``discrete_speeds=True``, one of the speed levels); with ``waiting = "free"``
+   arrival >= that (the vessel may hold before the berth); zero-length legs take
+   no time, arrival = departure, in either mode [(7.9), (7.19), (7.22), (7.23)];
 7. berth intervals: at each berth, the stays [arrival, departure] of different vessels
-   are separated by at least T (a used vessel's start counts as an instant at its
-   departure) [(7.13)-(7.15)].
+   are separated by at least T: departure_i + T <= arrival_j for the stay i that comes
+   first (a used vessel's start counts as an instant at its departure) [(7.13)-(7.15)].
 """
 
 from __future__ import annotations
@@ -238,7 +240,7 @@ def _check_load(c: _Check, v, load: float, here: str, out: list[str]) -> float:
 def _check_window(c: _Check, v, here: str, waited_already: bool, out: list[str]) -> None:
     """Rule 4 [(7.10)-(7.12)]: service starts no earlier than the arrival and the release;
     the wait sigma_i - a_i is at most w_max (unless it happened before the state's time);
-    the service ends by due + d_max (by due with ``hard_windows``)."""
+    the service, sigma_i + s_i, ends by due + d_max (by due with ``hard_windows``)."""
     inst, tol_s, node = c.inst, c.tol_s, v.node
     rid = inst.request_ids[inst.node_request(node)]
     if v.service_start_s < v.arrival_s - tol_s:
@@ -258,17 +260,20 @@ def _check_window(c: _Check, v, here: str, waited_already: bool, out: list[str])
             f"{_fmt(inst.max_wait_s)}"
         )
     latest = c.due[node] + (0.0 if c.hard_windows else inst.max_delay_s)
-    if v.departure_s > latest + tol_s:
+    end = v.service_start_s + c.s[node]
+    if end > latest + tol_s:
         allowed = "" if c.hard_windows else f" plus the maximum delay {_fmt(inst.max_delay_s)}"
         out.append(
-            f"{here}: service ends at {_fmt(v.departure_s)}, after the due time of request "
+            f"{here}: service ends at {_fmt(end)}, after the due time of request "
             f"{rid} {_fmt(c.due[node])}{allowed}"
         )
 
 
 def _check_service_time(c: _Check, v, here: str, out: list[str]) -> None:
-    """Rule 5 [(7.9)]: departure = service start + s_i."""
-    if abs(v.departure_s - v.service_start_s - c.s[v.node]) > c.tol_s:
+    """Rule 5 [(7.9)]: departure = service start + s_i; with free waiting departure >=
+    service start + s_i (staying at the berth after the service is allowed)."""
+    stay = v.departure_s - v.service_start_s - c.s[v.node]
+    if stay < -c.tol_s or (stay > c.tol_s and not c.inst.free_waiting):
         out.append(
             f"{here}: service lasts {_fmt(v.departure_s - v.service_start_s)}, expected the "
             f"service time {_fmt(c.s[v.node])}"
@@ -278,14 +283,17 @@ def _check_service_time(c: _Check, v, here: str, out: list[str]) -> None:
 def _check_travel(c: _Check, name: str, visits: list, st, out: list[str]) -> None:
     """Rule 6 [(7.9), (7.19), (7.22), (7.23)]: on every leg, arrival = previous departure
     + d_ij / u_ij + the lane's time loss, with u_ij in [u_min, u_max] (one of the levels with
-    ``discrete_speeds``); a zero-length leg takes no time. A vessel with a state sails its
-    first leg from where it is (remaining distance and loss) or has none (at the berth)."""
+    ``discrete_speeds``); with free waiting arrival >= that (holding before the berth); a
+    zero-length leg takes no time. A vessel with a state sails its first leg from where it
+    is (remaining distance and loss; with nothing left to sail it arrives after the loss, or
+    later when it holds) or has none (at the berth)."""
     inst, tol_s, L = c.inst, c.tol_s, c.L
     berth = inst.berths
     for k, (prev, cur) in enumerate(zip(visits[:-1], visits[1:])):
         dij = float(inst.distance_m[L[prev.node], L[cur.node]])
         loss = float(inst.lane_loss[L[prev.node], L[cur.node]])
-        if k == 0 and st is not None:
+        from_state = k == 0 and st is not None
+        if from_state:
             if st.at_berth:
                 continue  # the vessel is at that berth already
             dij, loss = float(st.remaining_distance_m), float(st.remaining_loss_s)
@@ -294,6 +302,13 @@ def _check_travel(c: _Check, name: str, visits: list, st, out: list[str]) -> Non
             f"{c.who(cur.node)} (berth {berth[L[cur.node]]})"
         )
         travel = cur.arrival_s - prev.departure_s
+        if dij == 0.0 and from_state:  # nothing left to sail: the loss still ahead, then a hold (free waiting)
+            if travel < loss - tol_s or (travel > loss + tol_s and not inst.free_waiting):
+                out.append(
+                    f"{leg}: nothing left to sail at {_fmt(prev.departure_s)} (time loss ahead {_fmt(loss)}), "
+                    f"but the schedule arrives at {_fmt(cur.arrival_s)}"
+                )
+            continue
         if dij == 0.0:
             if abs(travel) > tol_s:
                 out.append(
@@ -310,7 +325,8 @@ def _check_travel(c: _Check, name: str, visits: list, st, out: list[str]) -> Non
         elif c.discrete_speeds and np.min(np.abs(c.levels - u)) > 1e-6 * u:
             out.append(f"{leg}: speed {u:.3f} m/s is not one of the levels {np.round(c.levels, 3).tolist()}")
         expected = dij / u + loss
-        if abs(travel - expected) > tol_s + 1e-9 * expected:
+        held = travel - expected  # > 0: the vessel holds before the berth (free waiting only)
+        if held < -(tol_s + 1e-9 * expected) or (held > tol_s + 1e-9 * expected and not inst.free_waiting):
             extra = f" (with the lane's time loss {_fmt(loss)})" if loss > 0 else ""
             out.append(
                 f"{leg}: {dij:.1f} m at {u:.3f} m/s takes {_fmt(expected)}{extra}, but the schedule "
@@ -321,8 +337,10 @@ def _check_travel(c: _Check, name: str, visits: list, st, out: list[str]) -> Non
 
 def _check_berth_intervals(c: _Check, schedule: Schedule, out: list[str]) -> None:
     """Rule 7 [(7.13)-(7.15)]: at each berth the stays [arrival, departure] of different
-    vessels do not overlap and are at least T apart; a used vessel's start counts as an
-    instant at its departure, the first visit of a vessel with a state as no stay."""
+    vessels do not overlap and are at least T apart, departure_i + T <= arrival_j (a stay
+    occupies the berth until its departure, also when that is after the service end); a
+    used vessel's start counts as an instant at its departure, the first visit of a vessel
+    with a state as no stay."""
     inst, tol_s = c.inst, c.tol_s
     berth, vname, who = inst.berths, inst.vessel_ids, c.who
     T = inst.berth_interval_s
