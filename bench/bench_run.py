@@ -10,10 +10,13 @@ Usage: python bench/bench_run.py [--repeats 3] [--travel-time thesis|lane-profil
 from __future__ import annotations
 
 import argparse
+import json
+import re
 import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -36,12 +39,13 @@ def main() -> None:
     a = ap.parse_args()
     scn = load_scenario(a.scenario or default_scenario_path())
     a.travel_time = a.travel_time or scn.scheduling.travel_time_model
-    rows, cli_walls = [], []
+    rows, cli_walls, causes = [], [], None
     for _ in range(a.repeats):
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
             m = run_job(scn, d, progress=False, log=lambda s: None, travel_time_model=a.travel_time)
             rows.append((time.perf_counter() - t0, m))
+            causes = causes or recovery_causes(Path(d) / "events.json")
         if a.skip_cli:
             continue
         with tempfile.TemporaryDirectory() as d:
@@ -76,6 +80,16 @@ def main() -> None:
         f"{rows[0][1]['realtime_schedules']['validated'] - rows[0][1]['realtime_schedules']['failing']} of "
         f"{rows[0][1]['realtime_schedules']['validated']}.",
         "",
+        f"Safety and plans (closed / open): separation breaches {m0['separation_breaches']} / "
+        f"{m0['open_loop']['separation_breaches']} pair-steps; least separation {_least(m0)} / {_least(m0['open_loop'])}; "
+        f"ν/τ limit violations {m0['constraint_violations']} / {m0['open_loop']['constraint_violations']} steps; "
+        f"control steps without a validated plan {m0['no_plan_steps']}; the initial schedule plans "
+        f"{100 * m0['planned_non_performance_rate']:.2f} % late; waiting for berths "
+        f"{sum(w['waited_s'] for w in m0['berth_waiting'].values()):.0f} s "
+        f"({sum(w['held'] for w in m0['berth_waiting'].values())} stays held at a holding point).",
+        "",
+        "Closed-loop recoveries by cause: " + (", ".join(f"{k}: {v}" for k, v in causes.most_common()) or "none") + ".",
+        "",
         "Delay per request (s), closed / open loop: " + ", ".join(
             f"{rc['request']}: {_s(rc['delay_s'])} / {_s(ro['delay_s'])}"
             for rc, ro in zip(rows[0][1]["requests"], rows[0][1]["open_loop"]["requests"])),
@@ -85,6 +99,25 @@ def main() -> None:
         extra = (f" --scenario {a.scenario}" if a.scenario else "") + (" --skip-cli" if a.skip_cli else "")
         append_benchmarks("Main job: waterborne run (ch. 7 closed and open loop)",
                           f"python bench/bench_run.py --repeats {a.repeats} --travel-time {a.travel_time}{extra}", lines)
+
+
+def recovery_causes(events_json: Path) -> Counter:
+    """Recovery events of a run's events.json by cause (their text without the time, vessel names
+    and numbers)."""
+    out: Counter = Counter()
+    for e in json.loads(events_json.read_text(encoding="utf-8")):
+        text = e.get("event", "")
+        if text.startswith("recovery:"):
+            text = re.sub(r" at t=[0-9.]+s", "", text)
+            out[re.sub(r"\[[^\]]*\]|\bV\d+\b|[0-9.]+", "#", text)] += 1
+        elif "fails the validator" in text:
+            out["real-time schedule fails the validator"] += 1
+    return out
+
+
+def _least(m: dict) -> str:
+    least = m.get("least_separation")
+    return "–" if not least else f"{least['distance_m']:.1f} m ({'–'.join(least['vessels'])}, t = {least['t_s']:.0f} s)"
 
 
 def _s(delay) -> str:

@@ -199,3 +199,43 @@ def test_settings_dataclasses_are_frozen():
     for cls in (*TABLE_CLASSES.values(), SchedulingSettings, ControllerSettings):
         assert cls.__dataclass_params__.frozen, cls
         assert fields(cls)
+
+
+def test_waiting_mode_reaches_the_scheduling_instance_and_a_bad_one_is_named():
+    """[scheduling] waiting: "free" by default, "arrival-only" (the thesis's (7.9)) reaches ITTInstance.waiting;
+    another word is an error naming the file, the key and the choices."""
+    from waterborne.schedule import ITTInstance
+
+    data = tomllib.loads(CH7.read_text(encoding="utf-8"))
+    assert ITTInstance.from_scenario(scenario_from_dict(data, CH7)).waiting == "free"
+    data["scheduling"]["waiting"] = "arrival-only"
+    assert ITTInstance.from_scenario(scenario_from_dict(data, CH7)).waiting == "arrival-only"
+    data["scheduling"]["waiting"] = "never"
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(data, "my.toml")
+    assert any(p.startswith("my.toml: scheduling.waiting: ") and "'arrival-only'" in p for p in exc.value.problems)
+
+
+@pytest.mark.parametrize("table, expected", [
+    ({"holding_points": 0}, "berth_zones.holding_points: expected an integer >= 1"),
+    ({"radius_m": -5.0}, "berth_zones.radius_m: expected a positive number, got -5"),
+    ({"radius_m": 200.0, "holding_distance_m": 150.0}, "berth_zones: holding_distance_m = 150 inside the zone"),
+    ({"radius": 100.0}, "unknown key 'radius'; did you mean 'radius_m'?"),
+])
+def test_berth_zone_settings_are_checked(table, expected):
+    data = tomllib.loads(CH7.read_text(encoding="utf-8"))
+    data["berth_zones"] = table
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(data, "my.toml")
+    assert any(p.startswith("my.toml: ") and expected in p for p in exc.value.problems), exc.value.problems
+
+
+def test_berth_holding_points_are_read_in_local_metres_and_checked():
+    data = tomllib.loads(CH7.read_text(encoding="utf-8"))
+    data["berths"][0]["holding_points"] = [[-200.0, -50.0], [-150.0, 120.0]]
+    scn = scenario_from_dict(data, CH7)
+    assert [h.tolist() for h in scn.berths["1"].holding_points] == [[-200.0, -50.0], [-150.0, 120.0]]
+    data["berths"][0]["holding_points"] = [[-200.0]]
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(data, "my.toml")
+    assert any("berths[0] (id '1').holding_points[0]" in p for p in exc.value.problems), exc.value.problems

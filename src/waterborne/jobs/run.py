@@ -169,6 +169,8 @@ def _figures(out: Path, inst, initial, outcomes: dict) -> list[tuple[str, Path]]
         ("Cargo on board, initial schedule (Figure 7.6)", plot_cargo_on_board(inst, initial.schedule, out / "cargo_scheduled.png")),
         ("Cargo on board, actual (closed loop)", rep.plot_cargo(closed, out / "cargo_actual.png")),
         ("Velocities and forces (Figures 7.7–7.8)", rep.plot_fleet_states(closed, out / "states.png")),
+        ("Separation over time (hulls not both moored) against D_s", rep.plot_separation(outcomes, out / "separation.png")),
+        ("Waiting per berth before service", rep.plot_berth_waiting(outcomes, out / "berth_waiting.png")),
     ]
     return figs
 
@@ -182,6 +184,8 @@ def _summary_rows(scenario, inst, initial, t_sched: float, timings: dict, all_me
     return [
         {"figure": "non-performance rate", "closed loop": f"{100 * m_closed['non_performance_rate']:.2f} %",
          "open loop": f"{100 * m_open['non_performance_rate']:.2f} %", "thesis": "0 % / 41.67 %"},
+        {"figure": "non-performance the initial schedule plans", "closed loop": f"{100 * m_closed['planned_non_performance_rate']:.2f} %",
+         "open loop": "same schedule", "thesis": "0 %"},
         {"figure": "MILP solve time", "closed loop": f"{t_sched:.1f} s ({initial.status})", "open loop": "same schedule",
          "thesis": "127 s (CPLEX)"},
         {"figure": "min berth interval (different vessels)", "closed loop": _fmt_s(m_closed["min_berth_interval_s"]),

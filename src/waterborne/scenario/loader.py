@@ -36,6 +36,7 @@ from .settings import (
     RDMPC_ORDERS,
     RDMPC_SOLVERS,
     SCHEDULING_SOLVERS,
+    WAITING_MODES,
     TABLE_CLASSES,
     TABLE_KEYS,
     TRAVEL_TIME_MODELS,
@@ -1492,8 +1493,9 @@ def _scheduling(
         "mip_gap": rd.number(st, "mip_gap", where, default=_MISSING, minimum=0.0),
         "travel_time_model": rd.choice(st, "travel_time_model", where, TRAVEL_TIME_MODELS, default=_MISSING),
         "solver": rd.choice(st, "solver", where, SCHEDULING_SOLVERS, default=_MISSING),
+        "waiting": rd.choice(st, "waiting", where, WAITING_MODES, default=_MISSING),
     }
-    for k in ("travel_time_model", "solver"):
+    for k in ("travel_time_model", "solver", "waiting"):
         if kw[k] is None:  # reported; its default stands in, so that the checks across sections still run
             kw[k] = _MISSING
     weights = field_default(SchedulingSettings, "weights")

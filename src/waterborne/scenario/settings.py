@@ -46,6 +46,9 @@ THESIS_WEIGHTS: dict[str, float] = {
 #: [scheduling] travel_time_model: "thesis" = d / u (7.9); "lane-profile" = d / u + the
 #: lane's time loss (speeding up, corners, braking) from the leg follower's speed profile
 TRAVEL_TIME_MODELS = ("thesis", "lane-profile")
+#: [scheduling] waiting: "free" (beyond the thesis: a departure may follow the end of service,
+#: and a vessel may hold before a berth) or "arrival-only" (the thesis's (7.9): wait on arrival only)
+WAITING_MODES = ("free", "arrival-only")
 #: [scheduling] solver of the main job's initial schedule: the exact MILP (7.1)-(7.29), or the
 #: large-neighbourhood heuristic for many requests (``waterborne.schedule.heuristic``)
 SCHEDULING_SOLVERS = ("milp", "heuristic")
@@ -94,6 +97,8 @@ class SchedulingSettings:
     travel_time_model: str = "thesis"
     #: initial schedule of the main job: "milp" (exact, (7.1)-(7.29)) or "heuristic" (many requests)
     solver: str = "milp"
+    #: "free": departures and holding before a berth are decisions; "arrival-only": (7.9)
+    waiting: str = "free"
     #: closed loop: berth orders of stays further apart than this (s) in the previous real-time
     #: schedule stay fixed in the next one (None: every order re-decided each step, as the thesis)
     realtime_order_window_s: float | None = None
@@ -440,6 +445,7 @@ TABLE_KEYS: dict[str, dict[str, Key]] = {
         "realtime_order_window_s": Key("realtime_order_window_s", "none (every order re-decided)"),
         "travel_time_model": Key("travel_time_model"),
         "solver": Key("solver"),
+        "waiting": Key("waiting"),
         "weights": Key(None, "the table below"),
     },
     "scheduling.weights": {c: Key(f"weights.{c}") for c in THESIS_WEIGHTS},

@@ -38,7 +38,7 @@ import numpy as np
 
 from waterborne.errors import WaterborneError
 from waterborne.scenario.model import Scenario
-from waterborne.scenario.settings import THESIS_WEIGHTS
+from waterborne.scenario.settings import THESIS_WEIGHTS, WAITING_MODES
 
 #: Weights c1..c6 of the objective (7.1), ch. 7.5 values (stated once, in
 #: :data:`waterborne.scenario.settings.THESIS_WEIGHTS`): c1 per vessel deployed, c2 per kg*m
@@ -49,9 +49,6 @@ DEFAULT_WEIGHTS: dict[str, float] = {c: THESIS_WEIGHTS[c] for c in ("c1", "c2", 
 #: Node kinds.
 START, PICKUP, DELIVERY = "start", "pickup", "delivery"
 
-#: ``ITTInstance.waiting``: "free" (departure a decision, holding before a berth) or
-#: "arrival-only" (the thesis's (7.9): the only wait is on arrival, before service)
-WAITING_MODES = ("free", "arrival-only")
 
 
 def speed_levels(u_min: float, u_max: float, n_levels: int) -> np.ndarray:
@@ -414,6 +411,7 @@ class ITTInstance:
             container_mass_kg=float(vt.container_mass_kg),
             speed_levels_mps=np.asarray(st.speed_levels_mps, dtype=float),
             berth_interval_s=float(st.berth_interval_s),
+            waiting=str(st.waiting),
             max_wait_s=float(st.max_wait_s),
             max_delay_s=float(st.max_delay_s),
             weights=Weights.from_mapping(st.weights),

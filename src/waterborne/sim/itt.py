@@ -61,6 +61,8 @@ class ITTOutcome:
     #: closed-loop control steps that had no validated real-time plan (the speed assignment found
     #: none, failed, or its schedule failed the validator); must be 0
     no_plan_steps: int = 0
+    #: real-time problems that needed a relaxation: "order_hint", "windows", "fallback" -> steps
+    relaxations: dict = field(default_factory=dict)
 
 
 class ITTController:
@@ -105,6 +107,9 @@ class ITTController:
         self.zones = zones
         self.start_holds = dict(start_holds or {})
         self.no_plan_steps = 0
+        #: real-time problems solved only after relaxing (schedule.speed_assignment.assign_speeds):
+        #: the relaxations used -> how many steps
+        self.relaxations: dict[tuple[str, ...], int] = {}
 
     # ---------------------------------------------------------------- set-up
     def _speeds_by_node(self, schedule) -> dict[int, float]:
@@ -211,10 +216,11 @@ class ITTController:
     def _request_distance(self, u: float) -> float:
         """Distance to go at which a vessel asks for its berth's zone: the zone radius plus 1.5 x
         its braking distance at speed ``u`` plus 30 m, so that a vessel not cleared can still stop
-        and turn off to a holding point before the zone."""
+        and turn off to a holding point before the zone, and at least twice the zone radius (a slow
+        vessel would otherwise ask at the zone's edge, with no room left to turn off)."""
         zone = next(iter(self.zones.values()))
         a_b = float(getattr(self.inner, "brake_mps2", 0.2))
-        return zone.radius_m + 1.5 * u * u / (2.0 * a_b) + 30.0
+        return max(zone.radius_m + 1.5 * u * u / (2.0 * a_b) + 30.0, 2.0 * zone.radius_m)
 
     def _keep_zones(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
         """One step of the protocol for one vessel: release zones it has left, ask for the zone of
@@ -261,7 +267,7 @@ class ITTController:
                             self._heading_to(x[:2], self._berth_xy(berth)))
             events.append(f"holding: vessel {m.vessel} for berth {berth}")
             return
-        route = Route(np.array([np.asarray(x[:2], float), m.hold_xy]))
+        route = Route(self._around_zones(x[:2], m.hold_xy))
         m.phase, m.stage, m.leg_route, m.leg_key = SAILING, "to_hold", route, None
         self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"to hold: vessel {m.vessel} turns off for berth {berth} (zone held by {self.traffic.holder[berth]})")
@@ -275,13 +281,48 @@ class ITTController:
         self.traffic.free_hold(m.vessel)
         m.hold_key = m.hold_xy = None
         m.cleared, m.stage, m.phase = True, "approach", SAILING
-        route = Route(np.array([np.asarray(x[:2], float), self._berth_xy(berth)]))
+        route = Route(self._around_zones(x[:2], self._berth_xy(berth), skip=berth))
         m.leg_route, m.leg_key, m.leg_s = route, None, 0.0
         if m.leg_to is None or self.berths.berth_of(m.leg_to) != berth:
             m.leg_to = m.nodes[0]
         # in as soon as it can: the zone is its own now, and the others wait for it
         self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"approach: vessel {m.vessel} cleared into berth {berth}'s zone")
+
+    def _around_zones(self, a, b, skip: str | None = None) -> np.ndarray:
+        """Waypoints from ``a`` to ``b`` (off the lanes: to and from holding points) that go round
+        every berth zone the straight line would cut, except ``skip`` (the berth it leaves or is
+        cleared into): on the shorter side, on a circle of 1.5 x the zone radius, in steps of at
+        most 30°, so that a vessel on its way to a holding point does not cross a zone that
+        another vessel holds."""
+        a, b = np.asarray(a, float).reshape(2), np.asarray(b, float).reshape(2)
+        pts = [a]
+        for bid, z in sorted(self.zones.items(), key=lambda kv: float(np.hypot(*(kv[1].position - a)))):
+            if bid == skip or z.inside(a) or z.inside(b):
+                continue
+            p, r = z.position, 1.5 * z.radius_m
+            d = b - pts[-1]
+            seg = float(np.hypot(*d))
+            if seg < 1e-9:
+                continue
+            u = np.clip(float((p - pts[-1]) @ d) / seg**2, 0.0, 1.0)
+            if float(np.hypot(*(pts[-1] + u * d - p))) >= z.radius_m:
+                continue
+            a0 = math.atan2(pts[-1][1] - p[1], pts[-1][0] - p[0])
+            a1 = math.atan2(b[1] - p[1], b[0] - p[0])
+            turn = (a1 - a0 + math.pi) % (2 * math.pi) - math.pi  # the shorter way round
+            n = max(int(math.ceil(abs(turn) / math.radians(30.0))), 1)
+            for k in range(1, n):
+                ang = a0 + turn * k / n
+                pts.append(p + r * np.array([math.cos(ang), math.sin(ang)]))
+        pts.append(b)
+        out = [pts[0]]
+        for q in pts[1:]:
+            if float(np.hypot(*(q - out[-1]))) > 1.0:
+                out.append(q)
+        if len(out) == 1:
+            out.append(b + np.array([1.0, 0.0]))
+        return np.array(out)
 
     def _vacate(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
         """A stationary holder with no service there now (finished, or before a later first
@@ -297,7 +338,7 @@ class ITTController:
             if got is None:
                 continue
             m.hold_key, m.hold_xy = got
-            route = Route(np.array([np.asarray(states[vid][:2], float), m.hold_xy]))
+            route = Route(self._around_zones(states[vid][:2], m.hold_xy, skip=berth))
             m.after_park, m.phase, m.leg_route, m.leg_key = m.phase, PARKING, route, None
             self.inner.assign_leg(vid, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
             events.append(f"parking: vessel {vid} frees berth {berth}'s zone for {waiting}")
@@ -443,11 +484,18 @@ class ITTController:
             self.no_plan_steps += 1
             return
         self.current = res.schedule
+        relaxed = tuple(getattr(res, "relaxed", ()) or ())
+        if relaxed:
+            self.relaxations[relaxed] = self.relaxations.get(relaxed, 0) + 1
+            events.append(f"real-time problem relaxed at t={t:.0f}s: {', '.join(relaxed)}")
         if self.validate:
             from waterborne.schedule import validate_schedule
 
             need = {n for r in routes for n in r}
-            viol = validate_schedule(inst_now, res.schedule, states=vstates, nodes=need)
+            # a plan made with the windows relaxed (a vessel already too late) is checked against
+            # those relaxed rules: it keeps every other rule
+            inst_check = inst_now.with_settings(max_wait_s=math.inf, max_delay_s=math.inf) if "windows" in relaxed else inst_now
+            viol = validate_schedule(inst_check, res.schedule, states=vstates, nodes=need)
             self.rt_validated += 1
             if viol:
                 self.rt_violations.append((t, viol))
@@ -486,7 +534,7 @@ class ITTController:
             row["sailing"] = 1.0 if m.phase in UNDER_WAY else 0.0
             row["holding"] = 1.0 if m.phase == HOLDING or (m.phase in UNDER_WAY and m.stage == "to_hold") else 0.0
             row["u_ref_mps"] = float(self._speed_of.get(m.leg_to, math.nan)) if m.phase == SAILING else 0.0
-            row["on_lane"] = 1.0 if m.phase == SAILING and m.stage == "lane" and m.leg_key is not None else 0.0
+            row["on_lane"] = 1.0 if m.phase == SAILING and m.stage == "lane" else 0.0
             if m.phase in UNDER_WAY and m.leg_route is not None:
                 x = states[vid]
                 s_leg, e_leg, _ = m.leg_route.project((x[X], x[Y]))
@@ -547,7 +595,7 @@ def run_itt(
         mode=mode, sim=res, instance=inst, initial=initial, missions=ctrl.missions, schedules=ctrl.schedules,
         berth_log=ctrl.berth_log, speed_times_ms=ctrl.speed_times_ms, recoveries=ctrl.recoveries,
         rt_validated=ctrl.rt_validated, rt_violations=ctrl.rt_violations, separation_events=breaches,
-        no_plan_steps=ctrl.no_plan_steps,
+        no_plan_steps=ctrl.no_plan_steps, relaxations={"+".join(k): v for k, v in ctrl.relaxations.items()},
     )
 
 
@@ -663,6 +711,9 @@ def itt_metrics(out: ITTOutcome) -> dict:
     base.update({
         "mode": out.mode,
         "non_performance_rate": late / total if total else 0.0,
+        # what the initial schedule itself plans late (the closed loop should do no worse)
+        "planned_non_performance_rate": (sum(r["volume_teu"] for r in rows if r["scheduled_end_s"] is not None
+                                             and r["scheduled_end_s"] > r["due_s"] + 1e-6) / total) if total else 0.0,
         "delayed_teu": late,
         "total_teu": total,
         "requests_delivered": sum(r["delivered"] for r in rows),
@@ -674,6 +725,7 @@ def itt_metrics(out: ITTOutcome) -> dict:
         "separation_episodes": sep["separation_episodes"],
         "least_separation": sep["least_separation"],
         "no_plan_steps": int(out.no_plan_steps),
+        "realtime_relaxations": dict(out.relaxations),
         "berth_waiting": berth_waiting(out),
         "realtime_schedules": {"validated": out.rt_validated, "failing": len(out.rt_violations),
                                "first_failure": (out.rt_violations[0][1][0] if out.rt_violations else None)},
