@@ -169,6 +169,8 @@ def _figures(out: Path, inst, initial, outcomes: dict) -> list[tuple[str, Path]]
         ("Cargo on board, initial schedule (Figure 7.6)", plot_cargo_on_board(inst, initial.schedule, out / "cargo_scheduled.png")),
         ("Cargo on board, actual (closed loop)", rep.plot_cargo(closed, out / "cargo_actual.png")),
         ("Velocities and forces (Figures 7.7–7.8)", rep.plot_fleet_states(closed, out / "states.png")),
+        ("Separation over time (hulls not both moored) against D_s", rep.plot_separation(outcomes, out / "separation.png")),
+        ("Waiting per berth before service", rep.plot_berth_waiting(outcomes, out / "berth_waiting.png")),
     ]
     return figs
 

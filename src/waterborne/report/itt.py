@@ -3,9 +3,13 @@
 Figures: the fleet's tracks over the port (lanes, berths), velocities and forces against
 their limits (Figures 7.7–7.8), cargo on board (7.6), request execution — window,
 scheduled and actual service spans, closed loop and open loop (7.10–7.11) — actual berth
-occupation (7.14), and an interactive replay of the fleet (canvas and slider, data inline).
-``write_report`` puts them, a metrics table and the schedules into one ``report.html``
-that opens offline.
+occupation (7.14), separation over time against D_s, waiting per berth, and an interactive
+replay of the fleet (canvas and slider, data inline). The figures that grow with the fleet
+and the requests (tracks, requests, berths) switch to summaries where one mark per vessel or
+request would no longer be legible (:mod:`waterborne.report.scale`; drawn by
+:mod:`~waterborne.report.traffic`, :mod:`~waterborne.report.requests` and
+:mod:`~waterborne.report.berths`). ``write_report`` puts them, a metrics table and the
+schedules into one ``report.html`` that opens offline.
 """
 
 from __future__ import annotations
@@ -22,37 +26,29 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from waterborne.io import atomic_write_text  # noqa: E402
-from waterborne.report import save_figure  # noqa: E402
+from waterborne.report import berths, fleet_gantt, requests, save_figure, traffic  # noqa: E402
+from waterborne.sim.metrics import fleet_arrays  # noqa: E402
 
 
 def _colour(k: int):
     return plt.get_cmap("tab10")(k % 10)
 
 
-def _draw_port(ax, scn) -> None:
-    for (a, b), route in scn.lanes.items():
-        w = route.waypoints
-        ax.plot(w[:, 0], w[:, 1], "-", color="0.85", lw=4, solid_capstyle="round", zorder=0)
-    for bid, berth in scn.berths.items():
-        ax.plot(*berth.position, "ks", ms=6, zorder=3)
-        ax.annotate(f" {bid}", berth.position, fontsize=9, zorder=3)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x (east) [m]")
-    ax.set_ylabel("y (north) [m]")
-    ax.grid(True, alpha=0.3)
-
-
 def plot_fleet_map(out, path) -> Path:
-    """Tracks of every vessel on the lanes, berths marked."""
-    scn = out.sim.scenario
-    fig, ax = plt.subplots(figsize=(7, 8))
-    _draw_port(ax, scn)
-    for k, vid in enumerate(out.missions):
-        rows = out.sim.vessel(vid)
-        ax.plot(rows["x_m"], rows["y_m"], "-", color=_colour(k), lw=1.2, label=f"vessel {vid}")
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"{scn.name}: fleet tracks ({out.mode} loop)")
-    return save_figure(fig, path)
+    """Tracks of every vessel on the lanes, berths marked (:func:`waterborne.report.traffic.plot_fleet_map`)."""
+    return traffic.plot_fleet_map(out, path)
+
+
+def plot_separation(outcomes: dict, path) -> Path:
+    """Least separation per step among hulls not both moored, per loop, against D_s
+    (:func:`waterborne.report.traffic.plot_separation`)."""
+    return traffic.plot_separation(outcomes, path)
+
+
+def plot_berth_waiting(outcomes: dict, path) -> Path:
+    """Per berth and loop, the wait before service, for the berth and for the release
+    (:func:`waterborne.report.berths.plot_berth_waiting`)."""
+    return berths.plot_berth_waiting(outcomes, path)
 
 
 def plot_fleet_states(out, path) -> Path:
@@ -79,7 +75,14 @@ def plot_fleet_states(out, path) -> Path:
 
 
 def plot_cargo(out, path) -> Path:
-    """Containers on board over time, actual, with the capacity Q (Figure 7.6)."""
+    """Containers on board over time, actual, with the capacity Q (Figure 7.6); beyond 6 vessels one
+    colour-coded row per vessel (:func:`waterborne.report.fleet_gantt.plot_load_rows`)."""
+    if len(out.missions) > fleet_gantt.FEW_VESSELS:
+        ids, t, a = fleet_arrays(out.sim, ("load_teu",))
+        profiles = {vid: (t, np.nan_to_num(a["load_teu"][i])) for i, vid in enumerate(ids) if vid in out.missions}
+        return fleet_gantt.plot_load_rows(list(out.missions), profiles, float(out.instance.capacity_teu),
+                                          float(t[-1]) + float(out.sim.sampling_time_s) if len(t) else 1.0, path,
+                                          f"cargo on board ({out.mode} loop), one row per vessel")
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for k, vid in enumerate(out.missions):
         rows = out.sim.vessel(vid)
@@ -94,48 +97,19 @@ def plot_cargo(out, path) -> Path:
 
 
 def plot_actual_berths(out, path, title: str | None = None) -> Path:
-    """Actual berth occupation: one bar per stay, one colour per vessel (Figure 7.14)."""
+    """Actual berth occupation: one bar per stay (service solid, the wait before it hatched), one
+    colour per vessel, or a per-berth summary for large runs (Figure 7.14;
+    :func:`waterborne.report.berths.plot_occupation`)."""
     inst = out.instance
-    fig, ax = plt.subplots(figsize=(9, 3.8))
-    rows = {b: i for i, b in enumerate(inst.berths)}
-    vids = list(out.missions)
-    for berth, vid, start, end in out.berth_log:
-        k = vids.index(vid)
-        ax.barh(rows[berth], end - start, left=start, height=0.5, color=_colour(k), edgecolor="k", lw=0.4)
-    for k, vid in enumerate(vids):
-        ax.barh(0, 0, color=_colour(k), label=vid)
-    ax.set_yticks(range(len(inst.berths)), [f"berth {b}" for b in inst.berths])
-    ax.set_xlabel("t [s]")
-    ax.grid(True, axis="x", alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
-    ax.set_title(title or f"actual berth occupation ({out.mode} loop)")
-    return save_figure(fig, path)
+    return berths.plot_occupation(list(inst.berths), list(out.missions), berths.outcome_stays(out), path,
+                                  title or f"actual berth occupation ({out.mode} loop)", n_requests=inst.n_requests)
 
 
 def plot_request_execution(outcomes: dict, path) -> Path:
-    """Per request: time window (red), initially scheduled span (yellow), actual span (green),
-    one panel per loop mode (Figures 7.10 and 7.11)."""
-    from waterborne.sim.itt import request_table
-
-    fig, axes = plt.subplots(1, len(outcomes), figsize=(6 * len(outcomes), 4), sharey=True, squeeze=False)
-    for ax, (mode, out) in zip(axes[0], outcomes.items()):
-        rows = request_table(out)
-        for i, r in enumerate(rows):
-            ax.barh(i + 0.25, r["due_s"] - r["release_s"], left=r["release_s"], height=0.22, color="tab:red", label="time window" if i == 0 else None)
-            if r["scheduled_start_s"] is not None and r["scheduled_end_s"] is not None:
-                ax.barh(i, r["scheduled_end_s"] - r["scheduled_start_s"], left=r["scheduled_start_s"], height=0.22, color="gold", label="scheduled" if i == 0 else None)
-            if r["actual_start_s"] is not None and r["actual_end_s"] is not None:
-                late = r["delay_s"] and r["delay_s"] > 0
-                ax.barh(i - 0.25, r["actual_end_s"] - r["actual_start_s"], left=r["actual_start_s"], height=0.22,
-                        color="tab:green", edgecolor="k" if late else None, hatch="//" if late else None, label="actual" if i == 0 else None)
-        ax.set_yticks(range(len(rows)), [f"request {r['request']}" for r in rows])
-        ax.set_xlabel("t [s]")
-        ax.grid(True, axis="x", alpha=0.3)
-        m = sum(r["volume_teu"] for r in rows if not r["delivered"] or (r["delay_s"] or 0) > 1e-6)
-        tot = sum(r["volume_teu"] for r in rows)
-        ax.set_title(f"{mode} loop: non-performance {100 * m / tot:.2f} %")
-        ax.legend(fontsize=7, loc="lower right")
-    return save_figure(fig, path)
+    """Per request: time window, initially scheduled span, actual span (on time or late), one panel
+    per loop mode (Figures 7.10 and 7.11); summaries beyond 60 requests
+    (:func:`waterborne.report.requests.plot_request_execution`)."""
+    return requests.plot_request_execution(outcomes, path)
 
 
 _REPLAY_JS = """

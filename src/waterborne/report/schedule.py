@@ -14,6 +14,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from matplotlib.patches import Patch  # noqa: E402
+
+from waterborne.report.berths import plot_occupation, schedule_stays  # noqa: E402
+from waterborne.report.fleet_gantt import FEW_REQUESTS, FEW_VESSELS, plot_load_rows, plot_vessel_rows  # noqa: E402
+from waterborne.report.scale import DETAIL_MAX_REQUESTS, ROW_IN, height_for, label_size, legend_outside  # noqa: E402
 from waterborne.schedule.instance import PICKUP, START, ITTInstance  # noqa: E402
 from waterborne.schedule.result import Schedule  # noqa: E402
 
@@ -53,7 +58,15 @@ def _cargo_after(inst: ITTInstance, visits) -> list[list[str]]:
 
 
 def plot_vessel_timeline(inst: ITTInstance, schedule: Schedule, path: str | Path) -> Path:
-    """Figure 7.4: berth visited against time per vessel, cargo on board when departing."""
+    """Figure 7.4: berth visited against time per vessel, cargo on board when departing; beyond
+    6 vessels or 12 requests one row per vessel instead (:func:`waterborne.report.fleet_gantt.plot_vessel_rows`)."""
+    if inst.n_requests > FEW_REQUESTS or schedule.vessels_used > FEW_VESSELS:
+        return plot_vessel_rows(inst, schedule, path, f"Vessel schedules ({inst.name}): one row per vessel")
+    return _thesis_timeline(inst, schedule, path)
+
+
+def _thesis_timeline(inst: ITTInstance, schedule: Schedule, path: str | Path) -> Path:
+    """Figure 7.4 as the thesis draws it: every vessel's berth against time in one axes."""
     fig, ax = plt.subplots(figsize=(11, 5.5))
     L = inst.node_berth
     nb = len(inst.berths)
@@ -94,29 +107,13 @@ def plot_vessel_timeline(inst: ITTInstance, schedule: Schedule, path: str | Path
 
 
 def plot_berth_gantt(inst: ITTInstance, schedule: Schedule, path: str | Path) -> Path:
-    """Figure 7.12: berth occupation over time, one colour per vessel, start instants as lines."""
-    fig, ax = plt.subplots(figsize=(11, 4.5))
-    L = inst.node_berth
-    for k, vs in enumerate(schedule.vessels):
-        if not vs.used:
-            continue
-        col = _colour(k)
-        first = True
-        for v in vs.visits:
-            y = L[v.node] + 1
-            if inst.node_kind(v.node) == START:
-                ax.plot([v.departure_s] * 2, [y - 0.3, y + 0.3], color=col, lw=2)
-                continue
-            ax.barh(y, v.departure_s - v.arrival_s, left=v.arrival_s, height=0.5, color=col, ec="black",
-                    lw=0.5, alpha=0.85, label=inst.vessel_ids[vs.vessel] if first else None)
-            first = False
-    ax.set_yticks(range(1, len(inst.berths) + 1))
-    ax.set_yticklabels([f"Berth {b}" for b in inst.berths])
-    ax.set_xlabel("time (s)")
-    ax.set_title(f"Berth occupation, interval T = {inst.berth_interval_s:g} s between vessels")
-    ax.grid(True, axis="x", alpha=0.3)
-    ax.legend(loc="lower right")
-    return _save(fig, path)
+    """Figure 7.12: berth occupation over time, one bar per stay (service solid, the wait from arrival
+    hatched), one colour per vessel, departures from the start berths as ticks; a per-berth summary
+    for large schedules (:func:`waterborne.report.berths.plot_occupation`)."""
+    stays, starts = schedule_stays(inst, schedule)
+    return plot_occupation(list(inst.berths), list(inst.vessel_ids), stays, path,
+                           f"Berth occupation ({inst.name}), interval T = {inst.berth_interval_s:.0f} s between vessels",
+                           starts=starts, n_requests=inst.n_requests)
 
 
 def load_profile(inst: ITTInstance, vs) -> tuple[np.ndarray, np.ndarray]:
@@ -132,9 +129,14 @@ def load_profile(inst: ITTInstance, vs) -> tuple[np.ndarray, np.ndarray]:
 
 
 def plot_cargo_on_board(inst: ITTInstance, schedule: Schedule, path: str | Path) -> Path:
-    """Figure 7.6: containers on board of each vessel over time, with the capacity Q."""
-    fig, ax = plt.subplots(figsize=(10, 4))
+    """Figure 7.6: containers on board of each vessel over time, with the capacity Q; beyond 6 vessels
+    one colour-coded row per vessel (:func:`waterborne.report.fleet_gantt.plot_load_rows`)."""
     tmax = max([vs.visits[-1].departure_s for vs in schedule.vessels] + [1.0])
+    if schedule.vessels_used > FEW_VESSELS:
+        profiles = {inst.vessel_ids[vs.vessel]: load_profile(inst, vs) for vs in schedule.vessels if vs.used}
+        return plot_load_rows(list(inst.vessel_ids), profiles, inst.capacity_teu, tmax, path,
+                              f"Containers on board ({inst.name}), one row per used vessel")
+    fig, ax = plt.subplots(figsize=(10, 4))
     for k, vs in enumerate(schedule.vessels):
         if not vs.used:
             continue
@@ -153,26 +155,38 @@ def plot_cargo_on_board(inst: ITTInstance, schedule: Schedule, path: str | Path)
 
 
 def plot_request_windows(inst: ITTInstance, schedule: Schedule, path: str | Path) -> Path:
-    """Figure 7.10: each request's window [release, due] and its scheduled pickup-to-delivery span."""
-    fig, ax = plt.subplots(figsize=(10, 0.5 * inst.n_requests + 1.5))
+    """Figure 7.10: each request's window [release, due] and its scheduled pickup-to-delivery span,
+    sorted by release; request ids on the axis up to 60 requests, beyond that thin rows without labels
+    (the height grows with the requests up to a cap)."""
+    n = inst.n_requests
+    detail = n <= DETAIL_MAX_REQUESTS
+    fig, ax = plt.subplots(figsize=(10, height_for(n, row_in=ROW_IN if detail else 12.0 / max(n, 1))))
     span = {}
     for vs in schedule.vessels:
         for v in vs.visits[1:]:
             span.setdefault(inst.node_request(v.node), {})[inst.node_kind(v.node)] = v
-    for r in range(inst.n_requests):
-        y = r + 1
-        ax.barh(y + 0.15, inst.due_s[r] - inst.release_s[r], left=inst.release_s[r], height=0.25, color="tab:red",
-                label="window" if r == 0 else None)
-        sp = span.get(r, {})
+    late = False
+    for y, r in enumerate(np.argsort(inst.release_s, kind="stable")):
+        ax.barh(y, inst.due_s[r] - inst.release_s[r], left=inst.release_s[r], height=0.85, color="#f2b8b5", lw=0)
+        sp = span.get(int(r), {})
         if "pickup" in sp and "delivery" in sp:
             a, b = sp["pickup"].arrival_s, sp["delivery"].departure_s
-            ax.barh(y - 0.15, b - a, left=a, height=0.25, color="gold", ec="black", lw=0.4,
-                    label="scheduled" if r == 0 else None)
-    ax.set_yticks(range(1, inst.n_requests + 1))
-    ax.set_yticklabels([f"request {rid}" for rid in inst.request_ids])
-    ax.invert_yaxis()
+            over = b > inst.due_s[r] + 1e-6
+            late |= over
+            ax.barh(y, b - a, left=a, height=0.4, color="#c0392b" if over else "#e6b800", lw=0)
+    if detail:
+        ax.set_yticks(range(n), [inst.request_ids[r] for r in np.argsort(inst.release_s, kind="stable")],
+                      fontsize=label_size(n))
+        ax.set_ylabel("request (by release)")
+    else:
+        ax.set_yticks([])
+        ax.set_ylabel(f"{n} requests, by release time")
+    ax.set_ylim(n - 0.5, -0.5)
     ax.set_xlabel("time (s)")
     ax.set_title("Request windows and scheduled service")
     ax.grid(True, axis="x", alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    handles = [Patch(color="#f2b8b5", label="window [release, due]"), Patch(color="#e6b800", label="scheduled, on time")]
+    if late:
+        handles.append(Patch(color="#c0392b", label="scheduled, ends after due"))
+    legend_outside(ax, handles, [h.get_label() for h in handles])
     return _save(fig, path)
