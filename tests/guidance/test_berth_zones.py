@@ -22,7 +22,7 @@ def scn():
 
 def test_holding_points_are_outside_the_zone_and_clear_of_lanes_berths_and_each_other(scn):
     """ch. 7 port: two holding points per berth, each >= 1.5 R_z from its berth and >= 1.15 D_s from every
-    lane reference path (both directions), every berth point and every other holding point."""
+    lane reference path (both directions) and every berth point, and >= 2 D_s from every other holding point."""
     ls = lane_settings(scn)
     zones = berth_zones(scn, ls)
     ds = scn.fleet.safety_distance_m
@@ -36,7 +36,7 @@ def test_holding_points_are_outside_the_zone_and_clear_of_lanes_berths_and_each_
         assert np.min(np.hypot(*(lanes - h).T)) >= 1.15 * ds
         assert min(np.hypot(*(bb.position - h)) for bb in scn.berths.values()) >= 1.15 * ds
         others = [g for c, g in holds if g is not h]
-        assert min(np.hypot(*(g - h)) for g in others) >= 1.15 * ds
+        assert min(np.hypot(*(g - h)) for g in others) >= 2.0 * ds
 
 
 def test_holding_points_a_berth_gives_are_kept_and_the_rest_derived(scn):

@@ -14,6 +14,7 @@ from waterborne.schedule import solve_milp
 from waterborne.schedule.travel_times import itt_instance
 from waterborne.sim.itt import itt_metrics, request_table, run_itt
 from waterborne.vessel import Integrator
+from zone_checks import zone_occupancy
 
 ROOT = Path(__file__).resolve().parents[2]
 CH7 = ROOT / "scenarios" / "ch7_itt.toml"
@@ -129,18 +130,6 @@ def test_ch7_keeps_separation_from_sailing_and_moored_hulls(scn, fleet_runs, mod
         assert 0.0 <= lane["mean"] <= lane["p95"] <= lane["max"]
 
 
-def _zone_occupancy(out, zones) -> int:
-    """Steps at which two hulls are inside one berth zone at once (results table)."""
-    ids = list(out.missions)
-    xy = {v: np.column_stack([out.sim.vessel(v)["x_m"], out.sim.vessel(v)["y_m"]]) for v in ids}
-    n = min(len(a) for a in xy.values())
-    worst = 0
-    for z in zones.values():
-        inside = np.array([np.hypot(*(xy[v][:n] - z.position).T) < z.radius_m - 1.0 for v in ids])
-        worst += int(np.sum(inside.sum(axis=0) >= 2))
-    return worst
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", ["closed", "open"])
 def test_ch7_never_two_hulls_in_one_berth_zone(scn, fleet_runs, mode):
@@ -151,7 +140,7 @@ def test_ch7_never_two_hulls_in_one_berth_zone(scn, fleet_runs, mode):
 
     out, _, _ = fleet_runs[1][mode]
     zones = berth_zones(scn, lane_settings(scn))
-    assert _zone_occupancy(out, zones) == 0
+    assert zone_occupancy(out, zones) == 0
     starts = [np.array([out.sim.vessel(v)["x_m"][0], out.sim.vessel(v)["y_m"][0]]) for v in out.missions]
     at_berth = [np.hypot(*(p - zones["1"].position)) < 1.0 for p in starts]
     assert sum(at_berth) == 1

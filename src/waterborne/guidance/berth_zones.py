@@ -13,8 +13,8 @@ waiting hull from the one being served. The approach protocol gives each berth
 Holding points not given in the scenario (``[[berths]] holding_points``) are chosen here:
 candidates on rings of radius R_h, 1.25 R_h, …, 3 R_h every 5° about the berth point; a
 candidate's clearance is its least distance to every lane reference path (both directions,
-as the leg follower sails them), to every berth point and to the holding points chosen so
-far; the first candidate (smallest ring, then largest clearance) whose clearance reaches the
+as the leg follower sails them) and to every berth point, and 1.15 / 2 of its distance to the
+holding points chosen so far (so those are 2 D_s apart); the first candidate (smallest ring, then largest clearance) whose clearance reaches the
 lane clearance c (default 1.15 D_s) is taken, preferring the side the berth's lanes leave by (a
 vessel cleared from there, or leaving from there, does not cross the berth), else the one with
 the largest clearance. So two
@@ -35,6 +35,9 @@ from waterborne.guidance.lanes import LaneProfileSettings, RoundedPath
 HOLDING_RINGS = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
 #: angular step of the holding-point search (degrees)
 HOLDING_STEP_DEG = 5.0
+#: holding points are this many D_s apart where the port leaves room (a vessel sailing into one
+#: passes the others)
+HOLD_SPACING = 2.0
 
 
 @dataclass(frozen=True)
@@ -129,7 +132,8 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
         ahead = (_rings(p, r_h, angles) - p[None, :]) @ out_dir > 0.0
         while len(holds) < bz.holding_points:
             cands = _rings(p, r_h, angles)
-            score = np.minimum(base, _clearance(cands, np.array(chosen).reshape(-1, 2)))
+            # other holding points count at HOLD_SPACING D_s: a vessel sailing into one passes the next
+            score = np.minimum(base, _clearance(cands, np.array(chosen).reshape(-1, 2)) * want / (HOLD_SPACING * ds))
             ring = np.repeat(np.arange(len(HOLDING_RINGS)), len(angles))
             ok = score >= want
             if np.any(ok):

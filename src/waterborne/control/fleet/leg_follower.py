@@ -64,6 +64,8 @@ from waterborne.vessel.linearize import shift_inputs
 LEG_WEIGHTS = TrackingWeights(heading=0.03, input_rate=5.0)
 #: stationary hulls (moored, holding) a leg planner keeps clear of at once, the nearest first
 MAX_OBSTACLES = 2
+#: a leg assigned to a vessel at rest starts once its heading is this close to the leg's first one
+PRE_TURN_DEG = 30.0
 #: outward acceleration the obstacle rows ask for where the seed is already too close (m/s²)
 OBSTACLE_PUSH_MPS2 = 0.05
 #: distance the QP rows keep from a stationary hull beyond D_s: linearisation error (metres)
@@ -432,6 +434,8 @@ class FleetLegFollower(FleetController):
         # punctuality margin: every leg is planned to end this long before the schedule's arrival
         # (the schedule plans zero slack, so any lag of the hull would otherwise be lateness)
         self.arrival_margin_s = float(scenario.fleet.arrival_margin_s if arrival_margin_s is None else arrival_margin_s)
+        #: a leg assigned to a vessel at rest waits until it has turned to the leg (``PRE_TURN_DEG``)
+        self._pre_turn = True
 
     def lane_profile(self, waypoints) -> LaneProfile:
         """The reference speed profile this follower would track on a lane (from rest to rest)."""
@@ -449,6 +453,8 @@ class FleetLegFollower(FleetController):
         self._keeper = StationKeeper(vt.params, vt.limits, float(scenario.sampling_time_s),
                                      current_xy=scenario.environment.current_xy, env=scenario.environment)
         self.held: dict[str, tuple[np.ndarray, float | None]] = {}
+        #: legs assigned to a held vessel, waiting for it to turn to their first heading
+        self._pending: dict[str, Leg] = {}
         self.last_hold_tau = {vid: np.zeros(NU) for vid in self.ids}
         for vid in self.ids:
             x = np.asarray(next(v.initial_state for v in scenario.vessels if v.id == vid), float)
@@ -473,6 +479,19 @@ class FleetLegFollower(FleetController):
             self.done[vessel] = True
             self.departures[i] = math.inf
             return
+        if vessel in self.held and self._pre_turn:
+            # from rest: turn on the spot to the leg's first heading before sailing it (starting a
+            # leg 90-180° off it from rest dipped the surge below 0 while the hull swung round)
+            pos, _ = self.held[vessel]
+            self.held[vessel] = (pos, float(leg.route.headings[0]))
+            self._pending[vessel] = leg
+            return
+        self._start(vessel, leg)
+
+    def _start(self, vessel: str, leg: Leg) -> None:
+        """Sail ``leg`` from now on (its planner replaces the station keeping)."""
+        self._pending.pop(vessel, None)
+        i = self.ids.index(vessel)
         arr = None if leg.preferred_arrival_s is None else float(leg.preferred_arrival_s) - self.arrival_margin_s
         new = self._planner(vessel, leg.route.waypoints, leg.departure_s, arr)
         # seed (3.11)-(3.12) from the force that held the vessel at the berth
@@ -486,13 +505,26 @@ class FleetLegFollower(FleetController):
         self.held.pop(vessel, None)
 
     def set_reference(self, vessel: str, speed_mps: float | None = None, arrival_s: float | None = None) -> None:
-        if arrival_s is not None and vessel not in self.held:
+        if arrival_s is not None and vessel in self._pending:
+            leg = self._pending[vessel]
+            self._pending[vessel] = Leg(route=leg.route, departure_s=leg.departure_s, speed_mps=leg.speed_mps,
+                                        preferred_arrival_s=float(arrival_s))
+        elif arrival_s is not None and vessel not in self.held:
             self.planners[vessel].arrival_s = float(arrival_s) - self.arrival_margin_s
+
+    def _start_turned(self, states: dict[str, np.ndarray]) -> None:
+        """Legs waiting for their hull to turn (:meth:`assign_leg`) start once it heads within
+        ``PRE_TURN_DEG`` of the leg's first heading."""
+        for vid, leg in list(self._pending.items()):
+            err = (float(leg.route.headings[0]) - float(states[vid][2]) + math.pi) % (2 * math.pi) - math.pi
+            if abs(err) <= math.radians(PRE_TURN_DEG):
+                self._start(vid, leg)
 
     def hold(self, vessel: str, position, heading_rad: float | None = None) -> None:
         """Moored: out of the working set (3.7), PD station keeping at ``position`` (turning to
         ``heading_rad`` when given), as the LOS baseline holds at a berth."""
         i = self.ids.index(vessel)
+        self._pending.pop(vessel, None)
         self.held[vessel] = (np.asarray(position, float).reshape(2).copy(), heading_rad)
         self.destinations[i] = np.asarray(position, float).reshape(2)
         self.departures[i] = math.inf  # not working: the fleet MPC gives no force
@@ -516,13 +548,14 @@ class FleetLegFollower(FleetController):
             pl.set_obstacles([still[o] for _, o in near], ds + OBSTACLE_MARGIN_M, ds + OBSTACLE_CLEARANCE_M)
 
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
+        self._start_turned(states)
         self._set_obstacles(states)
         out = super().step(t_s, states)
         for vid, (pos, heading) in self.held.items():
             tau = self._keeper.force(np.asarray(states[vid], float), pos, heading)
             out.tau[vid] = tau
             self.last_hold_tau[vid] = tau.copy()
-            out.done[vid] = True
+            out.done[vid] = vid not in self._pending  # turning to start a leg: not arrived anywhere
         for vid in self.ids:
             pl = self.planners[vid]
             if vid not in self.held and isinstance(pl, LegPlanner):

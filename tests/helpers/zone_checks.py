@@ -1,0 +1,15 @@
+"""Checks of the berth approach protocol on a finished ITT run (tests of issue 13)."""
+
+import numpy as np
+
+
+def zone_occupancy(out, zones) -> int:
+    """Steps at which two hulls are inside one berth zone at once (1 m inside its edge), from the results table."""
+    ids = list(out.missions)
+    xy = {v: np.column_stack([out.sim.vessel(v)["x_m"], out.sim.vessel(v)["y_m"]]) for v in ids}
+    n = min(len(a) for a in xy.values())
+    worst = 0
+    for z in zones.values():
+        inside = np.array([np.hypot(*(xy[v][:n] - z.position).T) < z.radius_m - 1.0 for v in ids])
+        worst += int(np.sum(inside.sum(axis=0) >= 2))
+    return worst
