@@ -65,7 +65,7 @@ def plot_vessel_rows(inst, schedule, path, title: str) -> Path:
     ax.set_xlabel("t [s]")
     ax.grid(True, axis="x", alpha=0.3)
     idle = len(schedule.vessels) - len(used)
-    ax.set_title(title + (f" ({idle} vessels unused)" if idle else ""), fontsize=11)
+    ax.set_title(title + (f" ({idle} vessel{'s' if idle > 1 else ''} unused)" if idle else ""), fontsize=11)
     handles = [Patch(color=berth_colour(b), label=f"service at berth {inst.berths[b]}") for b in sorted(berths_seen)]
     handles.append(Line2D([], [], color=LEG_COLOUR, lw=0.8, label="sailing a leg"))
     if waited:

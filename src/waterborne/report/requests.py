@@ -148,7 +148,7 @@ def _draw_summary(ax_hist, ax_vessels, out, rows: list[dict]) -> set[str]:
         left += vals
     ax_vessels.set_yticks(range(len(shown)), shown, fontsize=label_size(len(shown)))
     ax_vessels.set_ylim(len(shown) - 0.5, -0.5)
-    ax_vessels.set_xlabel("TEU of the vessel's requests" + (f" ({idle} vessels without a request not shown)" if idle else ""))
+    ax_vessels.set_xlabel("TEU of the vessel's requests" + (f" ({idle} vessel{'s' if idle > 1 else ''} without a request not shown)" if idle else ""))
     ax_vessels.grid(True, axis="x", alpha=0.3)
     return drawn
 
