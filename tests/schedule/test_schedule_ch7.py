@@ -76,15 +76,16 @@ def test_ch7_schedule_uses_the_scenarios_travel_time_model_as_run_does(ch7_out):
     inst, _ = itt_instance(scn)  # the instance run_job schedules
     run_objective = solve_milp(inst, time_limit_s=120.0).objective
     assert m["objective"] == pytest.approx(run_objective, rel=1e-4)
-    assert m["objective"] == pytest.approx(1.0857e9, rel=1e-3)  # not the thesis model's 8.1458e8
+    assert m["objective"] == pytest.approx(1.0970e9, rel=1e-3)  # not the thesis model's 8.2129e8
 
 
 def test_schedule_travel_time_override_is_recorded(tmp_path):
-    """An explicit travel_time_model='thesis' schedules with d/u (8.1458e8) and says so in metrics.json."""
+    """An explicit travel_time_model='thesis' schedules with d/u (8.2129e8; 8.1458e8 before berth 4 moved 40 m
+    up its spur, docs/berth_zones.md) and says so in metrics.json."""
     rc = 0 if schedule_job(CH7, tmp_path, "milp", 120.0, travel_time_model="thesis").ok else 1
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert rc == 0 and m["travel_time_model"] == "thesis"
-    assert m["objective"] == pytest.approx(8.1458e8, rel=1e-3)
+    assert m["objective"] == pytest.approx(8.2129e8, rel=1e-3)
 
 
 def test_unservable_request_is_named_by_the_cli(tmp_path):

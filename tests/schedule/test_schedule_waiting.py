@@ -325,7 +325,7 @@ def test_fallback_plan_from_the_start_orders_by_earliest_times():
 # ---------------------------------------------------------------- (e) Table 7.1 unchanged
 def test_table_7_1_optimum_is_the_same_with_free_waiting():
     """Waiting never saves energy (it means sailing faster), so the Table 7.1 optimum is the same in
-    both modes (the stand-in network; tests/schedule/test_schedule_ch7.py checks the scenario's 1.0857e9)."""
+    both modes (the stand-in network; tests/schedule/test_schedule_ch7.py checks the scenario's 1.0970e9)."""
     inst = table_7_1_instance()
     free = solve_milp(inst, time_limit_s=120)
     only = solve_milp(inst.with_settings(waiting="arrival-only"), time_limit_s=120)

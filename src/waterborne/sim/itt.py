@@ -267,7 +267,7 @@ class ITTController:
                             self._heading_to(x[:2], self._berth_xy(berth)))
             events.append(f"holding: vessel {m.vessel} for berth {berth}")
             return
-        route = Route(self._around_zones(x[:2], m.hold_xy))
+        route = Route(self._around_zones(x[:2], m.hold_xy, lead=(x, berth)))
         m.phase, m.stage, m.leg_route, m.leg_key = SAILING, "to_hold", route, None
         self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"to hold: vessel {m.vessel} turns off for berth {berth} (zone held by {self.traffic.holder[berth]})")
@@ -281,7 +281,7 @@ class ITTController:
         self.traffic.free_hold(m.vessel)
         m.hold_key = m.hold_xy = None
         m.cleared, m.stage, m.phase = True, "approach", SAILING
-        route = Route(self._around_zones(x[:2], self._berth_xy(berth), skip=berth))
+        route = Route(self._around_zones(x[:2], self._berth_xy(berth), skip=berth, lead=(x, berth)))
         m.leg_route, m.leg_key, m.leg_s = route, None, 0.0
         if m.leg_to is None or self.berths.berth_of(m.leg_to) != berth:
             m.leg_to = m.nodes[0]
@@ -289,14 +289,38 @@ class ITTController:
         self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"approach: vessel {m.vessel} cleared into berth {berth}'s zone")
 
-    def _around_zones(self, a, b, skip: str | None = None) -> np.ndarray:
+    def _lead_in(self, x: np.ndarray, berth: str) -> list[np.ndarray]:
+        """A straight run ahead along the heading of a hull under way before a new leg turns off:
+        1.5 x its braking distance plus 20 m, kept 1.3 zone radii short of ``berth`` (a leg that
+        turned at once from 4 m/s swung the sway past its limit, and from low speed the surge
+        below 0); nothing for a hull at rest (it turns on the spot first)."""
+        u = float(x[U])
+        if u < 0.5:
+            return []
+        a_b = float(getattr(self.inner, "brake_mps2", 0.2))
+        here = np.asarray(x[:2], float)
+        head = np.array([math.cos(float(x[2])), math.sin(float(x[2]))])
+        zone = self.zones[berth]
+        length = 1.5 * u * u / (2.0 * a_b) + 20.0
+        # shorten so that the end stays 1.3 R_z from the berth point (ray-circle intersection)
+        rel = here - zone.position
+        r = 1.3 * zone.radius_m
+        bq, cq = float(rel @ head), float(rel @ rel) - r * r
+        disc = bq * bq - cq
+        if disc > 0.0:
+            t_in = -bq - math.sqrt(disc)
+            if t_in > 0.0:
+                length = min(length, t_in)
+        return [here + max(length, 0.0) * head] if length > 5.0 else []
+
+    def _around_zones(self, a, b, skip: str | None = None, lead: tuple | None = None) -> np.ndarray:
         """Waypoints from ``a`` to ``b`` (off the lanes: to and from holding points) that go round
         every berth zone the straight line would cut, except ``skip`` (the berth it leaves or is
         cleared into): on the shorter side, on a circle of 1.5 x the zone radius, in steps of at
         most 30°, so that a vessel on its way to a holding point does not cross a zone that
-        another vessel holds."""
+        another vessel holds. ``lead`` = (state, berth): start with :meth:`_lead_in`."""
         a, b = np.asarray(a, float).reshape(2), np.asarray(b, float).reshape(2)
-        pts = [a]
+        pts = [a] + (self._lead_in(*lead) if lead is not None else [])
         for bid, z in sorted(self.zones.items(), key=lambda kv: float(np.hypot(*(kv[1].position - a)))):
             if bid == skip or z.inside(a) or z.inside(b):
                 continue

@@ -1,0 +1,100 @@
+"""The busy port (issue 13): scenarios/ch7_busy_port.toml, 6 vessels and 24 requests, closed and open loop
+with the berth approach protocol, the fast-ADMM leg follower and the heuristic's initial schedule.
+
+The must-hold list of the issue, each as a test; what does not hold yet is a strict xfail whose reason
+gives the figure measured (so that a change that makes it hold shows up as an XPASS)."""
+
+from pathlib import Path
+
+import pytest
+
+from waterborne.scenario import load_scenario
+from waterborne.schedule import validate_schedule
+from waterborne.schedule.summary import run_solver
+from waterborne.schedule.travel_times import itt_instance
+from waterborne.sim.itt import itt_metrics, limit_violations, request_table, run_itt
+from zone_checks import zone_occupancy
+
+ROOT = Path(__file__).resolve().parents[2]
+BUSY = ROOT / "scenarios" / "ch7_busy_port.toml"
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def busy():
+    scn = load_scenario(BUSY)
+    inst, profiles = itt_instance(scn)
+    st = scn.scheduling
+    initial = run_solver(inst, st.solver, st.time_limit_s, st.mip_gap, seed=scn.seed,
+                         iterations=st.heuristic_iterations, evaluations=st.heuristic_evaluations)
+    runs = {}
+    for mode in ("closed", "open"):
+        out = run_itt(scn, mode, initial=initial, controller="dppf-ata-fast", instance=inst, profiles=profiles)
+        runs[mode] = (out, itt_metrics(out))
+    return scn, inst, initial, runs
+
+
+def test_initial_schedule_is_valid_and_stopped_by_its_budget(busy):
+    _, inst, initial, _ = busy
+    assert initial.ok and initial.stopped_by == "budget"
+    assert validate_schedule(inst, initial.schedule) == []
+
+
+@pytest.mark.parametrize("mode", ["closed", "open"])
+def test_every_request_is_delivered(busy, mode):
+    out, m = busy[3][mode]
+    assert all(r["delivered"] for r in request_table(out))
+    assert m["requests_delivered"] == len(busy[1].request_ids)
+
+
+def test_every_control_step_has_a_validated_real_time_plan(busy):
+    """No step without a plan: the real-time problem always has one (relaxations logged), and each passes
+    the validator (a plan with the windows relaxed against those relaxed rules)."""
+    out, m = busy[3]["closed"]
+    assert out.rt_validated >= 0.9 * out.sim.steps
+    assert m["no_plan_steps"] == 0 and m["realtime_schedules"]["failing"] == 0
+
+
+@pytest.mark.parametrize("mode", ["closed", "open"])
+def test_never_two_hulls_in_one_berth_zone(busy, mode):
+    """The protocol itself: at no step are two hulls inside one berth zone."""
+    from waterborne.guidance.berth_zones import berth_zones
+    from waterborne.schedule.travel_times import lane_settings
+
+    scn = busy[0]
+    out, _ = busy[3][mode]
+    assert zone_occupancy(out, berth_zones(scn, lane_settings(scn))) == 0
+
+
+@pytest.mark.parametrize("mode", ["closed", "open"])
+def test_separation_is_kept_everywhere(busy, mode):
+    """No pair-step below D_s among hulls not both moored (was 197 closed / 283 open, least 0.6 / 0.2 m before the
+    berth approach protocol), and no breach event."""
+    scn = busy[0]
+    out, m = busy[3][mode]
+    assert m["separation_breaches"] == 0 and out.separation_events == []
+    assert m["least_separation"]["distance_m"] >= scn.fleet.safety_distance_m
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "ν/τ limits not kept yet on the busy port: 5 closed / 2 open violation steps measured, the surge a few cm/s "
+    "below 0 or the sway past its limit while a hull turns off to a holding point or in from one"))
+@pytest.mark.parametrize("mode", ["closed", "open"])
+def test_no_limit_violations(busy, mode):
+    _, m = busy[3][mode]
+    assert limit_violations(m) == 0
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "closed-loop non-performance 28.57 % (open loop 28.57 %) against 0 % that the initial schedule plans: holding for "
+    "zones, the approaches from holding points and the pre-turns cost time the plan does not know"))
+def test_closed_loop_no_worse_than_the_plan(busy):
+    _, closed = busy[3]["closed"]
+    assert closed["non_performance_rate"] <= closed["planned_non_performance_rate"] + 1e-12
+
+
+def test_closed_loop_no_worse_than_open_loop(busy):
+    """Closed-loop non-performance no worse than the open loop's."""
+    (_, closed), (_, opened) = busy[3]["closed"], busy[3]["open"]
+    assert closed["non_performance_rate"] <= opened["non_performance_rate"] + 1e-12
