@@ -41,12 +41,14 @@ def test_heuristic_matches_milp_on_tiny_instance():
 def test_planted_instance_berth_intervals_kept():
     """A 40-request, 5-vessel planted port: the schedule is valid, berth intervals included.
 
-    How its cost compares with the planted plan depends on how much search the time budget
-    buys on the machine (0.48-0.58x of the plan on a quiet machine, worse than the plan
-    on a loaded one), so that figure is measured in bench/bench_heuristic.py, not here.
+    A deterministic budget (6000 iterations, 12 exact timings, ~8 s here; the 300 s cap is never
+    reached): with a 12 s wall-clock limit a loaded CI machine stopped after 5 s without a
+    timing that keeps every rule. How its cost compares with the planted plan is measured in
+    bench/bench_heuristic.py, not here.
     """
     inst, plan = planted_port_instance(np.random.default_rng(4), 40, 5)
-    res = solve_heuristic(inst, 12.0)
+    res = solve_heuristic(inst, 300.0, iterations=6000, evaluations=12)
+    assert res.stopped_by == "budget"
     assert res.ok, res.message
     assert validate_schedule(inst, res.schedule) == []
     assert validate_schedule(inst, plan) == []  # the planted plan is a valid upper bound

@@ -78,7 +78,7 @@ def test_separation_is_kept_everywhere(busy, mode):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "ν/τ limits not kept yet on the busy port: 5 closed / 2 open violation steps measured, the surge a few cm/s "
+    "ν/τ limits not kept yet on the busy port: 4 closed / 2 open violation steps measured, the surge a few cm/s "
     "below 0 or the sway past its limit while a hull turns off to a holding point or in from one"))
 @pytest.mark.parametrize("mode", ["closed", "open"])
 def test_no_limit_violations(busy, mode):
@@ -98,3 +98,42 @@ def test_closed_loop_no_worse_than_open_loop(busy):
     """Closed-loop non-performance no worse than the open loop's."""
     (_, closed), (_, opened) = busy[3]["closed"], busy[3]["open"]
     assert closed["non_performance_rate"] <= opened["non_performance_rate"] + 1e-12
+
+
+def _must_hold_run(scn):
+    inst, profiles = itt_instance(scn)
+    st = scn.scheduling
+    initial = run_solver(inst, st.solver, st.time_limit_s, st.mip_gap, seed=scn.seed,
+                         iterations=st.heuristic_iterations, evaluations=st.heuristic_evaluations)
+    out = {mode: run_itt(scn, mode, initial=initial, controller="dppf-ata-fast", instance=inst, profiles=profiles)
+           for mode in ("closed", "open")}
+    return initial, out, {mode: itt_metrics(o) for mode, o in out.items()}
+
+
+def _figures(m: dict) -> dict:
+    """The metrics two runs must agree on (everything but wall-clock timings)."""
+    drop = {"speed_assignment_ms", "step_time_ms", "wall_time_s", "real_time_factor"}
+    vessels = {vid: {k: x for k, x in v.items() if not k.endswith("_ms")} for vid, v in m["vessels"].items()}
+    return {**{k: v for k, v in m.items() if k not in drop}, "vessels": vessels}
+
+
+def test_a_generated_port_of_another_seed_and_size_keeps_the_must_hold_list(tmp_path):
+    """A port generated with 4 vessels, 12 requests, seed 5 (``waterborne make-port``): in both loops every request
+    delivered, 0 separation breaches, 0 limit violations; 0 steps without a plan; closed no worse than the plan and
+    the open loop; and the whole run twice gives identical figures (budgeted heuristic, deterministic loop)."""
+    from waterborne.scenario.generate import generate_port_scenario
+
+    path = tmp_path / "port4.toml"
+    path.write_text(generate_port_scenario(ROOT / "scenarios" / "ch7_itt.toml", 4, 12, 2400.0, 5), encoding="utf-8")
+    scn = load_scenario(path)
+    initial, out, m = _must_hold_run(scn)
+    assert initial.stopped_by == "budget"
+    for mode in ("closed", "open"):
+        assert all(r["delivered"] for r in request_table(out[mode]))
+        assert m[mode]["separation_breaches"] == 0 and m[mode]["least_separation"]["distance_m"] >= scn.fleet.safety_distance_m
+        assert limit_violations(m[mode]) == 0
+    assert m["closed"]["no_plan_steps"] == 0
+    assert m["closed"]["non_performance_rate"] <= min(m["closed"]["planned_non_performance_rate"],
+                                                      m["open"]["non_performance_rate"]) + 1e-12
+    _, _, again = _must_hold_run(scn)
+    assert _figures(again["closed"]) == _figures(m["closed"]) and _figures(again["open"]) == _figures(m["open"])

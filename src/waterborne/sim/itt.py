@@ -65,6 +65,11 @@ class ITTOutcome:
     relaxations: dict = field(default_factory=dict)
 
 
+#: a hull sailing to a holding point within this distance of it at under 1.5 m/s is handed to the
+#: station keeper (metres)
+HOLD_CAPTURE_M = 40.0
+
+
 class ITTController:
     """The schedule executor of ch. 7.4 wrapped around a leg-following controller."""
 
@@ -226,6 +231,11 @@ class ITTController:
         """One step of the protocol for one vessel: release zones it has left, ask for the zone of
         the berth it sails for, turn off to a holding point or come in from one."""
         vid, tr = m.vessel, self.traffic
+        if (m.phase == PARKING or (m.phase == SAILING and m.stage == "to_hold")) and m.hold_xy is not None \
+                and float(np.hypot(*(np.asarray(x[:2], float) - m.hold_xy))) < HOLD_CAPTURE_M and float(x[U]) < 1.5:
+            # close to its holding point and slow: the station keeper (never astern) takes it the
+            # rest of the way (the tracking MPC's last turn at walking pace dipped the surge below 0)
+            self._reached(t, m, events)
         keep = {m.berth} if m.phase in (AT_BERTH, AT_START, FINISHED, HOLDING) and m.hold_xy is None else set()
         if m.bound_for is not None and m.cleared:
             keep.add(m.bound_for)
@@ -293,7 +303,7 @@ class ITTController:
         """A straight run ahead along the heading of a hull under way before a new leg turns off:
         1.5 x its braking distance plus 20 m, kept 1.3 zone radii short of ``berth`` (a leg that
         turned at once from 4 m/s swung the sway past its limit, and from low speed the surge
-        below 0); nothing for a hull at rest (it turns on the spot first)."""
+        below 0); nothing for a hull at (near) rest."""
         u = float(x[U])
         if u < 0.5:
             return []
