@@ -63,3 +63,21 @@ def test_more_vessels_on_a_start_berth_than_holding_points_is_refused():
              for b, z in berth_zones(scn, lane_settings(scn)).items()}
     with pytest.raises(WaterborneError, match=r"ch7_itt.toml: vessels: 3 vessels start at berth '1'.*holding_points"):
         start_layout(scn, zones)
+
+
+def test_a_holding_point_being_left_is_not_given_away_until_its_hull_is_clear():
+    """A vessel cleared out of a holding point may turn on the spot first: its point stays reserved until its
+    hull is D_s from it, and a point with another hull on it is never handed out."""
+    tr = BerthTraffic(_zones())
+    (k1, p1) = tr.reserve_hold("V1", "A", (0.0, 400.0))
+    tr.leave_hold("V1")
+    k2, _ = tr.reserve_hold("V2", "A", (0.0, 400.0))
+    assert k2 == ("A", 1)  # not V1's point
+    tr.release_left_holds("V1", p1 + np.array([30.0, 0.0]), 100.0)  # still turning there
+    assert tr.reserve_hold("V3", "A", (0.0, 400.0))[0] == ("B", 0)
+    tr.free_hold("V3")
+    tr.release_left_holds("V1", p1 + np.array([150.0, 0.0]), 100.0)
+    assert tr.reserve_hold("V3", "A", (0.0, 400.0))[0] == ("A", 0)
+    tr.free_hold("V3")
+    # a hull sitting on a free point (a parked vessel, say): that point is skipped
+    assert tr.reserve_hold("V4", "A", (0.0, 400.0), others=[p1 + np.array([5.0, 0.0])], clear_m=100.0)[0] == ("B", 0)

@@ -118,7 +118,7 @@ def test_run_job_writes_the_report(tmp_path, runs):
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["open_loop"]["non_performance_rate"] == pytest.approx(metrics["open_loop"]["non_performance_rate"])
     # the scenario's choices are on record
-    assert (saved["travel_time_model"], saved["arrival_margin_s"], saved["scheduling"]["solver"]) == ("lane-profile", 25.0, "milp")
+    assert (saved["travel_time_model"], saved["arrival_margin_s"], saved["scheduling"]["solver"]) == ("lane-profile", 30.0, "milp")
     if CHECK.exists():
         proc = subprocess.run([sys.executable, str(CHECK), str(tmp_path), "--kind", "run"], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stdout

@@ -77,7 +77,7 @@ def test_station_keeper_holds_without_going_astern(scn):
 def fleet_runs(scn):
     import time
 
-    # the scenario's travel-time model (lane-profile) and punctuality margin (25 s), as `waterborne run`
+    # the scenario's travel-time model (lane-profile) and punctuality margin (30 s), as `waterborne run`
     inst, profiles = itt_instance(scn)
     initial = solve_milp(inst)
     runs = {}
@@ -174,7 +174,7 @@ def test_ch7_fast_admm_closed_loop_no_worse(scn, fleet_runs):
 @pytest.mark.slow
 def test_ch7_fast_admm_closed_loop_meets_every_window(fleet_runs):
     """Thesis 7.5.2: 0 % non-performance in closed loop with the fast-ADMM leg follower (lane-profile
-    schedule, 25 s punctuality margin; with d/u legs request 6 is ~50 s late, docs/fleet_legs.md)."""
+    schedule, 30 s punctuality margin; with d/u legs request 6 is ~50 s late, docs/fleet_legs.md)."""
     inst, runs = fleet_runs
     assert runs["closed"][1]["non_performance_rate"] == 0.0
     rows = request_table(runs["closed"][0])
@@ -184,12 +184,12 @@ def test_ch7_fast_admm_closed_loop_meets_every_window(fleet_runs):
 
 @pytest.mark.slow
 def test_punctuality_margin_is_what_meets_the_windows(scn, fleet_runs):
-    """Ablation: the same schedule without the 25 s margin leaves a request late (the hull lags its
+    """Ablation: the same schedule without the 30 s margin leaves a request late (the hull lags its
     reference on the cornered legs), so the margin, not a loose schedule, makes the 0 %."""
     from dataclasses import replace
 
     inst, runs = fleet_runs
-    assert scn.fleet.arrival_margin_s == 25.0
+    assert scn.fleet.arrival_margin_s == 30.0
     no_margin = replace(scn, fleet=replace(scn.fleet, arrival_margin_s=0.0))
     out = run_itt(no_margin, "closed", initial=runs["closed"][0].initial, controller="dppf-ata-fast", instance=inst)
     assert itt_metrics(out)["non_performance_rate"] > 0.0
@@ -201,7 +201,7 @@ def test_small_margin_closed_loop_no_worse_than_open(scn, fleet_runs):
     keeps the margin before each due time (with the margin in the follower only it spent the
     slack on energy and ended at 16.67 % against 0 % open loop). Since the berth protocol two of
     the three vessels start at berth 1's holding points, and 10 s no longer meets every window in
-    either loop (25 s, the default job's margin, does: test above)."""
+    either loop (30 s, the default job's margin, does: test above)."""
     from dataclasses import replace
 
     inst, runs = fleet_runs
@@ -250,7 +250,7 @@ def _sail_one_leg(scn, a: str, b: str):
 def test_leg_follower_keeps_to_its_profile_on_short_cornered_legs(scn, lane):
     """A hull sailing a short cornered lane from rest arrives (3.7) within 15 s of its reference
     profile's time (the ch. 5 weights lost 34 and 42 s here; 2 -> 3 takes 150.6 s against 136.6 s
-    with the 0.9 a_max braking ramp, under the 25 s punctuality margin), within the ν/τ box, and
+    with the 0.9 a_max braking ramp, under the 30 s punctuality margin), within the ν/τ box, and
     slow (< 1.7 m/s)."""
     t, t_ref, x_end, trace = _sail_one_leg(scn, *lane)
     assert t <= t_ref + 15.0, (t, t_ref)

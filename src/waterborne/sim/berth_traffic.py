@@ -34,6 +34,7 @@ class BerthTraffic:
         self.zones = zones
         self.holder: dict[str, str | None] = {b: None for b in zones}
         self._hold_owner: dict[tuple[str, int], str] = {}
+        self._leaving: set[tuple[str, int]] = set()  # reserved points whose vessel is sailing off them
         #: berths whose zone a vessel asked for and did not get this step (stationary holders vacate)
         self.wanted: dict[str, str] = {}
 
@@ -63,14 +64,18 @@ class BerthTraffic:
                 out.append(b)
         return out
 
-    def reserve_hold(self, vid: str, berth: str, xy) -> tuple[tuple[str, int], np.ndarray] | None:
+    def reserve_hold(self, vid: str, berth: str, xy, others=(), clear_m: float = 0.0
+                     ) -> tuple[tuple[str, int], np.ndarray] | None:
         """A free holding point for ``vid``: of ``berth`` (nearest to ``xy``), else of the nearest berth
-        that has one free; None when every holding point is taken."""
-        self.free_hold(vid)
+        that has one free; a point within ``clear_m`` of a hull at ``others`` (the other vessels'
+        positions) is not free either. None when every holding point is taken."""
+        self.free_hold(vid, leaving_too=False)
         xy = np.asarray(xy, float)[:2]
+        near = [np.asarray(o, float)[:2] for o in others]
         order = sorted(self.zones, key=lambda b: (b != berth, float(np.hypot(*(self.zones[b].position - self.zones[berth].position)))))
         for b in order:
-            free = [(k, h) for k, h in enumerate(self.zones[b].holding_points) if (b, k) not in self._hold_owner]
+            free = [(k, h) for k, h in enumerate(self.zones[b].holding_points) if (b, k) not in self._hold_owner
+                    and all(float(np.hypot(*(h - o))) >= clear_m for o in near)]
             if free:
                 k, h = min(free, key=lambda kh: float(np.hypot(*(kh[1] - xy))))
                 self._hold_owner[(b, k)] = vid
@@ -82,9 +87,26 @@ class BerthTraffic:
         self._hold_owner[key] = vid
         return np.asarray(self.zones[key[0]].holding_points[key[1]], float).copy()
 
-    def free_hold(self, vid: str) -> None:
+    def leave_hold(self, vid: str) -> None:
+        """``vid`` sails off its holding point: the point stays reserved until its hull is clear of it
+        (:meth:`release_left_holds`; it may turn on the spot first, and the next vessel must not be
+        sent there meanwhile)."""
         for key in [k for k, v in self._hold_owner.items() if v == vid]:
+            self._leaving.add(key)
+
+    def release_left_holds(self, vid: str, xy, clear_m: float) -> None:
+        """Free the holding points ``vid`` is leaving once its hull at ``xy`` is ``clear_m`` from them."""
+        xy = np.asarray(xy, float)[:2]
+        for key in [k for k in self._leaving if self._hold_owner.get(k) == vid]:
+            h = self.zones[key[0]].holding_points[key[1]]
+            if float(np.hypot(*(np.asarray(h, float) - xy))) >= clear_m:
+                self._leaving.discard(key)
+                del self._hold_owner[key]
+
+    def free_hold(self, vid: str, leaving_too: bool = True) -> None:
+        for key in [k for k, v in self._hold_owner.items() if v == vid and (leaving_too or k not in self._leaving)]:
             del self._hold_owner[key]
+            self._leaving.discard(key)
 
 
 def start_layout(scn, zones: dict, priority: dict[str, float] | None = None) -> tuple[object, dict[str, tuple[str, int]]]:

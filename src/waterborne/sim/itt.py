@@ -148,6 +148,7 @@ class ITTController:
                 self.traffic.take(vid, m.berth)
             self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
         self._inner_done: dict[str, bool] = {}
+        self._last_states: dict[str, np.ndarray] = {}
 
     @property
     def berth_log(self) -> list[tuple[str, str, float, float]]:
@@ -231,6 +232,7 @@ class ITTController:
         """One step of the protocol for one vessel: release zones it has left, ask for the zone of
         the berth it sails for, turn off to a holding point or come in from one."""
         vid, tr = m.vessel, self.traffic
+        tr.release_left_holds(vid, x[:2], self.scn.fleet.safety_distance_m)
         if (m.phase == PARKING or (m.phase == SAILING and m.stage == "to_hold")) and m.hold_xy is not None \
                 and float(np.hypot(*(np.asarray(x[:2], float) - m.hold_xy))) < HOLD_CAPTURE_M and float(x[U]) < 1.5:
             # close to its holding point and slow: the station keeper (never astern) takes it the
@@ -268,7 +270,7 @@ class ITTController:
             rec = m.records[m.nodes[0]]
             rec.hold_s = t if rec.hold_s is None else rec.hold_s
         if m.hold_xy is None or m.hold_key is None or m.hold_key[0] != berth:
-            got = self.traffic.reserve_hold(m.vessel, berth, x[:2])
+            got = self.traffic.reserve_hold(m.vessel, berth, x[:2], self._others(m.vessel), self.scn.fleet.safety_distance_m)
             if got is not None:
                 m.hold_key, m.hold_xy = got
         if m.hold_xy is None or float(np.hypot(*(np.asarray(x[:2], float) - m.hold_xy))) < 2.0 * self.scn.fleet.arrival_tolerance_m:
@@ -288,7 +290,7 @@ class ITTController:
         from waterborne.port import Route
 
         berth = m.bound_for
-        self.traffic.free_hold(m.vessel)
+        self.traffic.leave_hold(m.vessel)
         m.hold_key = m.hold_xy = None
         m.cleared, m.stage, m.phase = True, "approach", SAILING
         route = Route(self._around_zones(x[:2], self._berth_xy(berth), skip=berth, lead=(x, berth)))
@@ -298,6 +300,10 @@ class ITTController:
         # in as soon as it can: the zone is its own now, and the others wait for it
         self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"approach: vessel {m.vessel} cleared into berth {berth}'s zone")
+
+    def _others(self, vid: str) -> list[np.ndarray]:
+        """Where the other vessels are (their last measured positions)."""
+        return [np.asarray(x[:2], float) for v, x in self._last_states.items() if v != vid]
 
     def _lead_in(self, x: np.ndarray, berth: str) -> list[np.ndarray]:
         """A straight run ahead along the heading of a hull under way before a new leg turns off:
@@ -368,7 +374,7 @@ class ITTController:
             m = self.missions.get(vid) if vid is not None else None
             if m is None or m.hold_xy is not None or m.berth != berth or not self._yields(t, m, berth, waiting):
                 continue
-            got = self.traffic.reserve_hold(vid, berth, states[vid][:2])
+            got = self.traffic.reserve_hold(vid, berth, states[vid][:2], self._others(vid), self.scn.fleet.safety_distance_m)
             if got is None:
                 continue
             m.hold_key, m.hold_xy = got
@@ -419,7 +425,7 @@ class ITTController:
 
             route = Route(np.vstack([m.hold_xy, route.waypoints[1:]]))
             m.leg_key = None
-            self.traffic.free_hold(m.vessel)
+            self.traffic.leave_hold(m.vessel)
             m.hold_key = m.hold_xy = None
         m.leg_route, m.leg_to, m.leg_s = route, to_node, 0.0
         m.stage, m.bound_for, m.cleared = "lane", dest, False
@@ -551,6 +557,7 @@ class ITTController:
     # ---------------------------------------------------------------- the step
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
         events: list[str] = []
+        self._last_states = states
         self._advance(t_s, states, events)
         if self.mode == "closed":
             self._reassign(t_s, states, events)
