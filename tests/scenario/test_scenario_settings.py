@@ -184,7 +184,8 @@ def test_shipped_scenarios_read_their_tables():
     assert ch5.controller.fast_admm.admm.j_max == 1000 and ch5.controller.ppf_ata.horizon == 20
     ch6 = load_scenario(ROOT / "scenarios" / "ch6_three_vessels.toml")
     assert ch6.controller.rdmpc.horizon == 7 and ch6.controller.fleet_local.surge == 150.0
-    assert load_scenario(CH7).fleet.arrival_margin_s == 25.0
+    ch7 = load_scenario(CH7)
+    assert ch7.fleet.arrival_margin_s == 30.0 and ch7.controller.fast_admm.safety_margin_m == 8.0
 
 
 @pytest.mark.parametrize("v, text", [(True, "true"), ("thesis", '"thesis"'), (1e7, "1e7"), (1e-5, "1e-5"), (0.7, "0.7"),
