@@ -32,6 +32,11 @@ What the ch. 7 legs need beyond the ch. 5 planner (:class:`LegPlanner`):
   repeated tail of a turn spun the seed and the box became infeasible at 6.7 m/s.
 * **Moored vessels** leave the working set (3.7) and keep station with the same PD hold as
   the LOS baseline (and turn to face their next departure), not with the tracking MPC.
+* **Moored and holding hulls are obstacles** (issue 13, docs/berth_zones.md): a sailing vessel's
+  reference is rebuilt to pass each within reach at D_s + 30 m on the water side of its lane,
+  and QP rows keep D_s + 10 m from the two nearest (:meth:`LegPlanner.set_obstacles`).
+* **Pre-turn:** a leg given to a vessel at rest starts once it has turned to within 30° of the
+  leg's first heading (:meth:`FleetLegFollower.assign_leg`).
 * **Seed after a leg swap:** the held force, shifted (3.11)–(3.12).
 """
 
