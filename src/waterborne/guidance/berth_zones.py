@@ -67,26 +67,25 @@ def zone_lane_settings(scn, settings: LaneProfileSettings) -> LaneProfileSetting
     return settings.clear_of([b.position for b in scn.berths.values()], bz.clearance(ds))
 
 
-def zone_crossing_times(scn, settings: LaneProfileSettings, radius_m: float) -> tuple[float, float]:
-    """(t_exit, t_enter): the longest time a hull takes, on any lane's reference profile at full
-    cruise, from rest at a berth until it is ``radius_m`` from the berth point, and from
-    ``radius_m`` out until it stops at the berth. A berth interval T ≥ t_exit + t_enter between
-    two vessels' stays (departure → next arrival) has the first out of the zone before the next
-    comes in (docs/berth_zones.md)."""
+def zone_crossing_times(profiles, radius_m: float) -> tuple[float, float]:
+    """(t_exit, t_enter): the longest time a hull takes, on any of the lane ``profiles`` (one per
+    lane and direction, :class:`~waterborne.guidance.lanes.LaneProfile`) at full cruise, from rest
+    at a berth until it is ``radius_m`` from the berth point, and from ``radius_m`` out until it
+    stops at the berth. A berth interval T ≥ t_exit + t_enter between two vessels' stays
+    (departure → next arrival) has the first out of the zone before the next comes in
+    (docs/berth_zones.md)."""
     t_exit = t_enter = 0.0
-    for route in scn.lanes.values():
-        for w in (route.waypoints, route.waypoints[::-1]):
-            prof = settings.profile(w)
-            s, v = prof.speeds(0.0, 0.0, settings.speed_cap_mps)
-            vm = np.maximum(0.5 * (v[1:] + v[:-1]), 0.05)
-            t = np.concatenate([[0.0], np.cumsum(np.diff(s) / vm)])
-            xy, _ = prof.path.at(s)
-            d0 = np.hypot(*(xy - w[0]).T)
-            d1 = np.hypot(*(xy - w[-1]).T)
-            if np.any(d0 >= radius_m):
-                t_exit = max(t_exit, float(t[int(np.argmax(d0 >= radius_m))]))
-            if np.any(d1 >= radius_m):
-                t_enter = max(t_enter, float(t[-1] - t[len(d1) - 1 - int(np.argmax(d1[::-1] >= radius_m))]))
+    for prof in profiles:
+        s, v = prof.speeds(0.0, 0.0, prof.speed_cap)
+        vm = np.maximum(0.5 * (v[1:] + v[:-1]), 0.05)
+        t = np.concatenate([[0.0], np.cumsum(np.diff(s) / vm)])
+        xy, _ = prof.path.at(s)
+        d0 = np.hypot(*(xy - prof.path.xy[0]).T)
+        d1 = np.hypot(*(xy - prof.path.xy[-1]).T)
+        if np.any(d0 >= radius_m):
+            t_exit = max(t_exit, float(t[int(np.argmax(d0 >= radius_m))]))
+        if np.any(d1 >= radius_m):
+            t_enter = max(t_enter, float(t[-1] - t[len(d1) - 1 - int(np.argmax(d1[::-1] >= radius_m))]))
     return t_exit, t_enter
 
 
@@ -127,11 +126,10 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
     for bid, b in scn.berths.items():
         holds = [np.asarray(h, float) for h in b.holding_points]
         p = np.asarray(b.position, float)
-        base = np.minimum(_clearance(_rings(p, r_h, angles), lane_pts), _clearance(_rings(p, r_h, angles), berth_pts))
-        out_dir = _lanes_out(scn, bid)
-        ahead = (_rings(p, r_h, angles) - p[None, :]) @ out_dir > 0.0
+        cands = _rings(p, r_h, angles)
+        base = np.minimum(_clearance(cands, lane_pts), _clearance(cands, berth_pts))
+        ahead = (cands - p[None, :]) @ _lanes_out(scn, bid) > 0.0
         while len(holds) < bz.holding_points:
-            cands = _rings(p, r_h, angles)
             # other holding points count at HOLD_SPACING D_s: a vessel sailing into one passes the next
             score = np.minimum(base, _clearance(cands, np.array(chosen).reshape(-1, 2)) * want / (HOLD_SPACING * ds))
             ring = np.repeat(np.arange(len(HOLDING_RINGS)), len(angles))

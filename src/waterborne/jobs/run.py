@@ -237,9 +237,14 @@ def _fmt_least(metrics: dict) -> str:
     return f"{least['distance_m']:.1f} m, {a}–{b} at t = {least['t_s']:.0f} s"
 
 
+def _per_vessel(metrics: dict, key: str) -> dict[str, dict]:
+    """Vessel -> its ``key`` figures, for the vessels that have them."""
+    return {vid: v[key] for vid, v in metrics["vessels"].items() if key in v}
+
+
 def _fmt_lane(metrics: dict) -> str:
     """The largest per-vessel mean and the largest per-vessel max of ``lane_cross_track_m``, with their vessels."""
-    lanes = {vid: v["lane_cross_track_m"] for vid, v in metrics["vessels"].items() if "lane_cross_track_m" in v}
+    lanes = _per_vessel(metrics, "lane_cross_track_m")
     if not lanes:
         return "–"
     vm, vx = max(lanes, key=lambda v: lanes[v]["mean"]), max(lanes, key=lambda v: lanes[v]["max"])
@@ -247,7 +252,8 @@ def _fmt_lane(metrics: dict) -> str:
 
 
 def _fmt_keeping(metrics: dict) -> str:
-    keep = {vid: v["lane_keeping"] for vid, v in metrics["vessels"].items() if "lane_keeping" in v}
+    """The smallest per-vessel shares of lane steps in the starboard half and inside the lane, with their vessels."""
+    keep = _per_vessel(metrics, "lane_keeping")
     if not keep:
         return "–"
     vs, vi = min(keep, key=lambda v: keep[v]["starboard_share"]), min(keep, key=lambda v: keep[v]["inside_share"])

@@ -55,16 +55,16 @@ def lane_time_loss(inst, profiles) -> np.ndarray:
     return loss
 
 
-def zone_interval(scenario, inst: ITTInstance) -> ITTInstance:
-    """``inst`` with the berth interval T raised to the zone crossing time where the berth approach
-    protocol is on ([berth_zones] enabled): T = max(T_file, t_exit + t_enter)
+def zone_interval(scenario, inst: ITTInstance, profiles: dict) -> ITTInstance:
+    """``inst`` with the berth interval T raised to the zone crossing time on its lanes' ``profiles``
+    where the berth approach protocol is on ([berth_zones] enabled): T = max(T_file, t_exit + t_enter)
     (:func:`~waterborne.guidance.berth_zones.zone_crossing_times`), so that a schedule that keeps T
     between two vessels' stays at a berth has the first one out of the zone before the next one
     enters it; the thesis's T stands where it is already that long."""
     bz = scenario.berth_zones
     if not bz.enabled or not scenario.lanes:
         return inst
-    t_exit, t_enter = zone_crossing_times(scenario, lane_settings(scenario), bz.radius(scenario.fleet.safety_distance_m))
+    t_exit, t_enter = zone_crossing_times(profiles.values(), bz.radius(scenario.fleet.safety_distance_m))
     need = t_exit + t_enter
     return inst if need <= inst.berth_interval_s else inst.with_settings(berth_interval_s=need)
 
@@ -80,8 +80,9 @@ def itt_instance(scenario, travel_time_model: str | None = None):
     model = travel_time_model or scenario.scheduling.travel_time_model
     if model not in TRAVEL_TIME_MODELS:
         raise WaterborneError(f"travel time model {model!r}: expected one of {', '.join(TRAVEL_TIME_MODELS)}")
-    inst = zone_interval(scenario, ITTInstance.from_scenario(scenario))
-    profiles = lane_profiles(scenario, inst)
+    inst = ITTInstance.from_scenario(scenario)
+    profiles = lane_profiles(scenario, inst)  # (the profiles do not depend on T)
+    inst = zone_interval(scenario, inst, profiles)
     if model == "thesis":
         return inst, profiles
     return inst.with_lane_loss(lane_time_loss(inst, profiles)), profiles
