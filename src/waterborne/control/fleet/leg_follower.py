@@ -38,6 +38,10 @@ What the ch. 7 legs need beyond the ch. 5 planner (:class:`LegPlanner`):
 * **Pre-turn:** a leg given to a vessel at rest starts once it has turned to within 30° of the
   leg's first heading (:meth:`FleetLegFollower.assign_leg`).
 * **Seed after a leg swap:** the held force, shifted (3.11)–(3.12).
+* **Surge guard:** the QP's first-step surge row is linear in Δw(0) and misses the second-order
+  m₂₂ Δv Δr of (3.5) when a hull braking at low speed flips its sway and yaw forces to turn off
+  its lane; τ_u(0) alone is raised where the nominal model would take u(1) below 0.01 m/s
+  (:meth:`LegPlanner.surge_guard`).
 """
 
 from __future__ import annotations
@@ -77,6 +81,10 @@ OBSTACLE_PUSH_MPS2 = 0.05
 OBSTACLE_MARGIN_M = 10.0
 #: distance the reference passes a stationary hull at beyond D_s: tracking error (metres)
 OBSTACLE_CLEARANCE_M = 30.0
+#: least surge the nominal model may reach one step ahead under the applied τ(0) before
+#: :meth:`LegPlanner.surge_guard` raises τ_u(0) (m/s): above the box u ≥ 0 of (3.3) by the
+#: plant-model mismatch (cargo mass, ≤ 6 mm/s measured on ch7_busy_port)
+SURGE_GUARD_MPS = 0.01
 
 
 class _SeedOnce:
@@ -128,6 +136,9 @@ class LegPlanner(TrackingPlanner):
                          brake_mps2=brake_mps2, speed_box_fraction=f)
         self.true_limits = limits
         self.u_max = float(limits.nu_max[0])  # weight scaling as in the ch. 5 planner
+        self.u_low = lo  # the planned surge floor u_lo (:meth:`surge_guard`)
+        self.m_u = params.m - params.X_udot  # m₁₁ of (3.5)
+        self.surge_guards = 0  # steps where :meth:`surge_guard` raised τ_u(0)
         self.turn_rate = float(turn_rate_radps)
         self._profile_args = dict(speed_cap_mps=self.speed_cap, brake_mps2=brake_mps2, accel_mps2=accel_mps2,
                                   turn_rate_radps=self.turn_rate, corner_radius_m=corner_radius_m,
@@ -302,6 +313,7 @@ class LegPlanner(TrackingPlanner):
         speed box is first replaced by :meth:`benign_inputs`: the linearisation (3.18) about a
         wild seed (a turn repeated in the tail) can make the box constraints infeasible."""
         x = np.asarray(x, float)
+        self._x_prepared = x.copy()
         u_seed = shift_inputs(self.u_plan)
         seed = self.lin.seed(x, u_seed)
         if self._seed_outside_box(seed.x):
@@ -312,14 +324,74 @@ class LegPlanner(TrackingPlanner):
             self.lin.keep(x, u_seed, seed)
         return self._obstacle_rows(super().prepare(t_s, x))
 
+    def surge_guard(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """τ(0), with τ_u raised where the nominal model would take the surge u(1) below u_g.
+
+        Why the QP's own first-step row is not enough: with M block-diagonal in surge, (3.5) gives
+
+            m₁₁ u̇ = τ_u + m₂₂ v r + (m x_g − ½(N_v̇ + Y_ṙ)) r² − d(u − u_c) + …,
+
+        and the row (:func:`~waterborne.control.fleet.tracking.first_step_speed_rows`) bounds
+        u⁰(1) + B_u Δw(0), the linearisation (3.18) about the seed. The bilinear m₂₂ v r is
+        exact only to first order: with Δv(t), Δr(t) growing from 0 at t = 0 to Δv(1), Δr(1)
+        over the step, the true surge is
+
+            u(1) ≈ u⁰(1) + B_u Δw(0) + (m₂₂/m₁₁) ∫₀^{T_s} Δv Δr dt
+                 ≈ u⁰(1) + B_u Δw(0) + (m₂₂/m₁₁) (T_s/3) Δv(1) Δr(1).
+
+        When a hull brakes to low speed and turns off its lane (to a holding point, or in from
+        one), the QP flips τ_v and τ_r end to end against the seed: Δv(1) ≈ −1.1 m/s,
+        Δr(1) ≈ +0.05 rad/s, so the missed term is ≈ −0.10 m/s at T_s = 4.18 s (m₂₂/m₁₁ = 1.31),
+        twice the floor u_lo = 0.05 m/s the row keeps: the plant went 2–6 cm/s astern
+        (ch7_busy_port, 4 closed-loop and 2 open-loop limit violations, all of this kind; the
+        nominal model's u(1) was within 6 mm of the plant's there).
+
+        The guard evaluates the first step exactly (the nominal nonlinear model, RK4, that the
+        seed uses) and moves τ_u(0) alone, the one input that acts on the surge row of M⁻¹
+        only: ∂u(1)/∂τ_u ≈ T_s/m₁₁, while v(1), r(1) change only through the m u r terms, at
+        second order. While u(1) < u_g (``SURGE_GUARD_MPS``, 0.01 m/s: the box u ≥ 0 plus the
+        plant-model mismatch), τ_u ← min(τ_u + m₁₁ (½ u_lo − u(1))/T_s, τ_u,max), at most three
+        times: the surge is lifted to the middle of the band [0, u_lo] the floor leaves, and
+        only where the linear row failed (21 of ~3400 leg-planner steps of ch7_busy_port's two loops), so the QP
+        and the ADMM coupling (τ_u(0) moves r(1) by a few decimetres at most) are unchanged
+        elsewhere. (Lifting to u_lo whenever u(1) < ½ u_lo, as :class:`StationKeeper` does at
+        the berth, also removed the violations but acted far more often and moved that run's
+        closed-loop non-performance from 28.6 % to 40 %.)
+        """
+        tau = np.array(tau, float)
+        x = np.asarray(x, float)
+        hi = float(self.limits.tau_max[0])
+        for _ in range(3):
+            u_next = float(self._integrator.step(x, tau)[U])
+            if u_next >= SURGE_GUARD_MPS or tau[0] >= hi:
+                break
+            tau[0] = min(tau[0] + self.m_u * (0.5 * self.u_low - u_next) / self.Ts, hi)
+        return tau
+
+    def _guarded(self, tau: np.ndarray) -> np.ndarray:
+        """Apply :meth:`surge_guard` to τ(0) of the stored plan (the seed and the rate term follow)."""
+        x = getattr(self, "_x_prepared", None)
+        if x is None:
+            return tau
+        g = self.surge_guard(x, tau)
+        if g[0] != tau[0]:
+            self.surge_guards += 1
+            self.u_plan[0] = g
+            self.tau_prev = g.copy()
+        return g.copy()
+
+    def commit(self, z: np.ndarray) -> np.ndarray:
+        """As the ch. 5 planner, with τ_u(0) raised where the surge would go astern (:meth:`surge_guard`)."""
+        return self._guarded(super().commit(z))
+
     def fallback(self) -> np.ndarray:
         """No usable solution: apply the first input of the tame plan (and seed from it)."""
         if self._last_state is not None:
             benign = self.benign_inputs(self._last_t, self._last_state)
             self.u_plan = benign
             self.tau_prev = benign[0].copy()
-            return benign[0].copy()
-        return super().fallback()
+            return self._guarded(benign[0].copy())
+        return self._guarded(super().fallback())
 
     @property
     def path_s_m(self) -> float:
