@@ -12,7 +12,7 @@ from waterborne.scenario import load_scenario
 from waterborne.schedule import validate_schedule
 from waterborne.schedule.summary import run_solver
 from waterborne.schedule.travel_times import itt_instance
-from waterborne.sim.itt import itt_metrics, limit_violations, request_table, run_itt
+from waterborne.sim.itt import itt_events, itt_metrics, limit_violations, request_table, run_itt
 from zone_checks import zone_occupancy
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -77,21 +77,46 @@ def test_separation_is_kept_everywhere(busy, mode):
     assert m["least_separation"]["distance_m"] >= scn.fleet.safety_distance_m
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "ν/τ limits not kept yet on the busy port: 4 closed / 2 open violation steps measured, the surge a few cm/s "
-    "below 0 or the sway past its limit while a hull turns off to a holding point or in from one"))
 @pytest.mark.parametrize("mode", ["closed", "open"])
 def test_no_limit_violations(busy, mode):
+    """(4 closed / 2 open steps before the leg follower's surge guard: the surge a few cm/s below 0 while a
+    hull braked and turned off to a holding point.)"""
     _, m = busy[3][mode]
     assert limit_violations(m) == 0
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "closed-loop non-performance 28.57 % (open loop 28.57 %) against 0 % that the initial schedule plans: holding for "
-    "zones, the approaches from holding points and the pre-turns cost time the plan does not know"))
+    "closed-loop non-performance 8.57 % (open loop 8.57 %; 28.57 % / 31.43 % before idle hulls parked ahead of time) "
+    "against 0 % that the initial schedule plans: the plan keeps T between stays with no slack, and each turn-off to "
+    "a holding point (the previous vessel still at the berth when the next one asks) costs 50-100 s it does not know"))
 def test_closed_loop_no_worse_than_the_plan(busy):
     _, closed = busy[3]["closed"]
     assert closed["non_performance_rate"] <= closed["planned_non_performance_rate"] + 1e-12
+
+
+@pytest.mark.parametrize("mode", ["closed", "open"])
+def test_nobody_turns_off_for_a_hull_that_is_parking(busy, mode):
+    """An idle hull on a berth (finished, never used, or waiting for a later service there) moves off to a holding
+    point before the vessel that needs the berth asks for its zone, not when it asks: no vessel turns off for a
+    zone whose holder is between its parking order and leaving the zone (before, V3 turned off for berth 4 at the
+    very step V4 was sent off it, and waited 113 s), and an unused hull parks at t = 0."""
+    import re
+
+    out, _ = busy[3][mode]
+    events = [(float(e["t_s"]), e["event"]) for e in itt_events(out)]
+    parking = {}
+    for t, text in events:
+        if (hit := re.match(r"parking: vessel (\S+) frees berth (\S+)'s zone", text)):
+            parking[(hit[1], hit[2])] = [t, float("inf")]
+        elif (hit := re.match(r"zone clear: vessel (\S+) left berth (\S+)'s zone", text)) and (hit[1], hit[2]) in parking:
+            parking[(hit[1], hit[2])][1] = t
+    assert parking, "the busy port has idle hulls to park"
+    for t, text in events:
+        if (hit := re.match(r"to hold: vessel \S+ turns off for berth (\S+) \(zone held by (\S+)\)", text)):
+            t0, t1 = parking.get((hit[2], hit[1]), (None, None))
+            assert t0 is None or not (t0 <= t <= t1), text
+    unused = [vid for vid, m in out.missions.items() if not m.records]
+    assert unused and all(parking.get((vid, out.missions[vid].berth), [1.0])[0] == 0.0 for vid in unused)
 
 
 def test_closed_loop_no_worse_than_open_loop(busy):

@@ -11,7 +11,9 @@ Beyond the thesis (issue 13; docs/berth_zones.md). A berth's zone
   there (not sailing: it is a stationary hull like a moored one) and asks again every step;
   cleared, it sails the straight approach from where it is to the berth point;
 * a stationary holder that has no service there now (finished, or waiting for a later
-  departure from its start berth) and is asked for its zone moves to a holding point;
+  departure from its start berth) and is asked for its zone moves to a holding point; the
+  executor asks ahead of time (a vessel that will ask within T + 20 s, and, for a hull with
+  nothing left to do, any vessel with a service there), since parking from rest takes that long;
 * vessels that start on one berth: the first of them (scenario order) is moored there, the
   others start at its holding points (:func:`start_layout`).
 

@@ -111,6 +111,14 @@ class ITTController:
         #: the berth approach protocol (None: the thesis's executor, vessels wait at the berth point)
         self.zones = zones
         self.start_holds = dict(start_holds or {})
+        # t_enter of a zone at full cruise on the lanes (the schedule's T = t_exit + t_enter); without
+        # lane profiles (the LOS follower) half the berth interval
+        lanes = profiles if profiles is not None else self.profiles
+        self.zone_enter_s = float(instance.berth_interval_s) / 2.0
+        if zones and lanes:
+            from waterborne.guidance.berth_zones import zone_crossing_times
+
+            self.zone_enter_s = zone_crossing_times(lanes.values(), next(iter(zones.values())).radius_m)[1]
         self.no_plan_steps = 0
         #: real-time problems solved only after relaxing (schedule.speed_assignment.assign_speeds):
         #: the relaxations used -> how many steps
@@ -369,6 +377,7 @@ class ITTController:
         departure) that another vessel waits for moves off to a holding point of its berth."""
         from waterborne.port import Route
 
+        self._soon_wanted(t, states)
         for berth, waiting in list(self.traffic.wanted.items()):
             vid = self.traffic.holder.get(berth)
             m = self.missions.get(vid) if vid is not None else None
@@ -383,6 +392,42 @@ class ITTController:
             self.inner.assign_leg(vid, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
             events.append(f"parking: vessel {vid} frees berth {berth}'s zone for {waiting}")
         self.traffic.wanted.clear()
+
+    def _soon_wanted(self, t: float, states: dict[str, np.ndarray]) -> None:
+        """Add to the asked-for zones those a vessel on its lane will ask for within the time a
+        stationary hull needs to park off a zone from rest (turn on the spot, then sail to a holding
+        point: 87-110 s on the busy port; taken as T + 20 s), so that a holder that yields
+        (:meth:`_yields`) is out of the zone when the other one asks, not just setting off."""
+        lead = float(self.inst.berth_interval_s) + 20.0
+        margin = float(getattr(self.inner, "arrival_margin_s", 0.0) or 0.0)
+        for berth, h in self.traffic.holder.items():
+            # a hull with nothing left to do (finished, or never used) parks as soon as any other
+            # vessel still has a service at its berth: the schedules no longer see it there
+            mh = self.missions.get(h) if h is not None else None
+            if mh is not None and mh.phase == FINISHED and mh.hold_xy is None and mh.berth == berth:
+                other = next((v for v, m in self.missions.items() if v != h and any(
+                    self.berths.berth_of(n) == berth for n in m.nodes)), None)
+                if other is not None:
+                    self.traffic.wanted.setdefault(berth, other)
+        for vid, m in self.missions.items():
+            if m.phase == SAILING and m.stage == "lane" and m.bound_for is not None and not m.cleared and m.leg_route is not None:
+                x = states[vid]
+                s, _, _ = m.leg_route.project((x[X], x[Y]))
+                u = max(float(x[U]), 0.5)
+                if (m.leg_route.length - s - self._request_distance(u)) / u <= lead:
+                    self.traffic.wanted.setdefault(m.bound_for, vid)
+            elif m.phase in (AT_BERTH, AT_START) and m.hold_xy is None and m.nodes:
+                # moored before a leg to another berth: it asks about t_enter + (d_ask - R_z) / u
+                # before its planned arrival (less the follower's margin); a short leg asks at once
+                nxt = next((n for n in m.nodes if self.berths.berth_of(n) != m.berth), None)
+                arr = None if nxt is None else self._arrival_of.get(nxt)
+                if arr is None:
+                    continue
+                u = max(float(self._speed_of.get(nxt) or self.inst.speed_range_mps[0]), 0.5)
+                dest = self.berths.berth_of(nxt)
+                ask = arr - margin - self.zone_enter_s - max(self._request_distance(u) - self.zones[dest].radius_m, 0.0) / u
+                if ask - t <= lead:
+                    self.traffic.wanted.setdefault(dest, vid)
 
     def _yields(self, t: float, m: Mission, berth: str, waiting: str) -> bool:
         """Whether the stationary holder ``m`` of ``berth``'s zone gives it up for ``waiting``: when
