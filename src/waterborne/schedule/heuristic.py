@@ -51,6 +51,7 @@ import numpy as np
 
 from waterborne.errors import WaterborneError
 from waterborne.scenario.settings import HEURISTIC_EVALUATIONS, HEURISTIC_ITERATIONS
+from waterborne.schedule.backends import HighsBackend
 from waterborne.schedule.instance import ITTInstance
 from waterborne.schedule.result import Schedule, ScheduleResult, schedule_cost
 
@@ -64,7 +65,15 @@ UNSERVED_PENALTY = 1e15
 EXACT_TRIES_PER_EVALUATION = 5
 #: a route search with requests still unserved may run this long (s) past the time cap
 CAP_GRACE_S = 1.0
-EXACT_TRIES_PER_EVALUATION = 5
+#: each exact timing stops after this many branch-and-bound nodes (HiGHS ``mip_max_nodes``),
+#: a deterministic work limit, so that a timing never runs until the time cap on a large
+#: instance (the 12-vessel, 60-request generated port: > 300 s to optimality; the shipped
+#: scenarios' timings need a few nodes and stay optimal)
+EXACT_NODE_LIMIT = 200
+#: the budget ``iterations`` / ``evaluations`` is meant for instances up to this many requests;
+#: above, the work of one iteration grows about linearly and that of one exact timing about
+#: with the cube of the requests, so :func:`scaled_budget` scales the budget down
+BUDGET_REFERENCE_REQUESTS = 30
 
 
 class _Cap:
@@ -779,7 +788,11 @@ def _fixed_order_speed_assignment(
             model.col_lo[I] = model.col_hi[I] = 0.0
             fixed += 1
     t0 = time.perf_counter()
-    sol = sa.BACKEND.solve(model, time_limit_s, 1e-6)
+    backend = sa.BACKEND
+    if isinstance(backend, HighsBackend):  # a deterministic work limit (EXACT_NODE_LIMIT)
+        backend = HighsBackend(threads=backend.threads,
+                               options={"mip_max_nodes": EXACT_NODE_LIMIT, **backend.options})
+    sol = backend.solve(model, time_limit_s, 1e-6)
     if sol.x is None:
         return None
     sched = sa.decode_schedule(inst, model, sol.x, routes, None)
@@ -1023,6 +1036,8 @@ def solve_heuristic(
     t0 = time.perf_counter()
     limit = INF if time_limit_s is None else float(time_limit_s)
     cap = _Cap(t0 + limit)
+    if not by_time:
+        iterations, evaluations = scaled_budget(inst.n_requests, int(iterations), int(evaluations))
     budget = _Budget(None if by_time else int(iterations), None if by_time else int(evaluations), limit, search_fraction)
     rng = np.random.default_rng(seed)
     if speeds is None:
@@ -1059,6 +1074,25 @@ def solve_heuristic(
         timer(state)
     n_exact_moves = _exact_phase(inst, timer, rng, cap)
     return _heuristic_result(inst, timer, best, mode, n_exact_moves, time.perf_counter() - t0, _stopped_by(budget, cap))
+
+
+def scaled_budget(n_requests: int, iterations: int, evaluations: int) -> tuple[int, int]:
+    """The (iterations, evaluations) :func:`solve_heuristic` spends on ``n_requests`` requests.
+
+    The budget is meant for up to ``BUDGET_REFERENCE_REQUESTS`` (n_ref) requests and is used
+    as given there. Above, with f = n_ref / n: ``round(f x iterations)`` iterations (one
+    iteration's insertions cost about n times as much) and ``max(2, round(f^3 x
+    evaluations))`` exact timings (one timing's MILP has about n^2 berth-order binaries
+    and its root solve grows faster still: 0.4 s for the busy port's 24 requests, ~8 s for
+    60), so that the work, and with it the schedule, depends on the instance and seed
+    only and fits well inside the default cap of a generated port
+    (:func:`waterborne.scenario.generate.heuristic_time_cap`).
+    """
+    n_ref = BUDGET_REFERENCE_REQUESTS
+    if n_requests <= n_ref:
+        return iterations, evaluations
+    f = n_ref / n_requests
+    return max(1, int(round(f * iterations))), max(min(2, evaluations), int(round(f**3 * evaluations)))
 
 
 def _check_budget(time_limit_s: float | None, iterations: int | None, evaluations: int | None) -> bool:
@@ -1192,4 +1226,4 @@ def _heuristic_result(
     )
 
 
-__all__ = ["RouteModel", "LNSState", "lns_routes", "solve_heuristic"]
+__all__ = ["RouteModel", "LNSState", "lns_routes", "scaled_budget", "solve_heuristic"]
