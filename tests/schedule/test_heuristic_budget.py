@@ -15,15 +15,15 @@ from waterborne.schedule.instance import random_instance
 REPO = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.parametrize("n", [1, 7, 24, H.BUDGET_REFERENCE_REQUESTS])
-def test_budget_as_given_up_to_the_reference_size(n):
-    """Up to BUDGET_REFERENCE_REQUESTS requests the budget is used as given."""
+@pytest.mark.parametrize("n", [1, 7, 24, 40, H.BUDGET_SCALED_FROM_REQUESTS - 1])
+def test_budget_as_given_below_the_scaling_size(n):
+    """Below BUDGET_SCALED_FROM_REQUESTS requests the budget is used as given."""
     assert scaled_budget(n, 16000, 24) == (16000, 24)
 
 
-@pytest.mark.parametrize("n,expected", [(60, (8000, 3)), (45, (10667, 7)), (300, (1600, 2))])
-def test_budget_scales_down_above_the_reference_size(n, expected):
-    """Above it: iterations x n_ref / n, evaluations x (n_ref / n)^3, at least 2 timings."""
+@pytest.mark.parametrize("n,expected", [(60, (8000, 3)), (90, (5333, 1 + 1)), (300, (1600, 2))])
+def test_budget_scales_down_from_the_scaling_size(n, expected):
+    """From there: iterations x n_ref / n, evaluations x (n_ref / n)^3, at least 2 timings."""
     assert scaled_budget(n, 16000, 24) == expected
 
 

@@ -74,6 +74,9 @@ EXACT_NODE_LIMIT = 200
 #: above, the work of one iteration grows about linearly and that of one exact timing about
 #: with the cube of the requests, so :func:`scaled_budget` scales the budget down
 BUDGET_REFERENCE_REQUESTS = 30
+#: ... from this many requests on (below, the budget is used as given: on a 40-request planted
+#: port the scaled budget left only route sets without a valid timing)
+BUDGET_SCALED_FROM_REQUESTS = 60
 
 
 class _Cap:
@@ -788,11 +791,7 @@ def _fixed_order_speed_assignment(
             model.col_lo[I] = model.col_hi[I] = 0.0
             fixed += 1
     t0 = time.perf_counter()
-    backend = sa.BACKEND
-    if isinstance(backend, HighsBackend):  # a deterministic work limit (EXACT_NODE_LIMIT)
-        backend = HighsBackend(threads=backend.threads,
-                               options={"mip_max_nodes": EXACT_NODE_LIMIT, **backend.options})
-    sol = backend.solve(model, time_limit_s, 1e-6)
+    sol = _node_limited_solve(sa.BACKEND, model, time_limit_s)
     if sol.x is None:
         return None
     sched = sa.decode_schedule(inst, model, sol.x, routes, None)
@@ -808,6 +807,20 @@ def _fixed_order_speed_assignment(
         message=sol.message,
         model_size={"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer - fixed},
     )
+
+
+def _node_limited_solve(backend, model, time_limit_s: float | None):
+    """``backend.solve`` with a deterministic work limit: HiGHS stops after
+    ``EXACT_NODE_LIMIT`` nodes; if it has no schedule by then (and has not proved there is
+    none), again with 10 x the nodes, then without a node limit (the time cap only)."""
+    if not isinstance(backend, HighsBackend):
+        return backend.solve(model, time_limit_s, 1e-6)
+    for nodes in (EXACT_NODE_LIMIT, 10 * EXACT_NODE_LIMIT, None):
+        opts = dict(backend.options) if nodes is None else {"mip_max_nodes": nodes, **backend.options}
+        sol = HighsBackend(threads=backend.threads, options=opts).solve(model, time_limit_s, 1e-6)
+        if sol.x is not None or sol.status == "infeasible":
+            return sol
+    return sol
 
 
 def _exact_schedule(
@@ -1079,8 +1092,8 @@ def solve_heuristic(
 def scaled_budget(n_requests: int, iterations: int, evaluations: int) -> tuple[int, int]:
     """The (iterations, evaluations) :func:`solve_heuristic` spends on ``n_requests`` requests.
 
-    The budget is meant for up to ``BUDGET_REFERENCE_REQUESTS`` (n_ref) requests and is used
-    as given there. Above, with f = n_ref / n: ``round(f x iterations)`` iterations (one
+    The budget is meant for ``BUDGET_REFERENCE_REQUESTS`` (n_ref) requests and is used as
+    given below ``BUDGET_SCALED_FROM_REQUESTS``. From there on, with f = n_ref / n: ``round(f x iterations)`` iterations (one
     iteration's insertions cost about n times as much) and ``max(2, round(f^3 x
     evaluations))`` exact timings (one timing's MILP has about n^2 berth-order binaries
     and its root solve grows faster still: 0.4 s for the busy port's 24 requests, ~8 s for
@@ -1089,7 +1102,7 @@ def scaled_budget(n_requests: int, iterations: int, evaluations: int) -> tuple[i
     (:func:`waterborne.scenario.generate.heuristic_time_cap`).
     """
     n_ref = BUDGET_REFERENCE_REQUESTS
-    if n_requests <= n_ref:
+    if n_requests < BUDGET_SCALED_FROM_REQUESTS:
         return iterations, evaluations
     f = n_ref / n_requests
     return max(1, int(round(f * iterations))), max(min(2, evaluations), int(round(f**3 * evaluations)))
