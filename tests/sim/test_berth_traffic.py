@@ -81,3 +81,39 @@ def test_a_holding_point_being_left_is_not_given_away_until_its_hull_is_clear():
     tr.free_hold("V3")
     # a hull sitting on a free point (a parked vessel, say): that point is skipped
     assert tr.reserve_hold("V4", "A", (0.0, 400.0), others=[p1 + np.array([5.0, 0.0])], clear_m=100.0)[0] == ("B", 0)
+
+
+def test_a_leg_from_a_holding_point_goes_round_the_zone_it_waited_by():
+    """A vessel that waited at a holding point of berth 3 and sails for berth 4 (231 m away on the busy port)
+    joins the lane outside every zone but berth 4's: the lane's second waypoint lies inside berth 3's zone,
+    and the straight run to it passed the hull moored at berth 3 at 49 m (open loop, one schedule)."""
+    from waterborne.port import Route
+    from waterborne.sim.berth_service import Mission
+    from waterborne.sim.itt import ITTController
+    from waterborne.schedule.travel_times import itt_instance
+
+    scn = load_scenario(ROOT / "scenarios" / "ch7_busy_port.toml")
+    inst, _ = itt_instance(scn)
+    legs = []
+
+    class Inner:
+        def assign_leg(self, vid, leg):
+            legs.append(leg)
+
+    ctrl = ITTController.__new__(ITTController)
+    ctrl.inst, ctrl.scn, ctrl.inner = inst, scn, Inner()
+    ctrl.zones = berth_zones(scn, lane_settings(scn))
+    ctrl.traffic = BerthTraffic(ctrl.zones)
+    ctrl._speed_of, ctrl._arrival_of = {}, {}
+    node = next(n for n in range(inst.n_vessels, inst.n_nodes) if inst.berths[inst.node_berth[n]] == "4")
+    m = Mission(vessel="V3", index=2, nodes=[node], berth="3")
+    m.hold_key = ("3", 0)
+    m.hold_xy = ctrl.traffic.claim_hold("V3", m.hold_key)
+    start = m.hold_xy.copy()
+    ctrl._start_leg(m, 0.0, [])
+    route: Route = legs[0].route
+    pts = np.array([route.point_at(s) for s in np.arange(0.0, route.length, 2.0)])
+    b3 = ctrl.zones["3"]
+    assert np.allclose(route.waypoints[0], start)
+    assert min(b3.distance(p) for p in pts) >= b3.radius_m
+    assert np.allclose(route.waypoints[-1], scn.berths["4"].position)

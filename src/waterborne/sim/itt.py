@@ -465,10 +465,17 @@ class ITTController:
         dest = inst.berths[inst.node_berth[to_node]]
         route = self.scn.route_between(m.berth, dest)
         m.leg_key = (inst.berths.index(m.berth), int(inst.node_berth[to_node]))
-        if m.hold_xy is not None:  # leaving from a holding point: join the lane after its first waypoint
+        if m.hold_xy is not None:
+            # leaving from a holding point: join the lane at its first waypoint outside every zone
+            # but the destination's, round every zone between (the lane's second waypoint lay
+            # inside the zone of berth 3, and the run from its holding point to it passed the hull
+            # moored there at 49 m on the busy port)
             from waterborne.port import Route
 
-            route = Route(np.vstack([m.hold_xy, route.waypoints[1:]]))
+            wps = route.waypoints
+            k = next((i for i in range(1, len(wps) - 1)
+                      if not any(z.inside(wps[i]) for b, z in self.zones.items() if b != dest)), len(wps) - 1)
+            route = Route(np.vstack([self._around_zones(m.hold_xy, wps[k]), wps[k + 1:]]))
             m.leg_key = None
             self.traffic.leave_hold(m.vessel)
             m.hold_key = m.hold_xy = None
