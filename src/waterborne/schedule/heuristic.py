@@ -1094,8 +1094,8 @@ def scaled_budget(n_requests: int, iterations: int, evaluations: int) -> tuple[i
 
     The budget is meant for ``BUDGET_REFERENCE_REQUESTS`` (n_ref) requests and is used as
     given below ``BUDGET_SCALED_FROM_REQUESTS``. From there on, with f = n_ref / n: ``round(f x iterations)`` iterations (one
-    iteration's insertions cost about n times as much) and ``max(2, round(f^3 x
-    evaluations))`` exact timings (one timing's MILP has about n^2 berth-order binaries
+    iteration's insertions cost about n times as much) and ``max(min(2, evaluations), round(f^3 x
+    evaluations))`` exact timings (at least 2, or the budget's own if it is smaller) (one timing's MILP has about n^2 berth-order binaries
     and its root solve grows faster still: 0.4 s for the busy port's 24 requests, ~8 s for
     60), so that the work, and with it the schedule, depends on the instance and seed
     only and fits well inside the default cap of a generated port
