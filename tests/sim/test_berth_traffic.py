@@ -117,3 +117,49 @@ def test_a_leg_from_a_holding_point_goes_round_the_zone_it_waited_by():
     assert np.allclose(route.waypoints[0], start)
     assert min(b3.distance(p) for p in pts) >= b3.radius_m
     assert np.allclose(route.waypoints[-1], scn.berths["4"].position)
+
+
+def test_a_vessel_asks_by_its_straight_distance_where_its_lane_runs_past_the_berth_first():
+    """A lane that passes its berth before it turns in (along the lane 440 m to go, 103 m from the berth
+    point) asks for the zone once the straight distance falls to the zone radius plus its braking distance
+    plus 30 m: with the zone held by a moored hull, the vessel turns off there. By the distance along the lane alone it sailed on inside the zone, 92 m from the
+    hull moored there (a generated 12-vessel port, open loop)."""
+    from waterborne.port import Route
+    from waterborne.sim.berth_service import SAILING, Mission
+    from waterborne.sim.itt import ITTController
+    from waterborne.schedule.travel_times import itt_instance
+
+    scn = load_scenario(ROOT / "scenarios" / "ch7_busy_port.toml")
+    inst, _ = itt_instance(scn)
+    legs = []
+
+    class Inner:
+        brake_mps2 = 0.14
+
+        def assign_leg(self, vid, leg):
+            legs.append((vid, leg))
+
+        def hold(self, vid, xy, heading):
+            pass
+
+    ctrl = ITTController.__new__(ITTController)
+    ctrl.inst, ctrl.scn, ctrl.inner = inst, scn, Inner()
+    ctrl.zones = berth_zones(scn, lane_settings(scn))
+    ctrl.traffic = BerthTraffic(ctrl.zones)
+    ctrl._speed_of, ctrl._arrival_of = {}, {}
+    p = scn.berths["4"].position
+    ctrl.traffic.take("V2", "4")  # moored at berth 4
+    route = Route(np.array([p + [300.0, -90.0], p + [-150.0, -90.0], p + [-150.0, 0.0], p]))
+    m = Mission(vessel="V1", index=0, nodes=[], berth="1", phase=SAILING, leg_route=route)
+    m.stage, m.bound_for = "lane", "4"
+    x = np.array([p[0] + 50.0, p[1] - 90.0, np.pi, 3.0, 0.0, 0.0])
+    ctrl.missions = {"V1": m, "V2": Mission(vessel="V2", index=1, nodes=[], berth="4")}
+    ctrl._last_states = {"V1": x, "V2": np.array([p[0], p[1], 0.0, 0.0, 0.0, 0.0])}
+    assert route.length - route.project((x[0], x[1]))[0] > 400.0
+    assert ctrl._must_ask(m, x)
+    far = x.copy()
+    far[0] += 250.0  # 277 m from the berth point: beyond the last point it can stop short of the zone
+    assert not ctrl._must_ask(m, far)
+    ctrl._keep_zones(0.0, m, x, [])
+    assert m.stage == "to_hold" and not m.cleared
+    assert legs and legs[-1][0] == "V1"

@@ -236,6 +236,21 @@ class ITTController:
         a_b = float(getattr(self.inner, "brake_mps2", 0.2))
         return max(zone.radius_m + 1.5 * u * u / (2.0 * a_b) + 30.0, 2.0 * zone.radius_m)
 
+    def _must_ask(self, m: Mission, x: np.ndarray) -> bool:
+        """Whether a vessel on its lane asks for its berth's zone now: when its distance to go along
+        the leg falls below the request distance (:meth:`_request_distance`), or its straight
+        distance to the berth point below the zone radius plus its braking distance plus 30 m,
+        the last point from which it can still stop short of the circle (a lane that ran past its
+        berth before it turned in brought a hull inside the zone, 92 m from the one moored there,
+        while the distance along the lane was still above the request distance)."""
+        u = max(float(x[U]), 0.0)
+        s, _, _ = m.leg_route.project((x[X], x[Y]))
+        if m.leg_route.length - s <= self._request_distance(u):
+            return True
+        zone = self.zones[m.bound_for]
+        a_b = float(getattr(self.inner, "brake_mps2", 0.2))
+        return zone.distance(x[:2]) <= zone.radius_m + u * u / (2.0 * a_b) + 30.0
+
     def _keep_zones(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
         """One step of the protocol for one vessel: release zones it has left, ask for the zone of
         the berth it sails for, turn off to a holding point or come in from one."""
@@ -261,8 +276,7 @@ class ITTController:
             if tr.enter(vid, m.bound_for):
                 self._approach(t, m, x, events)
             return
-        s, _, _ = m.leg_route.project((x[X], x[Y]))
-        if m.leg_route.length - s > self._request_distance(max(float(x[U]), 0.0)):
+        if not self._must_ask(m, x):
             return
         if tr.enter(vid, m.bound_for):
             m.cleared = True
