@@ -85,6 +85,9 @@ OBSTACLE_CLEARANCE_M = 30.0
 #: :meth:`LegPlanner.surge_guard` raises τ_u(0) (m/s): above the box u ≥ 0 of (3.3) by the
 #: plant-model mismatch (cargo mass, ≤ 6 mm/s measured on ch7_busy_port)
 SURGE_GUARD_MPS = 0.01
+#: share of the sway and yaw-rate limits of (3.3) that the nominal model may reach one step
+#: ahead under the applied τ(0) before :meth:`LegPlanner.turn_guard` eases τ_v(0) or τ_r(0)
+TURN_GUARD_SHARE = 0.98
 
 
 class _SeedOnce:
@@ -138,7 +141,8 @@ class LegPlanner(TrackingPlanner):
         self.u_max = float(limits.nu_max[0])  # weight scaling as in the ch. 5 planner
         self.u_low = lo  # the planned surge floor u_lo (:meth:`surge_guard`)
         self.m_u = params.m - params.X_udot  # m₁₁ of (3.5)
-        self.surge_guards = 0  # steps where :meth:`surge_guard` raised τ_u(0)
+        self.m_v, self.m_r = params.m - params.Y_vdot, params.I_z - params.N_rdot  # m₂₂, m₃₃
+        self.surge_guards = 0  # steps where :meth:`surge_guard` or :meth:`turn_guard` moved τ(0)
         self.turn_rate = float(turn_rate_radps)
         self._profile_args = dict(speed_cap_mps=self.speed_cap, brake_mps2=brake_mps2, accel_mps2=accel_mps2,
                                   turn_rate_radps=self.turn_rate, corner_radius_m=corner_radius_m,
@@ -368,13 +372,43 @@ class LegPlanner(TrackingPlanner):
             tau[0] = min(tau[0] + self.m_u * (0.5 * self.u_low - u_next) / self.Ts, hi)
         return tau
 
+    def turn_guard(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """τ(0), with τ_v and τ_r eased where the nominal model would take |v(1)| or |r(1)| past
+        ``TURN_GUARD_SHARE`` of their limits (3.3).
+
+        The same repair as :meth:`surge_guard` for the other two rows of the box: the sway and yaw
+        rows of the QP are linear about the seed, and the coupled terms of (3.5) (m₁₁ u r in the
+        sway equation, (m₁₁ − m₂₂) u v in the yaw equation) move at second order. A hull of a
+        generated 12-vessel port swinging from v = −1.5 to +1.5 m/s on its lane at 2-3 m/s
+        reached r = 1.0027 r_max. While the one-step model is past s·ν_max (s = 0.98), the input of
+        that row alone moves by m_kk (|ν_k(1)| − s²·ν_max,k)/T_s towards zero (∂ν_k(1)/∂τ_k ≈
+        T_s/m_kk), within the force limits, at most four times.
+        """
+        tau = np.array(tau, float)
+        x = np.asarray(x, float)
+        lo, hi = self.true_limits.tau_min, self.true_limits.tau_max
+        for _ in range(4):
+            nxt = self._integrator.step(x, tau)
+            moved = False
+            for k, m_k in ((1, self.m_v), (2, self.m_r)):
+                nu_k, cap = float(nxt[U + k]), TURN_GUARD_SHARE * float(self.true_limits.nu_max[k])
+                if abs(nu_k) > cap:
+                    ease = m_k * (abs(nu_k) - TURN_GUARD_SHARE * cap) / self.Ts
+                    new = float(np.clip(tau[k] - math.copysign(ease, nu_k), lo[k], hi[k]))
+                    moved = moved or new != tau[k]
+                    tau[k] = new
+            if not moved:
+                break
+        return tau
+
     def _guarded(self, tau: np.ndarray) -> np.ndarray:
-        """Apply :meth:`surge_guard` to τ(0) of the stored plan (the seed and the rate term follow)."""
+        """Apply :meth:`surge_guard` and :meth:`turn_guard` to τ(0) of the stored plan (the seed and
+        the rate term follow)."""
         x = getattr(self, "_x_prepared", None)
         if x is None:
             return tau
-        g = self.surge_guard(x, tau)
-        if g[0] != tau[0]:
+        g = self.turn_guard(x, self.surge_guard(x, tau))
+        if np.any(g != tau):
             self.surge_guards += 1
             self.u_plan[0] = g
             self.tau_prev = g.copy()
