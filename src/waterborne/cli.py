@@ -335,6 +335,7 @@ def _make_port(args) -> int:
     for w in done.warnings:
         print(f"warning: {w}")
     print(f"wrote {done.path}: {done.name}, {done.vessels} vessels, {done.requests} requests")
+    print(done.load_line())
     return 0
 
 

@@ -49,3 +49,26 @@ def test_bad_port_file_leaves_no_file(tmp_path):
     with pytest.raises(WaterborneError, match=r"\[\[lanes\]\]"):
         make_port_job(ITT.with_name("ch5_five_vessels.toml"), out, 2, 3, 1800.0, 0)
     assert not out.exists()
+
+
+def test_berth_load_counts_every_service_and_warns_past_capacity(tmp_path):
+    """The outcome's berth load counts each request's pickup at its origin and delivery at its
+    destination (Σ over berths = 2 x requests), needs Σ s + (n − 1) T per berth, and a port with
+    more services than its berths can serve in their span is warned about, berth by berth."""
+    from waterborne.scenario import load_scenario
+
+    done = make_port_job(ITT, tmp_path / "calm.toml", 4, 10, 2400.0, 2)
+    load = done.berth_load
+    assert sum(v["services"] for v in load.values()) == 2 * 10
+    scn = load_scenario(done.path)
+    s = float(scn.scheduling.service_time_s)
+    for v in load.values():
+        assert v["service_s"] == pytest.approx(v["services"] * s)
+        assert v["need_s"] > v["service_s"] or v["services"] == 1
+        assert v["share"] == pytest.approx(v["need_s"] / v["span_s"])
+    assert not any("some request there is late" in w for w in done.warnings)
+    assert "busiest" in done.load_line()
+    crowded = make_port_job(ITT, tmp_path / "crowded.toml", 12, 150, 3600.0, 3)
+    over = [b for b, v in crowded.berth_load.items() if v["share"] > 1.0]
+    assert over
+    assert all(any(w.startswith(f"berth {b}: ") and "some request there is late" in w for w in crowded.warnings) for b in over)

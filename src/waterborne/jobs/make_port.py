@@ -10,7 +10,7 @@ come back with the outcome).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from waterborne.errors import WaterborneError
@@ -29,6 +29,17 @@ class MakePortOutcome:
     vessels: int
     requests: int
     warnings: tuple[str, ...]
+    #: per berth, :func:`~waterborne.schedule.diagnose.berth_load` of the written scenario
+    berth_load: dict = field(default_factory=dict)
+
+    def load_line(self) -> str:
+        """One line: each berth's share of its span that its services and berth intervals need."""
+        if not self.berth_load:
+            return "berth load: no services"
+        busiest = max(self.berth_load, key=lambda b: self.berth_load[b]["share"])
+        parts = ", ".join(f"{b} {100.0 * v['share']:.0f} %" for b, v in self.berth_load.items())
+        return (f"berth load (services + T between them / first release to last due + d_max): {parts}; "
+                f"busiest {busiest}")
 
 
 def _label(p: str | os.PathLike) -> str:
@@ -64,4 +75,14 @@ def make_port_job(port_file: str | os.PathLike, out: str | os.PathLike, vessels:
     except OSError as exc:
         raise WaterborneError(f"--out {target}: cannot write the file ({exc.strerror or exc})") from None
     scn = load_scenario(target)
-    return MakePortOutcome(target, scn.name, len(scn.vessels), len(scn.requests), tuple(scn.warnings))
+    from waterborne.schedule.diagnose import berth_load
+    from waterborne.schedule.travel_times import itt_instance
+
+    inst, _ = itt_instance(scn)
+    load = berth_load(inst)
+    warnings = list(scn.warnings)
+    warnings += [f"berth {b}: its {int(v['services'])} services and the berth interval T = {inst.berth_interval_s:.0f} s "
+                 f"between them need {v['need_s']:.0f} s, {100.0 * v['share']:.0f} % of the {v['span_s']:.0f} s from its "
+                 f"first release to its last due time + d_max: unless vessels combine services in one stay, some request there is late"
+                 for b, v in load.items() if v["share"] > 1.0]
+    return MakePortOutcome(target, scn.name, len(scn.vessels), len(scn.requests), tuple(warnings), load)

@@ -71,3 +71,27 @@ def diagnose_conflicts(inst: ITTInstance, time_limit_s: float = 5.0) -> list[str
             f"with {inst.n_vessels} vessel(s): more vessels, wider windows or a larger maximum delay are needed"
         )
     return out
+
+
+def berth_load(inst: ITTInstance) -> dict[str, dict[str, float]]:
+    """How much of its time each berth must serve: per berth, the number of services there, the
+    service time they need (Σ s), that plus the berth interval T between every two of them
+    (Σ s + (n − 1) T: the need when no vessel serves two of them in one stay, (7.13)–(7.15)),
+    and the span from the first release to the last due time plus d_max of the requests served
+    there. ``share`` = (Σ s + (n − 1) T) / span; above 1 some request at that berth must be
+    served late whatever the schedule, unless vessels combine services in one stay; well below
+    it queues still grow (the generated 12-vessel port with 60 requests in 3600 s needs 83 % at
+    its busiest berth, and its initial schedule plans 38.7 % non-performance; the busy port
+    34 %, with none planned)."""
+    out: dict[str, dict[str, float]] = {}
+    T = float(inst.berth_interval_s)
+    for b, bid in enumerate(inst.berths):
+        reqs = [r for r in range(inst.n_requests) if inst.origin[r] == b or inst.destination[r] == b]
+        if not reqs:
+            continue
+        n = sum((inst.origin[r] == b) + (inst.destination[r] == b) for r in reqs)
+        service = float(sum(inst.service_s[r] * ((inst.origin[r] == b) + (inst.destination[r] == b)) for r in reqs))
+        need = service + (n - 1) * T
+        span = max(float(max(inst.due_s[r] for r in reqs)) + float(inst.max_delay_s) - float(min(inst.release_s[r] for r in reqs)), 1e-9)
+        out[bid] = {"services": float(n), "service_s": service, "need_s": need, "span_s": span, "share": need / span}
+    return out
