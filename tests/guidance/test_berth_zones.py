@@ -22,7 +22,9 @@ def scn():
 
 def test_holding_points_are_outside_the_zone_and_clear_of_lanes_berths_and_each_other(scn):
     """ch. 7 port: two holding points per berth, each >= 1.5 R_z from its berth and >= 1.15 D_s from every
-    lane reference path (both directions) and every berth point, and >= 2 D_s from every other holding point."""
+    lane reference path (both directions), >= 1.15 D_s from every other berth's zone (R_z + 1.15 D_s from its
+    point: berth 3's second point was 163 m from berth 4, where hulls sail in and out of berth 4's zone), and
+    >= 2 D_s from every other holding point."""
     ls = lane_settings(scn)
     zones = berth_zones(scn, ls)
     ds = scn.fleet.safety_distance_m
@@ -35,6 +37,7 @@ def test_holding_points_are_outside_the_zone_and_clear_of_lanes_berths_and_each_
         assert np.hypot(*(h - z.position)) >= 1.5 * z.radius_m - 1e-6
         assert np.min(np.hypot(*(lanes - h).T)) >= 1.15 * ds
         assert min(np.hypot(*(bb.position - h)) for bb in scn.berths.values()) >= 1.15 * ds
+        assert min(zones[c].distance(h) for c in zones if c != b) >= zones[b].radius_m + 1.15 * ds
         others = [g for c, g in holds if g is not h]
         assert min(np.hypot(*(g - h)) for g in others) >= 2.0 * ds
 

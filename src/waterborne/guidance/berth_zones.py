@@ -13,7 +13,8 @@ waiting hull from the one being served. The approach protocol gives each berth
 Holding points not given in the scenario (``[[berths]] holding_points``) are chosen here:
 candidates on rings of radius R_h, 1.25 R_h, …, 3 R_h every 5° about the berth point; a
 candidate's clearance is its least distance to every lane reference path (both directions,
-as the leg follower sails them) and to every berth point, and 1.15 / 2 of its distance to the
+as the leg follower sails them), to its berth point and to every other berth's zone (another berth
+point's distance less R_z), and 1.15 / 2 of its distance to the
 holding points chosen so far (so those are 2 D_s apart); the first candidate (smallest ring, then largest clearance) whose clearance reaches the
 lane clearance c (default 1.15 D_s) is taken, preferring the side the berth's lanes leave by (a
 vessel cleared from there, or leaving from there, does not cross the berth), else the one with
@@ -119,7 +120,6 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
     r_z, r_h, want = bz.radius(ds), bz.holding_distance(ds), bz.holding_clearance(ds)
     lanes = lane_paths(scn, settings)
     lane_pts = np.vstack(lanes) if lanes else np.zeros((0, 2))
-    berth_pts = np.array([b.position for b in scn.berths.values()]).reshape(-1, 2)
     chosen: list[np.ndarray] = [np.asarray(h, float) for b in scn.berths.values() for h in b.holding_points]
     angles = np.deg2rad(np.arange(0.0, 360.0, HOLDING_STEP_DEG))
     out = {}
@@ -127,7 +127,12 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
         holds = [np.asarray(h, float) for h in b.holding_points]
         p = np.asarray(b.position, float)
         cands = _rings(p, r_h, angles)
-        base = np.minimum(_clearance(cands, lane_pts), _clearance(cands, berth_pts))
+        others = np.array([q.position for q_id, q in scn.berths.items() if q_id != bid]).reshape(-1, 2)
+        # another berth's zone counts as an obstacle of its radius: a hull holding just outside it
+        # sat where vessels sail in and out of that zone (berth 3's point 163 m from berth 4 on the
+        # ch. 7 port: 66-81 m breaches with hulls passing on a generated 6-vessel port)
+        base = np.minimum.reduce([_clearance(cands, lane_pts), _clearance(cands, p[None, :]),
+                                  _clearance(cands, others) - r_z])
         ahead = (cands - p[None, :]) @ _lanes_out(scn, bid) > 0.0
         while len(holds) < bz.holding_points:
             # other holding points count at HOLD_SPACING D_s: a vessel sailing into one passes the next
