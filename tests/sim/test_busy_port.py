@@ -162,3 +162,23 @@ def test_a_generated_port_of_another_seed_and_size_keeps_the_must_hold_list(tmp_
                                                       m["open"]["non_performance_rate"]) + 1e-12
     _, _, again = _must_hold_run(scn)
     assert _figures(again["closed"]) == _figures(m["closed"]) and _figures(again["open"]) == _figures(m["open"])
+
+
+def test_a_generated_six_vessel_port_is_safe_in_both_loops(tmp_path):
+    """``make-port ch7_itt --vessels 6 --requests 24 --horizon 3600 --seed 2``: every request delivered, 0
+    separation breaches and 0 limit violations in both loops, 0 steps without a plan. Its open loop brought a
+    hull past one holding at berth 3's second holding point (163 m from berth 4) at 66-79 m before holding points
+    kept clear of the other berths' zones; its non-performance (23.68 % closed, 28.95 % open, 0 % planned) is
+    not asserted: closed ≤ plan is the busy port's strict xfail above."""
+    from waterborne.scenario.generate import generate_port_scenario
+
+    path = tmp_path / "port6.toml"
+    path.write_text(generate_port_scenario(ROOT / "scenarios" / "ch7_itt.toml", 6, 24, 3600.0, 2), encoding="utf-8")
+    scn = load_scenario(path)
+    _, out, m = _must_hold_run(scn)
+    for mode in ("closed", "open"):
+        assert all(r["delivered"] for r in request_table(out[mode])), mode
+        assert m[mode]["separation_breaches"] == 0, (mode, m[mode]["least_separation"])
+        assert m[mode]["least_separation"]["distance_m"] >= scn.fleet.safety_distance_m
+        assert limit_violations(m[mode]) == 0, mode
+    assert m["closed"]["no_plan_steps"] == 0
