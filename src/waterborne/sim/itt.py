@@ -233,8 +233,12 @@ class ITTController:
         and turn off to a holding point before the zone, and at least twice the zone radius (a slow
         vessel would otherwise ask at the zone's edge, with no room left to turn off)."""
         zone = next(iter(self.zones.values()))
-        a_b = float(getattr(self.inner, "brake_mps2", 0.2))
-        return max(zone.radius_m + 1.5 * u * u / (2.0 * a_b) + 30.0, 2.0 * zone.radius_m)
+        return max(zone.radius_m + 1.5 * self._braking_distance(u) + 30.0, 2.0 * zone.radius_m)
+
+    def _braking_distance(self, u: float) -> float:
+        """u² / (2 a_b): the distance a hull at surge ``u`` needs to stop at the follower's braking
+        rate a_b."""
+        return u * u / (2.0 * float(getattr(self.inner, "brake_mps2", 0.2)))
 
     def _must_ask(self, m: Mission, x: np.ndarray) -> bool:
         """Whether a vessel on its lane asks for its berth's zone now: when its distance to go along
@@ -248,8 +252,7 @@ class ITTController:
         if m.leg_route.length - s <= self._request_distance(u):
             return True
         zone = self.zones[m.bound_for]
-        a_b = float(getattr(self.inner, "brake_mps2", 0.2))
-        return zone.distance(x[:2]) <= zone.radius_m + u * u / (2.0 * a_b) + 30.0
+        return zone.distance(x[:2]) <= zone.radius_m + self._braking_distance(u) + 30.0
 
     def _keep_zones(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
         """One step of the protocol for one vessel: release zones it has left, ask for the zone of
@@ -335,11 +338,10 @@ class ITTController:
         u = float(x[U])
         if u < 0.5:
             return []
-        a_b = float(getattr(self.inner, "brake_mps2", 0.2))
         here = np.asarray(x[:2], float)
         head = np.array([math.cos(float(x[2])), math.sin(float(x[2]))])
         zone = self.zones[berth]
-        length = 1.5 * u * u / (2.0 * a_b) + 20.0
+        length = 1.5 * self._braking_distance(u) + 20.0
         # shorten so that the end stays 1.3 R_z from the berth point (ray-circle intersection)
         rel = here - zone.position
         r = 1.3 * zone.radius_m

@@ -65,7 +65,7 @@ def test_hull_turning_off_at_low_speed_never_goes_astern(scn):
     assert np.all(np.abs(xs[:, 4]) <= lim.nu_max[1])
     assert xs[:, 3].min() < 0.3  # the manoeuvre is the low-speed one the guard is for
     assert np.all(taus <= lim.tau_max + 1e-6) and np.all(taus >= lim.tau_min - 1e-6)
-    assert pl.surge_guards >= 1
+    assert pl.guarded_steps >= 1
 
 
 def test_surge_guard_lifts_only_tau_u_to_a_surge_above_the_floor(scn):

@@ -41,7 +41,8 @@ What the ch. 7 legs need beyond the ch. 5 planner (:class:`LegPlanner`):
 * **Surge guard:** the QP's first-step surge row is linear in Δw(0) and misses the second-order
   m₂₂ Δv Δr of (3.5) when a hull braking at low speed flips its sway and yaw forces to turn off
   its lane; τ_u(0) alone is raised where the nominal model would take u(1) below 0.01 m/s
-  (:meth:`LegPlanner.surge_guard`).
+  (:meth:`LegPlanner.surge_guard`); likewise τ_v(0) / τ_r(0) are eased where sway or yaw rate
+  would pass 0.98 of their limits (:meth:`LegPlanner.turn_guard`).
 """
 
 from __future__ import annotations
@@ -142,7 +143,7 @@ class LegPlanner(TrackingPlanner):
         self.u_low = lo  # the planned surge floor u_lo (:meth:`surge_guard`)
         self.m_u = params.m - params.X_udot  # m₁₁ of (3.5)
         self.m_v, self.m_r = params.m - params.Y_vdot, params.I_z - params.N_rdot  # m₂₂, m₃₃
-        self.surge_guards = 0  # steps where :meth:`surge_guard` or :meth:`turn_guard` moved τ(0)
+        self.guarded_steps = 0  # steps where :meth:`surge_guard` or :meth:`turn_guard` moved τ(0)
         self.turn_rate = float(turn_rate_radps)
         self._profile_args = dict(speed_cap_mps=self.speed_cap, brake_mps2=brake_mps2, accel_mps2=accel_mps2,
                                   turn_rate_radps=self.turn_rate, corner_radius_m=corner_radius_m,
@@ -409,13 +410,13 @@ class LegPlanner(TrackingPlanner):
             return tau
         g = self.turn_guard(x, self.surge_guard(x, tau))
         if np.any(g != tau):
-            self.surge_guards += 1
+            self.guarded_steps += 1
             self.u_plan[0] = g
             self.tau_prev = g.copy()
         return g.copy()
 
     def commit(self, z: np.ndarray) -> np.ndarray:
-        """As the ch. 5 planner, with τ_u(0) raised where the surge would go astern (:meth:`surge_guard`)."""
+        """As the ch. 5 planner, with τ(0) checked on the nominal model one step ahead (:meth:`_guarded`)."""
         return self._guarded(super().commit(z))
 
     def fallback(self) -> np.ndarray:
