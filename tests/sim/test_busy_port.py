@@ -1,8 +1,7 @@
 """The busy port (issue 13): scenarios/ch7_busy_port.toml, 6 vessels and 24 requests, closed and open loop
 with the berth approach protocol, the fast-ADMM leg follower and the heuristic's initial schedule.
 
-The must-hold list of the issue, each as a test; what does not hold yet is a strict xfail whose reason
-gives the figure measured (so that a change that makes it hold shows up as an XPASS)."""
+The must-hold list of the issue, each as a test."""
 
 from pathlib import Path
 
@@ -85,11 +84,11 @@ def test_no_limit_violations(busy, mode):
     assert limit_violations(m) == 0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "closed-loop non-performance 8.57 % (open loop 8.57 %; 28.57 % / 31.43 % before idle hulls parked ahead of time) "
-    "against 0 % that the initial schedule plans: the plan keeps T between stays with no slack, and each turn-off to "
-    "a holding point (the previous vessel still at the berth when the next one asks) costs 50-100 s it does not know"))
 def test_closed_loop_no_worse_than_the_plan(busy):
+    """Closed-loop non-performance no worse than the initial schedule plans (0 % both). With the berth interval
+    T = t_exit + t_enter (94 s) it was 8.57 % (open loop 8.57 %): on plan the next vessel asked for the zone while
+    the one before it was still leaving, turned off, and lost 50-190 s the plan had no slack for
+    (tests/schedule/test_zone_interval.py)."""
     _, closed = busy[3]["closed"]
     assert closed["non_performance_rate"] <= closed["planned_non_performance_rate"] + 1e-12
 
@@ -168,8 +167,8 @@ def test_a_generated_six_vessel_port_is_safe_in_both_loops(tmp_path):
     """``make-port ch7_itt --vessels 6 --requests 24 --horizon 3600 --seed 2``: every request delivered, 0
     separation breaches and 0 limit violations in both loops, 0 steps without a plan. Its open loop brought a
     hull past one holding at berth 3's second holding point (163 m from berth 4) at 66-79 m before holding points
-    kept clear of the other berths' zones; its non-performance (23.68 % closed, 28.95 % open, 0 % planned) is
-    not asserted: closed ≤ plan is the busy port's strict xfail above."""
+    kept clear of the other berths' zones. Its non-performance (2.63 % closed, 13.16 % open, 0 % planned; 23.68 /
+    28.95 % with T = 94 s) is not asserted: closed ≤ plan does not hold on every generated port yet."""
     from waterborne.scenario.generate import generate_port_scenario
 
     path = tmp_path / "port6.toml"

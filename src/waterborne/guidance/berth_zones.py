@@ -90,6 +90,21 @@ def zone_crossing_times(profiles, radius_m: float) -> tuple[float, float]:
     return t_exit, t_enter
 
 
+def request_distance(radius_m: float, u_mps: float, brake_mps2: float) -> float:
+    """Distance to go at which a vessel at surge ``u_mps`` asks for its berth's zone: the zone
+    radius plus 1.5 × its braking distance u² / (2 a_b) plus 30 m, so that a vessel not cleared can
+    still stop and turn off to a holding point before the zone, and at least twice the zone radius
+    (a slow vessel would otherwise ask at the zone's edge, with no room left to turn off)."""
+    return max(radius_m + 1.5 * u_mps * u_mps / (2.0 * brake_mps2) + 30.0, 2.0 * radius_m)
+
+
+def ask_lead_s(radius_m: float, speeds_mps, brake_mps2: float) -> float:
+    """The longest time, over the cruise ``speeds_mps`` a vessel may approach at, from the point it
+    asks for a zone (:func:`request_distance`) to the zone's edge: the part of the berth interval T
+    that the next vessel spends asking while the one before it is still leaving."""
+    return max((request_distance(radius_m, u, brake_mps2) - radius_m) / u for u in speeds_mps if u > 0.0)
+
+
 def lane_paths(scn, settings: LaneProfileSettings) -> list[np.ndarray]:
     """The reference path (n, 2) of every lane in both directions, as the leg follower sails them."""
     out = []

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from waterborne.errors import WaterborneError
-from waterborne.guidance.berth_zones import zone_crossing_times, zone_lane_settings
+from waterborne.guidance.berth_zones import ask_lead_s, zone_crossing_times, zone_lane_settings
 from waterborne.guidance.lanes import LaneProfile, LaneProfileSettings
 from waterborne.scenario.loader import TRAVEL_TIME_MODELS
 from waterborne.schedule.instance import ITTInstance
@@ -56,16 +56,33 @@ def lane_time_loss(inst, profiles) -> np.ndarray:
 
 
 def zone_interval(scenario, inst: ITTInstance, profiles: dict) -> ITTInstance:
-    """``inst`` with the berth interval T raised to the zone crossing time on its lanes' ``profiles``
-    where the berth approach protocol is on ([berth_zones] enabled): T = max(T_file, t_exit + t_enter)
-    (:func:`~waterborne.guidance.berth_zones.zone_crossing_times`), so that a schedule that keeps T
-    between two vessels' stays at a berth has the first one out of the zone before the next one
-    enters it; the thesis's T stands where it is already that long."""
+    """``inst`` with the berth interval T raised to what the berth approach protocol needs between
+    two vessels' stays at a berth, where it is on ([berth_zones] enabled):
+
+        T = max(T_file, t_exit + t_ask + t_enter + t_margin)
+
+    - t_exit, t_enter: the zone crossing times on its lanes' ``profiles`` at full cruise
+      (:func:`~waterborne.guidance.berth_zones.zone_crossing_times`);
+    - t_ask: the next vessel asks for the zone at its request distance, before it reaches the
+      zone, and turns off to a holding point if the one before it is not yet out
+      (:func:`~waterborne.guidance.berth_zones.ask_lead_s`, the longest over the speed range);
+    - t_margin: the leg follower aims to arrive ``[fleet] arrival_margin_s`` before the plan.
+
+    So a schedule that keeps T has the first vessel out of the zone when the next one asks, on
+    plan. With T = t_exit + t_enter only, every back-to-back pair on plan asked while the first
+    was still leaving and turned off (50-190 s lost each time; docs/berth_zones.md). The
+    thesis's T stands where it is already that long."""
     bz = scenario.berth_zones
     if not bz.enabled or not scenario.lanes:
         return inst
-    t_exit, t_enter = zone_crossing_times(profiles.values(), bz.radius(scenario.fleet.safety_distance_m))
-    need = t_exit + t_enter
+    r_z = bz.radius(scenario.fleet.safety_distance_m)
+    t_exit, t_enter = zone_crossing_times(profiles.values(), r_z)
+    prof = next(iter(profiles.values()), None)
+    t_ask = 0.0
+    if prof is not None:
+        u_lo = float(inst.speed_range_mps[0])
+        t_ask = ask_lead_s(r_z, (max(u_lo, 0.1), prof.speed_cap), prof.brake)
+    need = t_exit + t_ask + t_enter + float(scenario.fleet.arrival_margin_s)
     return inst if need <= inst.berth_interval_s else inst.with_settings(berth_interval_s=need)
 
 

@@ -228,12 +228,13 @@ class ITTController:
 
     # ---------------------------------------------------------------- berth approach protocol
     def _request_distance(self, u: float) -> float:
-        """Distance to go at which a vessel asks for its berth's zone: the zone radius plus 1.5 x
-        its braking distance at speed ``u`` plus 30 m, so that a vessel not cleared can still stop
-        and turn off to a holding point before the zone, and at least twice the zone radius (a slow
-        vessel would otherwise ask at the zone's edge, with no room left to turn off)."""
+        """Distance to go at which a vessel at surge ``u`` asks for its berth's zone
+        (:func:`~waterborne.guidance.berth_zones.request_distance`; the schedule's T counts the time
+        from there to the zone, :func:`~waterborne.schedule.travel_times.zone_interval`)."""
+        from waterborne.guidance.berth_zones import request_distance
+
         zone = next(iter(self.zones.values()))
-        return max(zone.radius_m + 1.5 * self._braking_distance(u) + 30.0, 2.0 * zone.radius_m)
+        return request_distance(zone.radius_m, u, float(getattr(self.inner, "brake_mps2", 0.2)))
 
     def _braking_distance(self, u: float) -> float:
         """u² / (2 a_b): the distance a hull at surge ``u`` needs to stop at the follower's braking
