@@ -163,3 +163,58 @@ def test_a_vessel_asks_by_its_straight_distance_where_its_lane_runs_past_the_ber
     ctrl._keep_zones(0.0, m, x, [])
     assert m.stage == "to_hold" and not m.cleared
     assert legs and legs[-1][0] == "V1"
+
+
+def _stall_controller():
+    from waterborne.sim.berth_service import SAILING, Mission
+    from waterborne.sim.itt import ITTController
+    from waterborne.schedule.travel_times import itt_instance
+
+    scn = load_scenario(ROOT / "scenarios" / "ch7_busy_port.toml")
+    inst, _ = itt_instance(scn)
+    held = {}
+
+    class Inner:
+        def hold(self, vid, xy, heading):
+            held[vid] = np.asarray(xy, float).copy()
+
+        def turning(self, vid):
+            return False
+
+    ctrl = ITTController.__new__(ITTController)
+    ctrl.inst, ctrl.scn, ctrl.inner = inst, scn, Inner()
+    ctrl.zones = berth_zones(scn, lane_settings(scn))
+    ctrl.traffic = BerthTraffic(ctrl.zones)
+    ctrl._speed_of, ctrl._arrival_of = {}, {}
+    p = scn.berths["4"].position
+    ctrl.traffic.take("V1", "4")  # V1 leaving berth 4, still inside its zone
+    key, hold_xy = ctrl.traffic.reserve_hold("V3", "4", p)
+    m = Mission(vessel="V3", index=2, nodes=[], berth="1", phase=SAILING)
+    m.stage, m.bound_for, m.hold_key, m.hold_xy = "to_hold", "4", key, hold_xy
+    v1 = Mission(vessel="V1", index=0, nodes=[], berth="4", phase=SAILING)
+    ctrl.missions = {"V1": v1, "V3": m}
+    return ctrl, m, p, held
+
+
+@pytest.mark.parametrize("case", ["blocked", "moving", "alone"])
+def test_a_vessel_turning_off_that_stands_next_to_a_sailing_one_waits_where_it_stands(case):
+    """V3 turns off for berth 4 while V1 leaves it; V3 stands (u < 0.3 m/s) 110 m from V1, which sails: after
+    30 s it stops where it is and waits for its zone there, a stationary hull the other's reference passes
+    (a generated 6-vessel port had the two stand 110 m apart for 420 s). Not while it moves, nor with no sailing
+    vessel near it."""
+    from waterborne.sim.berth_service import HOLDING, SAILING
+
+    ctrl, m, p, held = _stall_controller()
+    x3 = np.array([p[0] + 40.0, p[1] - 205.0, 0.0, 0.0 if case != "moving" else 2.0, 0.0, 0.0])
+    x1 = np.array([p[0] + 40.0, p[1] - 95.0 if case != "alone" else p[1] + 60.0, 0.0, 0.5, 0.0, 0.0])
+    assert not any(z.inside(x3[:2]) for z in ctrl.zones.values())
+    ctrl._last_states = {"V1": x1, "V3": x3}
+    events = []
+    for t in np.arange(0.0, 36.0, 4.0):
+        ctrl._keep_zones(float(t), m, x3, events)
+    if case == "blocked":
+        assert m.phase == HOLDING and np.allclose(m.hold_xy, x3[:2]) and np.allclose(held["V3"], x3[:2])
+        assert m.hold_key is None and not any(v == "V3" for v in ctrl.traffic._hold_owner.values())
+        assert any("where it stands" in e for e in events)
+    else:
+        assert m.phase == SAILING and m.stage == "to_hold" and "V3" not in held

@@ -65,6 +65,7 @@ class Mission:
     hold_key: tuple[str, int] | None = None  # reserved holding point
     hold_xy: object | None = None  # its position, while reserved
     after_park: str | None = None  # the phase a PARKING vessel returns to
+    stall_since_s: float | None = None  # turning off to a holding point, standing next to a sailing hull since
 
 
 class BerthService:

@@ -68,6 +68,9 @@ class ITTOutcome:
 #: a hull sailing to a holding point within this distance of it at under 1.5 m/s is handed to the
 #: station keeper (metres)
 HOLD_CAPTURE_M = 40.0
+#: a vessel turning off to a holding point that stands (surge under STALL_SPEED_MPS) for STALL_S within
+#: D_s + STALL_RANGE_M of a sailing vessel stops and keeps station where it is (:meth:`ITTController._unblock`)
+STALL_SPEED_MPS, STALL_S, STALL_RANGE_M = 0.3, 30.0, 50.0
 
 
 class ITTController:
@@ -279,6 +282,8 @@ class ITTController:
         if m.stage == "to_hold":
             if tr.enter(vid, m.bound_for):
                 self._approach(t, m, x, events)
+            else:
+                self._unblock(t, m, x, events)
             return
         if not self._must_ask(m, x):
             return
@@ -309,6 +314,33 @@ class ITTController:
         m.phase, m.stage, m.leg_route, m.leg_key = SAILING, "to_hold", route, None
         self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"to hold: vessel {m.vessel} turns off for berth {berth} (zone held by {self.traffic.holder[berth]})")
+
+    def _unblock(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
+        """A vessel turning off to a holding point that has stood STALL_S next to a sailing vessel (its
+        way to the holding point leads past the other, the other's way past it, and the fleet MPC keeps
+        the two D_s apart: neither moves) stops where it is, outside every zone, and waits there for
+        its zone instead: a stationary hull, which the other's reference passes at the lane clearance
+        (the follower's obstacles). On a generated 6-vessel port V3, turning off for berth 4, and V1,
+        leaving berth 4, stood 110 m apart for 420 s."""
+        ds = float(self.scn.fleet.safety_distance_m)
+        here = np.asarray(x[:2], float)
+        turning = getattr(self.inner, "turning", lambda v: False)
+        near = [v for v, mo in self.missions.items() if v != m.vessel and mo.phase in UNDER_WAY and not turning(v)
+                and float(np.hypot(*(np.asarray(self._last_states[v][:2], float) - here))) < ds + STALL_RANGE_M]
+        if float(x[U]) >= STALL_SPEED_MPS or not near or turning(m.vessel) or any(z.inside(here) for z in self.zones.values()):
+            m.stall_since_s = None
+            return
+        if m.stall_since_s is None:
+            m.stall_since_s = t
+        if t - m.stall_since_s < STALL_S:
+            return
+        berth = m.bound_for
+        self.traffic.free_hold(m.vessel)
+        m.hold_key, m.hold_xy, m.stall_since_s = None, here.copy(), None
+        m.phase, m.leg_route = HOLDING, None
+        self.inner.hold(m.vessel, here, float(x[2]))
+        events.append(f"holding: vessel {m.vessel} for berth {berth} where it stands (it stood {STALL_S:.0f} s "
+                      f"next to {', '.join(near)}, sailing)")
 
     def _approach(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
         """Cleared into the zone: sail straight from where the vessel is to the berth point, as fast

@@ -616,6 +616,10 @@ class FleetLegFollower(FleetController):
         self.done[vessel] = False
         self.held.pop(vessel, None)
 
+    def turning(self, vessel: str) -> bool:
+        """Whether ``vessel`` is turning on the spot before it sails the leg it was given (:meth:`assign_leg`)."""
+        return vessel in self._pending
+
     def set_reference(self, vessel: str, speed_mps: float | None = None, arrival_s: float | None = None) -> None:
         if arrival_s is not None and vessel in self._pending:
             leg = self._pending[vessel]
