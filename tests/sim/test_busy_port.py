@@ -98,7 +98,8 @@ def test_nobody_turns_off_for_a_hull_that_is_parking(busy, mode):
     """An idle hull on a berth (finished, never used, or waiting for a later service there) moves off to a holding
     point before the vessel that needs the berth asks for its zone, not when it asks: no vessel turns off for a
     zone whose holder is between its parking order and leaving the zone (before, V3 turned off for berth 4 at the
-    very step V4 was sent off it, and waited 113 s), and an unused hull parks at t = 0."""
+    very step V4 was sent off it, and waited 113 s), and an unused hull parks at t = 0 (since the berth interval
+    counts the ask, T = 163 s, the busy port's plan uses all six vessels, so there may be none)."""
     import re
 
     out, _ = busy[3][mode]
@@ -115,7 +116,7 @@ def test_nobody_turns_off_for_a_hull_that_is_parking(busy, mode):
             t0, t1 = parking.get((hit[2], hit[1]), (None, None))
             assert t0 is None or not (t0 <= t <= t1), text
     unused = [vid for vid, m in out.missions.items() if not m.records]
-    assert unused and all(parking.get((vid, out.missions[vid].berth), [1.0])[0] == 0.0 for vid in unused)
+    assert all(parking.get((vid, out.missions[vid].berth), [1.0])[0] == 0.0 for vid in unused)
 
 
 def test_closed_loop_no_worse_than_open_loop(busy):
