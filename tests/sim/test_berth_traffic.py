@@ -20,6 +20,18 @@ def _zones():
     return {"A": a, "B": b}
 
 
+def _bare_controller(scn, inst, inner):
+    """An ITT executor with only what the berth protocol's methods read: no schedule, no simulation."""
+    from waterborne.sim.itt import ITTController
+
+    ctrl = ITTController.__new__(ITTController)
+    ctrl.inst, ctrl.scn, ctrl.inner = inst, scn, inner
+    ctrl.zones = berth_zones(scn, lane_settings(scn))
+    ctrl.traffic = BerthTraffic(ctrl.zones)
+    ctrl._speed_of, ctrl._arrival_of = {}, {}
+    return ctrl
+
+
 def test_one_vessel_per_zone_until_it_has_left_the_circle():
     tr = BerthTraffic(_zones())
     assert tr.enter("V1", "A") and tr.enter("V1", "A")  # asking again keeps it
@@ -89,7 +101,6 @@ def test_a_leg_from_a_holding_point_goes_round_the_zone_it_waited_by():
     and the straight run to it passed the hull moored at berth 3 at 49 m (open loop, one schedule)."""
     from waterborne.port import Route
     from waterborne.sim.berth_service import Mission
-    from waterborne.sim.itt import ITTController
     from waterborne.schedule.travel_times import itt_instance
 
     scn = load_scenario(ROOT / "scenarios" / "ch7_busy_port.toml")
@@ -100,11 +111,7 @@ def test_a_leg_from_a_holding_point_goes_round_the_zone_it_waited_by():
         def assign_leg(self, vid, leg):
             legs.append(leg)
 
-    ctrl = ITTController.__new__(ITTController)
-    ctrl.inst, ctrl.scn, ctrl.inner = inst, scn, Inner()
-    ctrl.zones = berth_zones(scn, lane_settings(scn))
-    ctrl.traffic = BerthTraffic(ctrl.zones)
-    ctrl._speed_of, ctrl._arrival_of = {}, {}
+    ctrl = _bare_controller(scn, inst, Inner())
     node = next(n for n in range(inst.n_vessels, inst.n_nodes) if inst.berths[inst.node_berth[n]] == "4")
     m = Mission(vessel="V3", index=2, nodes=[node], berth="3")
     m.hold_key = ("3", 0)
@@ -126,7 +133,6 @@ def test_a_vessel_asks_by_its_straight_distance_where_its_lane_runs_past_the_ber
     hull moored there (a generated 12-vessel port, open loop)."""
     from waterborne.port import Route
     from waterborne.sim.berth_service import SAILING, Mission
-    from waterborne.sim.itt import ITTController
     from waterborne.schedule.travel_times import itt_instance
 
     scn = load_scenario(ROOT / "scenarios" / "ch7_busy_port.toml")
@@ -142,11 +148,7 @@ def test_a_vessel_asks_by_its_straight_distance_where_its_lane_runs_past_the_ber
         def hold(self, vid, xy, heading):
             pass
 
-    ctrl = ITTController.__new__(ITTController)
-    ctrl.inst, ctrl.scn, ctrl.inner = inst, scn, Inner()
-    ctrl.zones = berth_zones(scn, lane_settings(scn))
-    ctrl.traffic = BerthTraffic(ctrl.zones)
-    ctrl._speed_of, ctrl._arrival_of = {}, {}
+    ctrl = _bare_controller(scn, inst, Inner())
     p = scn.berths["4"].position
     ctrl.traffic.take("V2", "4")  # moored at berth 4
     route = Route(np.array([p + [300.0, -90.0], p + [-150.0, -90.0], p + [-150.0, 0.0], p]))
@@ -167,7 +169,6 @@ def test_a_vessel_asks_by_its_straight_distance_where_its_lane_runs_past_the_ber
 
 def _stall_controller():
     from waterborne.sim.berth_service import SAILING, Mission
-    from waterborne.sim.itt import ITTController
     from waterborne.schedule.travel_times import itt_instance
 
     scn = load_scenario(ROOT / "scenarios" / "ch7_busy_port.toml")
@@ -181,11 +182,7 @@ def _stall_controller():
         def turning(self, vid):
             return False
 
-    ctrl = ITTController.__new__(ITTController)
-    ctrl.inst, ctrl.scn, ctrl.inner = inst, scn, Inner()
-    ctrl.zones = berth_zones(scn, lane_settings(scn))
-    ctrl.traffic = BerthTraffic(ctrl.zones)
-    ctrl._speed_of, ctrl._arrival_of = {}, {}
+    ctrl = _bare_controller(scn, inst, Inner())
     p = scn.berths["4"].position
     ctrl.traffic.take("V1", "4")  # V1 leaving berth 4, still inside its zone
     key, hold_xy = ctrl.traffic.reserve_hold("V3", "4", p)
