@@ -7,6 +7,7 @@
     waterborne pdptw INSTANCE --time-limit S         solve a Li & Lim PDPTW instance
     waterborne sweep SCENARIO --set KEY=VALUES       run many variants of a scenario in parallel
     waterborne make-port PORT --out FILE             a port file's berths with a generated fleet and requests
+    waterborne fleet-size PORT --vessels A:B         how many vessels a port day needs (a sweep of fleets and seeds)
 
 Exit status: 0 done, 1 an error (the message names the file, key or option), 2 bad
 arguments, 3 simulate/run ended with a vessel that never arrived (said on the last line),
@@ -112,6 +113,39 @@ def _add_make_port(sub) -> None:
     g.add_argument("--overwrite", action="store_true", help="replace --out when it exists")
 
 
+def _add_engine_options(p) -> None:
+    """--engine, --address, --resume: where a sweep's variants run and how it survives (docs/sweeps.md)."""
+    p.add_argument("--engine", default="local", help="local (a process pool on this machine, the default) or ray "
+                                                      "(one Ray task per variant; pip install \".[ray]\")")
+    p.add_argument("--address", default=None, help="with --engine ray: a running cluster (auto, HOST:PORT of "
+                                                   "'ray start --head', or ray://HOST:10001); default: a local Ray "
+                                                   "started and stopped by the command")
+    p.add_argument("--resume", action="store_true", help="continue the sweep in --out: keep the variants that ran "
+                                                         "without error, run the others")
+
+
+def _add_fleet_size(sub) -> None:
+    """The fleet-size subcommand (a sweep of generated fleets underneath, docs/sweeps.md)."""
+    f = sub.add_parser("fleet-size", help="how many vessels a port day needs: non-performance, TEU/h, energy/TEU and "
+                                          "utilisation per fleet size over seeds; writes fleet_size.csv/json/png")
+    f.add_argument("scenario", help="port scenario (its berths, lanes and settings; the fleet and requests are "
+                                    "generated as make-port does)")
+    f.add_argument("--vessels", required=True, metavar="A:B", help="fleet sizes A to B (integers, 1 <= A <= B)")
+    f.add_argument("--seeds", default="1:3", metavar="A:B", help="demand and disturbance seeds A to B (default 1:3)")
+    f.add_argument("--requests", type=_int_at_least(1), default=None,
+                   help="requests per day (default: as many as the scenario has)")
+    f.add_argument("--horizon", type=_positive_seconds, default=None,
+                   help="scheduling horizon in s (default: the scenario's duration less the generator's tail)")
+    f.add_argument("--target", type=float, default=0.05, help="target non-performance rate (default 0.05)")
+    f.add_argument("--confidence", type=float, default=0.9,
+                   help="one-sided confidence that the mean non-performance over days meets the target (default 0.9)")
+    f.add_argument("--controller", default=None, help="the leg follower (default dppf-ata-fast)")
+    f.add_argument("--jobs", type=int, default=None, help="workers (as for sweep)")
+    _add_engine_options(f)
+    f.add_argument("--out", default="out/fleet_size", help="output folder (default: out/fleet_size)")
+    f.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+
+
 def _parser() -> argparse.ArgumentParser:
     from waterborne.control import registry  # names only: imports no solver library
 
@@ -165,10 +199,15 @@ def _parser() -> argparse.ArgumentParser:
                    help="simulate: one controller per variant; run: the main job (schedule, closed and open loop)")
     w.add_argument("--controller", default=None,
                    help="simulate: the controller (default los); run: the leg follower (default dppf-ata-fast)")
-    w.add_argument("--jobs", type=int, default=None, help="worker processes (default: min(2, CPUs))")
+    w.add_argument("--jobs", type=int, default=None,
+                   help="workers: local processes (default: min(2, CPUs)) or Ray tasks in flight (default: 2 on a "
+                        "local Ray, the cluster's CPUs with --address)")
+    _add_engine_options(w)
     w.add_argument("--out", default="out/sweep", help="output folder (default: out/sweep)")
     w.add_argument("--summary-only", action="store_true", help="write only the sweep table and figure, not each variant's outputs")
     w.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+
+    _add_fleet_size(sub)
 
     _add_make_port(sub)
 
@@ -285,8 +324,23 @@ def _sweep(args) -> int:
     from waterborne.jobs import sweep_job
 
     done = sweep_job(args.scenario, args.set, job=args.job, controller=args.controller, jobs=args.jobs, out_dir=args.out,
-                     summary_only=args.summary_only, overwrite=args.overwrite, log=lambda s: print(s, flush=True))
+                     summary_only=args.summary_only, overwrite=args.overwrite, log=lambda s: print(s, flush=True),
+                     engine=args.engine, address=args.address, resume=args.resume)
     print(f"{len(done.rows) - done.failed} of {len(done.rows)} variants ran; table: {(Path(args.out) / 'sweep.csv').resolve()}")
+    return 0 if done.failed == 0 else 1
+
+
+def _fleet_size(args) -> int:
+    from waterborne.jobs.fleet_size import fleet_size_job
+
+    done = fleet_size_job(args.scenario, args.vessels, args.seeds, requests=args.requests, horizon_s=args.horizon,
+                          target=args.target, confidence=args.confidence, controller=args.controller, jobs=args.jobs,
+                          engine=args.engine, address=args.address, resume=args.resume, out_dir=args.out,
+                          overwrite=args.overwrite, log=lambda s: print(s, flush=True))
+    for line in done.table_lines():
+        print(line)
+    print(done.verdict())
+    print(f"table: {(Path(args.out) / 'fleet_size.csv').resolve()}; figure: {(Path(args.out) / 'fleet_size.png').resolve()}")
     return 0 if done.failed == 0 else 1
 
 
@@ -341,7 +395,7 @@ def _make_port(args) -> int:
 
 #: command -> its handler (validate is answered before any solver library is imported)
 COMMANDS = {"simulate": _simulate, "schedule": _schedule, "run": _run, "sweep": _sweep, "pdptw": _pdptw,
-            "make-port": _make_port}
+            "make-port": _make_port, "fleet-size": _fleet_size}
 
 
 if __name__ == "__main__":  # pragma: no cover

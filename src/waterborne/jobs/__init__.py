@@ -7,10 +7,13 @@ output folders (:class:`~waterborne.jobs.folders.OutputFolder`):
 * :func:`simulate_job` / :func:`run_simulation` — one scenario under one controller;
 * :func:`run_main` / :func:`run_job` — the ch. 7 main job (schedule, closed and open loop, report);
 * :func:`schedule_job` — the scheduling problem alone;
-* :func:`sweep_job` — many variants of one scenario in worker processes;
+* :func:`sweep_job` — many variants of one scenario, on a local process pool or on Ray
+  (:mod:`waterborne.jobs.engines`), into a table that survives an interruption (``--resume``);
+* :func:`fleet_size_job` — how many vessels a port day needs: a sweep of generated fleets and seeds;
 * :func:`pdptw_job` — a Li & Lim PDPTW instance.
 """
 
+from waterborne.jobs.fleet_size import FleetSizeOutcome, fleet_size_job
 from waterborne.jobs.folders import OutputFolder
 from waterborne.jobs.pdptw import pdptw_job
 from waterborne.jobs.run import RunOutcome, run_job, run_main
@@ -19,11 +22,13 @@ from waterborne.jobs.simulate import SimulateOutcome, run_simulation, simulate_j
 from waterborne.jobs.sweep import SweepOutcome, sweep_job
 
 __all__ = [
+    "FleetSizeOutcome",
     "OutputFolder",
     "RunOutcome",
     "ScheduleOutcome",
     "SimulateOutcome",
     "SweepOutcome",
+    "fleet_size_job",
     "pdptw_job",
     "run_job",
     "run_main",
