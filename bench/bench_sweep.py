@@ -101,6 +101,26 @@ def one_sweep(scenario: Path, n: int, engine: str, jobs: int) -> tuple[float, fl
     return wall, mem.mib, rows
 
 
+def cli_sweep(args_set: list[str], scenario: Path, job: str, engine: str, jobs: int) -> tuple[float, float, list[dict]]:
+    """(wall s, peak MiB, rows) of ``waterborne sweep`` run as a user runs it: a fresh process (its
+    imports, its pool or its own local Ray started and stopped), ``--summary-only``."""
+    import csv
+    import subprocess
+
+    with tempfile.TemporaryDirectory(prefix="bench_sweep_cli_") as tmp, PeakMemory() as mem:
+        out = Path(tmp) / "out"
+        cmd = [sys.executable, "-m", "waterborne.cli", "sweep", str(scenario), "--job", job, "--engine", engine,
+               "--jobs", str(jobs), "--summary-only", "--out", str(out)]
+        for a in args_set:
+            cmd += ["--set", a]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        with open(out / "sweep.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    return wall, mem.mib, rows
+
+
 def ray_overheads(scenario: Path, tasks: int) -> dict:
     """Ray start + stop (s), and the round trip of an empty task with and without the scenario text (ms)."""
     import ray
@@ -149,15 +169,28 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--tasks", type=int, default=200, help="empty tasks for the overhead figures")
     ap.add_argument("--append", action="store_true", help="append the table to BENCHMARKS.md")
+    ap.add_argument("--cli", action="store_true",
+                    help="each configuration as a fresh `waterborne sweep` process (imports and Ray start-up "
+                         "included, as a user runs it); the workload is --job/--set on --scenario")
+    ap.add_argument("--job", default="run", help="with --cli: the sweep's --job (default run)")
+    ap.add_argument("--set", dest="sets", action="append", default=None,
+                    help="with --cli: the sweep's --set (default meta.seed=1:VARIANTS)")
     args = ap.parse_args()
     scenario = Path(args.scenario)
-    configs = [("local", 1), ("local", 2), ("ray", 2), ("ray-warm", 2)]
+    if args.cli:
+        configs = [("local", 1), ("local", 2), ("ray", 2)]
+        sets = args.sets or [f"meta.seed=1:{args.variants}"]
+    else:
+        configs = [("local", 1), ("local", 2), ("ray", 2), ("ray-warm", 2)]
     walls: dict = {c: [] for c in configs}
     mems: dict = {c: [] for c in configs}
     answers = {}
     for rep in range(args.repeats):
         for c in configs:
-            wall, mib, rows = one_sweep(scenario, args.variants, *c)
+            if args.cli:
+                wall, mib, rows = cli_sweep(sets, scenario, args.job, *c)
+            else:
+                wall, mib, rows = one_sweep(scenario, args.variants, *c)
             walls[c].append(wall)
             mems[c].append(mib)
             answers.setdefault(c, [{k: v for k, v in r.items() if k not in ("wall_s", "step_median_ms",
@@ -165,12 +198,12 @@ def main() -> int:
             print(f"repeat {rep + 1}: {c[0]} x{c[1]}: {wall:.1f} s, {60 * args.variants / wall:.1f} variants/min, "
                   f"peak {mib:.0f} MiB", flush=True)
     same = all(a == answers[configs[0]] for a in answers.values())
-    over = ray_overheads(scenario, args.tasks)
-    pool_ms = pool_overhead(args.tasks)
     base = statistics.median(walls[("local", 2)])
-    lines = [f"{args.variants} variants of `{scenario.relative_to(ROOT) if scenario.is_relative_to(ROOT) else scenario}` "
-             f"(LOS, current 0-0.35 m/s), {args.repeats} repeats interleaved; medians (min-max). "
-             f"Rows identical across the four (timings aside): {same}.", "",
+    name = scenario.relative_to(ROOT) if scenario.is_relative_to(ROOT) else scenario
+    what = (f"`waterborne sweep {name} --job {args.job} {' '.join('--set ' + x for x in sets)} --summary-only`, "
+            "each configuration a fresh process" if args.cli else f"`{name}` (LOS, current 0-0.35 m/s), in-process")
+    lines = [f"{args.variants} variants of {what}, {args.repeats} repeats interleaved; medians (min-max). "
+             f"Rows identical across the configurations (timings aside): {same}.", "",
              "| engine | workers | wall s | variants/min | vs local x2 | peak RSS of the process tree MiB |",
              "| --- | --- | --- | --- | --- | --- |"]
     for c in configs:
@@ -178,6 +211,14 @@ def main() -> int:
         med = statistics.median(w)
         lines.append(f"| {c[0]} | {c[1]} | {med:.1f} ({min(w):.1f}-{max(w):.1f}) | {60 * args.variants / med:.1f} | "
                      f"{med / base:.2f} | {statistics.median(mems[c]):.0f} |")
+    print("\n".join(lines), flush=True)
+    if args.cli:
+        if args.append:
+            append_benchmarks("Sweeps: local engine and Ray (issue 16)", "python bench/bench_sweep.py --cli "
+                              f"--scenario {name} --variants {args.variants} --repeats {args.repeats}", lines)
+        return 0
+    over = ray_overheads(scenario, args.tasks)
+    pool_ms = pool_overhead(args.tasks)
     lines += ["", f"Ray start-up (ray.init, 2 CPUs, no dashboard) {over['start_s']:.1f} s, shutdown {over['stop_s']:.1f} s; "
               f"round trip of an empty Ray task {over['empty_ms']:.2f} ms, with the scenario text as its argument "
               f"({over['text_kib']:.1f} KiB) {over['text_ms']:.2f} ms; an empty task through the local 2-process pool "

@@ -242,3 +242,12 @@ def test_ray_resume_after_an_interruption(reference, ray_cluster, tmp_path):
         run_sweep(ROUTE, axes, tmp_path, summary_only=True, engine=StopAfter(1))
     resumed = run_sweep(ROUTE, axes, tmp_path, summary_only=True, engine="ray", jobs=2, resume=True)
     assert answers(resumed) == answers(rows) and table(tmp_path) == table(ref_out)
+
+
+def test_ray_retries_a_failing_task_once(ray_cluster):
+    """An unexpected error inside a Ray worker (here: an unknown summary) is retried once, then its row keeps the error."""
+    from waterborne.jobs.engines import RayEngine
+
+    got = []
+    RayEngine(2).run([_task(summary="no-such-summary")], lambda t, r: got.append(r.row))
+    assert got[0]["attempts"] == 2 and "KeyError" in got[0]["error"]

@@ -189,11 +189,11 @@ RUN_COLUMNS = ("non_performance_rate", "open_loop_non_performance_rate", "reques
                "min_berth_interval_s", "min_pairwise_distance_m", "open_loop_min_pairwise_distance_m",
                "separation_breaches", "open_loop_separation_breaches", "constraint_violations",
                "open_loop_constraint_violations", "max_load_teu", "recoveries", "realtime_schedules_failing",
-               "scheduling_status", "real_time_factor")
+               "scheduling_status", "scheduling_stopped_by", "real_time_factor")
 FLEET_COLUMNS = ("vessels", "non_performance_rate", "open_loop_non_performance_rate", "total_teu", "delivered_teu",
                  "makespan_s", "teu_per_hour", "propulsion_work_MJ", "energy_per_teu_MJ", "utilisation",
                  "min_pairwise_distance_m", "separation_breaches", "constraint_violations", "scheduling_status",
-                 "real_time_factor")
+                 "scheduling_stopped_by", "real_time_factor")
 
 
 def _summary_simulate(metrics: dict, out: Path | None = None, scn=None) -> dict:
@@ -234,6 +234,9 @@ def _summary_run(metrics: dict, out: Path | None = None, scn=None) -> dict:
         "recoveries": metrics.get("recoveries"),
         "realtime_schedules_failing": rt.get("failing"),
         "scheduling_status": (metrics.get("scheduling") or {}).get("status"),
+        # "time_limit": the heuristic's wall-clock cap cut its search short, so this row depends
+        # on the machine's speed and load (docs/sweeps.md, "Same answers everywhere")
+        "scheduling_stopped_by": (metrics.get("scheduling") or {}).get("stopped_by"),
         "real_time_factor": metrics.get("real_time_factor"),
     }
 
@@ -278,6 +281,9 @@ def _summary_fleet(metrics: dict, out: Path, scn) -> dict:
         "separation_breaches": metrics.get("separation_breaches"),
         "constraint_violations": metrics.get("constraint_violations"),
         "scheduling_status": (metrics.get("scheduling") or {}).get("status"),
+        # "time_limit": the heuristic's wall-clock cap cut its search short, so this row depends
+        # on the machine's speed and load (docs/sweeps.md, "Same answers everywhere")
+        "scheduling_stopped_by": (metrics.get("scheduling") or {}).get("stopped_by"),
         "real_time_factor": metrics.get("real_time_factor"),
     }
 
