@@ -88,7 +88,7 @@ def one_sweep(scenario: Path, n: int, engine: str, jobs: int) -> tuple[float, fl
     if warm:
         import ray
 
-        ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+        ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False, _system_config={"worker_niceness": 0})
     try:
         with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp, PeakMemory() as mem:
             t0 = time.perf_counter()

@@ -277,8 +277,8 @@ def check_address(address: str | None) -> None:
 class RayEngine:
     """One Ray task per variant.
 
-    Without ``address`` a local Ray is started with ``num_cpus=workers`` (no dashboard) and
-    stopped when :meth:`run` returns; with ``address`` the tasks go to that cluster (it stays
+    Without ``address`` a local Ray is started with ``num_cpus=workers`` (no dashboard, workers
+    at the caller's priority rather than Ray's default nice 15) and stopped when :meth:`run` returns; with ``address`` the tasks go to that cluster (it stays
     up) and at most ``workers`` tasks are in flight (None: the cluster's CPUs). Each task asks
     for one CPU; Ray's own retries are off (``max_retries=0``): a lost worker comes back as an
     error here and is resubmitted by the rule every engine shares (:data:`RETRIES`).
@@ -301,7 +301,11 @@ class RayEngine:
             return False
         kwargs = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
         if self.address is None:
-            ray.init(num_cpus=self.workers or 2, **kwargs)
+            # Ray runs its workers at nice 15 (RayConfig worker_niceness) so that its raylet keeps
+            # the CPU; on a machine shared with other work that starves the variants (measured
+            # here under load: a 0.2 s LOS run took 1.6 s in a nice-15 worker). The local pool's
+            # workers run at the caller's priority, and so do these.
+            ray.init(num_cpus=self.workers or 2, _system_config={"worker_niceness": 0}, **kwargs)
             return True
         try:
             ray.init(address=self.address, **({} if self.address.startswith("ray://") else kwargs))
