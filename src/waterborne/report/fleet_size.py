@@ -46,10 +46,12 @@ def plot_fleet_size(summary: list[dict], path: str | Path, target: float, recomm
                         marker="s", ms=5, lw=1.5, capsize=3, label="mean ± std over seeds", zorder=3)
         if key == "non_performance_rate":
             ax.axhline(100 * target, color="tab:red", ls="--", lw=1, label=f"target {100 * target:g} %")
-            ub = [(e["vessels"], 100 * e["npr_upper_bound"]) for e in summary if e["npr_upper_bound"] is not None]
+            # a bound on a mean rate above 100 % says only "no confidence": drawn at 100 %
+            ub = [(e["vessels"], min(100.0, 100 * e["npr_upper_bound"])) for e in summary
+                  if e["npr_upper_bound"] is not None]
             if ub:
                 ax.plot([u[0] for u in ub], [u[1] for u in ub], "v", color="tab:red", ms=6,
-                        label="upper bound of the mean", zorder=4)
+                        label="upper bound of the mean (at most 100 %)", zorder=4)
         if recommended is not None:
             ax.axvline(recommended, color="tab:green", lw=1.2, alpha=0.8,
                        label=f"smallest fleet meeting the target: {recommended}")
