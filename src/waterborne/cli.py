@@ -320,7 +320,28 @@ def _run(args) -> int:
     return 0
 
 
+#: BLAS/OpenMP thread counts a worker of a parallel sweep gets (one core per variant, as Ray's tasks)
+_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _one_thread_per_worker(args) -> None:
+    """Local pool with several workers: one BLAS thread each, unless the user set the variables.
+
+    Set here, before numpy is first imported, because the pool's forked workers inherit the
+    parent's BLAS thread pool. Measured (BENCHMARKS.md, "Sweeps"): 6 main jobs of ch7_itt on 2
+    workers took 102 s with OpenBLAS's default threads (two workers x two spinning threads on
+    2 cores, no faster than 1 worker) and 53 s with one thread each; Ray's tasks already run
+    with OMP_NUM_THREADS=1.
+    """
+    if args.engine == "local" and (args.jobs is None or args.jobs > 1):
+        import os
+
+        for var in _ONE_THREAD:
+            os.environ.setdefault(var, "1")
+
+
 def _sweep(args) -> int:
+    _one_thread_per_worker(args)
     from waterborne.jobs import sweep_job
 
     done = sweep_job(args.scenario, args.set, job=args.job, controller=args.controller, jobs=args.jobs, out_dir=args.out,
@@ -331,6 +352,7 @@ def _sweep(args) -> int:
 
 
 def _fleet_size(args) -> int:
+    _one_thread_per_worker(args)
     from waterborne.jobs.fleet_size import fleet_size_job
 
     done = fleet_size_job(args.scenario, args.vessels, args.seeds, requests=args.requests, horizon_s=args.horizon,
