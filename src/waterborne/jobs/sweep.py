@@ -233,10 +233,18 @@ def _summary_run(metrics: dict, out: Path | None = None, scn=None) -> dict:
         "max_load_teu": metrics.get("max_load_teu"),
         "recoveries": metrics.get("recoveries"),
         "realtime_schedules_failing": rt.get("failing"),
-        "scheduling_status": (metrics.get("scheduling") or {}).get("status"),
+        **_schedule_columns(metrics),
+    }
+
+
+def _schedule_columns(metrics: dict) -> dict:
+    """The columns every main-job row ends with: how the initial schedule came out, and the RTF."""
+    sched = metrics.get("scheduling") or {}
+    return {
+        "scheduling_status": sched.get("status"),
         # "time_limit": the heuristic's wall-clock cap cut its search short, so this row depends
         # on the machine's speed and load (docs/sweeps.md, "Same answers everywhere")
-        "scheduling_stopped_by": (metrics.get("scheduling") or {}).get("stopped_by"),
+        "scheduling_stopped_by": sched.get("stopped_by"),
         "real_time_factor": metrics.get("real_time_factor"),
     }
 
@@ -280,11 +288,7 @@ def _summary_fleet(metrics: dict, out: Path, scn) -> dict:
         "min_pairwise_distance_m": metrics.get("min_pairwise_distance_m"),
         "separation_breaches": metrics.get("separation_breaches"),
         "constraint_violations": metrics.get("constraint_violations"),
-        "scheduling_status": (metrics.get("scheduling") or {}).get("status"),
-        # "time_limit": the heuristic's wall-clock cap cut its search short, so this row depends
-        # on the machine's speed and load (docs/sweeps.md, "Same answers everywhere")
-        "scheduling_stopped_by": (metrics.get("scheduling") or {}).get("stopped_by"),
-        "real_time_factor": metrics.get("real_time_factor"),
+        **_schedule_columns(metrics),
     }
 
 
