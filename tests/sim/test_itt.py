@@ -150,6 +150,29 @@ def test_rolling_berth_order_runs_in_the_closed_loop(runs):
     assert out.recoveries == 0 and out.rt_validated > 50 and out.rt_violations == []
 
 
+def test_a_run_goes_on_until_the_plan_is_done(runs):
+    """meta.duration_s is the least a run lasts, not a cut-off: a file whose duration ends before
+    the initial schedule's last service runs on to that service + ITT_TAIL_S (or until every
+    vessel has finished), says so in an event and delivers every request; the same run held to
+    the file's duration (duration_s given) does not."""
+    from dataclasses import replace
+
+    from waterborne.sim.itt import ITT_TAIL_S, itt_duration
+
+    scn, inst, initial, _, _ = runs
+    last = max(v.departure_s for vs in initial.schedule.vessels for v in vs.visits[1:])
+    short = replace(scn, duration_s=0.5 * last)
+    assert itt_duration(short, initial.schedule) == pytest.approx(last + ITT_TAIL_S)
+    assert itt_duration(replace(scn, duration_s=last + 2 * ITT_TAIL_S), initial.schedule) == last + 2 * ITT_TAIL_S
+    out = run_itt(short, "open", initial=initial, instance=inst)
+    m = itt_metrics(out)
+    assert m["requests_delivered"] == inst.n_requests
+    assert out.sim.steps * scn.sampling_time_s > short.duration_s
+    assert any(e.startswith("run extended") and t == short.duration_s for t, e in out.sim.events)
+    cut = itt_metrics(run_itt(short, "open", initial=initial, instance=inst, duration_s=short.duration_s))
+    assert cut["requests_delivered"] < inst.n_requests
+
+
 def test_disturbed_scenario_closed_loop_absorbs_the_force():
     """With b ~ N(b̄, Σ) drawn each step (3.6) the plant sees a varying force; closed loop is no worse than open."""
     scn = load_scenario(ROOT / "scenarios" / "ch7_itt_disturbed.toml")

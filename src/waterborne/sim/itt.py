@@ -32,6 +32,7 @@ import numpy as np
 from waterborne.control.base import ControlOutput, Leg
 from waterborne.control.registry import check_controller
 from waterborne.errors import WaterborneError
+from waterborne.scenario.generate import SIMULATION_TAIL_S
 from waterborne.schedule.travel_times import itt_instance, lane_profiles, lane_time_loss
 from waterborne.sim.berth_service import (AT_BERTH, AT_START, FINISHED, HOLDING, PARKING, SAILING, UNDER_WAY, BerthService,
                                           Mission, NodeRecord)
@@ -730,8 +731,16 @@ def run_itt(
         zones = berth_zones(scenario, getattr(inner, "lane_settings", None) or lane_settings(scenario))
         scenario, starts = start_layout(scenario, zones, _start_priority(inst, initial.schedule))
     ctrl = ITTController(scenario, inst, initial, inner, mode=mode, profiles=profiles, zones=zones, start_holds=starts)
-    res = simulate(scenario, ctrl, progress=progress, duration_s=duration_s, mass_fn=ctrl.mass)
+    end = itt_duration(scenario, initial.schedule) if duration_s is None else float(duration_s)
+    res = simulate(scenario, ctrl, progress=progress, duration_s=end, mass_fn=ctrl.mass)
     res.controller = f"itt-{mode}-{controller}"
+    if res.steps * float(scenario.sampling_time_s) > float(scenario.duration_s) + 1e-9:
+        # (in time order: every other event of the run after meta.duration_s comes after it)
+        k = next((i for i, (te, _) in enumerate(res.events) if te > float(scenario.duration_s)), len(res.events))
+        res.events.insert(k, (float(scenario.duration_s), (
+            f"run extended: not every request delivered at meta.duration_s = {float(scenario.duration_s):g} s; "
+            f"the run goes on to at most {end:g} s (the initial schedule's last service ends at {end - ITT_TAIL_S:g} s, "
+            f"+ {ITT_TAIL_S:g} s)")))
     breaches = _log_separation_breaches(res, scenario.fleet.safety_distance_m)
     return ITTOutcome(
         mode=mode, sim=res, instance=inst, initial=initial, missions=ctrl.missions, schedules=ctrl.schedules,
@@ -739,6 +748,21 @@ def run_itt(
         rt_validated=ctrl.rt_validated, rt_violations=ctrl.rt_violations, separation_events=breaches,
         no_plan_steps=ctrl.no_plan_steps, relaxations={"+".join(k): v for k, v in ctrl.relaxations.items()},
     )
+
+
+#: an ITT run lasts at least until the initial schedule's last service ends plus this (s): the
+#: scenario's ``meta.duration_s`` is the least it runs, not a cut-off before the plan is done
+ITT_TAIL_S = SIMULATION_TAIL_S
+
+
+def itt_duration(scenario, schedule) -> float:
+    """How long an ITT run may go on: ``meta.duration_s``, or the initial ``schedule``'s last
+    service end + :data:`ITT_TAIL_S` where that is later. The run ends earlier when every vessel
+    has finished. On a port over its berth capacity the plan itself ends after the file's
+    duration (a generated 12-vessel port's plan is late on two-thirds of its TEU, up to
+    max_delay_s = 2100 s): cutting the run at the duration left requests undelivered."""
+    last = max((float(v.departure_s) for vs in schedule.vessels for v in vs.visits[1:]), default=0.0)
+    return max(float(scenario.duration_s), last + ITT_TAIL_S)
 
 
 def _start_priority(inst, schedule) -> dict[str, float]:
