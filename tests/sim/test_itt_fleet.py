@@ -14,7 +14,7 @@ from waterborne.schedule import solve_milp
 from waterborne.schedule.travel_times import itt_instance
 from waterborne.sim.itt import itt_metrics, request_table, run_itt
 from waterborne.vessel import Integrator
-from zone_checks import zone_occupancy
+from zone_checks import zone_interval_floor, zone_occupancy
 
 ROOT = Path(__file__).resolve().parents[2]
 CH7 = ROOT / "scenarios" / "ch7_itt.toml"
@@ -92,7 +92,7 @@ def fleet_runs(scn):
 @pytest.mark.parametrize("mode", ["closed", "open"])
 def test_ch7_fast_admm_delivers_safely(scn, fleet_runs, mode):
     """Fast-ADMM leg follower on ch. 7: every request delivered, no ν/τ limit violation (≥ 1 % margin), sailing vessels
-    >= D_s apart, no recovery (no ADMM at j_max, no failed QP), berth interval >= T."""
+    >= D_s apart, no recovery (no ADMM at j_max, no failed QP), berth interval >= the zones' exit and entry."""
     inst, runs = fleet_runs
     out, m, _ = runs[mode]
     assert all(r["delivered"] for r in request_table(out))
@@ -101,7 +101,7 @@ def test_ch7_fast_admm_delivers_safely(scn, fleet_runs, mode):
     assert all(max(v["speed_limit_use"].values()) <= 0.99 for v in m["vessels"].values())
     assert m["min_pairwise_distance_m"] >= scn.fleet.safety_distance_m
     assert m["recoveries"] == 0 and m["no_plan_steps"] == 0
-    assert m["min_berth_interval_s"] >= inst.berth_interval_s - 1e-6
+    assert m["min_berth_interval_s"] >= zone_interval_floor(scn, inst)  # (the zones keep them apart, not T)
     # every service is counted once at its berth; nobody waited at a holding point on Table 7.1
     waits = m["berth_waiting"]
     assert sum(w["stays"] for w in waits.values()) == 2 * len(inst.request_ids)

@@ -72,11 +72,20 @@ class BerthService:
     """Berth occupancy, service, cargo on board and the berth log of one run.
 
     ``missions`` are the vessels' execution states (shared with the executor, which moves
-    them between berths); ``berth_interval_s`` is T of (7.13)–(7.15).
+    them between berths); ``berth_interval_s`` is the wait between one vessel's departure and
+    another's service start at a berth: T of (7.13)–(7.15) by default (the thesis's executor).
+    With the berth approach protocol the executor passes 0: the zone keeps the two hulls apart
+    (the next one enters only once the first is out, :mod:`waterborne.sim.berth_traffic`), and the
+    schedule's T, which counts that exit, the ask and the entry, is the plan's
+    (:func:`~waterborne.schedule.travel_times.zone_interval`). Holding a cleared vessel at the berth
+    point for T after the departure as well counted the exit twice: a vessel cleared into the zone
+    as soon as the leaver was out then waited up to 70 s at the berth (docs/berth_zones.md).
     """
 
-    def __init__(self, inst, missions: dict[str, Mission], hull_mass_kg: float, container_mass_kg: float) -> None:
+    def __init__(self, inst, missions: dict[str, Mission], hull_mass_kg: float, container_mass_kg: float,
+                 berth_interval_s: float | None = None) -> None:
         self.inst = inst
+        self.berth_interval_s = float(inst.berth_interval_s if berth_interval_s is None else berth_interval_s)
         self.missions = missions
         self.hull_mass_kg = float(hull_mass_kg)
         self.container_mass_kg = float(container_mass_kg)
@@ -92,12 +101,12 @@ class BerthService:
         return self.inst.berths[self.inst.node_berth[node]]
 
     def free_for(self, berth: str, vid: str, t: float) -> bool:
-        """(7.13)–(7.15): nobody else berthed, and the last other vessel left ≥ T ago."""
+        """(7.13)–(7.15): nobody else berthed, and the last other vessel left ≥ ``berth_interval_s`` ago."""
         occ = self._occupant.get(berth)
         if occ is not None and occ != vid:
             return False
         last = self._last_departure.get(berth)
-        return last is None or last[0] == vid or t >= last[1] + self.inst.berth_interval_s - 1e-9
+        return last is None or last[0] == vid or t >= last[1] + self.berth_interval_s - 1e-9
 
     def arrive(self, m: Mission, t: float) -> None:
         """The vessel reached the berth of its next node (at the start berth or after a leg)."""

@@ -13,7 +13,8 @@ The decision hierarchy of Figure 7.3, run on the nonlinear plant:
 3. **Control**: a :class:`~waterborne.control.base.LegFollower` sails each leg at the
    reference speed. Its hull mass follows the cargo on board, m + m_c y (7.47).
 4. **Berth service**: a vessel that arrives waits until the berth is free (no other
-   vessel berthed, and the last other vessel left at least T ago, (7.13)–(7.15)) and until
+   vessel berthed, and the last other vessel left at least T ago, (7.13)–(7.15); with the
+   berth approach protocol the zone does that instead, :class:`BerthService`) and until
    the release time, then is served for s_i per node (quay cranes); it departs as soon as
    its last service at that berth ends.
 
@@ -147,7 +148,12 @@ class ITTController:
                 m.phase = FINISHED
             self.missions[vid] = m
         vt = self.scn.vessel_type
-        self.berths = BerthService(inst, self.missions, vt.params.m, vt.container_mass_kg)
+        # with the berth zones and a follower on the lanes' reference profiles (whose zone crossing
+        # times the schedule's T counts) the zone keeps a leaving and an arriving hull apart, not T
+        # (BerthService); the LOS baseline keeps the thesis's T as well
+        by_zone = self.zones is not None and getattr(self.inner, "lane_settings", None) is not None
+        self.berths = BerthService(inst, self.missions, vt.params.m, vt.container_mass_kg,
+                                   berth_interval_s=0.0 if by_zone else None)
         self.inner.reset(scenario, vessel_ids)
         self.traffic = None if self.zones is None else BerthTraffic(self.zones)
         for vid, m in self.missions.items():
