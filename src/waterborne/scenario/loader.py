@@ -26,6 +26,7 @@ from waterborne.vessel.params import CYBERSHIP_II, Limits, VesselParams
 from waterborne.vessel.scaling import FroudeScale
 
 from .model import Request, Scenario, Task, VesselSpec, VesselType
+from .traffic import COLREGS_KEYS, TRAFFIC_KINDS, ColregsSettings, TrafficSetup, TrafficTrack, TrafficVessel, nautical_to_math
 from .settings import (
     ADMM_PROJECTIONS,
     ADMM_RECOVERIES,
@@ -80,6 +81,8 @@ SECTIONS = {
     "berth_zones": "table",
     "controller": "table",
     "replay": "table",
+    "traffic": "array of tables",
+    "colregs": "table",
 }
 KEYS: dict[str, tuple[str, ...]] = {
     "meta": ("name", "description", "seed", "duration_s", "duration_model_s", "sampling_time_s", "sampling_time_model_s"),
@@ -461,6 +464,7 @@ def _build(data: dict, path: Path) -> Scenario:
     berth_zones = _read_berth_zones(rd, f)
     controller = _read_controller(rd, f, meta.scale)
     replay, replay_scale = _read_replay(rd, f)
+    traffic = _read_traffic(rd, f, frame, vessel_type)
 
     # --- what can be checked across sections: obstacles over starts, berths and waypoints
     # (errors), arrivals earlier than the speed limit allows and sizes (warnings or errors)
@@ -500,6 +504,7 @@ def _build(data: dict, path: Path) -> Scenario:
         controller=controller,
         replay_csv=replay,
         replay_scale=replay_scale,
+        traffic=traffic,
         warnings=tuple(rd.warnings),
     )
 
@@ -1013,6 +1018,165 @@ def _read_replay(rd: _Reader, f: _File) -> tuple[Path | None, str]:
         if not replay.is_file():
             rd.problem("replay.csv", f"file '{replay}' not found; expected a CSV with columns t_s, tau_u_N, tau_v_N, tau_r_Nm (paths are relative to the scenario file)")
     return replay, replay_scale
+
+
+# ---------------------------------------------------------------------- traffic (docs/traffic.md)
+TRAFFIC_KEYS = ("id", "kind", "length_m", "beam_m", "position", "position_latlon", "course_deg", "speed_mps",
+                "waypoints", "waypoints_latlon", "csv", "departure_s")
+#: what each kind needs besides id (the message names them)
+_TRAFFIC_NEEDS = {"constant": "position (or position_latlon), course_deg, speed_mps",
+                  "route": "waypoints (or waypoints_latlon), speed_mps", "track": "csv"}
+
+
+def _read_traffic(rd: _Reader, f: _File, frame: _Frame, vessel_type) -> TrafficSetup:
+    """[[traffic]] entries and the [colregs] table (:mod:`waterborne.scenario.traffic`)."""
+    colregs = ColregsSettings()
+    if f.given("colregs"):
+        ct = f.section("colregs")
+        rd.check_keys(ct, "colregs", COLREGS_KEYS)
+        vals: dict[str, Any] = {}
+        for k in COLREGS_KEYS:
+            if k not in ct:
+                continue
+            if k == "enabled":
+                v = rd.boolean(ct, k, "colregs")
+            elif k == "max_traffic_slots":
+                v = rd.integer(ct, k, "colregs", minimum=1, maximum=16)
+            else:
+                v = rd.number(ct, k, "colregs", minimum=0.0)
+            if v is not None:
+                vals[k] = v
+        try:
+            colregs = replace(colregs, **vals)
+        except ValueError as exc:
+            rd.problem("colregs", f"{exc}; expected consistent settings")
+    vessels: list[TrafficVessel] = []
+    ids: set[str] = set()
+    raw_vessels = f.data.get("vessels")
+    agv_ids = {str(v.get("id")) for v in raw_vessels if isinstance(v, dict)} if isinstance(raw_vessels, list) else set()
+    for i, tt in enumerate(rd.array_of_tables(f.data, "traffic")):
+        where = f"traffic[{i}]"
+        rd.check_keys(tt, where, TRAFFIC_KEYS)
+        tid = rd.ident(tt, "id", where, required=True)
+        if tid is not None:
+            if tid in ids or tid in agv_ids:
+                rd.problem(f"{where}.id", f"duplicate id '{tid}'; expected an id no vessel or other traffic entry has")
+                tid = None
+            else:
+                ids.add(tid)
+                where = f"traffic[{i}] (id '{tid}')"
+        kind = rd.choice(tt, "kind", where, TRAFFIC_KINDS)
+        if "kind" not in tt:
+            rd.problem(f"{where}.kind", f"missing; expected one of {', '.join(repr(k) for k in TRAFFIC_KINDS)}")
+        default_len = vessel_type.length_m if vessel_type is not None else 80.0
+        length = rd.number(tt, "length_m", where, default=default_len, positive=True)
+        beam = rd.number(tt, "beam_m", where, default=(length or default_len) / 5.0, positive=True)
+        dep = rd.number(tt, "departure_s", where, default=0.0, minimum=0.0)
+        if kind is None:
+            continue
+        present = [k for k in ("position", "position_latlon", "course_deg", "waypoints", "waypoints_latlon", "csv")
+                   if k in tt]
+        allowed = {"constant": ("position", "position_latlon", "course_deg"), "route": ("waypoints", "waypoints_latlon"),
+                   "track": ("csv",)}[kind]
+        for k in present:
+            if k not in allowed:
+                rd.problem(f"{where}.{k}", f"not used by kind '{kind}'; expected {_TRAFFIC_NEEDS[kind]}")
+        kw: dict[str, Any] = {}
+        if kind in ("constant", "route"):
+            speed = rd.number(tt, "speed_mps", where, required=True, minimum=0.0)
+            kw["speed_mps"] = speed
+        if kind == "constant":
+            p = frame.point_or_latlon(tt, "position", "position_latlon", where)
+            if p is _MISSING:
+                rd.problem(f"{where}.position", "missing coordinates; expected position = [x, y] or position_latlon = [lat, lon]")
+                p = None
+            crs = rd.number(tt, "course_deg", where, required=True)
+            kw["start"] = p
+            kw["course_rad"] = None if crs is None else float(nautical_to_math(crs))
+        elif kind == "route":
+            wp = None
+            if "waypoints" in tt and "waypoints_latlon" in tt:
+                rd.problem(f"{where}.waypoints", "give either waypoints or waypoints_latlon, not both")
+            elif "waypoints" in tt:
+                wp = rd.points(tt["waypoints"], f"{where}.waypoints")
+            elif "waypoints_latlon" in tt:
+                pts = rd.points(tt["waypoints_latlon"], f"{where}.waypoints_latlon")
+                if pts is not None:
+                    loc = [frame.to_local(rd.check_latlon(a, b, f"{where}.waypoints_latlon[{j}]"), f"{where}.waypoints_latlon")
+                           for j, (a, b) in enumerate(pts)]
+                    wp = None if any(x is None for x in loc) else np.array(loc)
+            else:
+                rd.problem(f"{where}.waypoints", "missing; expected waypoints = [[x, y], ...] (at least two) or waypoints_latlon")
+            kw["route"] = _route(rd, wp, f"{where}.waypoints", None) if wp is not None else None
+        else:
+            csv = rd.string(tt, "csv", where, required=True)
+            kw["track"] = _read_track_csv(rd, f, frame, csv, f"{where}.csv") if csv is not None else None
+        need = {"constant": ("start", "course_rad", "speed_mps"), "route": ("route", "speed_mps"), "track": ("track",)}[kind]
+        if tid is None or length is None or beam is None or dep is None or any(kw.get(k) is None for k in need):
+            continue
+        vessels.append(TrafficVessel(id=tid, kind=kind, length_m=length, beam_m=beam, departure_s=dep, **kw))
+    return TrafficSetup(tuple(vessels), colregs)
+
+
+def _read_track_csv(rd: _Reader, f: _File, frame: _Frame, csv_name: str, kp: str) -> TrafficTrack | None:
+    """A recorded track: columns t_s, x_m/y_m or lat_deg/lon_deg, sog_mps or sog_kn, cog_deg (AIS-like)."""
+    import csv as _csv
+
+    p = Path(csv_name)
+    path = p if p.is_absolute() else (f.path.parent / p)
+    expected = ("expected a CSV with columns t_s, x_m and y_m (or lat_deg and lon_deg), sog_mps (or sog_kn), "
+                "cog_deg (paths are relative to the scenario file)")
+    if not path.is_file():
+        rd.problem(kp, f"file '{path}' not found; {expected}")
+        return None
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(_csv.DictReader(fh))
+    except (OSError, UnicodeDecodeError, _csv.Error) as exc:
+        rd.problem(kp, f"file '{path}' cannot be read ({exc}); {expected}")
+        return None
+    cols = set(rows[0]) if rows else set()
+    xy_cols = ("x_m", "y_m") if {"x_m", "y_m"} <= cols else ("lat_deg", "lon_deg") if {"lat_deg", "lon_deg"} <= cols else None
+    sog_col = "sog_mps" if "sog_mps" in cols else "sog_kn" if "sog_kn" in cols else None
+    missing = [c for c, ok in (("t_s", "t_s" in cols), ("x_m/y_m or lat_deg/lon_deg", xy_cols is not None),
+                               ("sog_mps or sog_kn", sog_col is not None), ("cog_deg", "cog_deg" in cols)) if not ok]
+    if len(rows) < 2 or missing:
+        what = f"missing column(s) {', '.join(missing)}" if missing else f"{len(rows)} record(s)"
+        rd.problem(kp, f"file '{path}': {what}; {expected}, at least two records")
+        return None
+    names = ["t_s", *xy_cols, sog_col, "cog_deg"]
+    data = np.zeros((len(rows), 5))
+    for r, row in enumerate(rows):
+        for c, name in enumerate(names):
+            try:
+                data[r, c] = float(row[name])
+            except (TypeError, ValueError):
+                rd.problem(kp, f"file '{path}' line {r + 2} column {name}: {row[name]!r}; expected a number")
+                return None
+    if not np.all(np.isfinite(data)):
+        rd.problem(kp, f"file '{path}': non-finite numbers; expected finite numbers")
+        return None
+    t = data[:, 0]
+    if np.any(np.diff(t) <= 0):
+        j = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        rd.problem(kp, f"file '{path}' line {j + 3}: t_s {t[j + 1]} is not after {t[j]}; expected increasing times")
+        return None
+    if xy_cols[0] == "lat_deg":
+        loc = []
+        for r in range(len(rows)):
+            ll = rd.check_latlon(data[r, 1], data[r, 2], f"{kp} (line {r + 2})")
+            q = frame.to_local(ll, kp) if ll is not None else None
+            if q is None:
+                return None
+            loc.append(q)
+        xy = np.array(loc)
+    else:
+        xy = data[:, 1:3]
+    sog = data[:, 3] * (0.514444 if sog_col == "sog_kn" else 1.0)
+    if np.any(sog < 0):
+        rd.problem(kp, f"file '{path}': negative speed over ground; expected {sog_col} >= 0")
+        return None
+    return TrafficTrack(t, xy, sog, nautical_to_math(data[:, 4]))
 
 
 # ---------------------------------------------------------------------- settings tables

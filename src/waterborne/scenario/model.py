@@ -17,6 +17,7 @@ from waterborne.vessel.model import Environment
 from waterborne.vessel.params import Limits, VesselParams
 from waterborne.vessel.scaling import FroudeScale
 
+from .traffic import TrafficSetup
 from .settings import THESIS_WEIGHTS, BerthZoneSettings, ControllerSettings, FleetSettings, SchedulingSettings
 
 __all__ = [
@@ -104,6 +105,8 @@ class Scenario:
     #: every [controller.*] table, typed (waterborne.scenario.settings)
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     replay_csv: Path | None = None
+    #: non-cooperative traffic ([[traffic]]) and the COLREGs settings ([colregs]), docs/traffic.md
+    traffic: TrafficSetup = field(default_factory=TrafficSetup)
     replay_scale: str = "full"  # [replay] scale: the force table at "full" or "model" scale
     #: what the loader warns about without refusing the file (an arrival earlier than the
     #: speed limit allows, a request that must be late, sizes beyond those measured), each

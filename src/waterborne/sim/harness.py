@@ -9,6 +9,12 @@ Per control step k (t = k·Ts):
      constraint violation in the metrics);
   4. one row per vessel is logged.
 
+Non-cooperative traffic (``[[traffic]]``, :mod:`waterborne.sim.traffic`) is stepped beside the
+AGVs: before the controller's step a controller with ``observe_traffic`` is handed what is
+observed of it; each traffic vessel on the water logs a row too. The ``kind`` column tells
+the rows apart: "agv" for a waterborne AGV, "traffic" for a traffic vessel (its inputs and
+controller columns empty).
+
 The run ends when every vessel is done or at the scenario's duration.
 """
 
@@ -22,10 +28,13 @@ from typing import Callable
 import numpy as np
 
 from waterborne.control.base import Controller, ControlOutput
+from waterborne.sim.traffic import TrafficPlant
 from waterborne.vessel.integrate import Integrator
 from waterborne.vessel.model import INPUT_NAMES, NU, STATE_NAMES
 
-BASE_COLUMNS = ("t_s", "vessel") + STATE_NAMES + INPUT_NAMES + ("env_force_N",)
+BASE_COLUMNS = ("t_s", "vessel", "kind") + STATE_NAMES + INPUT_NAMES + ("env_force_N",)
+#: the results table's text columns (the others are floats)
+TEXT_COLUMNS = ("vessel", "kind")
 
 
 @dataclass
@@ -47,14 +56,22 @@ class SimResult:
         """Columns as numpy arrays (``vessel`` as an object array)."""
         out = {}
         for k, v in self.columns.items():
-            out[k] = np.asarray(v, dtype=object if k == "vessel" else float)
+            out[k] = np.asarray(v, dtype=object if k in TEXT_COLUMNS else float)
         return out
 
     def vessel(self, vid: str) -> dict[str, np.ndarray]:
         """The rows of one vessel, as float columns in time order."""
         tab = self.table()
         mask = tab["vessel"] == vid
-        return {k: v[mask].astype(float) for k, v in tab.items() if k != "vessel"}
+        return {k: v[mask].astype(float) for k, v in tab.items() if k not in TEXT_COLUMNS}
+
+    def traffic_ids(self) -> list[str]:
+        """Ids of the traffic vessels logged (rows of kind "traffic"), in first-seen order."""
+        ids: dict[str, None] = {}
+        for vid, kind in zip(self.columns.get("vessel", []), self.columns.get("kind", [])):
+            if kind == "traffic":
+                ids.setdefault(vid, None)
+        return list(ids)
 
     @property
     def recoveries(self) -> int:
@@ -85,6 +102,25 @@ class PlainProgress:
 
     def close(self) -> None:
         pass
+
+
+def _log_traffic(cols: dict[str, list], extra_keys: list[str], traffic: TrafficPlant, t: float, b: float) -> int:
+    """One row per traffic vessel on the water at t (kind "traffic"; no inputs, no controller columns)."""
+    for tv in traffic.vessels:
+        if not traffic.present(tv, t):
+            continue
+        x = traffic.state(tv, t)
+        cols["t_s"].append(t)
+        cols["vessel"].append(tv.id)
+        cols["kind"].append("traffic")
+        for i, name in enumerate(STATE_NAMES):
+            cols[name].append(float(x[i]))
+        for name in INPUT_NAMES:
+            cols[name].append(np.nan)
+        cols["env_force_N"].append(b)
+        for key in extra_keys:
+            cols[key].append(np.nan)
+    return len(cols["t_s"])
 
 
 def progress_bar(total: float, desc: str):
@@ -129,12 +165,16 @@ def simulate(
     extra_keys: list[str] = []
 
     controller.reset(scenario, ids)
+    traffic = TrafficPlant(scenario) if getattr(scenario, "traffic", None) is not None and scenario.traffic.vessels else None
+    observe = getattr(controller, "observe_traffic", None)
     bar = progress_bar(round(n_steps * ts), res.controller) if progress else None
     t_wall0 = time.perf_counter()
     k = 0
     try:
         for k in range(n_steps):
             t = k * ts
+            if traffic is not None and observe is not None:
+                observe(t, traffic.observe(t))
             c0 = time.perf_counter()
             out = controller.step(t, {vid: s.copy() for vid, s in states.items()})
             res.step_times_ms.append((time.perf_counter() - c0) * 1e3)
@@ -149,6 +189,7 @@ def simulate(
                 x = states[vid]
                 cols["t_s"].append(t)
                 cols["vessel"].append(vid)
+                cols["kind"].append("agv")
                 for i, name in enumerate(STATE_NAMES):
                     cols[name].append(float(x[i]))
                 for i, name in enumerate(INPUT_NAMES):
@@ -166,6 +207,9 @@ def simulate(
                 states[vid] = plants[vid].step(x, tau, b=b, mass=mass)
                 if out.done.get(vid) and res.arrival_time_s[vid] is None:
                     res.arrival_time_s[vid] = t
+            if traffic is not None:
+                n_rows = _log_traffic(cols, extra_keys, traffic, t, float(b))
+                traffic.step(t)
             if on_step is not None:
                 on_step(t, states, out)
             if bar is not None:

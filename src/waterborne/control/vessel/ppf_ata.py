@@ -26,6 +26,20 @@ Per control step k and vessel:
 Recovery (ch. 8.2.1 "decision recovery"): when no candidate QP is solved, the shifted tail
 of the last plan is applied, the lower level advances along its last plan, and the step is
 logged as an event starting with "recovery:".
+
+Non-cooperative traffic (issue 15, docs/traffic.md): the harness hands the controller what
+it observes (:meth:`PPFATAController.observe_traffic`); each vessel predicts every traffic
+vessel in range over its horizon (constant velocity or the known track,
+:func:`waterborne.guidance.colregs.predict`) and keeps the ship domain, widened with the
+look-ahead, through one linearised distance row per stage (3.19) — convex rows, not
+branched. COLREGs (rules 13–17, :mod:`waterborne.guidance.colregs`): as give-way vessel
+(head-on, crossing give-way) the row's normal is turned counter-clockwise by up to
+``starboard_bias_deg`` from the first risk of collision until the encounter clears, which
+makes the QP pass on the side a turn to starboard gives; overtaking keeps plain rows; as
+stand-on vessel the rows are left out (course and speed kept, rule 17(a)(i)) until the
+tracker finds the give-way vessel failing (17(a)(ii), (b)). A step whose QP is infeasible
+with the domain is retried asking no more distance than the seed keeps (but at least the
+collision distance; logged "traffic: ..."), and then falls back on the recovery rule above.
 """
 
 from __future__ import annotations
@@ -43,8 +57,11 @@ from waterborne.control.base import ControlOutput
 from waterborne.control.vessel.ppf_ata_active_set import FAILED, OPTIMAL, CondensedStep, WarmStart, shift_active, single_threaded_blas
 from waterborne.control.vessel.ppf_ata_qp import QPLayout, StepProblem
 from waterborne.errors import WaterborneError
+from waterborne.control.fleet.warm_qp import edge_directions
 from waterborne.guidance.arrival import ArrivalPlanner
+from waterborne.guidance.colregs import GIVE_WAY, OVERTAKING, STAND_ON, EncounterTracker, TrafficObservation, predict
 from waterborne.guidance.path import PathFrames, wrap_angle
+from waterborne.scenario.traffic import TrafficSetup
 from waterborne.scenario.settings import PPFATASettings  # [controller.ppf_ata], read by the loader
 from waterborne.vessel.linearize import Linearizer, shift_inputs
 from waterborne.vessel.model import NU, PSI, U, V, X, Y
@@ -179,11 +196,18 @@ class PPFATAVessel:
         nu_lo = vt.limits.nu_min + st.nu_margin_frac * width
         nu_hi = vt.limits.nu_max - st.nu_margin_frac * width
         self.n_slots = min(len(self.obstacles), st.max_obstacle_slots)
+        traffic = getattr(scenario, "traffic", None) or TrafficSetup()
+        self.colregs = traffic.colregs
+        self.length_m = float(vt.length_m)
+        self.n_traffic = min(len(traffic.vessels), self.colregs.max_traffic_slots) if self.colregs.enabled else 0
+        self.traffic_obs: list[TrafficObservation] = []
+        self.tracker: EncounterTracker | None = None
         self.trust_radius = st.trust_radius_m if st.trust_radius_m is not None else self.u_max * self.ts
 
         def layout(slots: int) -> QPLayout:
             return QPLayout(self.Np, self.ts, scenario.scale, vt.params.mass_matrix, nu_lo, nu_hi,
-                            vt.limits.tau_min, vt.limits.tau_max, self.u_max, st.mpc, slots, self.trust_radius)
+                            vt.limits.tau_min, vt.limits.tau_max, self.u_max, st.mpc, slots, self.trust_radius,
+                            self.n_traffic)
 
         # the obstacle-free layout solves every root; the one with obstacle rows only the B&B nodes
         self.layout = layout(0)
@@ -239,8 +263,56 @@ class PPFATAVessel:
         outside = (self.outside_rows(j, r_seed), self.outside_rows(j + 1, r_seed) if frame_b is not None else None)
         prob = StepProblem(seed.x, seed.u, seed.A, seed.B, float(self.s_l), float(self.v_l), np.asarray(s_ref),
                            frame_a, frame_b, switch_row, obstacles, outside)
+        prob.traffic = self.traffic_rows(x, seed.x)
         self._slots = slots
         return prob, seed
+
+    def traffic_rows(self, x: np.ndarray, seed_x: np.ndarray, degraded: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Rows (C (Np, 2), rhs (Np,)) of C(i)·r(i) ≥ rhs(i) for the traffic in range (module docstring).
+
+        r_q(i) is the prediction at t + i T_s, D(i) = D_domain + g i T_s the domain widened by the
+        look-ahead (``degraded``: no more than the seed keeps, C(i)·(r⁰(i) − r_q(i)), and no less
+        than the collision distance), C(i) the unit vector of
+        (3.19) at the seed, turned counter-clockwise for a give-way own-ship
+        (:func:`waterborne.control.fleet.warm_qp.edge_directions`); rhs = D + C·r_q. Nearest first,
+        at most the layout's traffic slots; a stand-on own-ship not yet acting gets no row.
+        """
+        self.traffic_roles: dict[str, str] = {}
+        if not self.n_traffic or not self.traffic_obs:
+            return []
+        cr = self.colregs
+        ts = self.ts
+        i = np.arange(1, self.Np + 1)
+        t_now = self.traffic_obs[0].t_s
+        r_seed = seed_x[1:, :2]
+        rows = []
+        obs = sorted(self.traffic_obs, key=lambda o: float(np.hypot(*(o.position - x[:2]))))
+        for o in obs:
+            if len(rows) >= self.n_traffic:
+                break
+            rng = float(np.hypot(*(o.position - x[:2])))
+            reach = rng - o.speed_mps * self.Np * ts - self.u_max * self.Np * ts
+            enc = self.tracker.active.get((self.id, o.id)) if self.tracker is not None else None
+            if enc is None and reach > cr.domain(self.length_m, o.length_m):
+                continue  # cannot come within the domain inside the horizon
+            bias = 0.0
+            if enc is not None:
+                if enc.role == STAND_ON and not enc.stand_on_acting:
+                    self.traffic_roles[o.id] = "stand-on"
+                    continue
+                if (enc.role == GIVE_WAY and enc.cls != OVERTAKING) or enc.role == STAND_ON:
+                    bias = math.radians(cr.starboard_bias_deg)
+                self.traffic_roles[o.id] = "give-way" if enc.role == GIVE_WAY else "stand-on acting"
+            D0 = cr.domain(self.length_m, o.length_m)
+            D = D0 + cr.uncertainty_growth_mps * i * ts
+            r_q = predict(o, t_now + i * ts)
+            _d0, C = edge_directions(r_seed, r_q, D0, pass_bias_rad=bias)
+            if degraded:
+                # what the seed keeps, never less than the collision distance
+                kept = np.einsum("ij,ij->i", C, r_seed - r_q)
+                D = np.minimum(D, np.maximum(kept, cr.collision(self.length_m, o.length_m)))
+            rows.append((C, D + np.einsum("ij,ij->i", C, r_q)))
+        return rows
 
     def outside_rows(self, j: int, r_seed: np.ndarray) -> tuple[np.ndarray, float, np.ndarray] | None:
         """(o, c, window) of the outside-excursion rows of frame j (:mod:`~waterborne.control.vessel.ppf_ata_qp`).
@@ -559,6 +631,13 @@ class PPFATAVessel:
         prob, _seed = self.step_problem(x, plan_up.s_ref, u_seed)
         # 4. MPC
         sol = self.solve_step(prob)
+        if sol is None and prob.traffic:
+            # no plan keeps the ship domain: keep the collision distance only, then recovery
+            prob.traffic = self.traffic_rows(x, prob.seed_x, degraded=True)
+            self._warm = None
+            sol = self.solve_step(prob)
+            events.append(f"traffic: vessel {self.id} step {k} domain infeasible, the seed's distance kept (at least the collision distance)"
+                          + ("" if sol is not None else "; no plan"))
         recovery = 0.0
         lay = self.layout
         if sol is not None:
@@ -610,6 +689,9 @@ class PPFATAVessel:
             "switch_index": float(sol.switch_index if sol else -1),
             "recovery": recovery,
         }
+        if self.n_traffic:
+            log["traffic_rows"] = float(len(prob.traffic))
+            log["colregs_give_way"] = float(any(r != "stand-on" for r in getattr(self, "traffic_roles", {}).values()))
         self.k = k
         return tau, log, events
 
@@ -628,6 +710,15 @@ class PPFATAController:
         st = self._settings or scenario.controller.ppf_ata
         self.ts = float(scenario.sampling_time_s)
         self.vessels = {vid: PPFATAVessel(scenario, vid, st) for vid in vessel_ids}
+        traffic = getattr(scenario, "traffic", None) or TrafficSetup()
+        self.tracker = EncounterTracker(traffic.colregs, scenario.vessel_type.length_m)
+        self._traffic: list[TrafficObservation] = []
+        for v in self.vessels.values():
+            v.tracker = self.tracker
+
+    def observe_traffic(self, t_s: float, observations: list[TrafficObservation]) -> None:
+        """What the AGVs observe of the non-cooperative traffic at t (called by the harness before :meth:`step`)."""
+        self._traffic = list(observations)
 
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
         k = int(round(t_s / self.ts))
@@ -637,6 +728,20 @@ class PPFATAController:
                 out.tau[vid] = np.zeros(NU)
                 out.done[vid] = True
                 continue
+            if self._traffic and ctrl.n_traffic:
+                x = states[vid]
+                c, s = math.cos(x[PSI]), math.sin(x[PSI])
+                v_own = np.array([c * x[U] - s * x[V], s * x[U] + c * x[V]])
+                for o in self._traffic:
+                    n_before = len(self.tracker.closed)
+                    enc = self.tracker.update(t_s, vid, x, v_own, o)
+                    if enc is not None and enc.events:
+                        out.events.extend(enc.events)
+                        enc.events = []
+                    if len(self.tracker.closed) > n_before:
+                        out.events.extend(self.tracker.closed[-1].events)
+                        self.tracker.closed[-1].events = []
+            ctrl.traffic_obs = self._traffic
             tau, log, ev = ctrl.step(k, states[vid])
             out.tau[vid] = tau
             out.log[vid] = log

@@ -407,13 +407,21 @@ class CondensedStep:
                 blk[:, :nu_] = od[0][0] * Gx + od[0][1] * Gy
             blk[:, isg] = -1.0
             rows.append(blk)
-        c0 = np.zeros(10 * Np + 4 * lay.n_slots * Np)
+        c0 = np.zeros(10 * Np + 4 * lay.n_slots * Np + lay.n_traffic * Np)
         c0[6 * Np : 7 * Np] = v0
         for Ah, _bh in prob.obstacles[: lay.n_slots]:
             for f in range(4):
                 blk = np.zeros((Np, n))
                 blk[:, :nu_] = Ah[f, 0] * Gx + Ah[f, 1] * Gy
                 rows.append(blk)
+        # traffic rows C(i)·Δr(i) (3.19), one per stage and slot; an unused slot is a zero row (free)
+        trf = list(prob.traffic[: lay.n_traffic])
+        for s in range(lay.n_traffic):
+            blk = np.zeros((Np, n))
+            if s < len(trf):
+                Ct = np.asarray(trf[s][0], float)
+                blk[:, :nu_] = Ct[:, 0:1] * Gx + Ct[:, 1:2] * Gy
+            rows.append(blk)
         C = np.vstack(rows)
         nrm = np.linalg.norm(C, axis=1)
         nrm[nrm == 0.0] = 1.0

@@ -35,6 +35,10 @@ Constraint rows (in this order):
                first waypoint (the turn from segment j−1 into j)
     outside b  o_j+1·r(i) + c_j+1 ≤ σ for stages in frame j+1 within its window
     obstacles  4 rows per obstacle slot per stage, a_f·r(i) ≥ b_f + d_s for the chosen face (4.29g–k)
+    traffic    1 row per traffic slot per stage, C(i)·(r(i) − r_q(i)) ≥ D(i): the distance to a
+               predicted non-cooperative vessel q linearised at the seed as between AGVs (3.19),
+               d⁰ + C Δr_p ≥ D with r_q known (Δr_q = 0); convex, not branched
+               (:mod:`waterborne.guidance.colregs`, docs/traffic.md)
 
 The "outside" rows are our addition to (4.27)–(4.29). With the symmetric cost ‖e_y‖² the
 optimum of (4.28) spreads a turn around the predicted switch: the vessel swings wide before
@@ -99,6 +103,9 @@ class StepProblem:
     switch_row: tuple[np.ndarray, float]
     obstacles: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     outside: tuple = (None, None)
+    #: per traffic slot (C (Np, 2), rhs (Np,)): C(i)·r(i) ≥ rhs(i) in full-scale metres,
+    #: rhs = D(i) + C(i)·r_q(i) (3.19) for a predicted traffic position r_q(i)
+    traffic: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
 
 @dataclass
@@ -145,10 +152,12 @@ class QPLayout:
         weights: MPCWeights = MPCWeights(),
         n_obstacle_slots: int = 0,
         trust_radius_m: float = INF,
+        n_traffic_slots: int = 0,
     ) -> None:
         Np = self.Np = int(horizon)
         self.trust_radius = float(trust_radius_m) / scale.factor("length")
         self.n_slots = int(n_obstacle_slots)
+        self.n_traffic = int(n_traffic_slots)
         self.scale = scale
         self.sx = np.array([scale.factor(q) for q in STATE_QUANTITIES])
         self.su = np.array([scale.factor(q) for q in INPUT_QUANTITIES])
@@ -177,7 +186,8 @@ class QPLayout:
         self.r_tau, self.r_nu, self.r_vl, self.r_sw = 14 * Np, 17 * Np, 20 * Np, 21 * Np
         self.r_ov = (22 * Np, 23 * Np)
         self.r_obs = 24 * Np
-        self.nrows = 24 * Np + 4 * self.n_slots * Np
+        self.r_trf = 24 * Np + 4 * self.n_slots * Np
+        self.nrows = self.r_trf + self.n_traffic * Np
         self._build_pattern()
         self._build_cost()
 
@@ -286,6 +296,9 @@ class QPLayout:
                 base = self.r_obs + (4 * s + f) * Np
                 rows.append(np.repeat(base + ar(Np), 2))
                 cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
+        for s in range(self.n_traffic):
+            rows.append(np.repeat(self.r_trf + s * Np + ar(Np), 2))
+            cols.append(np.array([self.dx(i, c) for i in range(Np) for c in (X, Y)]))
 
     def _constant_values(self, n: int) -> np.ndarray:
         """The values of the ``n`` pattern entries that do not change between steps, in entry
@@ -336,6 +349,10 @@ class QPLayout:
             for _f in range(4):
                 self._k_obs.append(pos)
                 pos += 2 * Np
+        self._k_trf = []
+        for _s in range(self.n_traffic):
+            self._k_trf.append(pos)
+            pos += 2 * Np
         assert pos == n
         return vals
 
@@ -393,6 +410,9 @@ class QPLayout:
                 k0 = self._k_obs[4 * s + f]
                 # outside through face f ⇔ A_f r ≥ b_f (the row reversed): row −A_f r ≤ −b_f
                 vals[k0 : k0 + 2 * Np] = np.tile(Ah[f], Np)
+        for s, (Ct, _rhs) in enumerate(prob.traffic[: self.n_traffic]):
+            k0 = self._k_trf[s]
+            vals[k0 : k0 + 2 * Np] = np.asarray(Ct, float).ravel()
         self.ov_rhs, self.ov_window = [None, None], [None, None]
         for f, od in enumerate(prob.outside):
             if od is None:
@@ -433,6 +453,11 @@ class QPLayout:
         u[self.r_nu : self.r_nu + 3 * Np] = (self.nu_max[None, :] - nu0).ravel()
         l[self.r_vl : self.r_vl + Np] = 0.0
         u[self.r_vl : self.r_vl + Np] = self.u_max
+        # traffic rows (3.19): C·(r⁰ + L Δr) ≥ rhs  ⇔  C·Δr ≥ (rhs − C·r⁰)/L (free in an unused slot)
+        for s, (Ct, rhs) in enumerate(prob.traffic[: self.n_traffic]):
+            Ct = np.asarray(Ct, float)
+            r0 = self.r_trf + s * Np
+            l[r0 : r0 + Np] = (np.asarray(rhs, float) - np.einsum("ij,ij->i", Ct, prob.seed_x[1:, :2])) / L
         # error-row right-hand sides per frame: e + (−G) Δpose + [s_l,0,0] = G pose⁰ + h
         pose0 = np.column_stack([xs[:, X], xs[:, Y], xs[:, PSI]])
         self.err_rhs = []
