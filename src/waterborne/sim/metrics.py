@@ -20,6 +20,8 @@ what a controller believes about itself:
   (pair, step)s with distance < D_s among hulls not both moored (a sailing hull near a moored
   one counts), their episodes (runs of consecutive breach steps of one pair, each an event with
   both vessels' states at its worst step) and ``least_separation`` with its pair and time;
+* traffic (issue 15, :mod:`waterborne.sim.encounters`): ``encounters`` (total, compliant, per
+  COLREGs class), ``traffic_collisions`` and ``min_traffic_distance_m`` when the scenario has traffic;
 * ``lane_cross_track_m`` (ITT run): mean / p95 / max distance to the current leg's lane
   polyline while sailing (:func:`lane_cross_track`); ``lane_keeping``: the share of the lane
   steps in the lane's starboard half and inside the lane (:func:`lane_keeping`).
@@ -181,7 +183,19 @@ def run_metrics(result) -> dict:
         "recoveries": int(result.recoveries),
         "events": [f"t={t:.1f}s: {e}" for t, e in result.events[:200]],
         "software": software_versions(),
+        **_traffic_metrics(result),
     }
+
+
+def _traffic_metrics(result) -> dict:
+    """``encounters``, ``traffic_collisions``, ``min_traffic_distance_m`` when the scenario has traffic
+    (:mod:`waterborne.sim.encounters`); nothing otherwise."""
+    traffic = getattr(result.scenario, "traffic", None)
+    if traffic is None or not traffic.vessels:
+        return {}
+    from .encounters import encounter_metrics
+
+    return encounter_metrics(result)
 
 
 # ---------------------------------------------------------------- separation (ch. 3.1.2, (3.8))

@@ -4,7 +4,8 @@
 * ``route``: the 3-DOF model (3.5) of its own hull (:func:`waterborne.scenario.traffic.traffic_hull`)
   integrated under zero-order hold (3.10) and steered by its own LOS pilot
   (:class:`waterborne.control.vessel.los.LOSController`), starting at its first waypoint under
-  way at its speed demand (capped at the hull's surge limit), heading along the first leg;
+  way at its speed demand (capped at the hull's surge limit), heading along the first leg, and
+  stopping at its last waypoint (the pilot's station keeping);
 * ``track``: the recorded track interpolated at t (:meth:`TrafficTrack.state_at`).
 
 The plant hands the controllers :class:`waterborne.guidance.colregs.TrafficObservation` s: what an
@@ -37,6 +38,8 @@ class TrafficPlant:
         self.states: dict[str, np.ndarray] = {}
         self._plants: dict[str, Integrator] = {}
         self._pilots: dict[str, LOSController] = {}
+        self._route_end: dict[str, np.ndarray] = {}
+        self._departure: dict[str, float] = {}
         for tv in self.vessels:
             if tv.kind == "route":
                 hull = traffic_hull(tv.length_m, scenario.vessel_type.limits, scenario.scale)
@@ -46,6 +49,8 @@ class TrafficPlant:
                 pilot.reset(SimpleNamespace(vessel_type=vt, sampling_time_s=self.ts, tasks=()), [tv.id])
                 pilot.assign_leg(tv.id, Leg(route=tv.route, departure_s=tv.departure_s, speed_mps=tv.speed_mps))
                 self._pilots[tv.id] = pilot
+                self._route_end[tv.id] = tv.route.end
+                self._departure[tv.id] = tv.departure_s
                 x0 = np.zeros(NX)
                 x0[[X, Y]] = tv.route.start
                 x0[PSI] = float(tv.route.headings[0])
@@ -92,7 +97,11 @@ class TrafficPlant:
     def step(self, t: float) -> None:
         """Advance the simulated (route) vessels from t to t + T_s; the others are functions of time."""
         for tid, pilot in self._pilots.items():
+            if t < self._departure[tid] - 1e-9:
+                continue  # not on the water yet
             x = self.states[tid]
+            if pilot.done[tid] and tid not in pilot.hold_at and t >= self._departure[tid]:
+                pilot.hold(tid, self._route_end[tid])  # at the end of its route: stops there
             tau = pilot.step(t, {tid: x.copy()}).tau[tid]
             self.states[tid] = self._plants[tid].step(x, np.asarray(tau, float))
         self.t = t + self.ts

@@ -1,0 +1,90 @@
+"""PPF-ATA among non-cooperative traffic: the ship domain through (3.19) rows, COLREGs roles, recovery, evaluation."""
+
+import numpy as np
+import pytest
+from traffic_fixtures import scenario
+
+from waterborne.sim.api import simulate_scenario
+from waterborne.sim.encounters import evaluate_encounters
+
+
+def _run(traffic, **kw):
+    scn = scenario(traffic, **kw)
+    res, m = simulate_scenario(scn, "ppf-ata")
+    return scn, res, m
+
+
+def _aligned(res, a, b):
+    A, B = res.vessel(a), res.vessel(b)
+    ka = {int(round(t / res.sampling_time_s)): i for i, t in enumerate(A["t_s"])}
+    kb = {int(round(t / res.sampling_time_s)): i for i, t in enumerate(B["t_s"])}
+    ks = sorted(set(ka) & set(kb))
+    ia, ib = [ka[k] for k in ks], [kb[k] for k in ks]
+    return {k: v[ia] for k, v in A.items()}, {k: v[ib] for k, v in B.items()}
+
+
+@pytest.fixture(scope="module")
+def head_on():
+    return _run([{"id": "T1", "kind": "constant", "position": [2000.0, 0.0], "course_deg": 270.0, "speed_mps": 1.5, "length_m": 80.0}])
+
+
+def test_head_on_give_way_passes_port_to_port_outside_the_domain(head_on):
+    """Rule 14: own-ship alters to starboard, the traffic passes on its port side, never inside the domain."""
+    scn, res, m = head_on
+    A, T = _aligned(res, "A1", "T1")
+    d = np.hypot(A["x_m"] - T["x_m"], A["y_m"] - T["y_m"])
+    k = int(np.argmin(d))
+    dom = scn.traffic.colregs.domain(scn.vessel_type.length_m, 80.0)
+    assert d[k] >= dom
+    assert A["y_m"][k] < T["y_m"][k] - 0.5 * dom  # own-ship south of the westbound traffic: to starboard
+    assert m["traffic_collisions"] == 0 and m["min_traffic_distance_m"] >= dom
+    assert m["recoveries"] == 0
+
+
+def test_head_on_is_classified_and_judged_compliant(head_on):
+    """encounters: one head-on encounter, own-ship acted (to starboard), compliant with a reason."""
+    _scn, res, m = head_on
+    (rec,) = evaluate_encounters(res)
+    assert rec.cls == "head-on" and rec.role == "give-way" and rec.acted and rec.action_side == "starboard"
+    assert rec.compliant, rec.reason
+    assert m["encounters"]["total"] == 1 and m["encounters"]["compliant"] == 1
+    assert res.columns["kind"].count("traffic") > 0 and set(res.columns["kind"]) == {"agv", "traffic"}
+
+
+def test_crossing_give_way_passes_astern():
+    """Rule 15: a vessel crossing from starboard; own-ship keeps out of its way and crosses its track astern of it."""
+    scn, res, m = _run([{"id": "T1", "kind": "constant", "position": [1100.0, -1200.0], "course_deg": 0.0, "speed_mps": 1.5, "length_m": 80.0}])
+    (rec,) = evaluate_encounters(res)
+    assert rec.cls == "crossing-give-way"
+    A, T = _aligned(res, "A1", "T1")
+    cross = int(np.flatnonzero(A["x_m"] >= T["x_m"])[0])  # own-ship reaches the traffic's track line
+    assert T["y_m"][cross] > A["y_m"][cross]  # the traffic is already past: own-ship is astern of it
+    assert rec.least_distance_m >= rec.domain_m and rec.compliant, rec.reason
+
+
+def test_crossing_stand_on_keeps_course_and_speed_until_the_give_way_fails():
+    """Rule 17: with the traffic on its port side own-ship stands on; it leaves its route only after the give-way failed."""
+    scn, res, m = _run([{"id": "T1", "kind": "constant", "position": [1100.0, 1200.0], "course_deg": 180.0, "speed_mps": 1.5, "length_m": 80.0}])
+    (rec,) = evaluate_encounters(res)
+    assert rec.cls == "crossing-stand-on" and rec.role == "stand-on"
+    A, _T = _aligned(res, "A1", "T1")
+    before = (A["t_s"] >= rec.t_start_s) & (A["t_s"] < rec.t_give_way_failed_s)
+    assert before.sum() > 10 and np.abs(A["y_m"][before]).max() < 5.0  # on its route while standing on
+    assert rec.least_distance_m >= rec.collision_m and m["traffic_collisions"] == 0
+    assert rec.compliant, rec.reason
+
+
+def test_traffic_inside_the_domain_is_a_logged_event_not_a_crash():
+    """A vessel that appears already inside the domain: the step is retried with the seed's distance, logged, the run goes on."""
+    scn, res, m = _run([{"id": "T1", "kind": "constant", "position": [150.0, 30.0], "course_deg": 270.0, "speed_mps": 1.0, "length_m": 80.0}],
+                       duration_s=400.0)
+    ev = [e for _, e in res.events]
+    assert any(e.startswith("traffic:") or e.startswith("recovery:") for e in ev)
+    assert res.steps == int(np.ceil(400.0 / res.sampling_time_s - 1e-9))
+
+
+def test_no_traffic_leaves_the_controller_unchanged():
+    """Without [[traffic]] the QP has no traffic rows and the table no traffic columns."""
+    scn, res, m = _run(None, duration_s=100.0)
+    assert "traffic_rows" not in res.columns and "encounters" not in m
+    assert set(res.columns["kind"]) == {"agv"}
