@@ -88,3 +88,28 @@ def test_no_traffic_leaves_the_controller_unchanged():
     scn, res, m = _run(None, duration_s=100.0)
     assert "traffic_rows" not in res.columns and "encounters" not in m
     assert set(res.columns["kind"]) == {"agv"}
+
+
+def test_simulate_folder_with_traffic_passes_the_contract_and_has_encounters(tmp_path):
+    """run_simulation writes traffic/encounters.csv (boolean compliant, reason), report.html, and metrics.json passes check_outputs."""
+    import csv
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from waterborne.jobs.simulate import run_simulation
+
+    scn = scenario([{"id": "T1", "kind": "constant", "position": [2000.0, 0.0], "course_deg": 270.0, "speed_mps": 1.5, "length_m": 80.0},
+                    {"id": "T2", "kind": "constant", "position": [1100.0, 1200.0], "course_deg": 180.0, "speed_mps": 1.5, "length_m": 60.0}])
+    _res, m = run_simulation(scn, "ppf-ata", out_dir=tmp_path)
+    rows = list(csv.DictReader(open(tmp_path / "traffic" / "encounters.csv")))
+    assert rows and {r["compliant"] for r in rows} <= {"true", "false"} and all(r["reason"] for r in rows)
+    assert {r["traffic"] for r in rows} == {"T1", "T2"}
+    assert m["traffic_collisions"] == 0 and m["encounters"]["total"] == len(rows)
+    assert (tmp_path / "report.html").is_file() and "Encounters" in (tmp_path / "report.html").read_text()
+    header = open(tmp_path / "results.csv").readline().strip().split(",")
+    assert "kind" in header
+    checker = Path("/work/shared/acceptance/check_outputs.py")
+    if checker.is_file():
+        out = subprocess.run([sys.executable, str(checker), str(tmp_path), "--kind", "simulate"], capture_output=True, text=True)
+        assert out.returncode == 0, out.stdout

@@ -6,7 +6,8 @@
 >>> result, metrics = run_simulation(scn, "los", out_dir="out/ch4_los")   # doctest: +SKIP
 
 The folder holds ``results.csv``, ``metrics.json`` (DESIGN.md contract), ``events.json``,
-``trajectory.png`` and the controller's own figures (:data:`FIGURES`).
+``trajectory.png`` and the controller's own figures (:data:`FIGURES`); with traffic (issue 15)
+also ``traffic/encounters.csv``, ``traffic/encounter_map.png``, ``traffic/encounters.png`` and ``report.html``.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Callable
 
 from waterborne.jobs.folders import OutputFolder
+from waterborne.report import encounters as encounter_figures
 from waterborne.report import fleet as fleet_figures
 from waterborne.report import ppf_ata as ppf_ata_figures
 from waterborne.report import robust as robust_figures
@@ -23,6 +25,7 @@ from waterborne.report.trajectory import plot_trajectories
 from waterborne.scenario import load_scenario
 from waterborne.control.registry import check_controller
 from waterborne.sim.api import never_arrived, simulate_scenario
+from waterborne.sim.encounters import evaluate_encounters
 from waterborne.sim.harness import SimResult
 from waterborne.sim.results import write_run
 
@@ -62,7 +65,14 @@ def run_simulation(
         return result, metrics
     out = Path(out_dir)
     metrics = write_run(result, out)
-    write_figures(result, controller, out)
+    paths = write_figures(result, controller, out)
+    if result.scenario.traffic.vessels:
+        # traffic (issue 15): the encounter figures and report.html
+        records = evaluate_encounters(result)
+        figs = [("Trajectories", paths[0]),
+                ("Encounters at least distance", encounter_figures.plot_traffic_map(result, records, out / "traffic" / "encounter_map.png")),
+                ("Distance to traffic", encounter_figures.plot_encounters(result, records, out / "traffic" / "encounters.png"))]
+        encounter_figures.write_traffic_report(out, result, records, metrics, figs)
     return result, metrics
 
 

@@ -1,4 +1,5 @@
-"""Trajectory figure: routes, obstacles, hull outlines along the track, per vessel."""
+"""Trajectory figure: routes, obstacles, hull outlines along the track, per vessel; traffic (issue 15) grey,
+its outlines at the times of the first vessel's."""
 
 from __future__ import annotations
 
@@ -32,6 +33,7 @@ def plot_trajectories(result, path: str | Path, title: str | None = None, hull_e
     for ob in scn.obstacles:
         ax.add_patch(Polygon(ob.corners(), closed=True, fc="0.6", ec="k", lw=0.8, alpha=0.8))
     length = scn.vessel_type.length_m
+    marks: list[float] = []  # times of the hull outlines (the traffic is drawn at the same times)
     for i, vid in enumerate(result.arrival_time_s):
         col = colors[i % len(colors)]
         task = next((t for t in scn.tasks if t.vessel == vid), None)
@@ -48,6 +50,11 @@ def plot_trajectories(result, path: str | Path, title: str | None = None, hull_e
             if t[k] + 1e-9 >= next_t or k == len(t) - 1:
                 ax.add_patch(Polygon(hull_outline(rows["x_m"][k], rows["y_m"][k], rows["psi_rad"][k], length), closed=True, fc=col, ec="k", lw=0.4, alpha=0.6))
                 next_t = t[k] + every
+                if i == 0:
+                    marks.append(float(t[k]))
+    from waterborne.report.encounters import draw_traffic
+
+    draw_traffic(ax, result, marks)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (east) [m]")
     ax.set_ylabel("y (north) [m]")

@@ -26,7 +26,8 @@ Per encounter (one row of ``encounters.csv``):
      (TCPA at action below ``stand_on_last_tcpa_s``: rule 16 asks for early action);
   3. stand-on (crossing stand-on, overtaken) manoeuvred before the give-way vessel failed
      (rule 17(a)(i): the first step with DCPA inside the domain and TCPA below
-     ``stand_on_last_tcpa_s``), or, crossing, turned to port (rule 17(c));
+     ``stand_on_last_tcpa_s``) — unless own-ship was then giving way to another vessel (the
+     duties of rules 13–16 towards that one remain) — or, crossing, turned to port (rule 17(c));
   4. least distance below the ship domain;
 
   otherwise compliant ("kept clear ...").
@@ -120,6 +121,7 @@ def evaluate_encounters(result) -> list[EncounterRecord]:
             e_own = np.array([task.route.project((a, b))[1] for a, b in zip(xo["x_m"], xo["y_m"])])
         else:
             e_own = np.zeros(len(xo["t_s"]))
+        found: list[tuple] = []
         for tid in ids_t:
             xt = result.vessel(tid)
             kt = _by_step(xt, ts)
@@ -140,12 +142,16 @@ def evaluate_encounters(result) -> list[EncounterRecord]:
                         spans.append([enc, k, k])
                     else:
                         spans[-1][2] = k
-            for enc, k0, k1 in spans:
-                out.append(_judge(enc, k0, k1, steps, xo, ko, xt, kt, e_own, ts, st, vt.length_m, tv.length_m, u_max))
+            found += [(enc, k0, k1, steps, xt, kt, tv) for enc, k0, k1 in spans]
+        # a manoeuvre made while giving way to another vessel is no stand-on fault (rule 17 keeps other duties)
+        duties = [(k0 * ts, k1 * ts, enc.traffic) for enc, k0, k1, *_ in found if enc.role == GIVE_WAY]
+        for enc, k0, k1, steps, xt, kt, tv in found:
+            other = [(a, b) for a, b, tid in duties if tid != enc.traffic]
+            out.append(_judge(enc, k0, k1, steps, xo, ko, xt, kt, e_own, ts, st, vt.length_m, tv.length_m, u_max, other))
     return out
 
 
-def _judge(enc, k0, k1, steps, xo, ko, xt, kt, e_own, ts, st, own_len, t_len, u_max) -> EncounterRecord:
+def _judge(enc, k0, k1, steps, xo, ko, xt, kt, e_own, ts, st, own_len, t_len, u_max, duties=()) -> EncounterRecord:
     """The record of one encounter from step k0 to k1 (module docstring)."""
     dom, col = st.domain(own_len, t_len), st.collision(own_len, t_len)
     ks = [k for k in steps if k0 <= k <= k1]
@@ -179,7 +185,8 @@ def _judge(enc, k0, k1, steps, xo, ko, xt, kt, e_own, ts, st, own_len, t_len, u_
         ok, why = False, "head-on: speed changed but no alteration to starboard (rule 14)"
     elif role == GIVE_WAY and tcpa_act is not None and 0 < tcpa_act < st.stand_on_last_tcpa_s:
         ok, why = False, f"give-way vessel acted late: TCPA {tcpa_act:.0f} s at action (rule 16)"
-    elif role == STAND_ON and acted and (t_fail is None or t_act < t_fail - 1e-6):
+    elif (role == STAND_ON and acted and (t_fail is None or t_act < t_fail - 1e-6)
+          and not any(a - 1e-6 <= t_act <= b + 1e-6 for a, b in duties)):
         ok, why = False, "stand-on vessel manoeuvred before the give-way vessel failed to act (rule 17(a)(i))"
     elif role == STAND_ON and cls == CROSSING_STAND_ON and side == "port":
         ok, why = False, "stand-on vessel turned to port for a vessel on her port side (rule 17(c))"
@@ -187,7 +194,8 @@ def _judge(enc, k0, k1, steps, xo, ko, xt, kt, e_own, ts, st, own_len, t_len, u_
         ok, why = False, f"ship domain breached: least distance {least:.0f} m < {dom:.0f} m"
     else:
         how = {GIVE_WAY: f"gave way ({side}) at TCPA {tcpa_act:.0f} s" if acted else "",
-               STAND_ON: "stood on" + (f", acted ({side}) once the give-way vessel failed" if acted else "")}[role]
+               STAND_ON: "stood on" + ((f", acted ({side}) once the give-way vessel failed" if t_fail is not None and t_act >= t_fail - 1e-6
+                                        else f", manoeuvred ({side}) giving way to another vessel") if acted else "")}[role]
         ok, why = True, f"kept clear: {how}, least distance {least:.0f} m >= {dom:.0f} m"
     return EncounterRecord(
         own=enc.own, traffic=enc.traffic, cls=cls, role=role, t_start_s=enc.t_start_s, range_start_m=enc.range_start_m,
