@@ -156,7 +156,8 @@ class EncounterTracker:
     ... shall not make the overtaking vessel a crossing vessel") until the range opens (TCPA < 0)
     beyond the clear range, or the traffic leaves the action range. A stand-on own-ship switches
     to acting (rule 17(a)(ii), (b)) once the predicted DCPA is still inside the domain and TCPA
-    is below ``stand_on_last_tcpa_s``: the give-way vessel has not done enough.
+    is below ``stand_on_last_tcpa_s`` or the range below ``stand_on_range``: the give-way vessel
+    has not done enough.
     """
 
     def __init__(self, settings, own_length_m: float) -> None:
@@ -186,7 +187,8 @@ class EncounterTracker:
             enc.events.append(f"encounter: vessel {own} with {obs.id} cleared at {rng:.0f} m")
             self.closed.append(self.active.pop(key))
             return None
-        if enc.role == STAND_ON and not enc.stand_on_acting and dcpa < dom and 0 < tcpa < st.stand_on_last_tcpa_s:
+        if (enc.role == STAND_ON and not enc.stand_on_acting and dcpa < dom and tcpa > 0
+                and (tcpa < st.stand_on_last_tcpa_s or rng < st.stand_on_range(self.own_length, obs.length_m))):
             enc.stand_on_acting = True
             enc.t_stand_on_act_s = t
             enc.events.append(f"encounter: vessel {own} stand-on acts on {obs.id} (rule 17: DCPA {dcpa:.0f} m, TCPA {tcpa:.0f} s)")

@@ -117,9 +117,11 @@ class ColregsSettings:
       second of look-ahead, D(i) = D_domain + g·i·T_s (the domain widens along the horizon);
     * ``action_range_m``: an encounter is acted on (give-way) when the traffic vessel is within
       this range and its closest point of approach under constant velocity is inside the domain;
-    * ``stand_on_last_tcpa_s``: a stand-on own-ship keeps its course and speed (rule 17(a)(i))
-      until the predicted CPA is still inside the domain with less than this time to go (the
-      give-way vessel has not acted, 17(a)(ii)/(b)); then it avoids as well;
+    * ``stand_on_last_tcpa_s``, ``stand_on_last_range_m``: a stand-on own-ship keeps its course
+      and speed (rule 17(a)(i)) until the predicted CPA is still inside the domain with less than
+      this time to go or the range below this (None → 3 D_domain: a slow overtaker is close long
+      before its TCPA is short); the give-way vessel has then not acted (17(a)(ii)/(b)) and
+      own-ship avoids as well;
     * ``starboard_bias_deg``: the linearised distance row's normal is turned by up to this
       angle counter-clockwise for a give-way own-ship, which makes the convex QP pass the
       traffic on the side that a turn to starboard gives (rules 14, 15, 16);
@@ -135,6 +137,7 @@ class ColregsSettings:
     uncertainty_growth_mps: float = 0.05
     action_range_m: float = 1500.0
     stand_on_last_tcpa_s: float = 150.0
+    stand_on_last_range_m: float | None = None
     starboard_bias_deg: float = 60.0
     head_on_deg: float = 6.0
     overtaking_deg: float = 112.5
@@ -143,7 +146,7 @@ class ColregsSettings:
     enabled: bool = True
 
     def __post_init__(self) -> None:
-        for k in ("domain_m", "collision_m", "clear_range_m"):
+        for k in ("domain_m", "collision_m", "clear_range_m", "stand_on_last_range_m"):
             v = getattr(self, k)
             if v is not None and not v > 0:
                 raise ValueError(f"colregs.{k} must be positive, got {v}")
@@ -163,6 +166,12 @@ class ColregsSettings:
     def collision(self, own_length_m: float, traffic_length_m: float) -> float:
         """The centre distance counted as a collision (m)."""
         return float(self.collision_m) if self.collision_m is not None else 0.5 * float(own_length_m + traffic_length_m)
+
+    def stand_on_range(self, own_length_m: float, traffic_length_m: float) -> float:
+        """The range below which a stand-on own-ship acts when the CPA is still inside the domain (m)."""
+        if self.stand_on_last_range_m is not None:
+            return float(self.stand_on_last_range_m)
+        return 3.0 * self.domain(own_length_m, traffic_length_m)
 
     def clear_range(self, own_length_m: float, traffic_length_m: float) -> float:
         return float(self.clear_range_m) if self.clear_range_m is not None else 1.5 * self.domain(own_length_m, traffic_length_m)

@@ -26,7 +26,7 @@ Per encounter (one row of ``encounters.csv``):
      (TCPA at action below ``stand_on_last_tcpa_s``: rule 16 asks for early action);
   3. stand-on (crossing stand-on, overtaken) manoeuvred before the give-way vessel failed
      (rule 17(a)(i): the first step with DCPA inside the domain and TCPA below
-     ``stand_on_last_tcpa_s``) — unless own-ship was then giving way to another vessel (the
+     ``stand_on_last_tcpa_s`` or the range below ``stand_on_range``) — unless own-ship was then giving way to another vessel (the
      duties of rules 13–16 towards that one remain) — or, crossing, turned to port (rule 17(c));
   4. least distance below the ship domain;
 
@@ -48,7 +48,7 @@ from waterborne.guidance.colregs import (
 #: own-ship "acted" once it is this far off its route (m) ...
 ACT_CROSS_TRACK_M = 15.0
 #: ... or its speed changed by this fraction of the surge limit from the speed at the encounter's start
-ACT_SPEED_FRAC = 0.15
+ACT_SPEED_FRAC = 0.3
 
 ENCOUNTER_COLUMNS = (
     "own", "traffic", "class", "role", "t_start_s", "range_start_m", "bearing_start_deg", "dcpa_start_m",
@@ -165,7 +165,8 @@ def _judge(enc, k0, k1, steps, xo, ko, xt, kt, e_own, ts, st, own_len, t_len, u_
     for k in ks:
         i, j = ko[k], kt[k]
         dc, tc = cpa(np.array([xo["x_m"][i], xo["y_m"][i]]), _velocity(xo, i), np.array([xt["x_m"][j], xt["y_m"][j]]), _velocity(xt, j))
-        if t_fail is None and dc < dom and 0 < tc < st.stand_on_last_tcpa_s:
+        rng = math.hypot(xo["x_m"][i] - xt["x_m"][j], xo["y_m"][i] - xt["y_m"][j])
+        if t_fail is None and dc < dom and tc > 0 and (tc < st.stand_on_last_tcpa_s or rng < st.stand_on_range(own_len, t_len)):
             t_fail = k * ts
         de = e_own[i] - e0
         if not side and abs(de) >= ACT_CROSS_TRACK_M:

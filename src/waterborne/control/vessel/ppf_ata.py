@@ -59,7 +59,7 @@ from waterborne.control.vessel.ppf_ata_qp import QPLayout, StepProblem
 from waterborne.errors import WaterborneError
 from waterborne.control.fleet.warm_qp import edge_directions
 from waterborne.guidance.arrival import ArrivalPlanner
-from waterborne.guidance.colregs import GIVE_WAY, OVERTAKING, STAND_ON, EncounterTracker, TrafficObservation, predict
+from waterborne.guidance.colregs import GIVE_WAY, OVERTAKEN, OVERTAKING, STAND_ON, EncounterTracker, TrafficObservation, predict
 from waterborne.guidance.path import PathFrames, wrap_angle
 from waterborne.scenario.traffic import TrafficSetup
 from waterborne.scenario.settings import PPFATASettings  # [controller.ppf_ata], read by the loader
@@ -302,11 +302,21 @@ class PPFATAVessel:
                     continue
                 if (enc.role == GIVE_WAY and enc.cls != OVERTAKING) or enc.role == STAND_ON:
                     bias = math.radians(cr.starboard_bias_deg)
+
                 self.traffic_roles[o.id] = "give-way" if enc.role == GIVE_WAY else "stand-on acting"
             D0 = cr.domain(self.length_m, o.length_m)
             D = D0 + cr.uncertainty_growth_mps * i * ts
             r_q = predict(o, t_now + i * ts)
             _d0, C = edge_directions(r_seed, r_q, D0, pass_bias_rad=bias)
+            if enc is not None and enc.cls == OVERTAKEN and (enc.role != STAND_ON or enc.stand_on_acting):
+                # a faster vessel from astern cannot be outrun: the row's normal leans to the side of
+                # its relative path own-ship is on (any unit normal keeps the row a safe inner
+                # approximation of the domain's exterior), so the QP steps aside instead
+                v_rel = o.velocity - (seed_x[1, :2] - x[:2]) / ts
+                nrm = np.array([-v_rel[1], v_rel[0]]) / max(float(np.hypot(*v_rel)), 1e-9)
+                side = 1.0 if nrm @ (x[:2] - o.position) >= 0 else -1.0
+                C = C + 2.0 * side * nrm[None, :]
+                C = C / np.linalg.norm(C, axis=1, keepdims=True)
             if degraded:
                 # what the seed keeps, never less than the collision distance
                 kept = np.einsum("ij,ij->i", C, r_seed - r_q)
