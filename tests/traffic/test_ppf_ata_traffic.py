@@ -113,3 +113,44 @@ def test_simulate_folder_with_traffic_passes_the_contract_and_has_encounters(tmp
     if checker.is_file():
         out = subprocess.run([sys.executable, str(checker), str(tmp_path), "--kind", "simulate"], capture_output=True, text=True)
         assert out.returncode == 0, out.stdout
+
+
+def test_three_ships_at_once_scenario_is_clear_and_compliant():
+    """scenarios/traffic_three_ships.toml: overtaking, head-on and crossing at once; no collision, every domain kept, all compliant, arrival."""
+    from waterborne.scenario import load_scenario, packaged_scenario
+
+    scn = load_scenario(packaged_scenario("traffic_three_ships"))
+    res, m = simulate_scenario(scn, "ppf-ata")
+    recs = evaluate_encounters(res)
+    assert {"overtaking", "head-on", "crossing-stand-on"} <= {r.cls for r in recs}
+    assert {r.traffic for r in recs} == {"O1", "H1", "C1"}
+    assert m["traffic_collisions"] == 0 and m["recoveries"] == 0
+    assert all(r.least_distance_m >= r.domain_m for r in recs), [(r.traffic, r.least_distance_m, r.domain_m) for r in recs]
+    assert all(r.compliant for r in recs), [r.reason for r in recs]
+    assert m["vessels"]["A1"]["arrival_time_s"] is not None
+
+
+def test_route_and_track_traffic_are_avoided(tmp_path):
+    """A LOS-piloted tug on a route across own-ship's path and a replayed track head-on: both kept outside their domains."""
+    import copy
+
+    from traffic_fixtures import BASE
+
+    from waterborne.scenario import scenario_from_dict
+
+    # a feeder coming head-on, recorded every 60 s (AIS-like), known to the controller as a track
+    rows = ["t_s,x_m,y_m,sog_mps,cog_deg"] + [f"{t},{2300.0 - 1.4 * t},{-15.0},1.4,270" for t in range(0, 1801, 60)]
+    (tmp_path / "feeder.csv").write_text("\n".join(rows) + "\n")
+    d = copy.deepcopy(BASE)
+    d["meta"]["duration_s"] = 1500.0
+    d["traffic"] = [
+        {"id": "F1", "kind": "track", "csv": "feeder.csv", "length_m": 80.0},
+        {"id": "G1", "kind": "route", "waypoints": [[1700.0, -1400.0], [1700.0, 1400.0]], "speed_mps": 1.0, "length_m": 50.0},
+    ]
+    scn = scenario_from_dict(d, tmp_path / "s.toml")
+    res, m = simulate_scenario(scn, "ppf-ata")
+    recs = evaluate_encounters(res)
+    assert "F1" in {r.traffic for r in recs}
+    assert m["traffic_collisions"] == 0
+    assert all(r.least_distance_m >= r.domain_m - 1.0 for r in recs), [(r.traffic, r.cls, r.least_distance_m) for r in recs]
+    assert len(res.vessel("G1")["t_s"]) == res.steps  # the route vessel is logged every step

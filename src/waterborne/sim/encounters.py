@@ -189,7 +189,8 @@ def _judge(enc, k0, k1, steps, xo, ko, xt, kt, e_own, ts, st, own_len, t_len, u_
     elif (role == STAND_ON and acted and (t_fail is None or t_act < t_fail - 1e-6)
           and not any(a - 1e-6 <= t_act <= b + 1e-6 for a, b in duties)):
         ok, why = False, "stand-on vessel manoeuvred before the give-way vessel failed to act (rule 17(a)(i))"
-    elif role == STAND_ON and cls == CROSSING_STAND_ON and side == "port":
+    elif (role == STAND_ON and cls == CROSSING_STAND_ON and side == "port" and t_fail is not None
+          and t_act >= t_fail - 1e-6 and not any(a - 1e-6 <= t_act <= b + 1e-6 for a, b in duties)):
         ok, why = False, "stand-on vessel turned to port for a vessel on her port side (rule 17(c))"
     elif least < dom:
         ok, why = False, f"ship domain breached: least distance {least:.0f} m < {dom:.0f} m"
