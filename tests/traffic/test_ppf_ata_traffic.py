@@ -154,3 +154,12 @@ def test_route_and_track_traffic_are_avoided(tmp_path):
     assert m["traffic_collisions"] == 0
     assert all(r.least_distance_m >= r.domain_m - 1.0 for r in recs), [(r.traffic, r.cls, r.least_distance_m) for r in recs]
     assert len(res.vessel("G1")["t_s"]) == res.steps  # the route vessel is logged every step
+
+
+def test_fleet_arrays_leave_the_traffic_out(head_on):
+    """The fleet's separation arrays (ITT metrics) hold the AGVs only, never a traffic vessel."""
+    from waterborne.sim.metrics import fleet_arrays
+
+    _scn, res, _m = head_on
+    ids, _t, arrays = fleet_arrays(res)
+    assert ids == ["A1"] and arrays["x_m"].shape[0] == 1

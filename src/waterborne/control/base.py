@@ -41,7 +41,12 @@ class Controller(Protocol):
         """Prepare for a run of ``scenario`` controlling ``vessel_ids``."""
 
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
-        """Decide the forces for the period [t_s, t_s + Ts) from the measured states."""
+        """Decide the forces for the period [t_s, t_s + Ts) from the measured states.
+
+        A controller that avoids non-cooperative traffic also defines
+        ``observe_traffic(t_s, observations)`` (not part of the protocol: optional); the harness
+        calls it before ``step`` with :class:`waterborne.guidance.colregs.TrafficObservation` s.
+        """
 
 
 @dataclass

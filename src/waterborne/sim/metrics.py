@@ -207,9 +207,13 @@ def fleet_arrays(result, names=("x_m", "y_m")) -> tuple[list[str], np.ndarray, d
     """The results table as (vessel ids, step times (T,), {column: (V, T) array}).
 
     Rows are placed by their step k = round(t / t_s); a (vessel, step) the table lacks, or a
-    column it lacks, is NaN.
+    column it lacks, is NaN. Rows of kind "traffic" are left out (the fleet only).
     """
     tab = result.table()
+    if "kind" in tab and np.any(tab["kind"] == "traffic"):
+        # non-cooperative traffic (issue 15) is not part of the fleet: its separation is sim.encounters'
+        keep = tab["kind"] != "traffic"
+        tab = {k: v[keep] for k, v in tab.items()}
     ids = list(dict.fromkeys(str(v) for v in tab["vessel"]))
     ts = float(result.sampling_time_s)
     k = np.rint(tab["t_s"] / ts).astype(int) if len(tab["t_s"]) else np.zeros(0, int)
