@@ -170,6 +170,12 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
 
+    te = sub.add_parser("traffic-encounters", help="write trafficgen's standard COLREGs encounter set as JSON "
+                        "(needs the 'traffic' extra); a scenario runs one with [traffic_situation] json = FILE")
+    te.add_argument("--out", default="out/encounters", help="output folder (default: out/encounters)")
+    te.add_argument("--seed", type=int, default=2, help="seed of trafficgen's draws (default: 2)")
+    te.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+
     c = sub.add_parser("schedule", help="schedule the scenario's transport requests; writes schedule.json, metrics.json, PNGs")
     c.add_argument("scenario", help="scenario TOML file")
     c.add_argument("--out", default="out/schedule", help="output folder (default: out/schedule)")
@@ -272,6 +278,10 @@ def _simulate(args) -> int:
               f"{vm['mean_cross_track_m']:.2f} m, energy {vm['energy_kJ']:.3g} kJ, violations {vm['constraint_violations']}")
     if m.get("min_pairwise_distance_m") is not None:
         print(f"  min pairwise distance {m['min_pairwise_distance_m']:.1f} m")
+    if "encounters" in m:
+        enc, least = m["encounters"], m["min_traffic_distance_m"]
+        print(f"  traffic: {enc['compliant']} of {enc['total']} encounters compliant, {m['traffic_collisions']} collisions, "
+              f"least distance {'-' if least is None else f'{least:.1f} m'}")
     print(f"outputs in {Path(args.out).resolve()}")
     if done.not_arrived:
         many = len(done.not_arrived) > 1
@@ -280,6 +290,14 @@ def _simulate(args) -> int:
               f"{'their destinations' if many else 'its destination'} in {end:.0f} simulated s "
               f"(exit status {EXIT_NOT_ARRIVED})")
         return EXIT_NOT_ARRIVED
+    return 0
+
+
+def _traffic_encounters(args) -> int:
+    from waterborne.jobs.simulate import traffic_encounters_job
+
+    for p in traffic_encounters_job(args.out, seed=args.seed, overwrite=args.overwrite):
+        print(p)
     return 0
 
 
@@ -417,7 +435,7 @@ def _make_port(args) -> int:
 
 #: command -> its handler (validate is answered before any solver library is imported)
 COMMANDS = {"simulate": _simulate, "schedule": _schedule, "run": _run, "sweep": _sweep, "pdptw": _pdptw,
-            "make-port": _make_port, "fleet-size": _fleet_size}
+            "make-port": _make_port, "fleet-size": _fleet_size, "traffic-encounters": _traffic_encounters}
 
 
 if __name__ == "__main__":  # pragma: no cover

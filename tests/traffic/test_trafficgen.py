@@ -98,3 +98,47 @@ def test_bad_json_names_the_file(tmp_path):
     p.write_text('{"title": 3}')
     with pytest.raises(WaterborneError, match=r"x\.json: cannot read a traffic situation .*maritime-schema"):
         read_situation(p)
+
+
+def test_cli_writes_the_set_and_a_scenario_runs_one_through_traffic_situation(tmp_path):
+    """`waterborne traffic-encounters` writes five JSONs; [traffic_situation] json = FILE loads the target as traffic."""
+    import copy
+
+    from waterborne.cli import main
+
+    assert main(["traffic-encounters", "--out", str(tmp_path / "enc")]) == 0
+    files = sorted((tmp_path / "enc").glob("traffic_situation_*.json"))
+    assert len(files) == 5
+    d = copy.deepcopy(BASE)
+    d["origin"] = {"lat_deg": 51.95, "lon_deg": 4.04}
+    d["traffic_situation"] = {"json": str(files[0])}
+    scn = scenario_from_dict(d, tmp_path / "s.toml")
+    (tv,) = scn.traffic.vessels
+    sit = read_situation(files[0])
+    assert tv.kind == "constant" and tv.id == "TS1"
+    assert tv.speed_mps == pytest.approx(sit.target_ships[0].initial.sog * 1852 / 3600)
+    assert 1000.0 < float(np.hypot(*tv.start)) < 3000.0  # the head-on target starts ahead, 1–3 km off
+
+
+def test_traffic_situation_needs_an_origin_and_a_file(tmp_path):
+    """[traffic_situation] without [origin], or with a missing file: refused naming the key and what was expected."""
+    from waterborne.errors import ScenarioError
+
+    (tmp_path / "x.json").write_text("{}")
+    d = dict(BASE, traffic_situation={"json": "x.json"})
+    with pytest.raises(ScenarioError, match=r"traffic_situation\.json: .*expected \[origin\]"):
+        scenario_from_dict(d, tmp_path / "s.toml")
+    d = dict(BASE, origin={"lat_deg": 51.95, "lon_deg": 4.04}, traffic_situation={"json": "nope.json"})
+    with pytest.raises(ScenarioError, match=r"traffic_situation\.json: file .*nope\.json' not found"):
+        scenario_from_dict(d, tmp_path / "s.toml")
+
+
+def test_simulate_exports_the_situation(tmp_path, situations):
+    """A simulate run with traffic and an [origin] writes traffic/situation.json that reads back with the same target."""
+    from waterborne.jobs.simulate import run_simulation
+
+    scn = scenario_from_dict(situation_to_scenario_dict(situations[1], BASE), "<overtaking>")
+    run_simulation(scn, "ppf-ata", out_dir=tmp_path, duration_s=100.0)
+    back = read_situation(tmp_path / "traffic" / "situation.json")
+    assert len(back.target_ships) == 1
+    assert back.target_ships[0].initial.sog == pytest.approx(situations[1].target_ships[0].initial.sog, abs=1e-6)

@@ -73,7 +73,39 @@ def run_simulation(
                 ("Encounters at least distance", encounter_figures.plot_traffic_map(result, records, out / "traffic" / "encounter_map.png")),
                 ("Distance to traffic", encounter_figures.plot_encounters(result, records, out / "traffic" / "encounters.png"))]
         encounter_figures.write_traffic_report(out, result, records, metrics, figs)
+        _export_situation(result.scenario, out / "traffic" / "situation.json")
     return result, metrics
+
+
+def _export_situation(scn, path: Path) -> Path | None:
+    """The run's traffic situation as trafficgen JSON when trafficgen is installed and the scenario has an [origin]."""
+    try:
+        import trafficgen  # noqa: F401
+    except ImportError:
+        return None
+    if scn.origin is None or not any(scn.tasks_for(v.id) for v in scn.vessels):
+        return None
+    from waterborne.scenario.trafficgen_io import scenario_to_situation, write_situation
+
+    return write_situation(scenario_to_situation(scn), path)
+
+
+def traffic_encounters_job(out_dir: str | Path, seed: int = 2, own_speed_kn: float = 3.0, vector_time_min: float = 10.0,
+                           overwrite: bool = False) -> list[Path]:
+    """The trafficgen standard encounter set as JSON files ``traffic_situation_XX.json`` in ``out_dir``
+    (:func:`waterborne.scenario.trafficgen_io.standard_situations`); a scenario runs one with
+    ``[traffic_situation] json = FILE``."""
+    from waterborne.scenario.trafficgen_io import standard_situations, write_situation
+
+    out = Path(out_dir)
+    sits = standard_situations(own_speed_kn=own_speed_kn, vector_time_min=vector_time_min, seed=seed)
+    paths = [out / f"traffic_situation_{i:02d}.json" for i in range(1, len(sits) + 1)]
+    clash = [p for p in paths if p.exists()]
+    if clash and not overwrite:
+        from waterborne.errors import WaterborneError
+
+        raise WaterborneError(f"{clash[0]} exists; expected a new folder or --overwrite")
+    return [write_situation(s, p) for s, p in zip(sits, paths)]
 
 
 @dataclass

@@ -82,6 +82,7 @@ SECTIONS = {
     "controller": "table",
     "replay": "table",
     "traffic": "array of tables",
+    "traffic_situation": "table",
     "colregs": "table",
 }
 KEYS: dict[str, tuple[str, ...]] = {
@@ -1115,7 +1116,51 @@ def _read_traffic(rd: _Reader, f: _File, frame: _Frame, vessel_type) -> TrafficS
         if tid is None or length is None or beam is None or dep is None or any(kw.get(k) is None for k in need):
             continue
         vessels.append(TrafficVessel(id=tid, kind=kind, length_m=length, beam_m=beam, departure_s=dep, **kw))
+    if f.given("traffic_situation"):
+        vessels += _read_traffic_situation(rd, f, frame, ids | agv_ids)
     return TrafficSetup(tuple(vessels), colregs)
+
+
+def _read_traffic_situation(rd: _Reader, f: _File, frame: _Frame, taken: set[str]) -> list[TrafficVessel]:
+    """[traffic_situation] json = FILE: the target ships of a trafficgen / maritime-schema situation as
+    ``constant`` traffic (initial position, course and speed over ground); its own-ship is not used."""
+    ts = f.section("traffic_situation")
+    rd.check_keys(ts, "traffic_situation", ("json",))
+    name = rd.string(ts, "json", "traffic_situation", required=True)
+    if name is None:
+        return []
+    p = Path(name)
+    path = p if p.is_absolute() else (f.path.parent / p)
+    kp = "traffic_situation.json"
+    if not path.is_file():
+        rd.problem(kp, f"file '{path}' not found; expected a traffic situation JSON (trafficgen, maritime-schema 0.2.0)")
+        return []
+    if frame.origin is None:
+        rd.problem(kp, "a traffic situation is in lat/lon; expected [origin] lat_deg/lon_deg")
+        return []
+    from waterborne.errors import WaterborneError
+
+    from .trafficgen_io import KNOT, read_situation, ship_initial
+
+    try:
+        sit = read_situation(path)
+        out = []
+        for n, ship in enumerate(sit.target_ships or [], start=1):
+            la, lo, sog_kn, cog = ship_initial(ship)
+            dims = ship.static.dimensions if ship.static is not None else None
+            length = float(dims.length) if dims is not None and dims.length else 80.0
+            beam = float(dims.width) if dims is not None and dims.width else length / 5.0
+            tid = f"TS{n}"
+            if tid in taken:
+                rd.problem(kp, f"target ship {n} would take id '{tid}', which the file already uses; expected ids other than TS<n>")
+                continue
+            pos = frame.to_local((la, lo), kp)
+            out.append(TrafficVessel(id=tid, kind="constant", length_m=length, beam_m=beam, speed_mps=sog_kn * KNOT,
+                                     start=pos, course_rad=float(nautical_to_math(cog)), source=str(path)))
+        return out
+    except WaterborneError as exc:
+        rd.problem(kp, str(exc))
+        return []
 
 
 def _read_track_csv(rd: _Reader, f: _File, frame: _Frame, csv_name: str, kp: str) -> TrafficTrack | None:

@@ -16,7 +16,8 @@ maritime-schema 0.2.0 that it carries itself (``trafficgen.types``: ``TrafficSit
   each target ship → a ``constant`` ``[[traffic]]`` entry (its initial position, course and
   speed over ground), ``[origin]`` at own-ship's first waypoint;
 * :func:`scenario_to_situation` / :func:`write_situation` / :func:`read_situation`: a scenario's
-  first AGV and its traffic as a ``TrafficSituation`` in maritime units, and the JSON file.
+  first AGV and its traffic as a ``TrafficSituation`` in maritime units, and the JSON file;
+  a scenario file takes a situation's target ships with ``[traffic_situation] json = FILE``.
 
 ``trafficgen`` is the optional extra ``traffic`` (``pip install waterborne[traffic]``); every
 function imports it when called and names the extra when it is missing.
@@ -112,7 +113,7 @@ def standard_situations(
     return [write.convert_situation_data_from_si_units_to__maritime(s) for s in out]
 
 
-def _ship_initial(ship) -> tuple[float, float, float, float]:
+def ship_initial(ship) -> tuple[float, float, float, float]:
     """(lat, lon, sog kn, cog deg) of a ship in maritime units; from its waypoints where a file dropped ``initial``."""
     ini = ship.initial
     wps = ship.waypoints or []
@@ -137,7 +138,7 @@ def situation_to_scenario_dict(situation, template: dict, delay_tolerance_s: flo
     """
     d = copy.deepcopy(template)
     own = situation.own_ship
-    lat0, lon0, sog, cog = _ship_initial(own)
+    lat0, lon0, sog, cog = ship_initial(own)
     wps = [(w.position.lat, w.position.lon) for w in (own.waypoints or [])]
     if len(wps) < 2:
         raise WaterborneError("traffic situation: own-ship needs two waypoints; expected waypoints in the situation")
@@ -153,7 +154,7 @@ def situation_to_scenario_dict(situation, template: dict, delay_tolerance_s: flo
     d["meta"]["description"] = f"{situation.title}: {situation.description or ''} (trafficgen {situation.trafficgen_version})"
     traffic = []
     for i, ts in enumerate(situation.target_ships or []):
-        la, lo, s_kn, c_deg = _ship_initial(ts)
+        la, lo, s_kn, c_deg = ship_initial(ts)
         dims = ts.static.dimensions if ts.static is not None else None
         length_m = dims.length if dims is not None and dims.length else 80.0
         beam_m = dims.width if dims is not None and dims.width else length_m / 5.0
