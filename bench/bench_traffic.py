@@ -8,7 +8,7 @@ step time with 0, 3 and 10 traffic vessels in range.
    (parallel courses 250–700 m abeam, no risk of collision, so every one gets distance rows each
    step and none changes the route), N = 0, 3, 10; with the default ``max_traffic_slots`` (4) and
    with one slot per vessel. Wall-clock and CPU medians of the controller step (the machine is shared:
-   the CPU time is the steadier figure).
+   the CPU time is the steadier figure), the repeats interleaved.
 
 Goal (issue 15): step time at 10 vessels ≤ 2× the step without traffic.
 
@@ -66,23 +66,28 @@ def _beside(n: int) -> list[dict]:
 
 
 def step_times(repeats: int) -> list[str]:
+    """Median step times per configuration; the repeats are interleaved (every configuration once per
+    round) so that a change of the machine's load hits all of them alike."""
     lines = ["| traffic in range | traffic slots | step wall median ms | step wall p99 ms | step CPU median ms | × no traffic (CPU) | rows/step |",
              "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
-    base_cpu = None
-    for n, slots in ((0, 4), (3, 4), (10, 4), (10, 10)):
-        wall, p99, cpu, rows = [], [], [], []
-        for _ in range(repeats):
+    configs = ((0, 4), (3, 4), (10, 4), (10, 10))
+    got = {c: {"wall": [], "p99": [], "cpu": [], "rows": []} for c in configs}
+    for _ in range(repeats):
+        for n, slots in configs:
             scn = scenario(_beside(n) or None, colregs={"max_traffic_slots": slots}, duration_s=600.0)
             res, m = simulate_scenario(scn, "ppf-ata")
             tab = res.vessel("A1")
-            wall.append(m["step_time_ms"]["median"])
-            p99.append(m["step_time_ms"]["p99"])
-            cpu.append(float(np.median(tab["solve_cpu_ms"])))
-            rows.append(float(np.nanmean(tab["traffic_rows"])) if "traffic_rows" in tab else 0.0)
-        c = float(np.median(cpu))
-        base_cpu = c if n == 0 else base_cpu
-        lines.append(f"| {n} | {slots if n else '-'} | {np.median(wall):.2f} | {np.median(p99):.2f} | {c:.2f} | "
-                     f"{c / base_cpu:.2f} | {np.median(rows):.1f} |")
+            g = got[(n, slots)]
+            g["wall"].append(m["step_time_ms"]["median"])
+            g["p99"].append(m["step_time_ms"]["p99"])
+            g["cpu"].append(float(np.median(tab["solve_cpu_ms"])))
+            g["rows"].append(float(np.nanmean(tab["traffic_rows"])) if "traffic_rows" in tab else 0.0)
+    base_cpu = float(np.median(got[configs[0]]["cpu"]))
+    for n, slots in configs:
+        g = got[(n, slots)]
+        c = float(np.median(g["cpu"]))
+        lines.append(f"| {n} | {slots if n else '-'} | {np.median(g['wall']):.2f} | {np.median(g['p99']):.2f} | {c:.2f} | "
+                     f"{c / base_cpu:.2f} | {np.median(g['rows']):.1f} |")
         print(lines[-1], flush=True)
     return lines
 
