@@ -163,3 +163,19 @@ def test_fleet_arrays_leave_the_traffic_out(head_on):
     _scn, res, _m = head_on
     ids, _t, arrays = fleet_arrays(res)
     assert ids == ["A1"] and arrays["x_m"].shape[0] == 1
+
+
+def test_report_marks_each_verdict_and_draws_the_encounters(head_on, tmp_path):
+    """report.html lists every encounter with its verdict (a non-compliant row marked), the figures are written."""
+    from dataclasses import replace
+
+    from waterborne.report.encounters import plot_encounters, plot_traffic_map, write_traffic_report
+
+    _scn, res, m = head_on
+    recs = evaluate_encounters(res)
+    bad = replace(recs[0], compliant=False, reason="give-way vessel turned to port (rule 14)")
+    figs = [("map", plot_traffic_map(res, recs, tmp_path / "map.png")), ("distance", plot_encounters(res, recs, tmp_path / "d.png"))]
+    assert all(p.is_file() and p.stat().st_size > 10_000 for _, p in figs)
+    html = write_traffic_report(tmp_path, res, [recs[0], bad], m, figs).read_text()
+    assert html.count("<tr class='ok'>") == 1 and html.count("<tr class='bad'>") == 1
+    assert "turned to port (rule 14)" in html and html.count("data:image/png;base64") == 2
