@@ -6,7 +6,8 @@
 >>> result, metrics = run_simulation(scn, "los", out_dir="out/ch4_los")   # doctest: +SKIP
 
 The folder holds ``results.csv``, ``metrics.json`` (DESIGN.md contract), ``events.json``,
-``trajectory.png`` and the controller's own figures (:data:`FIGURES`).
+``trajectory.png`` and the controller's own figures (:data:`FIGURES`); with traffic (issue 15)
+also ``traffic/encounters.csv``, ``traffic/encounter_map.png``, ``traffic/encounters.png`` and ``report.html``.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Callable
 
 from waterborne.jobs.folders import OutputFolder
+from waterborne.report import encounters as encounter_figures
 from waterborne.report import fleet as fleet_figures
 from waterborne.report import ppf_ata as ppf_ata_figures
 from waterborne.report import robust as robust_figures
@@ -23,6 +25,7 @@ from waterborne.report.trajectory import plot_trajectories
 from waterborne.scenario import load_scenario
 from waterborne.control.registry import check_controller
 from waterborne.sim.api import never_arrived, simulate_scenario
+from waterborne.sim.encounters import evaluate_encounters
 from waterborne.sim.harness import SimResult
 from waterborne.sim.results import write_run
 
@@ -62,8 +65,47 @@ def run_simulation(
         return result, metrics
     out = Path(out_dir)
     metrics = write_run(result, out)
-    write_figures(result, controller, out)
+    paths = write_figures(result, controller, out)
+    if result.scenario.traffic.vessels:
+        # traffic (issue 15): the encounter figures and report.html
+        records = evaluate_encounters(result)
+        figs = [("Trajectories", paths[0]),
+                ("Encounters at least distance", encounter_figures.plot_traffic_map(result, records, out / "traffic" / "encounter_map.png")),
+                ("Distance to traffic", encounter_figures.plot_encounters(result, records, out / "traffic" / "encounters.png"))]
+        encounter_figures.write_traffic_report(out, result, records, metrics, figs)
+        _export_situation(result.scenario, out / "traffic" / "situation.json")
     return result, metrics
+
+
+def _export_situation(scn, path: Path) -> Path | None:
+    """The run's traffic situation as trafficgen JSON when trafficgen is installed and the scenario has an [origin]."""
+    try:
+        import trafficgen  # noqa: F401
+    except ImportError:
+        return None
+    if scn.origin is None or not any(scn.tasks_for(v.id) for v in scn.vessels):
+        return None
+    from waterborne.scenario.trafficgen_io import scenario_to_situation, write_situation
+
+    return write_situation(scenario_to_situation(scn), path)
+
+
+def traffic_encounters_job(out_dir: str | Path, seed: int = 2, own_speed_kn: float = 3.0, vector_time_min: float = 10.0,
+                           overwrite: bool = False) -> list[Path]:
+    """The trafficgen standard encounter set as JSON files ``traffic_situation_XX.json`` in ``out_dir``
+    (:func:`waterborne.scenario.trafficgen_io.standard_situations`); a scenario runs one with
+    ``[traffic_situation] json = FILE``."""
+    from waterborne.scenario.trafficgen_io import standard_situations, write_situation
+
+    out = Path(out_dir)
+    sits = standard_situations(own_speed_kn=own_speed_kn, vector_time_min=vector_time_min, seed=seed)
+    paths = [out / f"traffic_situation_{i:02d}.json" for i in range(1, len(sits) + 1)]
+    clash = [p for p in paths if p.exists()]
+    if clash and not overwrite:
+        from waterborne.errors import WaterborneError
+
+        raise WaterborneError(f"{clash[0]} exists; expected a new folder or --overwrite")
+    return [write_situation(s, p) for s, p in zip(sits, paths)]
 
 
 @dataclass
