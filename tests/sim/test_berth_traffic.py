@@ -215,3 +215,47 @@ def test_a_vessel_turning_off_that_stands_next_to_a_sailing_one_waits_where_it_s
         assert any("where it stands" in e for e in events)
     else:
         assert m.phase == SAILING and m.stage == "to_hold" and "V3" not in held
+
+
+@pytest.mark.parametrize("case", ["stuck", "moving", "far"])
+def test_a_vessel_stuck_short_of_its_berth_is_taken_in_by_the_station_keeper(case):
+    """V1, cleared into berth 3's zone, creeps (u < 0.3 m/s) 29 m from the berth point: after 20 s the
+    station keeper takes it in (stage "berthing"), and it arrives once within the arrival tolerance, not
+    before (a generated 6-vessel port had V1 creep 15-45 m from berth 3 for 400 s). Not while it moves,
+    nor 80 m out."""
+    from waterborne.port import Route
+    from waterborne.schedule.travel_times import itt_instance
+    from waterborne.sim.berth_service import AT_BERTH, SAILING, BerthService, Mission, NodeRecord
+
+    scn = load_scenario(ROOT / "scenarios" / "ch7_busy_port.toml")
+    inst, _ = itt_instance(scn)
+    held = {}
+
+    class Inner:
+        def hold(self, vid, xy, heading):
+            held[vid] = np.asarray(xy, float).copy()
+
+    ctrl = _bare_controller(scn, inst, Inner())
+    node = next(n for n in range(len(inst.node_berth)) if inst.berths[inst.node_berth[n]] == "3" and n >= inst.n_vessels)
+    p = np.asarray(scn.berths["3"].position, float)
+    m = Mission(vessel="V1", index=0, nodes=[node], berth="4", phase=SAILING)
+    m.records = {node: NodeRecord(node)}
+    m.stage, m.bound_for, m.cleared, m.leg_to = "lane", "3", True, node
+    m.leg_route = Route(np.array([p + [-300.0, 0.0], p]))
+    ctrl.missions = {"V1": m}
+    ctrl.berths = BerthService(inst, ctrl.missions, 1.0, 1.0)
+    ctrl.traffic.take("V1", "3")
+    off = {"stuck": 29.0, "moving": 29.0, "far": 80.0}[case]
+    x = np.array([p[0] - off, p[1], 0.0, 1.0 if case == "moving" else 0.05, 0.0, 0.0])
+    events = []
+    for t in np.arange(0.0, 25.0, 4.0):
+        ctrl._berth_capture(float(t), m, x, events)
+    if case != "stuck":
+        assert m.stage == "lane" and m.leg_route is not None and not held and not events
+        return
+    assert m.stage == "berthing" and np.allclose(held["V1"], p) and m.phase == SAILING
+    assert any(e.startswith("berthing: vessel V1") for e in events)
+    ctrl._berth_capture(28.0, m, x, events)  # still 29 m out: not arrived yet
+    assert m.phase == SAILING
+    ctrl._berth_capture(60.0, m, np.array([p[0] - 5.0, p[1], 0.0, 0.1, 0.0, 0.0]), events)
+    assert m.phase == AT_BERTH and m.berth == "3" and m.records[node].arrival_s == 60.0

@@ -146,10 +146,12 @@ def test_a_generated_port_of_another_seed_and_size_keeps_the_must_hold_list(tmp_
     """A port generated with 4 vessels, 12 requests, seed 5 (``waterborne make-port``): in both loops every request
     delivered, 0 separation breaches, 0 limit violations; 0 steps without a plan; closed no worse than the plan and
     the open loop; and the whole run twice gives identical figures (budgeted heuristic, deterministic loop)."""
-    from waterborne.scenario.generate import generate_port_scenario
+    from waterborne.scenario.generate import SchedulingOverrides, generate_port_scenario
 
     path = tmp_path / "port4.toml"
-    path.write_text(generate_port_scenario(ROOT / "scenarios" / "ch7_itt.toml", 4, 12, 2400.0, 5), encoding="utf-8")
+    # (the heuristic's wall-clock cap raised: it stops on its budget however loaded the machine is)
+    path.write_text(generate_port_scenario(ROOT / "scenarios" / "ch7_itt.toml", 4, 12, 2400.0, 5,
+                                           scheduling=SchedulingOverrides(time_limit_s=900.0)), encoding="utf-8")
     scn = load_scenario(path)
     initial, out, m = _must_hold_run(scn)
     assert initial.stopped_by == "budget"
@@ -170,10 +172,11 @@ def test_a_generated_six_vessel_port_is_safe_in_both_loops(tmp_path):
     hull past one holding at berth 3's second holding point (163 m from berth 4) at 66-79 m before holding points
     kept clear of the other berths' zones. Its non-performance (2.63 % closed, 13.16 % open, 0 % planned; 23.68 /
     28.95 % with T = 94 s) is not asserted: closed ≤ plan does not hold on every generated port yet."""
-    from waterborne.scenario.generate import generate_port_scenario
+    from waterborne.scenario.generate import SchedulingOverrides, generate_port_scenario
 
     path = tmp_path / "port6.toml"
-    path.write_text(generate_port_scenario(ROOT / "scenarios" / "ch7_itt.toml", 6, 24, 3600.0, 2), encoding="utf-8")
+    path.write_text(generate_port_scenario(ROOT / "scenarios" / "ch7_itt.toml", 6, 24, 3600.0, 2,
+                                           scheduling=SchedulingOverrides(time_limit_s=900.0)), encoding="utf-8")
     scn = load_scenario(path)
     _, out, m = _must_hold_run(scn)
     for mode in ("closed", "open"):

@@ -73,6 +73,9 @@ HOLD_CAPTURE_M = 40.0
 #: a vessel turning off to a holding point that stands (surge under STALL_SPEED_MPS) for STALL_S within
 #: D_s + STALL_RANGE_M of a sailing vessel stops and keeps station where it is (:meth:`ITTController._unblock`)
 STALL_SPEED_MPS, STALL_S, STALL_RANGE_M = 0.3, 30.0, 50.0
+#: a vessel cleared into its berth's zone that stands (surge under STALL_SPEED_MPS) for BERTH_STALL_S
+#: within BERTH_CAPTURE_M of the berth point is handed to the station keeper (:meth:`ITTController._berth_capture`)
+BERTH_CAPTURE_M, BERTH_STALL_S = 50.0, 20.0
 
 
 class ITTController:
@@ -275,6 +278,8 @@ class ITTController:
             # close to its holding point and slow: the station keeper (never astern) takes it the
             # rest of the way (the tracking MPC's last turn at walking pace dipped the surge below 0)
             self._reached(t, m, events)
+        if m.phase == SAILING and m.cleared and m.stage in ("lane", "approach", "berthing"):
+            self._berth_capture(t, m, x, events)
         keep = {m.berth} if m.phase in (AT_BERTH, AT_START, FINISHED, HOLDING) and m.hold_xy is None else set()
         if m.bound_for is not None and m.cleared:
             keep.add(m.bound_for)
@@ -348,6 +353,32 @@ class ITTController:
         self.inner.hold(m.vessel, here, float(x[2]))
         events.append(f"holding: vessel {m.vessel} for berth {berth} where it stands (it stood {STALL_S:.0f} s "
                       f"next to {', '.join(near)}, sailing)")
+
+    def _berth_capture(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
+        """The last metres to a berth when the leg follower cannot make them: a vessel cleared into its
+        berth's zone that has stood BERTH_STALL_S within BERTH_CAPTURE_M of the berth point (not yet
+        within the arrival tolerance) is taken in by the station keeper (never astern; stage
+        "berthing"), and arrives when it is within the tolerance. On a generated 6-vessel port V1,
+        come off its lane 4 → 3 from the side, crept at 0.05 m/s 15-45 m from berth 3's point for
+        400 s: the tracking MPC, at the end of its path with the final speed of 0.3 m/s, found no
+        way in at that heading."""
+        berth = m.bound_for
+        d = float(np.hypot(*(np.asarray(x[:2], float) - self._berth_xy(berth))))
+        if m.stage == "berthing":
+            if d <= float(self.scn.fleet.arrival_tolerance_m):
+                m.stall_since_s = None
+                self._reached(t, m, events)
+            return
+        if d >= BERTH_CAPTURE_M or float(x[U]) >= STALL_SPEED_MPS or m.leg_route is None:
+            m.stall_since_s = None
+            return
+        m.stall_since_s = t if m.stall_since_s is None else m.stall_since_s
+        if t - m.stall_since_s < BERTH_STALL_S:
+            return
+        m.stage, m.leg_route, m.stall_since_s = "berthing", None, None
+        self.inner.hold(m.vessel, self._berth_xy(berth), None)
+        events.append(f"berthing: vessel {m.vessel} stood {BERTH_STALL_S:.0f} s {d:.0f} m from berth {berth}; "
+                      f"the station keeper takes it in")
 
     def _approach(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
         """Cleared into the zone: sail straight from where the vessel is to the berth point, as fast
