@@ -166,12 +166,13 @@ def test_a_generated_port_of_another_seed_and_size_keeps_the_must_hold_list(tmp_
     assert _figures(again["closed"]) == _figures(m["closed"]) and _figures(again["open"]) == _figures(m["open"])
 
 
-def test_a_generated_six_vessel_port_is_safe_in_both_loops(tmp_path):
+def test_a_generated_six_vessel_port_keeps_the_must_hold_list(tmp_path):
     """``make-port ch7_itt --vessels 6 --requests 24 --horizon 3600 --seed 2``: every request delivered, 0
-    separation breaches and 0 limit violations in both loops, 0 steps without a plan. Its open loop brought a
-    hull past one holding at berth 3's second holding point (163 m from berth 4) at 66-79 m before holding points
-    kept clear of the other berths' zones. Its non-performance (2.63 % closed, 13.16 % open, 0 % planned; 23.68 /
-    28.95 % with T = 94 s) is not asserted: closed ≤ plan does not hold on every generated port yet."""
+    separation breaches and 0 limit violations in both loops, 0 steps without a plan, closed no worse than the
+    plan and the open loop. Its open loop brought a hull past one holding at berth 3's second holding point
+    (163 m from berth 4) at 66-79 m before holding points kept clear of the other berths' zones; its closed loop
+    was 2.63 % late (0 % planned) while the executor also kept T at the berth, 23.68 % with T = 94 s. Closed ≤
+    plan holds on 5 of seeds 1-6 (``bench/bench_ports.py``, BENCHMARKS.md), not on every generated port."""
     from waterborne.scenario.generate import SchedulingOverrides, generate_port_scenario
 
     path = tmp_path / "port6.toml"
@@ -185,3 +186,5 @@ def test_a_generated_six_vessel_port_is_safe_in_both_loops(tmp_path):
         assert m[mode]["least_separation"]["distance_m"] >= scn.fleet.safety_distance_m
         assert limit_violations(m[mode]) == 0, mode
     assert m["closed"]["no_plan_steps"] == 0
+    assert m["closed"]["non_performance_rate"] <= min(m["closed"]["planned_non_performance_rate"],
+                                                      m["open"]["non_performance_rate"]) + 1e-12
