@@ -167,8 +167,9 @@ def test_a_vessel_asks_by_its_straight_distance_where_its_lane_runs_past_the_ber
     assert legs and legs[-1][0] == "V1"
 
 
-def _stall_controller():
-    from waterborne.sim.berth_service import SAILING, Mission
+def _busy_port_controller():
+    """A bare executor on the busy port whose follower records where it is told to hold each vessel:
+    (scenario, instance, controller, {vessel: hold position})."""
     from waterborne.schedule.travel_times import itt_instance
 
     scn = load_scenario(ROOT / "scenarios" / "ch7_busy_port.toml")
@@ -182,7 +183,13 @@ def _stall_controller():
         def turning(self, vid):
             return False
 
-    ctrl = _bare_controller(scn, inst, Inner())
+    return scn, inst, _bare_controller(scn, inst, Inner()), held
+
+
+def _stall_controller():
+    from waterborne.sim.berth_service import SAILING, Mission
+
+    scn, inst, ctrl, held = _busy_port_controller()
     p = scn.berths["4"].position
     ctrl.traffic.take("V1", "4")  # V1 leaving berth 4, still inside its zone
     key, hold_xy = ctrl.traffic.reserve_hold("V3", "4", p)
@@ -224,18 +231,9 @@ def test_a_vessel_stuck_short_of_its_berth_is_taken_in_by_the_station_keeper(cas
     before (a generated 6-vessel port had V1 creep 15-45 m from berth 3 for 400 s). Not while it moves,
     nor 80 m out."""
     from waterborne.port import Route
-    from waterborne.schedule.travel_times import itt_instance
     from waterborne.sim.berth_service import AT_BERTH, SAILING, BerthService, Mission, NodeRecord
 
-    scn = load_scenario(ROOT / "scenarios" / "ch7_busy_port.toml")
-    inst, _ = itt_instance(scn)
-    held = {}
-
-    class Inner:
-        def hold(self, vid, xy, heading):
-            held[vid] = np.asarray(xy, float).copy()
-
-    ctrl = _bare_controller(scn, inst, Inner())
+    scn, inst, ctrl, held = _busy_port_controller()
     node = next(n for n in range(len(inst.node_berth)) if inst.berths[inst.node_berth[n]] == "3" and n >= inst.n_vessels)
     p = np.asarray(scn.berths["3"].position, float)
     m = Mission(vessel="V1", index=0, nodes=[node], berth="4", phase=SAILING)
