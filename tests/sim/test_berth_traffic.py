@@ -177,8 +177,14 @@ def _busy_port_controller():
     held = {}
 
     class Inner:
+        legs = {}  # vessel -> the last leg it was given
+
         def hold(self, vid, xy, heading):
             held[vid] = np.asarray(xy, float).copy()
+
+        def assign_leg(self, vid, leg):
+            held.pop(vid, None)
+            self.legs[vid] = leg
 
         def turning(self, vid):
             return False
@@ -222,6 +228,38 @@ def test_a_vessel_turning_off_that_stands_next_to_a_sailing_one_waits_where_it_s
         assert any("where it stands" in e for e in events)
     else:
         assert m.phase == SAILING and m.stage == "to_hold" and "V3" not in held
+
+
+@pytest.mark.parametrize("case", ["gone", "near", "soon"])
+def test_a_vessel_waiting_where_it_stands_sails_on_to_a_holding_point_once_the_other_has_gone(case):
+    """V3 waits where it stood next to V1 (as above). Once V1 is more than D_s + 50 m away and V3 has stood
+    30 s, V3 reserves a free holding point of berth 4 and sails to it, round the zones (a 12-vessel port had
+    V12 wait 35 m off a lane for 1500 s, long after the other had gone, and three hulls passed it at 17-62 m).
+    Not while V1 is still near, nor before it has stood 30 s."""
+    from waterborne.sim.berth_service import HOLDING, SAILING
+
+    ctrl, m, p, held = _stall_controller()
+    x3 = np.array([p[0] + 40.0, p[1] - 205.0, 0.0, 0.0, 0.0, 0.0])
+    x1 = np.array([p[0] + 40.0, p[1] - 95.0, 0.0, 0.5, 0.0, 0.0])
+    ctrl._last_states = {"V1": x1, "V3": x3}
+    events = []
+    for t in np.arange(0.0, 36.0, 4.0):
+        ctrl._keep_zones(float(t), m, x3, events)
+    assert m.phase == HOLDING and m.hold_key is None  # waiting where it stands
+    if case != "near":
+        x1[:2] = p + np.array([40.0, 400.0])  # V1 has sailed off
+    stop = 60.0 if case == "soon" else 120.0
+    for t in np.arange(36.0, stop, 4.0):
+        ctrl._keep_zones(float(t), m, x3, events)
+    if case == "gone":
+        assert m.phase == SAILING and m.stage == "to_hold" and m.hold_key is not None and m.hold_key[0] == "4"
+        assert ctrl.traffic._hold_owner[m.hold_key] == "V3"
+        leg = ctrl.inner.legs["V3"]
+        assert np.allclose(leg.route.waypoints[0], x3[:2]) and np.allclose(leg.route.waypoints[-1], m.hold_xy)
+        assert float(np.hypot(*(m.hold_xy - x3[:2]))) > 50.0
+        assert any("sails on from where it stood" in e for e in events)
+    else:
+        assert m.phase == HOLDING and m.hold_key is None and "V3" not in ctrl.inner.legs
 
 
 @pytest.mark.parametrize("case", ["stuck", "moving", "far"])

@@ -288,6 +288,8 @@ class ITTController:
         if m.phase == HOLDING:
             if tr.enter(vid, m.bound_for):
                 self._approach(t, m, x, events)
+            elif m.hold_key is None:
+                self._resume_hold(t, m, x, events)
             return
         if m.phase != SAILING or m.bound_for is None or m.cleared:
             return
@@ -334,11 +336,9 @@ class ITTController:
         its zone instead: a stationary hull, which the other's reference passes at the lane clearance
         (the follower's obstacles). On a generated 6-vessel port V3, turning off for berth 4, and V1,
         leaving berth 4, stood 110 m apart for 420 s."""
-        ds = float(self.scn.fleet.safety_distance_m)
         here = np.asarray(x[:2], float)
         turning = getattr(self.inner, "turning", lambda v: False)
-        near = [v for v, mo in self.missions.items() if v != m.vessel and mo.phase in UNDER_WAY and not turning(v)
-                and float(np.hypot(*(np.asarray(self._last_states[v][:2], float) - here))) < ds + STALL_RANGE_M]
+        near = self._near_under_way(m.vessel, here)
         if float(x[U]) >= STALL_SPEED_MPS or not near or turning(m.vessel) or any(z.inside(here) for z in self.zones.values()):
             m.stall_since_s = None
             return
@@ -353,6 +353,37 @@ class ITTController:
         self.inner.hold(m.vessel, here, float(x[2]))
         events.append(f"holding: vessel {m.vessel} for berth {berth} where it stands (it stood {STALL_S:.0f} s "
                       f"next to {', '.join(near)}, sailing)")
+
+    def _near_under_way(self, vid: str, here: np.ndarray) -> list[str]:
+        """The other vessels under way (not turning on the spot) within D_s + STALL_RANGE_M of ``here``."""
+        reach = float(self.scn.fleet.safety_distance_m) + STALL_RANGE_M
+        turning = getattr(self.inner, "turning", lambda v: False)
+        return [v for v, mo in self.missions.items() if v != vid and mo.phase in UNDER_WAY and not turning(v)
+                and float(np.hypot(*(np.asarray(self._last_states[v][:2], float) - here))) < reach]
+
+    def _resume_hold(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
+        """A vessel that holds where it stands (:meth:`_unblock`, or no holding point was free) sails on
+        to a free holding point once it has stood STALL_S and no other vessel under way is within
+        D_s + STALL_RANGE_M of it: where it stood is wherever it stalled, often on a lane. On the
+        generated 12-vessel port V12 stalled next to V5 leaving berth 3, then held 35 m off the lane
+        F4-F3 for 1500 s, long after V5 had gone; three hulls passed it at 17-62 m."""
+        here = np.asarray(x[:2], float)
+        if m.stall_since_s is None:
+            m.stall_since_s = t
+        if t - m.stall_since_s < STALL_S or self._near_under_way(m.vessel, here):
+            return
+        got = self.traffic.reserve_hold(m.vessel, m.bound_for, here, self._others(m.vessel),
+                                        self.scn.fleet.safety_distance_m)
+        if got is None:
+            return
+        from waterborne.port import Route
+
+        m.hold_key, m.hold_xy = got
+        m.stall_since_s = None
+        route = Route(self._around_zones(here, m.hold_xy))
+        m.phase, m.stage, m.leg_route, m.leg_key = SAILING, "to_hold", route, None
+        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
+        events.append(f"to hold: vessel {m.vessel} sails on from where it stood to a holding point of berth {m.bound_for}")
 
     def _berth_capture(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
         """The last metres to a berth when the leg follower cannot make them: a vessel cleared into its
@@ -376,7 +407,9 @@ class ITTController:
         if t - m.stall_since_s < BERTH_STALL_S:
             return
         m.stage, m.leg_route, m.stall_since_s = "berthing", None, None
-        self.inner.hold(m.vessel, self._berth_xy(berth), None)
+        # facing the berth point: the keeper never goes astern, and V9 (12-vessel port) that had
+        # crept past berth 3 stood 10.7 m beyond it for 170 s with the point behind it
+        self.inner.hold(m.vessel, self._berth_xy(berth), self._heading_to(x[:2], self._berth_xy(berth)))
         events.append(f"berthing: vessel {m.vessel} stood {BERTH_STALL_S:.0f} s {d:.0f} m from berth {berth}; "
                       f"the station keeper takes it in")
 
@@ -387,7 +420,7 @@ class ITTController:
 
         berth = m.bound_for
         self.traffic.leave_hold(m.vessel)
-        m.hold_key = m.hold_xy = None
+        m.hold_key = m.hold_xy = m.stall_since_s = None
         m.cleared, m.stage, m.phase = True, "approach", SAILING
         route = Route(self._around_zones(x[:2], self._berth_xy(berth), skip=berth, lead=(x, berth)))
         m.leg_route, m.leg_key, m.leg_s = route, None, 0.0
@@ -396,6 +429,12 @@ class ITTController:
         # in as soon as it can: the zone is its own now, and the others wait for it
         self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"approach: vessel {m.vessel} cleared into berth {berth}'s zone")
+
+    def _berths_taken(self) -> dict[str, np.ndarray]:
+        """Vessel -> berth point, for every vessel cleared into a zone and sailing in to moor there
+        (the leg follower's others keep clear of the point before the hull is there)."""
+        return {v: self._berth_xy(m.bound_for) for v, m in self.missions.items()
+                if m.phase == SAILING and m.cleared and m.bound_for is not None and m.stage != "to_hold"}
 
     def _others(self, vid: str) -> list[np.ndarray]:
         """Where the other vessels are (their last measured positions)."""
@@ -700,6 +739,8 @@ class ITTController:
         self._advance(t_s, states, events)
         if self.mode == "closed":
             self._reassign(t_s, states, events)
+        if self.traffic is not None and hasattr(self.inner, "reserve_berths"):
+            self.inner.reserve_berths(self._berths_taken())
         out = self.inner.step(t_s, states)
         self._inner_done = {vid: bool(out.done.get(vid)) and self.missions[vid].phase in UNDER_WAY for vid in self.missions}
         if any(self._inner_done.values()):

@@ -524,6 +524,8 @@ class FleetLegFollower(FleetController):
         super().__init__(None, variant)
         self.name = f"{self.name}-legs"
         self._scenario = scenario
+        #: berth points vessels under way are cleared to moor at (:meth:`reserve_berths`)
+        self.reserved: dict[str, np.ndarray] = {}
         vt = scenario.vessel_type
         base = LaneProfileSettings.for_hull(vt.params, vt.limits, scenario.fleet.safety_distance_m,
                                             turn_rate_fraction=turn_rate_fraction, corner_radius_m=corner_radius_m,
@@ -646,14 +648,27 @@ class FleetLegFollower(FleetController):
         self.departures[i] = math.inf  # not working: the fleet MPC gives no force
         self.done[vessel] = True
 
+    def reserve_berths(self, taken: dict[str, tuple[float, float]]) -> None:
+        """Berth points that a vessel under way is about to moor at: vessel -> (x, y). Until it is
+        held there, the others keep clear of that point as if it were moored already
+        (:meth:`_set_obstacles`), so that a lane passing the berth bends out before the hull
+        arrives, not when it does. On a generated 12-vessel port the lane 5 -> 3 passes berth 6 at
+        58 m; V6 sailing it was 125 m from berth 6 when V2 moored there, its reference bent out
+        only then, and it came within 72 m of V2."""
+        self.reserved = {v: np.asarray(p, float).reshape(2) for v, p in taken.items()}
+
     def _set_obstacles(self, states: dict[str, np.ndarray]) -> None:
         """Each sailing vessel keeps D_s + ``OBSTACLE_MARGIN_M`` from the stationary hulls (moored
-        or holding: the vessels this follower holds) within reach of its horizon, nearest first;
-        a hull within D_s of the leg's destination is left out (it cannot be avoided there)."""
+        or holding: the vessels this follower holds) and from the berth points others are cleared
+        to moor at (:meth:`reserve_berths`) within reach of its horizon, nearest first; a hull
+        within D_s of the leg's destination is left out (it cannot be avoided there)."""
         pb = self.problem
         ds = float(self._scenario.fleet.safety_distance_m)
         reach = ds + float(pb.limits.nu_max[0]) * pb.sampling_time_s * pb.horizon + 50.0
         still = {vid: np.asarray(states[vid][:2], float) for vid in self.held}
+        for vid, p in self.reserved.items():
+            if vid not in self.held:
+                still[vid] = p
         for vid, pl in self.planners.items():
             if vid in self.held or not isinstance(pl, LegPlanner):
                 continue
