@@ -128,6 +128,38 @@ def test_three_ships_at_once_scenario_is_clear_and_compliant():
     assert all(r.least_distance_m >= r.domain_m for r in recs), [(r.traffic, r.least_distance_m, r.domain_m) for r in recs]
     assert all(r.compliant for r in recs), [r.reason for r in recs]
     assert m["vessels"]["A1"]["arrival_time_s"] is not None
+    # limits are never traded: the avoidance swings the AGV round (sway and yaw at their bounds),
+    # where the linear prediction of the first step alone let surge reach 101.9 % (4 steps)
+    assert m["vessels"]["A1"]["constraint_violations"] == 0
+    lim = scn.vessel_type.limits
+    A = res.vessel("A1")
+    nu = np.column_stack([A["u_mps"], A["v_mps"], A["r_radps"]])
+    tol = 1e-3 * (lim.nu_max - lim.nu_min)
+    assert np.all(nu <= lim.nu_max + tol) and np.all(nu >= lim.nu_min - tol)
+
+
+def test_relinearization_keeps_the_first_step_inside_the_box():
+    """A plan far from its seed: the nonlinear map of the applied input must stay inside the ν box.
+
+    From a state swinging at full sway with yaw the other way (the round turn of traffic_three_ships),
+    a seed of zero inputs is far from the plan the QP wants; the step re-linearises until
+    F(x(k), τ(0|k)) keeps the box (3.3)."""
+    from dataclasses import replace
+
+    from waterborne.control.vessel.ppf_ata import PPFATAVessel
+    from waterborne.scenario import load_scenario, packaged_scenario
+
+    scn = load_scenario(packaged_scenario("traffic_three_ships"))
+    lim = scn.vessel_type.limits
+    x = np.array([900.0, -110.0, 0.8, 0.995 * lim.nu_max[0], 0.99 * lim.nu_max[1], -0.5 * lim.nu_max[2]])
+    one_shot = PPFATAVessel(scn, "A1", replace(scn.controller.ppf_ata, relinearize_max=0))
+    assert one_shot.box_excess(x[3:]) == 0.0
+    tau, _log, _events = one_shot.step(0, x)
+    assert one_shot.box_excess(one_shot.predict_next(x, tau)[3:]) > 0.0  # the linear prediction alone breaks the box
+    v = PPFATAVessel(scn, "A1", scn.controller.ppf_ata)
+    tau, log, _events = v.step(0, x)
+    assert v.box_excess(v.predict_next(x, tau)[3:]) == 0.0
+    assert log["relinearizations"] >= 1
 
 
 def test_route_and_track_traffic_are_avoided(tmp_path):

@@ -221,6 +221,10 @@ class PPFATASettings:
     #: width inside its limits and obstacles this far beyond their d_s-enlarged outline.
     nu_margin_frac: float = 0.005
     obstacle_buffer_m: float = 0.25
+    #: Re-linearisations per step (successive linearisation, ch. 3.2) while the nonlinear
+    #: map predicts the applied input to take ν(k+1) out of its box: a plan far from its
+    #: seed (traffic rows swinging a manoeuvre round) outgrows the linear model's validity.
+    relinearize_max: int = 3
     #: Along-track window after each intermediate waypoint in which the planned excursion
     #: to the outside of the turn is bounded by the slack σ (weight ``mpc.w_overshoot``);
     #: 0 switches the rows off (the thesis's (4.27)–(4.29) as printed).

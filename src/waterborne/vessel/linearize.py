@@ -170,6 +170,14 @@ class Linearizer:
         self.horizon = int(horizon)
         self.substeps = substeps_for(self.dt, PREDICTION_MAX_SUBSTEP_S) if substeps is None else int(substeps)
         self._fn = _seed_function(params, self.dt, self.substeps, self.horizon)
+        self._step = None
+
+    def step(self, x0: np.ndarray, u: np.ndarray, b0: float | None = None, mass: float | None = None) -> np.ndarray:
+        """One step of the prediction model's discrete map, x(1) = F(x(0), u, b): the seed's first state."""
+        if self._step is None:
+            self._step = build_step_function(self.params, self.dt, self.substeps)
+        w = env_vector(self.env, b0, self.params.m if mass is None else mass)
+        return np.asarray(self._step(np.asarray(x0, float), np.asarray(u, float), w)).reshape(NX)
 
     def seed(
         self,

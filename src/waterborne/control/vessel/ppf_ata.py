@@ -47,7 +47,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -614,6 +614,82 @@ class PPFATAVessel:
         return switched
 
     # ------------------------------------------------------------------ control step
+    def _solve_keeping_domain(self, prob: StepProblem, x: np.ndarray, k: int, events: list[str]) -> StepSolution | None:
+        """The MPC of the step; with traffic and no plan keeping the domain, the degraded rows
+        (the seed's distance, at least the collision distance; module docstring)."""
+        sol = self.solve_step(prob)
+        if sol is None and prob.traffic:
+            # no plan keeps the ship domain: keep the collision distance only, then recovery
+            prob.traffic = self.traffic_rows(x, prob.seed_x, degraded=True)
+            self._warm = None
+            sol = self.solve_step(prob)
+            events.append(f"traffic: vessel {self.id} step {k} domain infeasible, the seed's distance kept (at least the collision distance)"
+                          + ("" if sol is not None else "; no plan"))
+        return sol
+
+    def box_excess(self, nu: np.ndarray) -> float:
+        """How far ν lies outside the box (3.3) ν_min ≤ ν ≤ ν_max, as the largest fraction of
+        a component's box width (0 inside)."""
+        lim = self.limits
+        width = np.maximum(lim.nu_max - lim.nu_min, 1e-12)
+        over = np.maximum(np.maximum(lim.nu_min - nu, nu - lim.nu_max), 0.0) / width
+        return float(np.max(over))
+
+    def _relinearize(self, prob: StepProblem, sol: StepSolution | None, x: np.ndarray, k: int,
+                     s_ref: np.ndarray, events: list[str]) -> tuple[StepProblem, StepSolution | None, int]:
+        """Successive linearisation (ch. 3.2) carried on while the plan's first input breaks the ν box.
+
+        The QP keeps the linear prediction ν_lin(1) = ν⁰(1) + Δν(1), Δx(1) = B(0)Δu(0), inside
+        [ν_min + m, ν_max − m] (m = ``nu_margin_frac`` of the width). The plant follows the
+        nonlinear map x(k+1) = F(x(k), u⁰(0) + Δu(0)), whose Coriolis and damping terms
+        (the surge row carries (m − Y_v̇) v r) are bilinear in ν: when the plan departs far
+        from its seed (a manoeuvre swung round, τ_r from one bound to the other) the error
+        e = ν_F(1) − ν_lin(1) is second order in Δu and outgrows the margin. Here
+        ν_F(1) = F(x(k), τ(0|k)) is evaluated with the prediction model, and while it leaves
+        the box (at most ``relinearize_max`` times):
+
+        1. first, the QP is linearised again along the plan's own inputs (u⁰ ← τ(·|k)): the
+           new Δu is small and e with it;
+        2. then, as iterates along a fresh seed can swing between two manoeuvres, the
+           linearisation is kept and the stage-1 box is shifted by the error measured at the
+           last iterate, ν_min + m − e ≤ ν_lin(1) ≤ ν_max − m − e (a fixed point on e, which
+           varies slowly once the linearisation is kept).
+
+        The iterate with the least excess is applied (an iterate without a plan ends the
+        loop). Returns (problem, solution, iterations done).
+        """
+        n_max = self.settings.relinearize_max
+        lay = self.layout
+        done = 0
+        best = None  # (excess, prob, sol, slots)
+        while sol is not None:
+            u_plan = np.clip(lay.inputs(sol.z, prob.seed_u), self.limits.tau_min, self.limits.tau_max)
+            nu_f = self.predict_next(x, u_plan[0])[U:]  # ν = (u, v, r) of F(x(k), τ(0|k))
+            excess = self.box_excess(nu_f)
+            if best is None or excess < best[0]:
+                best = (excess, prob, sol, list(self._slots))
+            if excess <= 0.0 or done >= n_max:
+                break
+            done += 1
+            if done == 1:
+                prob_n, _seed = self.step_problem(x, s_ref, u_plan)
+            else:
+                nu_lin = lay.states(sol.z, prob.seed_x)[0, U:]
+                prob_n = replace(prob, nu_error_1=nu_f - nu_lin)
+            sol = self._solve_keeping_domain(prob_n, x, k, events)
+            prob = prob_n
+        if best is None:
+            return prob, sol, done
+        excess, prob, sol, self._slots = best
+        if excess > 0.0:
+            events.append(f"relinearize: vessel {self.id} step {k} the plan's first input still takes nu "
+                          f"{100 * excess:.2f} % of its box width outside after {done} iteration(s)")
+        return prob, sol, done
+
+    def predict_next(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """x(k+1) = F(x(k), τ) through the prediction model's discrete map (the seed's RK4)."""
+        return self.linearizer.step(x, tau)
+
     def step(self, k: int, x: np.ndarray) -> tuple[np.ndarray, dict[str, float], list[str]]:
         events: list[str] = []
         t0 = time.perf_counter()
@@ -640,14 +716,8 @@ class PPFATAVessel:
         u_seed = np.clip(u_seed, self.limits.tau_min, self.limits.tau_max)
         prob, _seed = self.step_problem(x, plan_up.s_ref, u_seed)
         # 4. MPC
-        sol = self.solve_step(prob)
-        if sol is None and prob.traffic:
-            # no plan keeps the ship domain: keep the collision distance only, then recovery
-            prob.traffic = self.traffic_rows(x, prob.seed_x, degraded=True)
-            self._warm = None
-            sol = self.solve_step(prob)
-            events.append(f"traffic: vessel {self.id} step {k} domain infeasible, the seed's distance kept (at least the collision distance)"
-                          + ("" if sol is not None else "; no plan"))
+        sol = self._solve_keeping_domain(prob, x, k, events)
+        prob, sol, relin = self._relinearize(prob, sol, x, k, plan_up.s_ref, events)
         recovery = 0.0
         lay = self.layout
         if sol is not None:
@@ -698,6 +768,7 @@ class PPFATAVessel:
             "qp_fallbacks": float(self.last_fallbacks),
             "switch_index": float(sol.switch_index if sol else -1),
             "recovery": recovery,
+            "relinearizations": float(relin),
         }
         if self.n_traffic:
             log["traffic_rows"] = float(len(prob.traffic))

@@ -106,6 +106,10 @@ class StepProblem:
     #: per traffic slot (C (Np, 2), rhs (Np,)): C(i)·r(i) ≥ rhs(i) in full-scale metres,
     #: rhs = D(i) + C(i)·r_q(i) (3.19) for a predicted traffic position r_q(i)
     traffic: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    #: (3,) full-scale ν or None: the linearisation error e = ν_F(1) − ν_lin(1) of the first
+    #: stage expected at the solution (the nonlinear map minus the linear prediction); the ν box
+    #: of stage 1 is shifted by −e so that ν_lin(1) + e keeps the box (:meth:`PPFATAVessel._relinearize`)
+    nu_error_1: np.ndarray | None = None
 
 
 @dataclass
@@ -451,6 +455,10 @@ class QPLayout:
         u[self.r_tau : self.r_tau + 3 * Np] = (self.tau_max[None, :] - u0).ravel()
         l[self.r_nu : self.r_nu + 3 * Np] = (self.nu_min[None, :] - nu0).ravel()
         u[self.r_nu : self.r_nu + 3 * Np] = (self.nu_max[None, :] - nu0).ravel()
+        if prob.nu_error_1 is not None:
+            e1 = np.asarray(prob.nu_error_1, float) / self.sx[U:]
+            l[self.r_nu : self.r_nu + 3] -= e1
+            u[self.r_nu : self.r_nu + 3] -= e1
         l[self.r_vl : self.r_vl + Np] = 0.0
         u[self.r_vl : self.r_vl + Np] = self.u_max
         # traffic rows (3.19): C·(r⁰ + L Δr) ≥ rhs  ⇔  C·Δr ≥ (rhs − C·r⁰)/L (free in an unused slot)
