@@ -694,6 +694,12 @@ class ITTController:
             self.schedules.append((t, res.schedule))
 
     # ---------------------------------------------------------------- the step
+    def observe_traffic(self, t_s: float, observations) -> None:
+        """Non-cooperative traffic (issue 15): handed on to the leg follower when it takes it."""
+        hook = getattr(self.inner, "observe_traffic", None)
+        if hook is not None:
+            hook(t_s, observations)
+
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
         events: list[str] = []
         self._last_states = states

@@ -35,6 +35,10 @@ What the ch. 7 legs need beyond the ch. 5 planner (:class:`LegPlanner`):
 * **Moored and holding hulls are obstacles** (issue 13, docs/berth_zones.md): a sailing vessel's
   reference is rebuilt to pass each within reach at D_s + 30 m on the water side of its lane,
   and QP rows keep D_s + 10 m from the two nearest (:meth:`LegPlanner.set_obstacles`).
+* **Non-cooperative traffic** (issue 15, docs/traffic.md): every traffic vessel that can come
+  within its ship domain inside the horizon is predicted at constant velocity (or along its known
+  track) and kept at the domain by linearised distance rows (3.19) about the predicted positions,
+  the three nearest per vessel (:meth:`LegPlanner.set_traffic`); the traffic takes no part in ADMM.
 * **Pre-turn:** a leg given to a vessel at rest starts once it has turned to within 30° of the
   leg's first heading (:meth:`FleetLegFollower.assign_leg`).
 * **Seed after a leg swap:** the held force, shifted (3.11)–(3.12).
@@ -82,6 +86,16 @@ OBSTACLE_PUSH_MPS2 = 0.05
 OBSTACLE_MARGIN_M = 10.0
 #: distance the reference passes a stationary hull at beyond D_s: tracking error (metres)
 OBSTACLE_CLEARANCE_M = 30.0
+#: non-cooperative traffic vessels a leg planner keeps its domain from at once, the nearest first
+MAX_TRAFFIC = 3
+#: distance the QP rows keep beyond a traffic vessel's (look-ahead-widened) domain: linearisation error (metres)
+TRAFFIC_MARGIN_M = 10.0
+#: successive linearisations of a step while traffic rows are active (:meth:`LegPlanner.refine_seed`)
+TRAFFIC_SQP_ITERATIONS = 3
+#: step lengths tried along the QP's input step in :meth:`LegPlanner.refine_seed`, longest first
+TRAFFIC_SQP_STEPS = (1.0, 0.5, 0.25)
+#: the refined seed is taken as good when it keeps every traffic row to within this (metres)
+TRAFFIC_SEED_TOLERANCE_M = 5.0
 #: least surge the nominal model may reach one step ahead under the applied τ(0) before
 #: :meth:`LegPlanner.surge_guard` raises τ_u(0) (m/s): above the box u ≥ 0 of (3.3) by the
 #: plant-model mismatch (cargo mass, ≤ 6 mm/s measured on ch7_busy_port)
@@ -89,6 +103,53 @@ SURGE_GUARD_MPS = 0.01
 #: share of the sway and yaw-rate limits of (3.3) that the nominal model may reach one step
 #: ahead under the applied τ(0) before :meth:`LegPlanner.turn_guard` eases τ_v(0) or τ_r(0)
 TURN_GUARD_SHARE = 0.98
+
+
+#: below this relative speed (m/s) the seed does not pass the traffic vessel: radial normals
+PASSING_SPEED_MPS = 0.3
+
+
+def passing_normals(rel: np.ndarray, dist: np.ndarray, ts: float) -> np.ndarray:
+    """Unit normals n̂(i) (Np, 2) of the rows n̂(i)·ρ(i) ≥ D(i) about a moving vessel, ρ = r − r_q.
+
+    ``rel`` is the seed's relative path ρ⁰(i) = r⁰(i) − r_q(i), i = 1..Np, ``dist`` the distances
+    D(i). Any unit n̂ makes the row an inner approximation of ‖ρ‖ ≥ D (a half-plane outside the
+    disc); the radial n̂ = ρ⁰/‖ρ⁰‖ is the tightest at the seed but, where the seed runs through the
+    disc, points back at the stages before the passing and ahead at those after it: rows that ask
+    to stay short of the vessel and beyond it at once, which no plan meets. Here every stage takes
+    the same side. With ê the direction of the seed's mean relative velocity
+    v_rel = (ρ⁰(N_p) − ρ⁰(1)) / ((N_p − 1) T_s) and ŝ = σ (ê_y, −ê_x) the normal to its right
+    (σ = +1) or left (σ = −1), a stage at along-track a(i) = ê·ρ⁰(i), lateral l(i) = ŝ·ρ⁰(i) gets
+
+        n̂(i) = (a(i) ê + max(l(i), D(i)) ŝ) / ‖·‖,
+
+    the radial normal where the seed already passes on side σ outside the disc, turning through
+    ŝ abeam otherwise: continuous from "stay behind" to "pass abeam at D" to "stay ahead". The side
+    is the one the seed passes on at its closest approach (σ = +1, the right of the relative path,
+    when it runs exactly through the vessel): the seed is the last plan, so the side is held from
+    step to step. (Sending a seed that passes within 0.3 D of the track to the right instead, the
+    side of rule 14, left an AGV crossed from port by a tug with no feasible QP for 22 steps and a
+    10 m pass on ch7_itt_traffic; the seed's own side kept 122.5 m.) Below ``PASSING_SPEED_MPS`` of
+    relative speed nothing is passed: radial normals.
+    """
+    rel = np.asarray(rel, float)
+    dist = np.asarray(dist, float)
+    rng = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-6)
+    n = rel.shape[0]
+    v_rel = (rel[-1] - rel[0]) / max((n - 1) * ts, 1e-9)
+    speed = float(np.hypot(*v_rel))
+    if n < 2 or speed < PASSING_SPEED_MPS:
+        return rel / rng[:, None]
+    e = v_rel / speed
+    right = np.array([e[1], -e[0]])
+    closest = int(np.argmin(rng))
+    lat = float(right @ rel[closest])
+    side = -1.0 if lat < 0.0 else 1.0
+    s_hat = side * right
+    a = rel @ e
+    lateral = np.maximum(rel @ s_hat, dist)
+    normal = a[:, None] * e[None, :] + lateral[:, None] * s_hat[None, :]
+    return normal / np.hypot(normal[:, 0], normal[:, 1])[:, None]
 
 
 class _SeedOnce:
@@ -167,6 +228,62 @@ class LegPlanner(TrackingPlanner):
         #: by the follower (:meth:`set_obstacles`); ``obstacle_distance_m`` the distance kept
         self.obstacles: list[tuple[np.ndarray, np.ndarray]] = []
         self.obstacle_distance_m = 0.0
+        #: non-cooperative traffic to keep clear of: (predicted positions (Np, 2) at t + i T_s,
+        #: distances D(i) (Np,)), set every step by the follower (:meth:`set_traffic`)
+        self.traffic: list[tuple[np.ndarray, np.ndarray]] = []
+        #: the scenario has traffic the follower avoids: the QP carries the traffic rows (a fixed
+        #: pattern, free when none is near); without, the QP is the one of a port without traffic
+        self.traffic_enabled = False
+
+    def set_traffic(self, predictions) -> None:
+        """Keep clear of moving traffic: ``predictions`` is a list of (r_q (Np, 2), D (Np,)), the
+        predicted positions of a traffic vessel at t + i T_s, i = 1..Np, and the distance to keep
+        from each, nearest vessel first; the first ``MAX_TRAFFIC`` become QP rows
+        (:meth:`_traffic_rows`)."""
+        self.traffic = [(np.asarray(r, float).reshape(self.Np, 2), np.asarray(d, float).reshape(self.Np))
+                        for r, d in list(predictions)[:MAX_TRAFFIC]]
+
+    def _traffic_rows(self, qp):
+        """Append the traffic rows to ``qp``: n̂(i)·(r(i) − r_q(i)) ≥ D(i) for each traffic vessel q.
+
+        r_q(i) is q's predicted position at stage i and n̂(i) a unit vector from it towards the
+        seed, chosen by :func:`passing_normals` so that the stages agree on the side the vessel
+        passes on: the linearisation (3.19) of the coupling rows between two AGVs,
+        d⁰ + C Δr_p + D Δr_q ≥ D_s, with Δr_q = 0 because the traffic's motion is given and takes
+        no part in the exchange (ADMM). n̂ is a unit vector, so the row implies
+        ‖r(i) − r_q(i)‖ ≥ D(i): an inner approximation of the outside of the domain at every stage.
+        Where the seed is already inside D(i) the bound is lowered as for a stationary hull
+        (:meth:`_obstacle_rows`) to the outward push ½ a ((i − 2)⁺ T_s)² beyond the seed, so that
+        the rows do not make the QP infeasible by themselves, but with the acceleration a hull under
+        way can give: a = max(``OBSTACLE_PUSH_MPS2``, ½ u(0) r_turn), half the centripetal
+        acceleration of a turn at the turn-rate reference (0.19 m/s² at 6.8 m/s on the ch. 7 hull).
+        A conflict enters the horizon N_p T_s ahead, where the push already asks for all of D(i);
+        as it comes nearer, the seed (the last plan) has moved away. With the stationary hulls'
+        0.05 m/s² the ask shrank with the look-ahead while the conflict came nearer, and a hull
+        overtaking a barge at 6.8 m/s passed it at 6 m (ch7_itt_traffic). Unused rows (fewer vessels than
+        ``MAX_TRAFFIC``) have infinite bounds: the sparsity pattern stays.
+        """
+        from waterborne.control.fleet.admm import with_position_rows
+
+        if not self.traffic_enabled:
+            return qp
+        Np = self.Np
+        r0 = qp.pos_off.reshape(Np, 2)
+        C = np.zeros((MAX_TRAFFIC, Np, 2))
+        C[:, :, 0] = 1.0
+        lo = np.full((MAX_TRAFFIC, Np), -np.inf)
+        # the outward acceleration a turn at the turn-rate reference gives at the present speed, halved
+        u0 = max(float(self._x_prepared[U]), 0.0) if getattr(self, "_x_prepared", None) is not None else 0.0
+        a_push = max(OBSTACLE_PUSH_MPS2, 0.5 * u0 * self.turn_rate)
+        push = 0.5 * a_push * (self.Ts * np.maximum(np.arange(Np) - 1, 0)) ** 2
+        for k, (r_q, dist) in enumerate(self.traffic[:MAX_TRAFFIC]):
+            C[k] = passing_normals(r0 - r_q, dist, self.Ts)
+            need = dist - np.einsum("ij,ij->i", C[k], r0 - r_q)
+            lo[k] = np.where(need > 0.0, np.minimum(need, push), need)
+        qp.A = with_position_rows(qp.A, qp.pos_sel, C)
+        qp.l = np.concatenate([qp.l, lo.ravel()])
+        qp.u = np.concatenate([qp.u, np.full(MAX_TRAFFIC * Np, np.inf)])
+        return qp
 
     def set_obstacles(self, points, distance_m: float, clearance_m: float) -> None:
         """Keep clear of the stationary hulls (moored, holding) at ``points``.
@@ -327,7 +444,59 @@ class LegPlanner(TrackingPlanner):
             self.seed_repairs += 1
         else:
             self.lin.keep(x, u_seed, seed)
-        return self._obstacle_rows(super().prepare(t_s, x))
+        qp = self._traffic_rows(self._obstacle_rows(super().prepare(t_s, x)))
+        return self.refine_seed(t_s, x, qp) if self.traffic else qp
+
+    def _traffic_shortfall(self, qp) -> float:
+        """The most any traffic row misses its distance D(i) at the QP's seed positions (m; ≤ 0: kept)."""
+        r0 = qp.pos_off.reshape(self.Np, 2)
+        short = [float(np.max(dist - np.hypot(*(r0 - r_q).T))) for r_q, dist in self.traffic[:MAX_TRAFFIC]]
+        return max(short) if short else -math.inf
+
+    def refine_seed(self, t_s: float, x: np.ndarray, qp):
+        """Successive linearisation (ch. 3.2) of a step with traffic rows, before the fleet's solve.
+
+        The rows keep the domain in the linear model (3.18), whose positions are linear in the
+        heading's deviation from the seed, ṙ ≈ R(ψ⁰)ν + R'(ψ⁰)ν Δψ. To clear a barge the plan swings
+        its heading 40–80° from the seed, and the nonlinear model then puts it 50–300 m from where
+        the QP did (measured on ch7_itt_traffic): the rows were met on paper only, and a hull passed
+        a barge at 6 m. So while the seed misses a traffic row by more than
+        ``TRAFFIC_SEED_TOLERANCE_M``, the local QP is solved alone, its inputs become the seed,
+        and the QP is linearised again about their nonlinear simulation (at most
+        ``TRAFFIC_SQP_ITERATIONS`` times; an iterate without a solution ends it). The new seed is
+        u⁰ + α (u* − u⁰) with the first step length α of ``TRAFFIC_SQP_STEPS`` whose nonlinear
+        simulation stays inside the speed box (3.3): the full QP step asks for sway and yaw forces
+        whose true effect went to 3 times the sway limit; none inside ends the iteration. The QP handed on to
+        the fleet's solve (alone, ADMM or centralised, with the coupling rows) is linearised about
+        the last seed: one that already keeps the traffic's domain in the nonlinear model.
+        """
+        from waterborne.control.fleet.warm_qp import WarmQP
+
+        solver = getattr(self, "_refine_qp", None)
+        if solver is None:
+            solver = self._refine_qp = WarmQP()
+        x = np.asarray(x, float)
+        for _ in range(TRAFFIC_SQP_ITERATIONS):
+            if self._traffic_shortfall(qp) <= TRAFFIC_SEED_TOLERANCE_M:
+                break
+            solver.load(qp.P, qp.q, qp.A, qp.l, qp.u)
+            solver.warm(np.zeros(qp.n))
+            res = solver.solve()
+            if not res.ok:
+                break
+            u_qp, u_old = self.inputs(res.x), self.u_seed
+            for step in TRAFFIC_SQP_STEPS:
+                u_new = u_old + step * (u_qp - u_old)
+                seed = self.lin.seed(x, u_new)
+                if not self._seed_outside_box(seed.x):
+                    break
+            else:
+                break  # every step leaves the speed box: the box rows could become infeasible (:meth:`prepare`)
+            self.lin.keep(x, u_new, seed)
+            self.u_plan = np.vstack([u_new[:1], u_new[:-1]])  # its shift (3.11)–(3.12) is u_new
+            self.seed_refinements = getattr(self, "seed_refinements", 0) + 1
+            qp = self._traffic_rows(self._obstacle_rows(TrackingPlanner.prepare(self, t_s, x)))
+        return qp
 
     def surge_guard(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """τ(0), with τ_u raised where the nominal model would take the surge u(1) below u_g.
@@ -663,9 +832,51 @@ class FleetLegFollower(FleetController):
                           if o != vid and np.hypot(*(p - here)) < reach and np.hypot(*(p - dest)) >= ds)
             pl.set_obstacles([still[o] for _, o in near], ds + OBSTACLE_MARGIN_M, ds + OBSTACLE_CLEARANCE_M)
 
+    def observe_traffic(self, t_s: float, observations) -> None:
+        """What the AGVs observe of the non-cooperative traffic at t (the harness calls this
+        before :meth:`step`; :class:`~waterborne.guidance.colregs.TrafficObservation` each)."""
+        self._traffic_obs = list(observations)
+
+    def _set_traffic(self, t_s: float, states: dict[str, np.ndarray]) -> None:
+        """Each sailing vessel keeps the ship domain from the traffic within reach of its horizon.
+
+        For traffic vessel q (``[colregs]``, docs/traffic.md): D(i) = D_domain + g i T_s +
+        ``TRAFFIC_MARGIN_M`` (the domain widened by the prediction's uncertainty growth g, plus the
+        linearisation margin) and r_q(i) its prediction at t + i T_s (constant velocity, or the known
+        track: :func:`~waterborne.guidance.colregs.predict`). A vessel farther than
+        D(N_p) + (‖v_q‖ + u_max) N_p T_s cannot come within the domain inside the horizon and is left
+        out; of the others the nearest ``MAX_TRAFFIC`` are rows (:meth:`LegPlanner.set_traffic`).
+        """
+        obs = getattr(self, "_traffic_obs", None)
+        setup = getattr(self._scenario, "traffic", None)
+        if not obs or setup is None or not setup.colregs.enabled:
+            return
+        from waterborne.guidance.colregs import predict
+
+        cr = setup.colregs
+        pb = self.problem
+        ts, Np = float(pb.sampling_time_s), int(pb.horizon)
+        i = np.arange(1, Np + 1)
+        times = t_s + i * ts
+        own_len = float(self._scenario.vessel_type.length_m)
+        u_max = float(pb.limits.nu_max[0])
+        preds = []
+        for o in obs:
+            dist = cr.domain(own_len, o.length_m) + cr.uncertainty_growth_mps * i * ts + TRAFFIC_MARGIN_M
+            preds.append((o, predict(o, times), dist, float(dist[-1]) + (o.speed_mps + u_max) * Np * ts))
+        for vid, pl in self.planners.items():
+            if vid in self.held or not isinstance(pl, LegPlanner):
+                continue
+            pl.traffic_enabled = True
+            here = np.asarray(states[vid][:2], float)
+            near = sorted((float(np.hypot(*(o.position - here))), n) for n, (o, _r, _d, reach) in enumerate(preds)
+                          if np.hypot(*(o.position - here)) < reach)
+            pl.set_traffic([(preds[n][1], preds[n][2]) for _, n in near])
+
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
         self._start_turned(states)
         self._set_obstacles(states)
+        self._set_traffic(t_s, states)
         out = super().step(t_s, states)
         for vid, (pos, heading) in self.held.items():
             tau = self._keeper.force(np.asarray(states[vid], float), pos, heading)

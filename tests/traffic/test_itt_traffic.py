@@ -1,0 +1,130 @@
+"""ITT with non-cooperative traffic (issue 15, item 6): the leg follower keeps the ship domain of the
+barges and tugs of scenarios/ch7_itt_traffic.toml through linearised distance rows about their
+predicted positions (:mod:`waterborne.control.fleet.leg_follower`)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from waterborne.control.fleet.leg_follower import MAX_TRAFFIC, passing_normals
+
+
+def _relative_path(offset_m: float, n: int = 20, ts: float = 4.18, closing_mps: float = 8.0):
+    """A seed running past a vessel at the origin along +x, ``offset_m`` to the left of it (+y)."""
+    a = -0.5 * n * ts * closing_mps + closing_mps * ts * np.arange(1, n + 1)
+    return np.column_stack([a, np.full(n, offset_m)])
+
+
+@pytest.mark.parametrize("offset", [0.0, 5.0, -5.0, 60.0, -60.0, 200.0, -200.0])
+def test_passing_normals_are_unit_and_take_one_side(offset):
+    """Every stage's normal is a unit vector and all of them lie on one side of the relative path."""
+    rel = _relative_path(offset)
+    dist = np.full(rel.shape[0], 150.0)
+    C = passing_normals(rel, dist, 4.18)
+    assert np.allclose(np.hypot(C[:, 0], C[:, 1]), 1.0)
+    # lateral component (y) of every normal has one sign: the rows agree on the passing side
+    assert np.all(C[:, 1] > 0) or np.all(C[:, 1] < 0)
+
+
+def test_passing_normals_keep_the_seeds_side():
+    """A seed passing to one side keeps it, however near the track; one running exactly through the
+    vessel passes to the right of its relative path."""
+    dist = np.full(20, 150.0)
+    for off in (100.0, 5.0):
+        assert np.all(passing_normals(_relative_path(off), dist, 4.18)[:, 1] > 0)  # left of the track: left
+        assert np.all(passing_normals(_relative_path(-off), dist, 4.18)[:, 1] < 0)
+    # through the centre, moving +x: the right of the relative path is -y
+    assert np.all(passing_normals(_relative_path(0.0), dist, 4.18)[:, 1] < 0)
+
+
+def test_passing_normals_are_radial_where_the_seed_already_passes_clear():
+    """Outside the disc on the chosen side the normal is the radial one (3.19), the tightest."""
+    rel = _relative_path(-400.0)
+    C = passing_normals(rel, np.full(20, 150.0), 4.18)
+    radial = rel / np.hypot(rel[:, 0], rel[:, 1])[:, None]
+    assert np.allclose(C, radial)
+
+
+def test_rows_each_imply_the_distance():
+    """n̂·ρ ≥ D with a unit n̂ implies ‖ρ‖ ≥ D: any point meeting the row keeps the domain."""
+    rng = np.random.default_rng(3)
+    rel = _relative_path(20.0)
+    D = np.full(20, 150.0)
+    C = passing_normals(rel, D, 4.18)
+    pts = rng.uniform(-600, 600, size=(2000, 2))
+    for i in range(20):
+        ok = pts @ C[i] >= D[i]
+        assert np.all(np.hypot(pts[ok, 0], pts[ok, 1]) >= D[i] - 1e-9)
+
+
+def test_slow_relative_motion_gives_radial_normals():
+    """Vessels moving together (relative speed under PASSING_SPEED_MPS) pass nothing: radial normals."""
+    rel = np.column_stack([np.full(20, 300.0), np.linspace(10.0, 11.0, 20)])
+    C = passing_normals(rel, np.full(20, 150.0), 4.18)
+    assert np.allclose(C, rel / np.hypot(rel[:, 0], rel[:, 1])[:, None])
+
+
+def _follower_qp(with_traffic: bool):
+    """The leg follower's first sailing QP of V1 on a 1 -> 3 leg of ch7_itt, with or without a barge ahead."""
+    from waterborne.control.base import Leg
+    from waterborne.control.fleet.leg_follower import FleetLegFollower
+    from waterborne.guidance.colregs import TrafficObservation
+    from waterborne.scenario import load_scenario, packaged_scenario
+
+    scn = load_scenario(packaged_scenario("ch7_itt_traffic" if with_traffic else "ch7_itt"))
+    f = FleetLegFollower(scn)
+    ids = [v.id for v in scn.vessels]
+    f.reset(scn, ids)
+    states = {v.id: np.asarray(v.initial_state, float) for v in scn.vessels}
+    route = scn.route_between("1", "3")
+    f._pre_turn = False
+    f.assign_leg("V1", Leg(route=route, departure_s=0.0, speed_mps=None, preferred_arrival_s=300.0))
+    if with_traffic:
+        x0 = states["V1"]
+        ahead = x0[:2] + 250.0 * np.array([math.cos(x0[2]), math.sin(x0[2])])
+        f.observe_traffic(0.0, [TrafficObservation("B", ahead, np.array([-1.5, 0.0]), 63.0, 12.6, t_s=0.0)])
+    f._set_traffic(0.0, states)
+    pl = f.planners["V1"]
+    return pl, pl.prepare(0.0, states["V1"])
+
+
+def test_follower_without_traffic_builds_the_qp_of_a_port_without_traffic():
+    """ch7_itt (no [[traffic]]): no traffic rows at all, so its closed loop is the one before issue 15."""
+    pl, qp = _follower_qp(False)
+    assert not pl.traffic_enabled and pl.traffic == []
+    n_obstacle_rows = 2 * pl.Np  # MAX_OBSTACLES stationary-hull rows per stage
+    assert qp.A.shape[0] == qp.l.shape[0] == qp.u.shape[0]
+    assert qp.A.shape[0] == pl.m + n_obstacle_rows
+
+
+def test_follower_with_a_barge_ahead_carries_its_rows():
+    """A barge 250 m ahead on the leg: MAX_TRAFFIC row blocks per stage, the barge's rows finite."""
+    pl, qp = _follower_qp(True)
+    assert pl.traffic_enabled and len(pl.traffic) == 1
+    Np = pl.Np
+    assert qp.A.shape[0] == pl.m + 2 * Np + MAX_TRAFFIC * Np
+    rows = qp.l[pl.m + 2 * Np:]
+    assert np.all(np.isfinite(rows[:Np])) and np.all(np.isneginf(rows[Np:]))
+
+
+@pytest.mark.slow
+def test_itt_with_traffic_keeps_every_domain_and_delivers():
+    """scenarios/ch7_itt_traffic.toml, closed loop: no AGV comes within the ship domain of a barge or tug
+    (least distance per encounter ≥ its domain), no separation breach among the AGVs, no ν/τ limit
+    step, every request delivered (the leg follower before issue 15 ran two barges down, at 6 and 17 m)."""
+    from waterborne.scenario import load_scenario, packaged_scenario
+    from waterborne.sim.encounters import evaluate_encounters
+    from waterborne.sim.itt import itt_metrics, run_itt
+
+    scn = load_scenario(packaged_scenario("ch7_itt_traffic"))
+    out = run_itt(scn, "closed", controller="dppf-ata-fast")
+    m = itt_metrics(out)
+    recs = evaluate_encounters(out.sim)
+    assert recs, "the traffic meets the AGVs"
+    assert m["traffic_collisions"] == 0
+    assert all(r.least_distance_m >= r.domain_m for r in recs), [(r.own, r.traffic, round(r.least_distance_m, 1), r.domain_m) for r in recs if r.least_distance_m < r.domain_m]
+    assert m["separation_breaches"] == 0
+    assert sum(int(v["constraint_violations"]) for v in m["vessels"].values()) == 0
+    assert m["requests_delivered"] == len(scn.requests)
+    assert m["non_performance_rate"] == 0.0
