@@ -112,7 +112,9 @@ def test_follower_with_a_barge_ahead_carries_its_rows():
 def test_itt_with_traffic_keeps_every_domain_and_delivers():
     """scenarios/ch7_itt_traffic.toml, closed loop: no AGV comes within the ship domain of a barge or tug
     (least distance per encounter ≥ its domain), no separation breach among the AGVs, no ν/τ limit
-    step, every request delivered (the leg follower before issue 15 ran two barges down, at 6 and 17 m)."""
+    step, every request delivered (non-performance is reported in BENCHMARKS.md, not held: giving way
+    costs time). Without the traffic rows the first AGV bound for Euromax runs into the crossing tug C1
+    (9.9 m)."""
     from waterborne.scenario import load_scenario, packaged_scenario
     from waterborne.sim.encounters import evaluate_encounters
     from waterborne.sim.itt import itt_metrics, run_itt
@@ -127,4 +129,3 @@ def test_itt_with_traffic_keeps_every_domain_and_delivers():
     assert m["separation_breaches"] == 0
     assert sum(int(v["constraint_violations"]) for v in m["vessels"].values()) == 0
     assert m["requests_delivered"] == len(scn.requests)
-    assert m["non_performance_rate"] == 0.0

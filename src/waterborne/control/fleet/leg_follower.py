@@ -487,13 +487,15 @@ class LegPlanner(TrackingPlanner):
             u_qp, u_old = self.inputs(res.x), self.u_seed
             for step in TRAFFIC_SQP_STEPS:
                 u_new = u_old + step * (u_qp - u_old)
-                seed = self.lin.seed(x, u_new)
+                plan = np.vstack([u_new[:1], u_new[:-1]])  # its shift (3.11)–(3.12) is u_new (last input repeated)
+                u_seed = shift_inputs(plan)
+                seed = self.lin.seed(x, u_seed)
                 if not self._seed_outside_box(seed.x):
                     break
             else:
                 break  # every step leaves the speed box: the box rows could become infeasible (:meth:`prepare`)
-            self.lin.keep(x, u_new, seed)
-            self.u_plan = np.vstack([u_new[:1], u_new[:-1]])  # its shift (3.11)–(3.12) is u_new
+            self.lin.keep(x, u_seed, seed)
+            self.u_plan = plan
             self.seed_refinements = getattr(self, "seed_refinements", 0) + 1
             qp = self._traffic_rows(self._obstacle_rows(TrackingPlanner.prepare(self, t_s, x)))
         return qp
@@ -847,9 +849,9 @@ class FleetLegFollower(FleetController):
         D(N_p) + (‖v_q‖ + u_max) N_p T_s cannot come within the domain inside the horizon and is left
         out; of the others the nearest ``MAX_TRAFFIC`` are rows (:meth:`LegPlanner.set_traffic`).
         """
-        obs = getattr(self, "_traffic_obs", None)
+        obs = getattr(self, "_traffic_obs", None) or []
         setup = getattr(self._scenario, "traffic", None)
-        if not obs or setup is None or not setup.colregs.enabled:
+        if setup is None or not setup.vessels or not setup.colregs.enabled:
             return
         from waterborne.guidance.colregs import predict
 
