@@ -206,17 +206,22 @@ def _stall_controller():
     return ctrl, m, p, held
 
 
-@pytest.mark.parametrize("case", ["blocked", "moving", "alone"])
+@pytest.mark.parametrize("case", ["blocked", "moving", "alone", "in_the_way"])
 def test_a_vessel_turning_off_that_stands_next_to_a_sailing_one_waits_where_it_stands(case):
     """V3 turns off for berth 4 while V1 leaves it; V3 stands (u < 0.3 m/s) 110 m from V1, which sails: after
     30 s it stops where it is and waits for its zone there, a stationary hull the other's reference passes
     (a generated 6-vessel port had the two stand 110 m apart for 420 s). Not while it moves, nor with no sailing
-    vessel near it."""
+    vessel near it, nor where V1's leg passes within D_s + 30 m of it (a 6-vessel port had V6 stand on the lane
+    at F4 and V4, leaving berth 4 along that lane, pass it at 9.5 m)."""
+    from waterborne.port import Route
     from waterborne.sim.berth_service import HOLDING, SAILING
 
     ctrl, m, p, held = _stall_controller()
     x3 = np.array([p[0] + 40.0, p[1] - 205.0, 0.0, 0.0 if case != "moving" else 2.0, 0.0, 0.0])
     x1 = np.array([p[0] + 40.0, p[1] - 95.0 if case != "alone" else p[1] + 60.0, 0.0, 0.5, 0.0, 0.0])
+    # V1's leg: away from V3 (north-east), or (in_the_way) on past V3 at 60 m
+    end = x3[:2] + np.array([60.0, -300.0]) if case == "in_the_way" else x1[:2] + np.array([300.0, 300.0])
+    ctrl.missions["V1"].leg_route = Route(np.array([x1[:2], end]))
     assert not any(z.inside(x3[:2]) for z in ctrl.zones.values())
     ctrl._last_states = {"V1": x1, "V3": x3}
     events = []

@@ -73,6 +73,9 @@ HOLD_CAPTURE_M = 40.0
 #: a vessel turning off to a holding point that stands (surge under STALL_SPEED_MPS) for STALL_S within
 #: D_s + STALL_RANGE_M of a sailing vessel stops and keeps station where it is (:meth:`ITTController._unblock`)
 STALL_SPEED_MPS, STALL_S, STALL_RANGE_M = 0.3, 30.0, 50.0
+#: ... but not where the rest of the other vessel's leg passes within D_s + STAND_CLEAR_M (the leg
+#: follower's reference clearance from a stationary hull, OBSTACLE_CLEARANCE_M) (metres)
+STAND_CLEAR_M = 30.0
 #: a vessel cleared into its berth's zone that stands (surge under STALL_SPEED_MPS) for BERTH_STALL_S
 #: within BERTH_CAPTURE_M of the berth point is handed to the station keeper (:meth:`ITTController._berth_capture`)
 BERTH_CAPTURE_M, BERTH_STALL_S = 50.0, 20.0
@@ -342,6 +345,13 @@ class ITTController:
         if float(x[U]) >= STALL_SPEED_MPS or not near or turning(m.vessel) or any(z.inside(here) for z in self.zones.values()):
             m.stall_since_s = None
             return
+        if self._in_the_way(here, near):
+            # standing here would block the way the other vessel has to sail: it would pass a
+            # stationary hull closer than its reference clearance (a generated 6-vessel port had V6
+            # stand on the lane at F4 and V4, leaving berth 4 along it, pass it at 9.5 m); the two
+            # stay under way, kept apart by the fleet MPC, and the stall is looked at again later
+            m.stall_since_s = None
+            return
         if m.stall_since_s is None:
             m.stall_since_s = t
         if t - m.stall_since_s < STALL_S:
@@ -360,6 +370,24 @@ class ITTController:
         turning = getattr(self.inner, "turning", lambda v: False)
         return [v for v, mo in self.missions.items() if v != vid and mo.phase in UNDER_WAY and not turning(v)
                 and float(np.hypot(*(np.asarray(self._last_states[v][:2], float) - here))) < reach]
+
+    def _in_the_way(self, here: np.ndarray, vessels: list[str]) -> bool:
+        """Whether a stationary hull at ``here`` would lie in the way of any of ``vessels``: the rest of
+        its leg (from where it is now to the leg's end) passes within D_s + STAND_CLEAR_M of ``here``
+        and closer than the vessel is now (one sailing away is not hindered)."""
+        clear = float(self.scn.fleet.safety_distance_m) + STAND_CLEAR_M
+        for v in vessels:
+            route = self.missions[v].leg_route
+            if route is None:
+                continue
+            xy = np.asarray(self._last_states[v][:2], float)
+            s0, _, _ = route.project(tuple(xy))
+            s = np.linspace(s0, route.length, max(int((route.length - s0) / 10.0), 2))
+            pts = np.array([route.point_at(float(si)) for si in s])
+            least = float(np.min(np.hypot(pts[:, 0] - here[0], pts[:, 1] - here[1])))
+            if least < clear and least < float(np.hypot(*(xy - here))) - 5.0:
+                return True
+        return False
 
     def _resume_hold(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
         """A vessel that holds where it stands (:meth:`_unblock`, or no holding point was free) sails on
