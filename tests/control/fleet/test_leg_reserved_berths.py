@@ -15,12 +15,13 @@ CH7 = ROOT / "scenarios" / "ch7_itt.toml"
 
 
 @pytest.mark.parametrize("reserved", [True, False])
-def test_a_lane_passing_a_reserved_berth_bends_out_before_the_hull_arrives(reserved):
+def test_a_berth_another_vessel_is_cleared_to_moor_at_is_an_obstacle_row_before_the_hull_is_there(reserved):
     """V1 sails the Beerkanaal south past berth 6 (the lane 5 -> 3 runs through G6, 58 m from berth 6's
-    point). With berth 6 reserved for V2 (cleared into its zone, still under way, not moored), V1's
-    reference bends out to pass the berth point at D_s + the follower's clearance and the point becomes an
-    obstacle row; without the reservation the reference keeps the lane (a generated 12-vessel port had a
-    hull come within 72 m of one that moored there while it passed)."""
+    point). With berth 6 reserved for V2 (cleared into its zone, still under way, not moored), the berth
+    point is one of V1's obstacle rows at once, while its reference keeps the lane (a sudden bend swung a
+    hull at 5.4 m/s past its sway limit); once V2 is moored there the reference bends out to pass it at
+    D_s + the follower's clearance. Without the reservation V1 has no obstacle until V2 is moored (a
+    generated 12-vessel port had a hull come within 72 m of one that moored there while it passed)."""
     scn = load_scenario(CH7)
     ds = scn.fleet.safety_distance_m
     berth6 = np.asarray(scn.berths["6"].position, float)
@@ -42,11 +43,14 @@ def test_a_lane_passing_a_reserved_berth_bends_out_before_the_hull_arrives(reser
         f.reserve_berths({"V2": berth6} if reserved else {})
         f._set_obstacles(states)
         pl = f.planners["V1"]
+        assert any(np.allclose(o, berth6) for o in pl.obstacles) == reserved
+        assert float(np.min(np.hypot(*(pl.path.xy - berth6).T))) == pytest.approx(lane_pass)
+        # V2 moored at berth 6: a stationary hull, the reference bends out
+        states["V2"] = np.array([*berth6, 0.0, 0.0, 0.0, 0.0])
+        f.hold("V2", berth6, 0.0)
+        f._set_obstacles(states)
+        assert any(np.allclose(o, berth6) for o in pl.obstacles)
         passes = float(np.min(np.hypot(*(pl.path.xy - berth6).T)))
-        if reserved:
-            assert any(np.allclose(o, berth6) for o in pl.obstacles)
-            assert passes >= ds + OBSTACLE_CLEARANCE_M - 5.0, passes
-        else:
-            assert not pl.obstacles and passes == pytest.approx(lane_pass)
+        assert passes >= ds + OBSTACLE_CLEARANCE_M - 5.0, passes
     finally:
         f.close()

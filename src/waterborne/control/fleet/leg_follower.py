@@ -285,7 +285,7 @@ class LegPlanner(TrackingPlanner):
         qp.u = np.concatenate([qp.u, np.full(MAX_TRAFFIC * Np, np.inf)])
         return qp
 
-    def set_obstacles(self, points, distance_m: float, clearance_m: float) -> None:
+    def set_obstacles(self, points, distance_m: float, clearance_m: float, rows_only=()) -> None:
         """Keep clear of the stationary hulls (moored, holding) at ``points``.
 
         The reference is rebuilt (:class:`~waterborne.guidance.lanes.RoundedPath` with
@@ -293,10 +293,14 @@ class LegPlanner(TrackingPlanner):
         ``clearance_m``, on the side of the centre line away from it (a berth lies on the quay:
         the lane runs on the water beside it), whenever that set of hulls changes; the nearest
         ``MAX_OBSTACLES`` become rows of the QP that keep ``distance_m`` (:meth:`_obstacle_rows`).
+        ``rows_only``: indices into ``points`` that are rows only and leave the reference as it is
+        (berth points another vessel is about to moor at, :meth:`FleetLegFollower.reserve_berths`).
         """
         pts = [np.asarray(p, float).reshape(2) for p in points]
         c = self.lane_centre
-        beside = [p for p in pts if float(np.min(np.hypot(c[:, 0] - p[0], c[:, 1] - p[1]))) < clearance_m + 20.0]
+        skip = set(rows_only)
+        beside = [p for k, p in enumerate(pts) if k not in skip
+                  and float(np.min(np.hypot(c[:, 0] - p[0], c[:, 1] - p[1]))) < clearance_m + 20.0]
         key = tuple(sorted((round(float(p[0]) / 5.0), round(float(p[1]) / 5.0)) for p in beside))
         if key != getattr(self, "_obstacle_key", ()):
             self._obstacle_key = key
@@ -821,11 +825,13 @@ class FleetLegFollower(FleetController):
 
     def reserve_berths(self, taken: dict[str, tuple[float, float]]) -> None:
         """Berth points that a vessel under way is about to moor at: vessel -> (x, y). Until it is
-        held there, the others keep clear of that point as if it were moored already
-        (:meth:`_set_obstacles`), so that a lane passing the berth bends out before the hull
-        arrives, not when it does. On a generated 12-vessel port the lane 5 -> 3 passes berth 6 at
-        58 m; V6 sailing it was 125 m from berth 6 when V2 moored there, its reference bent out
-        only then, and it came within 72 m of V2."""
+        held there, the others' QPs keep D_s + ``OBSTACLE_MARGIN_M`` from that point as from a
+        moored hull (:meth:`_set_obstacles`; rows only, the reference bends once the hull is
+        moored), so that a vessel passing the berth is already on its way out when the hull arrives.
+        On a generated 12-vessel port the lane 5 -> 3 passes berth 6 at 58 m; V6 sailing it was 125
+        m from berth 6 when V2 moored there, its reference bent out only then, and it came within
+        72 m of V2. (Bending the reference at once as well swung a hull at 5.4 m/s, 160 m from berth
+        3 when another was cleared in, through a turn that took its sway to 112 % of the limit.)"""
         self.reserved = {v: np.asarray(p, float).reshape(2) for v, p in taken.items()}
 
     def _set_obstacles(self, states: dict[str, np.ndarray]) -> None:
@@ -847,7 +853,8 @@ class FleetLegFollower(FleetController):
             dest = pl.path.xy[-1]
             near = sorted((float(np.hypot(*(p - here))), o) for o, p in still.items()
                           if o != vid and np.hypot(*(p - here)) < reach and np.hypot(*(p - dest)) >= ds)
-            pl.set_obstacles([still[o] for _, o in near], ds + OBSTACLE_MARGIN_M, ds + OBSTACLE_CLEARANCE_M)
+            pl.set_obstacles([still[o] for _, o in near], ds + OBSTACLE_MARGIN_M, ds + OBSTACLE_CLEARANCE_M,
+                             rows_only=[k for k, (_, o) in enumerate(near) if o not in self.held])
 
     def observe_traffic(self, t_s: float, observations) -> None:
         """What the AGVs observe of the non-cooperative traffic at t (the harness calls this
