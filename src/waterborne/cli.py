@@ -279,9 +279,7 @@ def _simulate(args) -> int:
     if m.get("min_pairwise_distance_m") is not None:
         print(f"  min pairwise distance {m['min_pairwise_distance_m']:.1f} m")
     if "encounters" in m:
-        enc, least = m["encounters"], m["min_traffic_distance_m"]
-        print(f"  traffic: {enc['compliant']} of {enc['total']} encounters compliant, {m['traffic_collisions']} collisions, "
-              f"least distance {'-' if least is None else f'{least:.1f} m'}")
+        print(f"  {_traffic_line(m)}")
     print(f"outputs in {Path(args.out).resolve()}")
     if done.not_arrived:
         many = len(done.not_arrived) > 1
@@ -291,6 +289,13 @@ def _simulate(args) -> int:
               f"(exit status {EXIT_NOT_ARRIVED})")
         return EXIT_NOT_ARRIVED
     return 0
+
+
+def _traffic_line(m: dict, label: str = "traffic") -> str:
+    """The summary line of a metrics block with traffic (issue 15): encounters, collisions, least distance."""
+    enc, least = m["encounters"], m["min_traffic_distance_m"]
+    return (f"{label}: {enc['compliant']} of {enc['total']} encounters compliant, {m['traffic_collisions']} collisions, "
+            f"least distance {'-' if least is None else f'{least:.1f} m'}")
 
 
 def _traffic_encounters(args) -> int:
@@ -329,6 +334,9 @@ def _run(args) -> int:
     print(f"non-performance: closed loop {100 * m['non_performance_rate']:.2f} %, "
           f"open loop {100 * m['open_loop']['non_performance_rate']:.2f} % (thesis: 0 % vs 41.67 %); "
           f"limit violations {m['constraint_violations']} / {m['open_loop']['constraint_violations']}")
+    if "encounters" in m:
+        print(_traffic_line(m, "traffic, closed loop"))
+        print(_traffic_line(m["open_loop"], "traffic, open loop"))
     print(f"total {m['timing_s']['total']:.1f} s wall; report: {(Path(args.out) / 'report.html').resolve()}")
     if done.not_arrived:
         what = "; ".join(f"vessel {v}: {', '.join(rs)}" for v, rs in done.not_arrived.items())

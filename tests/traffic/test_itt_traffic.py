@@ -2,12 +2,24 @@
 barges and tugs of scenarios/ch7_itt_traffic.toml through linearised distance rows about their
 predicted positions (:mod:`waterborne.control.fleet.leg_follower`)."""
 
+import contextlib
+import csv
+import io
+import json
 import math
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from waterborne.control.fleet.leg_follower import MAX_TRAFFIC, passing_normals
+
+ROOT = Path(__file__).resolve().parents[2]
+CH7_TRAFFIC = ROOT / "scenarios" / "ch7_itt_traffic.toml"
+CHECK = ROOT.parent / "shared" / "acceptance" / "check_outputs.py"
 
 
 def _relative_path(offset_m: float, n: int = 20, ts: float = 4.18, closing_mps: float = 8.0):
@@ -108,24 +120,108 @@ def test_follower_with_a_barge_ahead_carries_its_rows():
     assert np.all(np.isfinite(rows[:Np])) and np.all(np.isneginf(rows[Np:]))
 
 
+def _encounter_rows(folder: Path) -> list[dict]:
+    with open(folder / "traffic" / "encounters.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _assert_encounters_agree(rows: list[dict], block: dict) -> None:
+    """A loop's encounters.csv and its metrics.json block tell the same story."""
+    from waterborne.sim.encounters import ENCOUNTER_COLUMNS
+
+    assert rows and list(rows[0]) == list(ENCOUNTER_COLUMNS)
+    enc = block["encounters"]
+    assert len(rows) == enc["total"]
+    assert sum(r["compliant"] == "true" for r in rows) == enc["compliant"]
+    assert sum(v["n"] for v in enc["by_class"].values()) == enc["total"]
+    least = min(float(r["least_distance_m"]) for r in rows)
+    # the closest approach of the run falls inside an encounter: the two figures are one
+    assert least == pytest.approx(enc["least_distance_m"])
+    assert least == pytest.approx(block["min_traffic_distance_m"])
+
+
+def _one_request_run(name: str, folder: Path) -> dict:
+    """The main job on the packaged scenario ``name`` cut to its first request, LOS leg follower (a few seconds)."""
+    from waterborne.jobs import run_job
+    from waterborne.scenario import load_scenario, packaged_scenario
+
+    scn = load_scenario(packaged_scenario(name))
+    return run_job(replace(scn, requests=scn.requests[:1]), folder, progress=False, controller="los", log=lambda s: None)
+
+
+def test_run_job_with_traffic_writes_each_loops_encounters(tmp_path):
+    """`waterborne run` with [[traffic]]: traffic/encounters.csv for the closed loop and the open loop, each
+    agreeing with the encounter keys of that loop's metrics.json block, the figures in report.html."""
+    metrics = _one_request_run("ch7_itt_traffic", tmp_path)
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    for folder, block in ((tmp_path, saved), (tmp_path / "open_loop", saved["open_loop"])):
+        _assert_encounters_agree(_encounter_rows(folder), block)
+        assert isinstance(block["traffic_collisions"], int)
+    assert metrics["open_loop"]["encounters"] == saved["open_loop"]["encounters"]
+    assert (tmp_path / "traffic" / "encounter_map.png").exists() and (tmp_path / "traffic" / "encounters.png").exists()
+    html = (tmp_path / "report.html").read_text()
+    assert "Encounters at least distance (closed loop)" in html and "traffic encounters judged compliant" in html
+    # results.csv stays the only CSV at the top of each loop's folder
+    assert [p.name for p in tmp_path.glob("*.csv")] == ["results.csv"]
+    assert [p.name for p in (tmp_path / "open_loop").glob("*.csv")] == ["results.csv"]
+
+
+def test_run_job_without_traffic_writes_no_traffic_outputs(tmp_path):
+    """A scenario without [[traffic]] (ch7_itt): no traffic folder in either loop, no traffic key in metrics.json."""
+    from waterborne.sim.encounters import TRAFFIC_METRIC_KEYS
+
+    _one_request_run("ch7_itt", tmp_path)
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert not (tmp_path / "traffic").exists() and not (tmp_path / "open_loop" / "traffic").exists()
+    assert not any(k in saved or k in saved["open_loop"] for k in TRAFFIC_METRIC_KEYS)
+    html = (tmp_path / "report.html").read_text()
+    assert "Encounters at least distance" not in html and "traffic encounters judged" not in html
+
+
+@pytest.fixture(scope="module")
+def itt_traffic_run(tmp_path_factory):
+    """`waterborne run scenarios/ch7_itt_traffic.toml` once, both loops: (exit status, printed summary, folder)."""
+    from waterborne.cli import main
+
+    out = tmp_path_factory.mktemp("itt_traffic") / "run"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["run", str(CH7_TRAFFIC), "--out", str(out), "--quiet"])
+    return rc, buf.getvalue(), out
+
+
 @pytest.mark.slow
-def test_itt_with_traffic_keeps_every_domain_and_delivers():
+def test_itt_with_traffic_keeps_every_domain_and_delivers(itt_traffic_run):
     """scenarios/ch7_itt_traffic.toml, closed loop: no AGV comes within the ship domain of a barge or tug
     (least distance per encounter ≥ its domain), no separation breach among the AGVs, no ν/τ limit
     step, every request delivered (non-performance is reported in BENCHMARKS.md, not held: giving way
     costs time). Without the traffic rows the first AGV bound for Euromax runs into the crossing tug C1
     (9.9 m)."""
-    from waterborne.scenario import load_scenario, packaged_scenario
-    from waterborne.sim.encounters import evaluate_encounters
-    from waterborne.sim.itt import itt_metrics, run_itt
-
-    scn = load_scenario(packaged_scenario("ch7_itt_traffic"))
-    out = run_itt(scn, "closed", controller="dppf-ata-fast")
-    m = itt_metrics(out)
-    recs = evaluate_encounters(out.sim)
-    assert recs, "the traffic meets the AGVs"
+    rc, _, out = itt_traffic_run
+    m = json.loads((out / "metrics.json").read_text())
+    rows = _encounter_rows(out)
+    assert rows, "the traffic meets the AGVs"
     assert m["traffic_collisions"] == 0
-    assert all(r.least_distance_m >= r.domain_m for r in recs), [(r.own, r.traffic, round(r.least_distance_m, 1), r.domain_m) for r in recs if r.least_distance_m < r.domain_m]
+    short = [(r["own"], r["traffic"], r["least_distance_m"], r["domain_m"]) for r in rows
+             if float(r["least_distance_m"]) < float(r["domain_m"])]
+    assert not short
     assert m["separation_breaches"] == 0
-    assert sum(int(v["constraint_violations"]) for v in m["vessels"].values()) == 0
-    assert m["requests_delivered"] == len(scn.requests)
+    assert m["constraint_violations"] == 0
+    assert m["requests_delivered"] == len(m["requests"]) and rc == 0
+
+
+@pytest.mark.slow
+def test_itt_run_with_traffic_writes_the_encounters_of_both_loops(itt_traffic_run):
+    """The main job's traffic outputs: each loop's encounters.csv agrees with its metrics.json block
+    (rows = encounters total, least distance), no collision in either loop, the traffic lines printed,
+    and the folder passes check_outputs.py."""
+    rc, printed, out = itt_traffic_run
+    m = json.loads((out / "metrics.json").read_text())
+    for folder, block in ((out, m), (out / "open_loop", m["open_loop"])):
+        _assert_encounters_agree(_encounter_rows(folder), block)
+        assert block["traffic_collisions"] == 0
+    assert f"traffic, closed loop: {m['encounters']['compliant']} of {m['encounters']['total']} encounters compliant" in printed
+    assert "traffic, open loop: " in printed
+    if CHECK.exists():
+        proc = subprocess.run([sys.executable, str(CHECK), str(out), "--kind", "run"], capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stdout

@@ -4,7 +4,9 @@ The ch. 7 decision hierarchy end to end (:mod:`waterborne.sim.itt` runs each loo
 initial schedule (MILP or heuristic, the scenario's travel-time model), the closed loop
 (real-time speed assignment every step) and the open loop (the initial schedule's speeds)
 on the nonlinear plant, their metrics side by side, and ``report.html`` with every figure.
-A scenario without transport requests runs the LOS baseline on its tasks instead.
+A scenario with ``[[traffic]]`` (issue 15) also gets each loop's encounter evaluation
+(:func:`_write_traffic`). A scenario without transport requests runs the LOS baseline on its
+tasks instead.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from waterborne.errors import WaterborneError
 from waterborne.io import atomic_write_text, write_json
 from waterborne.jobs.folders import OutputFolder
 from waterborne.jobs.simulate import run_simulation
+from waterborne.report import encounters as encounter_figures
 from waterborne.report import itt as rep
 from waterborne.report.schedule import plot_berth_gantt, plot_cargo_on_board, plot_vessel_timeline
 from waterborne.scenario import default_scenario_path, load_scenario
@@ -26,8 +29,9 @@ from waterborne.schedule.summary import run_solver
 from waterborne.sim.api import never_arrived
 from waterborne.schedule.travel_times import itt_instance
 from waterborne.control.registry import LEG_FOLLOWERS, check_controller
+from waterborne.sim.encounters import TRAFFIC_METRIC_KEYS, evaluate_encounters
 from waterborne.sim.itt import itt_events, itt_metrics, limit_violations, run_itt, undelivered
-from waterborne.sim.results import table_csv
+from waterborne.sim.results import encounters_csv, table_csv
 
 
 def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: str = "dppf-ata-fast",
@@ -38,7 +42,8 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     Folder layout: ``results.csv`` (closed loop), ``open_loop/results.csv``,
     ``metrics.json`` (closed loop, with the open loop's figures under ``open_loop``),
     ``schedule.json`` (initial schedule), ``requests.json``, PNG figures and
-    ``report.html`` (with an interactive replay). Returns the metrics.
+    ``report.html`` (with an interactive replay); with traffic also ``traffic/encounters.csv``
+    and ``open_loop/traffic/encounters.csv`` and the encounter figures. Returns the metrics.
 
     Steps: :func:`_initial_schedule`, :func:`_run_loops`, :func:`_job_metrics`,
     :func:`_write_outputs`.
@@ -118,6 +123,7 @@ def _job_metrics(scenario, inst, initial, t_sched: float, violations: list[str],
                                                 "max_load_teu", "min_pairwise_distance_m", "separation_breaches",
                                                 "separation_episodes", "least_separation", "recoveries", "berth_waiting",
                                                 "requests")},
+                      **{k: m_open[k] for k in TRAFFIC_METRIC_KEYS if k in m_open},
                       "constraint_violations": limit_violations(m_open)},
         "timing_s": {"total": time.perf_counter() - t_job, "scheduling": t_sched, "closed_loop": timings["closed"],
                      "open_loop": timings["open"], "closed_speed_assignment": speed_s,
@@ -132,8 +138,9 @@ def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes:
                    all_metrics: tuple[dict, dict, dict], controller: str) -> None:
     """The folder: both results tables and events.json (separation breaches with both vessels'
     states, :func:`~waterborne.sim.itt.itt_events`), schedule.json, requests.json, the figures
-    (:func:`_figures`), metrics.json, then report.html with the summary table
-    (:func:`_summary_rows`), the schedule and an interactive replay."""
+    (:func:`_figures`), with traffic each loop's encounters (:func:`_write_traffic`), metrics.json,
+    then report.html with the summary table (:func:`_summary_rows`), the schedule and an
+    interactive replay."""
     closed, opened = outcomes["closed"], outcomes["open"]
     metrics, m_closed, m_open = all_metrics
     atomic_write_text(out / "results.csv", table_csv(closed.sim))
@@ -144,8 +151,13 @@ def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes:
     write_json(out / "events.json", itt_events(closed))
     write_json(out / "open_loop" / "events.json", itt_events(opened))
     figs = _figures(out, inst, initial, outcomes)
+    records = _write_traffic(out, outcomes)
+    if records:
+        figs += _encounter_figures(out, closed, records["closed"])
     write_json(out / "metrics.json", metrics)
     summary = _summary_rows(scenario, inst, initial, t_sched, timings, all_metrics, controller)
+    if records:
+        summary += _traffic_summary_rows(m_closed, m_open)
     sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
     rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
                      {"closed": m_closed["requests"], "open": m_open["requests"]}, replay=rep.replay_html(closed))
@@ -173,6 +185,44 @@ def _figures(out: Path, inst, initial, outcomes: dict) -> list[tuple[str, Path]]
         ("Waiting per berth before service", rep.plot_berth_waiting(outcomes, out / "berth_waiting.png")),
     ]
     return figs
+
+
+def _write_traffic(out: Path, outcomes: dict) -> dict[str, list]:
+    """With ``[[traffic]]`` (issue 15): every AGV–traffic encounter of each loop, judged from its
+    results table (:func:`~waterborne.sim.encounters.evaluate_encounters`, as the simulate job does),
+    written to ``traffic/encounters.csv`` (closed loop) and ``open_loop/traffic/encounters.csv``.
+    The subfolder keeps ``results.csv`` the only CSV at the top of each loop's folder. Returns
+    {"closed": records, "open": records}; {} (and nothing written) without traffic."""
+    if not outcomes["closed"].sim.scenario.traffic.vessels:
+        return {}
+    records = {}
+    for mode, folder in (("closed", out), ("open", out / "open_loop")):
+        records[mode] = evaluate_encounters(outcomes[mode].sim)
+        atomic_write_text(folder / "traffic" / "encounters.csv", encounters_csv(records[mode]))
+    return records
+
+
+def _encounter_figures(out: Path, closed, records: list) -> list[tuple[str, Path]]:
+    """The simulate job's two encounter figures of the closed loop, under ``traffic/``."""
+    return [("Encounters at least distance (closed loop)",
+             encounter_figures.plot_traffic_map(closed.sim, records, out / "traffic" / "encounter_map.png")),
+            ("Distance to traffic per encounter (closed loop)",
+             encounter_figures.plot_encounters(closed.sim, records, out / "traffic" / "encounters.png"))]
+
+
+def _traffic_summary_rows(m_closed: dict, m_open: dict) -> list[dict]:
+    """The summary table's traffic rows (encounters judged compliant, collisions, least distance)."""
+    def enc(m):
+        return f"{m['encounters']['compliant']} of {m['encounters']['total']}"
+
+    return [
+        {"figure": "traffic encounters judged compliant (COLREGs, docs/traffic.md)", "closed loop": enc(m_closed),
+         "open loop": enc(m_open), "thesis": "–"},
+        {"figure": "traffic collisions", "closed loop": str(m_closed["traffic_collisions"]),
+         "open loop": str(m_open["traffic_collisions"]), "thesis": "–"},
+        {"figure": "least distance to traffic", "closed loop": _fmt_m1(m_closed["min_traffic_distance_m"]),
+         "open loop": _fmt_m1(m_open["min_traffic_distance_m"]), "thesis": "–"},
+    ]
 
 
 def _summary_rows(scenario, inst, initial, t_sched: float, timings: dict, all_metrics: tuple[dict, dict, dict],
@@ -274,6 +324,10 @@ def _fmt_s(v):
 
 def _fmt_m(v):
     return "–" if v is None else f"{v:.0f} m"
+
+
+def _fmt_m1(v):
+    return "–" if v is None else f"{v:.1f} m"
 
 
 @dataclass

@@ -233,6 +233,10 @@ def traffic_distances(result) -> tuple[float | None, int]:
     return (least if math.isfinite(least) else None), collisions
 
 
+#: the keys :func:`encounter_metrics` adds to a loop's metrics.json block (only when the scenario has traffic)
+TRAFFIC_METRIC_KEYS = ("encounters", "traffic_collisions", "min_traffic_distance_m")
+
+
 def encounter_metrics(result, records: list[EncounterRecord] | None = None) -> dict:
     """The traffic block of metrics.json: ``encounters`` (per class: count, compliant), ``traffic_collisions``,
     ``min_traffic_distance_m``."""
