@@ -325,6 +325,8 @@ def _run(args) -> int:
                     progress=not args.quiet, overwrite=args.overwrite)
     m = done.metrics
     if done.baseline_only:
+        if "encounters" in m:
+            print(f"  {_traffic_line(m)}")
         print(f"outputs in {Path(args.out).resolve()}")
         if done.not_arrived:
             print(f"not arrived: vessel(s) {', '.join(done.not_arrived)} never reached the destination "

@@ -225,3 +225,17 @@ def test_itt_run_with_traffic_writes_the_encounters_of_both_loops(itt_traffic_ru
     if CHECK.exists():
         proc = subprocess.run([sys.executable, str(CHECK), str(out), "--kind", "run"], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stdout
+
+
+def test_run_without_requests_prints_the_traffic_line_of_its_los_baseline(tmp_path, capsys):
+    """`waterborne run` on a scenario with traffic but no requests (the LOS baseline): the simulate job's
+    traffic line is printed, from the metrics.json it wrote."""
+    from waterborne.cli import main
+
+    out = tmp_path / "three"
+    main(["run", str(ROOT / "scenarios" / "traffic_three_ships.toml"), "--out", str(out), "--quiet"])
+    m = json.loads((out / "metrics.json").read_text())
+    printed = capsys.readouterr().out
+    assert f"traffic: {m['encounters']['compliant']} of {m['encounters']['total']} encounters compliant, " \
+           f"{m['traffic_collisions']} collisions" in printed
+    assert (out / "traffic" / "encounters.csv").exists()
