@@ -160,7 +160,7 @@ def test_run_job_with_traffic_writes_each_loops_encounters(tmp_path):
     assert metrics["open_loop"]["encounters"] == saved["open_loop"]["encounters"]
     assert (tmp_path / "traffic" / "encounter_map.png").exists() and (tmp_path / "traffic" / "encounters.png").exists()
     html = (tmp_path / "report.html").read_text()
-    assert "Encounters at least distance (closed loop)" in html and "traffic encounters judged compliant" in html
+    assert "Encounters at least distance (closed loop" in html and "traffic encounters judged compliant" in html
     # results.csv stays the only CSV at the top of each loop's folder
     assert [p.name for p in tmp_path.glob("*.csv")] == ["results.csv"]
     assert [p.name for p in (tmp_path / "open_loop").glob("*.csv")] == ["results.csv"]

@@ -202,12 +202,21 @@ def _write_traffic(out: Path, outcomes: dict) -> dict[str, list]:
     return records
 
 
+#: the report's encounter figures show an encounter that came within this many ship domains (or was judged
+#: not compliant); an ITT run has dozens that never came near (46 on ch7_itt_traffic, 5 within two domains)
+SHOWN_DOMAINS = 2.0
+
+
 def _encounter_figures(out: Path, closed, records: list) -> list[tuple[str, Path]]:
-    """The simulate job's two encounter figures of the closed loop, under ``traffic/``."""
-    return [("Encounters at least distance (closed loop)",
-             encounter_figures.plot_traffic_map(closed.sim, records, out / "traffic" / "encounter_map.png")),
-            ("Distance to traffic per encounter (closed loop)",
-             encounter_figures.plot_encounters(closed.sim, records, out / "traffic" / "encounters.png"))]
+    """The simulate job's two encounter figures of the closed loop, under ``traffic/``, for the
+    encounters that came within ``SHOWN_DOMAINS`` domains or were judged not compliant (every one is
+    in ``traffic/encounters.csv``)."""
+    shown = [r for r in records if r.least_distance_m < SHOWN_DOMAINS * r.domain_m or not r.compliant]
+    which = f"closed loop; {len(shown)} of {len(records)}: within {SHOWN_DOMAINS:g} domains or not compliant"
+    return [(f"Encounters at least distance ({which})",
+             encounter_figures.plot_traffic_map(closed.sim, shown, out / "traffic" / "encounter_map.png")),
+            (f"Distance to traffic per encounter ({which})",
+             encounter_figures.plot_encounters(closed.sim, shown, out / "traffic" / "encounters.png"))]
 
 
 def _traffic_summary_rows(m_closed: dict, m_open: dict) -> list[dict]:
