@@ -47,3 +47,23 @@ def test_turn_guard_leaves_a_step_inside_the_limits_alone(setup):
     _, pl, _ = setup
     tau = 0.5 * SWING_TAU
     assert np.array_equal(pl.turn_guard(SWING_STATE, tau), tau)
+
+
+#: scenarios/ch7_itt_traffic.toml, closed loop, V1 at t = 338.8 s braking hard in a turn between the tug C1 and the
+#: barge S1, and the τ(0) the fleet MPC applied: τ_v at its limit, and the plant's sway went to 1.763 m/s, past
+#: v_max = 1.673
+BRAKE_TURN_STATE = np.array([427.393572, 1166.59656, 2.6263736, 3.46623098, 1.39635809, -0.0440114189])
+BRAKE_TURN_TAU = np.array([-1852751.08842073, -1029000.0, -25625088.86145861])
+
+
+def test_turn_guard_eases_the_sway_through_the_yaw_moment_when_the_sway_force_is_spent(setup):
+    scn, pl, integ = setup
+    lim = scn.vessel_type.limits
+    assert BRAKE_TURN_TAU[1] == lim.tau_min[1]  # the sway force is spent
+    assert integ.step(BRAKE_TURN_STATE, BRAKE_TURN_TAU)[4] > lim.nu_max[1]  # the case: past the limit unguarded
+    g = pl.turn_guard(BRAKE_TURN_STATE, BRAKE_TURN_TAU)
+    nxt = integ.step(BRAKE_TURN_STATE, g)
+    assert abs(nxt[4]) <= TURN_GUARD_SHARE * lim.nu_max[1] + 1e-3
+    assert abs(nxt[5]) <= lim.nu_max[2]
+    assert g[0] == BRAKE_TURN_TAU[0] and g[1] == BRAKE_TURN_TAU[1]  # only the yaw moment moved
+    assert g[2] > BRAKE_TURN_TAU[2] and g[2] <= lim.tau_max[2]

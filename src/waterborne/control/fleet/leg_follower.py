@@ -559,6 +559,11 @@ class LegPlanner(TrackingPlanner):
         reached r = 1.0027 r_max. While the one-step model is past s·ν_max (s = 0.98), the input of
         that row alone moves by m_kk (|ν_k(1)| − s²·ν_max,k)/T_s towards zero (∂ν_k(1)/∂τ_k ≈
         T_s/m_kk), within the force limits, at most four times.
+
+        Where the sway force is already at its limit the sway is eased through the yaw moment
+        instead (:meth:`_sway_by_yaw`): braking hard from 6.8 m/s in a turn between a tug and a barge
+        (ch7_itt_traffic), a hull's sway rose to 1.763 m/s, 105 % of its limit, with τ_v at −τ_v,max
+        all the while: the turn's m₁₁ u r and the yaw acceleration through M⁻¹ drove it.
         """
         tau = np.array(tau, float)
         x = np.asarray(x, float)
@@ -571,11 +576,30 @@ class LegPlanner(TrackingPlanner):
                 if abs(nu_k) > cap:
                     ease = m_k * (abs(nu_k) - TURN_GUARD_SHARE * cap) / self.Ts
                     new = float(np.clip(tau[k] - math.copysign(ease, nu_k), lo[k], hi[k]))
+                    if new == tau[k] and k == 1:
+                        new_r = self._sway_by_yaw(x, tau, nu_k, math.copysign(TURN_GUARD_SHARE * cap, nu_k))
+                        moved = moved or new_r != tau[2]
+                        tau[2] = new_r
+                        continue
                     moved = moved or new != tau[k]
                     tau[k] = new
             if not moved:
                 break
         return tau
+
+    def _sway_by_yaw(self, x: np.ndarray, tau: np.ndarray, v_next: float, target: float) -> float:
+        """The yaw moment τ_r that takes the one-step sway v(1) from ``v_next`` to ``target`` (the
+        sway force being at its limit), by the secant ∂v(1)/∂τ_r of the nominal model (linear to
+        within a few per cent over the moment's range on the case above), within the moment's limits."""
+        h = 0.01 * float(self.true_limits.tau_max[2])
+        probe = tau.copy()
+        probe[2] += h if probe[2] + h <= float(self.true_limits.tau_max[2]) else -h
+        dv = float(self._integrator.step(x, probe)[U + 1]) - v_next
+        if abs(dv) < 1e-12:
+            return float(tau[2])
+        slope = dv / (probe[2] - tau[2])
+        return float(np.clip(tau[2] + (target - v_next) / slope,
+                             self.true_limits.tau_min[2], self.true_limits.tau_max[2]))
 
     def _guarded(self, tau: np.ndarray) -> np.ndarray:
         """Apply :meth:`surge_guard` and :meth:`turn_guard` to τ(0) of the stored plan (the seed and
