@@ -90,6 +90,19 @@ def zone_crossing_times(profiles, radius_m: float) -> tuple[float, float]:
     return t_exit, t_enter
 
 
+def zone_exit_length(profiles, radius_m: float) -> float:
+    """The longest path length ell, over the lane ``profiles``, from a berth point until the hull is
+    ``radius_m`` from it (out of the zone; 0 when no profile leaves the circle)."""
+    ell = 0.0
+    for prof in profiles:
+        s = np.linspace(0.0, prof.path.length, max(int(prof.path.length / 2.0), 2))
+        xy, _ = prof.path.at(s)
+        d0 = np.hypot(*(xy - prof.path.xy[0]).T)
+        if np.any(d0 >= radius_m):
+            ell = max(ell, float(s[int(np.argmax(d0 >= radius_m))]))
+    return ell
+
+
 def request_distance(radius_m: float, u_mps: float, brake_mps2: float) -> float:
     """Distance to go at which a vessel at surge ``u_mps`` asks for its berth's zone: the zone
     radius plus 1.5 × its braking distance u² / (2 a_b) plus 30 m, so that a vessel not cleared can

@@ -237,6 +237,11 @@ class ITTInstance:
     lane_loss_s: np.ndarray | None = None
     # "free": departure >= service end and holding before a berth; "arrival-only": (7.9)
     waiting: str = "free"
+    # the distance ell a hull sails from a berth point until it is out of the berth's zone, where the
+    # berth zones set T (:func:`~waterborne.schedule.travel_times.zone_interval`): T counts that exit
+    # at the top speed, and the real-time problem adds ell / u - ell / u_max for a leaver at u
+    # (:mod:`~waterborne.schedule.speed_assignment`). 0: T alone, the thesis's rule (7.15).
+    zone_exit_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.waiting not in WAITING_MODES:

@@ -601,7 +601,10 @@ def _strong_berth_intervals(
 
     (delta_i = sigma_i + s_i with arrival-only waiting, LD_i = LS_i + s_i), where u sums the
     "unused" arcs start -> sink of the start nodes among i, j (an unused vessel's start is
-    no stay).
+    no stay). Where the berth zones set T (``inst.zone_exit_m`` = ell > 0) the first row also
+    counts i's exit from the zone at the speed it leaves with, sum over the arcs i -> h and
+    levels r of (e / u_r - e / u_max) b_ih,r, e = min(ell, d_ih) (:func:`_exit_columns`; (7.40')
+    of the real-time problem, M1 grown by its largest value), and likewise the second for j.
     """
     inst, K, N, s, ES, LS, EA = d.inst, d.K, d.N, d.s, d.ES, d.LS, d.EA
     L = inst.node_berth
@@ -614,6 +617,7 @@ def _strong_berth_intervals(
         return int(z[inst.node_request(i), v]), 0.0
 
     unused = {i: cols[0][0] for i, j, cols in arcs if i < K and j == SINK}
+    exits = _exit_columns(d, arcs)
     pairs = []
     for b in range(len(inst.berths)):
         nodes = [i for i in range(N) if L[i] == b]
@@ -649,14 +653,38 @@ def _strong_berth_intervals(
                     continue
                 mb.row(terms, const, math.inf, f"S[{i},{j},{v},{sign:+.0f}]")
         relax = [unused[node] for node in (i, j) if node in unused]
-        M1 = max(d.LD[i] + T - EA[j], 0.0)
-        M2 = max(d.LD[j] + T - EA[i], 0.0)
+        (xi, mi), (xj, mj) = exits.get(i, ([], 0.0)), exits.get(j, ([], 0.0))
+        M1 = max(d.LD[i] + T + mi - EA[j], 0.0)
+        M2 = max(d.LD[j] + T + mj - EA[i], 0.0)
         (di, oi), (dj, oj) = _dep(d, i, sig_dep), _dep(d, j, sig_dep)
-        terms = [(di, 1.0), (S, T), (int(a[j]), -1.0), (I, M1)] + [(c, -M1) for c in relax]
+        terms = [(di, 1.0), (S, T), (int(a[j]), -1.0), (I, M1)] + [(c, -M1) for c in relax] + xi
         mb.row(terms, -math.inf, M1 - oi, f"berth[{i}<{j}]")
-        terms = [(dj, 1.0), (S, T), (int(a[i]), -1.0), (I, -M2)] + [(c, -M2) for c in relax]
+        terms = [(dj, 1.0), (S, T), (int(a[i]), -1.0), (I, -M2)] + [(c, -M2) for c in relax] + xj
         mb.row(terms, -math.inf, -oj, f"berth[{j}<{i}]")
         out.append(BerthPair(i, j, I, S))
+    return out
+
+
+def _exit_columns(d: _StrongData, arcs: list[Arc]) -> dict[int, tuple[list[tuple[int, float]], float]]:
+    """Node i -> (the terms (b_ih,r, e / u_r - e / u_max) over its arcs of positive length, their
+    largest coefficient): the slower exit from a berth zone of (7.40'), e = min(ell, d_ih). Empty
+    without the zones' exit length."""
+    ell = float(d.inst.zone_exit_m)
+    out: dict[int, tuple[list[tuple[int, float]], float]] = {}
+    if ell <= 0.0:
+        return out
+    u_max = float(d.lev[-1])
+    for i, h, cols in arcs:
+        if h == SINK or float(d.D[i, h]) <= 0.0:
+            continue
+        e = min(ell, float(d.D[i, h]))
+        terms, top = out.get(i, ([], 0.0))
+        for c, r in cols:
+            k = e / float(d.lev[r]) - e / u_max
+            if k > 0.0:
+                terms.append((c, k))
+                top = max(top, k)
+        out[i] = (terms, top)
     return out
 
 
@@ -713,7 +741,7 @@ def _build_thesis(inst: ITTInstance) -> MilpModel:
     z = _thesis_assignment(d, mb, arc_set, x)
     _thesis_precedence(d, mb, a)
     _thesis_propagation(d, mb, arc_set, x, bvars, a, (sig, dep), y)
-    _thesis_berth_intervals(d, mb, x, a, (sig, dep), z)
+    _thesis_berth_intervals(d, mb, x, a, (sig, dep), z, bvars)
     index = ThesisIndex(
         n_nodes=d.N, arrival=a, service_start=sig, arcs=tuple(arc_set), x=x,
         speed={k: tuple(v) for k, v in bvars.items()}, departure=dep,
@@ -891,7 +919,8 @@ def _thesis_propagation(
 
 
 def _thesis_berth_intervals(
-    d: _ThesisData, mb: ModelBuilder, x: dict, a: dict[int, int], sig_dep: tuple, z: dict[tuple[int, int], int]
+    d: _ThesisData, mb: ModelBuilder, x: dict, a: dict[int, int], sig_dep: tuple, z: dict[tuple[int, int], int],
+    bvars: dict | None = None,
 ) -> None:
     """Berth intervals over each berth cluster C_b (start nodes included, ends have no location):
 
@@ -901,9 +930,15 @@ def _thesis_berth_intervals(
         delta_f + T <= a_g + M (1 - Y_fg) (+ M per unused start)   (7.15), (7.29)
 
     (delta_f = sigma_f + s_f with arrival-only waiting), the products linearised by the
-    usual three rows each.
+    usual three rows each; with the zones' exit length ell, f's slower exit (7.40') adds
+    sum_{h,r,v} (e / u_r - e / u_max) b_fh,r,v, e = min(ell, d_fh), to the left of (7.29).
     """
     inst, K, N, s, M1 = d.inst, d.K, d.N, d.s, d.M
+    ell, u_max = float(inst.zone_exit_m), float(d.lev[-1])
+    exits: dict[int, list[tuple[int, float]]] = {}
+    for (i, h, _v), cols in (bvars or {}).items() if ell > 0.0 else ():
+        e = min(ell, d.dist(i, h))
+        exits.setdefault(i, []).extend((c, e / float(d.lev[r]) - e / u_max) for c, r in cols if e > 0.0)
     sig, dep = sig_dep
     L = inst.node_berth
     T = inst.berth_interval_s
@@ -937,7 +972,7 @@ def _thesis_berth_intervals(
                     relax = [(unused[k], -M1) for k in (f, g) if k < K]
                     # (7.29): delta_f + T <= a_g + M (1 - Y_fg)
                     df, of = (dep[f], 0.0) if f in dep else (sig[f], s[f])
-                    mb.row([(df, 1.0), (a[g], -1.0), (Y, M1)] + relax, -math.inf, M1 - of - T)
+                    mb.row([(df, 1.0), (a[g], -1.0), (Y, M1)] + relax + exits.get(f, []), -math.inf, M1 - of - T)
 
 
 # --------------------------------------------------------------------------- decode

@@ -28,6 +28,18 @@ evaluated at the chosen speed. ``speeds="discrete"`` instead picks one of the le
 per leg with binaries, which makes the result consistent with the scheduling MILP; that is
 the exact timing/speed/berth-interval repair of a heuristic's routes.
 
+Where the berth zones set T (``inst.zone_exit_m`` = ell > 0, the exit length along the lanes), T
+counts the first vessel's exit from the zone at the top speed u_max; a leaver at u takes
+ell / u - ell / u_max longer (an upper bound: it reaches the lower speed sooner), so (7.40) reads
+
+    I_ij = 1  =>  delta_i + T + ell tau_l / d_l - ell / u_max <= a_j                  (7.40')
+
+with tau_l, d_l the leg leaving stay i (linear in tau; per level for discrete speeds), and a vessel
+that has left a berth and is still e metres inside its zone keeps every other vessel's stay there
+behind it: a_j >= now + T - ell / u_max + e tau / d of its current leg (:func:`_leaving_now`).
+Without it a slack leg left at 2.6 m/s, 84 s in the zone against the 48.5 s of T, and the next
+vessel, on plan, found the zone held and turned off to a holding point.
+
 The matrices are assembled as coordinate arrays and passed to HiGHS in one ``passModel``.
 
 :func:`assign_speeds` always returns a schedule for valid input: when the problem has no
@@ -64,6 +76,9 @@ class VesselState:
     - at the berth (``at_berth=True``): it arrived at ``arrival_s``; if ``service_elapsed_s``
       > 0 its service started ``service_elapsed_s`` ago, otherwise it is waiting.
     ``load_teu`` is the load on board on arrival at that node (before its service).
+    A sailing vessel still inside the zone of the berth it has just left (``zone_berth``, a berth
+    index) has ``zone_exit_m`` to sail until it is out; the other vessels' stays at that berth
+    wait for it (:func:`_leaving_now`).
     """
 
     time_s: float
@@ -73,6 +88,8 @@ class VesselState:
     arrival_s: float | None = None
     service_elapsed_s: float = 0.0
     load_teu: float = 0.0
+    zone_berth: int | None = None
+    zone_exit_m: float = 0.0
 
 
 def _tangent_points(u_lo: float, u_hi: float, n: int) -> np.ndarray:
@@ -217,14 +234,48 @@ def build_speed_assignment(
     d = _SpeedData.of(inst, speeds, n_tangents, relax_windows)
     mb = ModelBuilder()
     stays: dict[int, list[tuple[int, int, int, float, int]]] = {}  # berth -> (vessel k, a, dep col, dep off, node)
-    plans = [_route_plan(d, mb, k, vessels[k], route, st, stays) for k, (route, st) in enumerate(zip(routes, state))]
-    pairs = _berth_order(d, mb, stays, vessels)
+    exits: dict[tuple[int, int], LegColumns] = {}  # (vessel k, node) -> the leg leaving that stay
+    plans = [_route_plan(d, mb, k, vessels[k], route, st, stays, exits) for k, (route, st) in enumerate(zip(routes, state))]
+    pairs = _berth_order(d, mb, stays, vessels, exits)
+    _leaving_now(d, mb, plans, state, stays)
     return mb.build(SpeedIndex(tuple(plans), tuple(pairs), speeds))
+
+
+def _exit_terms(d: _SpeedData, leg: LegColumns | None, length_m: float | None = None) -> tuple[list, float, float]:
+    """The exit time of (7.40') beyond T on ``leg`` (None: no leg, no term): ell_e tau / d - ell / u_max
+    as (terms, constant, largest value), ell_e = ``length_m`` (default ell) capped at the leg's length
+    (by default ell itself is capped, so the term is never negative: a short leg adds nothing at u_max)."""
+    ell = float(d.inst.zone_exit_m)
+    if ell <= 0.0 or leg is None or leg.kind == "none" or leg.distance_m <= 0.0:
+        return [], 0.0, 0.0
+    e = min(ell if length_m is None else float(length_m), leg.distance_m)
+    const = -(e if length_m is None else ell) / d.u_hi
+    if leg.kind == "discrete":
+        terms = [(c, e / float(u)) for c, u in zip(leg.cols, d.lev)]
+    else:
+        terms = [(leg.cols[0], e / leg.distance_m)]
+    return terms, const, max(e / d.u_lo + const, 0.0)
+
+
+def _leaving_now(d: _SpeedData, mb: ModelBuilder, plans, state, stays) -> None:
+    """A vessel still ``zone_exit_m`` = e inside the zone of the berth it left (``zone_berth``) holds
+    that zone until it is out: every other vessel's stay j there has
+    a_j >= now + T - ell / u_max + e tau / d (its current leg, tau = d / u)."""
+    T = d.inst.berth_interval_s
+    for k, (p, st) in enumerate(zip(plans, state)):
+        if p is None or st is None or st.zone_berth is None or st.zone_exit_m <= 0.0 or not p.legs:
+            continue
+        terms, const, _ = _exit_terms(d, p.legs[0], st.zone_exit_m)
+        if not terms:
+            continue
+        for kj, aj, _, _, _ in stays.get(int(st.zone_berth), []):
+            if kj != k:
+                mb.row([(aj, 1.0)] + [(c, -x) for c, x in terms], float(st.time_s) + T + const, math.inf)
 
 
 def _route_plan(
     d: _SpeedData, mb: ModelBuilder, k: int, v: int, route: Sequence[int], st: VesselState | None,
-    stays: dict[int, list[tuple[int, int, int, float, int]]],
+    stays: dict[int, list[tuple[int, int, int, float, int]]], exits: dict[tuple[int, int], LegColumns] | None = None,
 ) -> VesselPlan | None:
     """One vessel's route: its stays (:func:`_stay_columns`) and legs (7.35), the sojourn term
     of (7.34), c4 (last departure - start), and the propagated time bounds (:func:`_tighten_chain`).
@@ -232,7 +283,7 @@ def _route_plan(
     From its start (``st`` None) the vessel has a free departure t_v >= t_0; with a state the
     first stay is reached from where the vessel is (:func:`_first_leg_from_state`). Every
     stay is recorded in ``stays`` by berth for the berth order, with its departure (column,
-    offset). None for an empty route under way.
+    offset), and the leg leaving it in ``exits`` ((k, node) -> leg). None for an empty route under way.
     """
     inst = d.inst
     w = inst.weights
@@ -262,6 +313,8 @@ def _route_plan(
             leg, link = _first_leg_from_state(d, mb, v, node, st, a, sg, wait_row, dep_col)
         else:
             leg, link = _route_leg(d, mb, v, prev, node, a)
+            if exits is not None:
+                exits[(k, prev[3])] = leg
         stay = RouteStay("node", node, a, sg, sv, dep_col)
         legs.append(leg)
         chain.append((a, sg, sv) + link + stay.dep)
@@ -363,17 +416,20 @@ def _route_leg(
 
 
 def _berth_order(
-    d: _SpeedData, mb: ModelBuilder, stays: dict[int, list[tuple[int, int, int, float, int]]], vessels: list[int]
+    d: _SpeedData, mb: ModelBuilder, stays: dict[int, list[tuple[int, int, int, float, int]]], vessels: list[int],
+    exits: dict[tuple[int, int], LegColumns] | None = None,
 ) -> list[StayPair]:
     """Berth order between stays of different vessels at one berth (7.39)-(7.40):
 
-        I = 1:  delta_i + T <= a_j,     I = 0:  delta_j + T <= a_i
+        I = 1:  delta_i + T + x_i <= a_j,     I = 0:  delta_j + T + x_j <= a_i
 
-    (delta_i = sigma_i + s_i where the stay has no departure column) with per-pair big-M
-    from the propagated time bounds, M1 = max(hi(delta_i) + T - lo(a_j), 0) and likewise
-    M2; I fixed where the bounds allow one order only.
+    (delta_i = sigma_i + s_i where the stay has no departure column; x_i the slower exit of
+    (7.40'), :func:`_exit_terms`, 0 without zones) with per-pair big-M from the propagated time
+    bounds, M1 = max(hi(delta_i) + T + max x_i - lo(a_j), 0) and likewise M2; I fixed where the
+    bounds allow one order only.
     """
     T = d.inst.berth_interval_s
+    exits = exits or {}
     pairs = []
     for items in stays.values():
         for x_ in range(len(items)):
@@ -383,14 +439,16 @@ def _berth_order(
                 if ki == kj:
                     continue
                 I = mb.binary(f"I[{ni}@{vessels[ki]},{nj}@{vessels[kj]}]")
-                M1 = max(mb.hi[si] + svi + T - mb.lo[aj], 0.0)
-                M2 = max(mb.hi[sj] + svj + T - mb.lo[ai], 0.0)
+                xi, ci, mi = _exit_terms(d, exits.get((ki, ni)))
+                xj, cj, mj = _exit_terms(d, exits.get((kj, nj)))
+                M1 = max(mb.hi[si] + svi + T + mi - mb.lo[aj], 0.0)
+                M2 = max(mb.hi[sj] + svj + T + mj - mb.lo[ai], 0.0)
                 if mb.lo[si] + svi + T > mb.hi[aj] + 1e-9:
                     mb.hi[I] = 0.0  # i cannot come first
                 if mb.lo[sj] + svj + T > mb.hi[ai] + 1e-9:
                     mb.lo[I] = 1.0  # j cannot come first
-                mb.row([(si, 1.0), (aj, -1.0), (I, M1)], -math.inf, M1 - svi - T)
-                mb.row([(sj, 1.0), (ai, -1.0), (I, -M2)], -math.inf, -svj - T)
+                mb.row([(si, 1.0), (aj, -1.0), (I, M1)] + xi, -math.inf, M1 - svi - T - ci)
+                mb.row([(sj, 1.0), (ai, -1.0), (I, -M2)] + xj, -math.inf, -svj - T - cj)
                 pairs.append(StayPair(I, ki, ni, kj, nj))
     return pairs
 
@@ -857,6 +915,11 @@ class _FallbackPlan:
             self.where[k] = (t, int(self.L[route[0]]), 0.0, 0.0)
         else:
             self.where[k] = (t + float(st.remaining_loss_s), None, float(st.remaining_distance_m), 0.0)
+            if st.zone_berth is not None and st.zone_exit_m > 0.0 and self.inst.zone_exit_m > 0.0:
+                # still leaving that berth's zone: the others' stays there at t + T + e / u_lo - ell / u_hi
+                # or later (:func:`_leaving_now` at the slowest speed), as a departure that _ready reads
+                e = min(float(st.zone_exit_m), float(st.remaining_distance_m))
+                self.berth_dep.setdefault(int(st.zone_berth), {})[k] = t + (e - float(self.inst.zone_exit_m)) / self.u_lo
 
     def _leg(self, k: int, node: int) -> tuple[float, float, float]:
         """(departure, distance, loss) of vessel k's leg into ``node``."""
@@ -876,8 +939,14 @@ class _FallbackPlan:
         dep, dist, loss = self._leg(k, first)
         return (1, dep + loss + dist / self.u_hi, k)
 
+    def _exit_s(self) -> float:
+        """The slowest exit's time beyond T, ell / u_lo - ell / u_hi (7.40'): the fallback plan does not
+        know its leavers' speeds yet, so it counts the slowest (0 without the zones' exit length)."""
+        ell = float(self.inst.zone_exit_m)
+        return ell / self.u_lo - ell / self.u_hi if ell > 0.0 else 0.0
+
     def _ready(self, k: int, berth: int) -> float:
-        T = self.inst.berth_interval_s
+        T = self.inst.berth_interval_s + self._exit_s()
         return max((t + T for kk, t in self.berth_dep.get(berth, {}).items() if kk != k), default=-math.inf)
 
     def place_all(self) -> None:

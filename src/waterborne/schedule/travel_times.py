@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from waterborne.errors import WaterborneError
-from waterborne.guidance.berth_zones import ask_lead_s, zone_crossing_times, zone_lane_settings
+from waterborne.guidance.berth_zones import ask_lead_s, zone_crossing_times, zone_exit_length, zone_lane_settings
 from waterborne.guidance.lanes import LaneProfile, LaneProfileSettings
 from waterborne.scenario.loader import TRAVEL_TIME_MODELS
 from waterborne.schedule.instance import ITTInstance
@@ -69,7 +69,10 @@ def zone_interval(scenario, inst: ITTInstance, profiles: dict) -> ITTInstance:
     - t_margin: the leg follower aims to arrive ``[fleet] arrival_margin_s`` before the plan.
 
     So a schedule that keeps T has the first vessel out of the zone when the next one asks, on
-    plan. With T = t_exit + t_enter only, every back-to-back pair on plan asked while the first
+    plan, if it leaves at full cruise; ``zone_exit_m`` (the exit length ell along the lanes,
+    :func:`~waterborne.guidance.berth_zones.zone_exit_length`) lets the real-time problem count the
+    slower exit of a leaver at speed u, ell / u - ell / u_max more (a slack leg leaves at 2.6 m/s and
+    takes 84 s to clear the zone, against the 48.5 s at cruise in T). With T = t_exit + t_enter only, every back-to-back pair on plan asked while the first
     was still leaving and turned off (50-190 s lost each time; docs/berth_zones.md). The
     thesis's T stands where it is already that long."""
     bz = scenario.berth_zones
@@ -83,7 +86,9 @@ def zone_interval(scenario, inst: ITTInstance, profiles: dict) -> ITTInstance:
         u_lo = float(inst.speed_range_mps[0])
         t_ask = ask_lead_s(r_z, (max(u_lo, 0.1), prof.speed_cap), prof.brake)
     need = t_exit + t_ask + t_enter + float(scenario.fleet.arrival_margin_s)
-    return inst if need <= inst.berth_interval_s else inst.with_settings(berth_interval_s=need)
+    if need <= inst.berth_interval_s:
+        return inst
+    return inst.with_settings(berth_interval_s=need, zone_exit_m=zone_exit_length(profiles.values(), r_z))
 
 
 def itt_instance(scenario, travel_time_model: str | None = None):

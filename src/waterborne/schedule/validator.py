@@ -25,7 +25,12 @@ Rules checked (thesis constraint in brackets):
    no time, arrival = departure, in either mode [(7.9), (7.19), (7.22), (7.23)];
 7. berth intervals: at each berth, the stays [arrival, departure] of different vessels
    are separated by at least T: departure_i + T <= arrival_j for the stay i that comes
-   first (a used vessel's start counts as an instant at its departure) [(7.13)-(7.15)].
+   first (a used vessel's start counts as an instant at its departure) [(7.13)-(7.15)];
+   where the berth zones set T (``inst.zone_exit_m`` = ell > 0) the first one's exit at its
+   leaving speed u counts too, departure_i + T + e / u - e / u_max <= arrival_j with
+   e = min(ell, the leg's length), and a vessel still e metres inside the zone of a berth it
+   has left (its state's ``zone_berth``, ``zone_exit_m``) keeps the others' stays there at
+   t + T + e / u - ell / u_max or later [(7.40') of the real-time problem].
 """
 
 from __future__ import annotations
@@ -344,7 +349,7 @@ def _check_berth_intervals(c: _Check, schedule: Schedule, out: list[str]) -> Non
     inst, tol_s = c.inst, c.tol_s
     berth, vname, who = inst.berths, inst.vessel_ids, c.who
     T = inst.berth_interval_s
-    stays: dict[int, list[tuple[float, float, int, int]]] = {}
+    stays: dict[int, list[tuple[float, float, int, int, float]]] = {}
     for vs in schedule.vessels:
         if not (0 <= vs.vessel < inst.n_vessels) or not vs.used:
             continue
@@ -353,13 +358,15 @@ def _check_berth_intervals(c: _Check, schedule: Schedule, out: list[str]) -> Non
             if not (0 <= v.node < inst.n_nodes) or (k == 0 and st is not None):
                 continue
             start = v.departure_s if k == 0 else v.arrival_s
-            stays.setdefault(int(c.L[v.node]), []).append((start, v.departure_s, vs.vessel, v.node))
+            nxt = vs.visits[k + 1] if k + 1 < len(vs.visits) else None
+            stays.setdefault(int(c.L[v.node]), []).append((start, v.departure_s, vs.vessel, v.node, _exit_extra(c, v, nxt)))
+    _check_leaving_now(c, schedule, stays, out)
     for b, items in stays.items():
         items.sort()
         for i in range(len(items)):
             for j in range(i + 1, len(items)):
-                a0, a1, va, na = items[i]
-                b0, b1, vb, nb = items[j]
+                a0, a1, va, na, xa = items[i]
+                b0, b1, vb, nb, _ = items[j]
                 if va == vb:
                     continue
                 gap = b0 - a1  # items sorted by start, so a starts no later than b
@@ -369,12 +376,46 @@ def _check_berth_intervals(c: _Check, schedule: Schedule, out: list[str]) -> Non
                         f"and vessel {vname[vb]} ({who(nb)}, {_fmt(b0)}-{_fmt(b1)}) are at the "
                         f"berth at the same time"
                     )
-                elif gap < T - tol_s:
+                elif gap < T + xa - tol_s:
+                    slow = f" + {xa:.1f} s for its exit from the zone at its leaving speed" if xa > 0 else ""
                     out.append(
                         f"berth {berth[b]}: vessel {vname[va]} leaves at {_fmt(a1)} ({who(na)}) and "
                         f"vessel {vname[vb]} arrives at {_fmt(b0)} ({who(nb)}), {gap:.1f} s apart, "
-                        f"less than the berth interval T = {_fmt(T)}"
+                        f"less than the berth interval T = {_fmt(T)}{slow}"
                     )
+
+
+def _exit_extra(c: _Check, visit, nxt) -> float:
+    """e / u - e / u_max of rule 7 for the leg from ``visit`` to ``nxt`` (0 without one, on a leg of
+    zero length, without the zones' exit length)."""
+    ell = float(c.inst.zone_exit_m)
+    if ell <= 0.0 or nxt is None or not (0 <= nxt.node < c.inst.n_nodes):
+        return 0.0
+    dist = float(c.inst.distance_m[int(c.L[visit.node]), int(c.L[nxt.node])])
+    if dist <= 0.0:
+        return 0.0
+    u = float(nxt.speed_in_mps) if nxt.speed_in_mps else c.u_hi
+    e = min(ell, dist)
+    return max(e / u - e / c.u_hi, 0.0)
+
+
+def _check_leaving_now(c: _Check, schedule: Schedule, stays: dict, out: list[str]) -> None:
+    """Rule 7's second part: the stays of others at the berth whose zone a vessel is still leaving."""
+    ell, T = float(c.inst.zone_exit_m), c.inst.berth_interval_s
+    for vs in schedule.vessels:
+        st = c.state(vs.vessel) if 0 <= vs.vessel < c.inst.n_vessels else None
+        if ell <= 0.0 or st is None or getattr(st, "zone_berth", None) is None or len(vs.visits) < 2:
+            continue
+        u = float(vs.visits[1].speed_in_mps) if vs.visits[1].speed_in_mps else c.u_hi
+        e = min(float(st.zone_exit_m), float(st.remaining_distance_m))
+        earliest = float(st.time_s) + T + e / u - ell / c.u_hi
+        for start, _, vb, nb, _ in stays.get(int(st.zone_berth), []):
+            if vb != vs.vessel and start < earliest - c.tol_s:
+                out.append(
+                    f"berth {c.inst.berths[int(st.zone_berth)]}: vessel {c.inst.vessel_ids[vb]} arrives at {_fmt(start)} "
+                    f"({c.who(nb)}) while vessel {c.inst.vessel_ids[vs.vessel]}, {e:.0f} m inside the zone at "
+                    f"{u:.2f} m/s, keeps it until {_fmt(earliest)} (berth interval T = {_fmt(T)})"
+                )
 
 
 __all__ = ["validate_schedule"]

@@ -657,13 +657,24 @@ class ITTController:
             elif m.phase in (SAILING, HOLDING):
                 x = states[vid]
                 rem = self._distance_to_go(m, x)
+                zb, ze = self._zone_left(m, x)
                 vstates.append(VesselState(time_s=t, remaining_distance_m=rem, remaining_loss_s=self._loss_ahead(m, x, rem),
-                                           load_teu=m.load_teu))
+                                           load_teu=m.load_teu, zone_berth=zb, zone_exit_m=ze))
             else:
                 elapsed = 0.0 if m.service_start_s is None else t - m.service_start_s
                 # elapsed 0 (service starting now) reads as "waiting", service start >= now: the same
                 vstates.append(VesselState(time_s=t, at_berth=True, arrival_s=m.arrived_s, service_elapsed_s=elapsed, load_teu=m.load_teu))
         return routes, vstates
+
+    def _zone_left(self, m: Mission, x: np.ndarray) -> tuple[int | None, float]:
+        """(berth index, metres to go) of the zone a sailing vessel still holds after leaving its
+        berth, r_z minus its distance from the berth point; (None, 0) when it holds none but the
+        zone it is bound for."""
+        for b in (self.traffic.held_by(m.vessel) if self.traffic is not None else ()):
+            if b != m.bound_for:
+                zone = self.zones[b]
+                return self.inst.berths.index(b), max(zone.radius_m - zone.distance(x[:2]), 0.0)
+        return None, 0.0
 
     def _distance_to_go(self, m: Mission, x: np.ndarray) -> float:
         """Distance to the berth of the vessel's next node: along its leg; via its holding point
