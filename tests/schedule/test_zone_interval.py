@@ -43,3 +43,15 @@ def test_the_interval_grows_with_the_follower_margin_and_is_off_without_the_prot
     assert later.berth_interval_s == pytest.approx(inst.berth_interval_s + 20.0)
     plain, _ = itt_instance(replace(scn, berth_zones=replace(scn.berth_zones, enabled=False)))
     assert plain.berth_interval_s == scn.scheduling.berth_interval_s
+
+
+def test_the_exit_length_is_set_with_the_zone_interval_and_is_at_least_the_zone_radius(busy):
+    """ell (ITTInstance.zone_exit_m): the path length from a berth point until the hull is R_z out, at
+    least R_z (a path is no shorter than the straight line) and set only where the zones set T."""
+    scn, inst, _ = busy
+    r_z = scn.berth_zones.radius(scn.fleet.safety_distance_m)
+    assert r_z <= inst.zone_exit_m <= 1.5 * r_z
+    plain, _ = itt_instance(replace(scn, berth_zones=replace(scn.berth_zones, enabled=False)))
+    assert plain.zone_exit_m == 0.0
+    long_t, _ = itt_instance(replace(scn, scheduling=replace(scn.scheduling, berth_interval_s=1000.0)))
+    assert long_t.berth_interval_s == 1000.0 and long_t.zone_exit_m == 0.0  # the file's T stands alone
