@@ -46,11 +46,16 @@ def test_the_interval_grows_with_the_follower_margin_and_is_off_without_the_prot
 
 
 def test_the_exit_length_is_set_with_the_zone_interval_and_is_at_least_the_zone_radius(busy):
-    """ell (ITTInstance.zone_exit_m): the path length from a berth point until the hull is R_z out, at
-    least R_z (a path is no shorter than the straight line) and set only where the zones set T."""
+    """ell (ITTInstance.zone_exit_m, with ``[berth_zones] exit_at_leaving_speed``): the path length from a
+    berth point until the hull is R_z out, at least R_z (a path is no shorter than the straight line) and set
+    only where the zones set T."""
     scn, inst, _ = busy
+    assert inst.zone_exit_m == 0.0  # off by default: T alone
+    scn = replace(scn, berth_zones=replace(scn.berth_zones, exit_at_leaving_speed=True))
+    on, _ = itt_instance(scn)
+    assert on.berth_interval_s == inst.berth_interval_s
     r_z = scn.berth_zones.radius(scn.fleet.safety_distance_m)
-    assert r_z <= inst.zone_exit_m <= 1.5 * r_z
+    assert r_z <= on.zone_exit_m <= 1.5 * r_z
     plain, _ = itt_instance(replace(scn, berth_zones=replace(scn.berth_zones, enabled=False)))
     assert plain.zone_exit_m == 0.0
     long_t, _ = itt_instance(replace(scn, scheduling=replace(scn.scheduling, berth_interval_s=1000.0)))

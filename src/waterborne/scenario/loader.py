@@ -1259,7 +1259,7 @@ TABLE_READERS: dict[str, dict[str, Any]] = {
     },
     "berth_zones": {
         "enabled": _bool(), "radius_m": _POS, "holding_distance_m": _POS, "holding_points": _int(minimum=1),
-        "lane_clearance_m": _NONNEG, "lane_width_m": _POS,
+        "lane_clearance_m": _NONNEG, "lane_width_m": _POS, "exit_at_leaving_speed": _bool(),
     },
     "controller.fleet_mpc": {
         "horizon": _int(minimum=2), "max_iterations": _int(minimum=1), "eps_abs": _POS, "eps_abs_m": _POS,

@@ -131,7 +131,8 @@ class BerthZoneSettings:
     points ``holding_distance_m`` from the berth, off the lanes, where a vessel bound for a
     held zone keeps station until the zone is clear. With ``lane_clearance_m`` > 0 the lane
     references reduce their starboard offset near the berth points they pass; a lane is
-    ``lane_width_m`` wide and vessels keep to its starboard half (COLREG rule 9). None stands
+    ``lane_width_m`` wide and vessels keep to its starboard half (COLREG rule 9). With
+    ``exit_at_leaving_speed`` the schedule counts each leaver's exit at its own speed. None stands
     for a default derived from D_s (``[fleet] safety_distance_m``, see the methods).
     """
 
@@ -141,6 +142,10 @@ class BerthZoneSettings:
     holding_points: int = 2
     lane_clearance_m: float = 0.0
     lane_width_m: float | None = None
+    #: the schedule counts a leaver's exit from the zone at its own leg speed, not at full cruise
+    #: ((7.40'), docs/berth_zones.md); off by default: on six generated ports it made every closed
+    #: loop as punctual as planned but brought two hulls to 72 m on one (BENCHMARKS.md, session 12)
+    exit_at_leaving_speed: bool = False
 
     def __post_init__(self) -> None:
         if self.holding_points < 1:
@@ -461,6 +466,7 @@ TABLE_KEYS: dict[str, dict[str, Key]] = {
         "holding_points": Key("holding_points"),
         "lane_clearance_m": Key("lane_clearance_m"),
         "lane_width_m": Key("lane_width_m", "2.4 × `fleet.safety_distance_m`"),
+        "exit_at_leaving_speed": Key("exit_at_leaving_speed"),
     },
     "controller.ppf_ata": {
         "horizon": Key("horizon"),

@@ -69,7 +69,8 @@ def zone_interval(scenario, inst: ITTInstance, profiles: dict) -> ITTInstance:
     - t_margin: the leg follower aims to arrive ``[fleet] arrival_margin_s`` before the plan.
 
     So a schedule that keeps T has the first vessel out of the zone when the next one asks, on
-    plan, if it leaves at full cruise; ``zone_exit_m`` (the exit length ell along the lanes,
+    plan, if it leaves at full cruise; with ``[berth_zones] exit_at_leaving_speed`` the instance's
+    ``zone_exit_m`` (the exit length ell along the lanes,
     :func:`~waterborne.guidance.berth_zones.zone_exit_length`) lets the real-time problem count the
     slower exit of a leaver at speed u, ell / u - ell / u_max more (a slack leg leaves at 2.6 m/s and
     takes 84 s to clear the zone, against the 48.5 s at cruise in T). With T = t_exit + t_enter only, every back-to-back pair on plan asked while the first
@@ -88,7 +89,8 @@ def zone_interval(scenario, inst: ITTInstance, profiles: dict) -> ITTInstance:
     need = t_exit + t_ask + t_enter + float(scenario.fleet.arrival_margin_s)
     if need <= inst.berth_interval_s:
         return inst
-    return inst.with_settings(berth_interval_s=need, zone_exit_m=zone_exit_length(profiles.values(), r_z))
+    ell = zone_exit_length(profiles.values(), r_z) if bz.exit_at_leaving_speed else 0.0
+    return inst.with_settings(berth_interval_s=need, zone_exit_m=ell)
 
 
 def itt_instance(scenario, travel_time_model: str | None = None):
