@@ -172,7 +172,7 @@ def test_a_generated_six_vessel_port_keeps_the_must_hold_list(tmp_path):
     plan and the open loop. Its open loop brought a hull past one holding at berth 3's second holding point
     (163 m from berth 4) at 66-79 m before holding points kept clear of the other berths' zones; its closed loop
     was 2.63 % late (0 % planned) while the executor also kept T at the berth, 23.68 % with T = 94 s. Closed ≤
-    plan holds on 5 of seeds 1-6 (``bench/bench_ports.py``, BENCHMARKS.md), not on every generated port."""
+    plan holds on 4 of seeds 1-6 (``bench/bench_ports.py``, BENCHMARKS.md, session 12), not on every generated port."""
     from waterborne.scenario.generate import SchedulingOverrides, generate_port_scenario
 
     path = tmp_path / "port6.toml"
