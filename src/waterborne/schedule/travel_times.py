@@ -73,8 +73,9 @@ def zone_interval(scenario, inst: ITTInstance, profiles: dict) -> ITTInstance:
     ``zone_exit_m`` (the exit length ell along the lanes,
     :func:`~waterborne.guidance.berth_zones.zone_exit_length`) lets the real-time problem count the
     slower exit of a leaver at speed u, ell / u - ell / u_max more (a slack leg leaves at 2.6 m/s and
-    takes 84 s to clear the zone, against the 48.5 s at cruise in T). With T = t_exit + t_enter only, every back-to-back pair on plan asked while the first
-    was still leaving and turned off (50-190 s lost each time; docs/berth_zones.md). The
+    takes 84 s to clear the zone, against the 48.5 s at cruise in T). With T = t_exit + t_enter
+    only, every back-to-back pair on plan asked while the first was still leaving and turned off
+    (50-190 s lost each time; docs/berth_zones.md). The
     thesis's T stands where it is already that long."""
     bz = scenario.berth_zones
     if not bz.enabled or not scenario.lanes:
