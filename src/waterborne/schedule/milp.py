@@ -677,15 +677,20 @@ def _exit_columns(d: _StrongData, arcs: list[Arc]) -> dict[int, tuple[list[tuple
     for i, h, cols in arcs:
         if h == SINK or float(d.D[i, h]) <= 0.0:
             continue
-        e = min(ell, float(d.D[i, h]))
         terms, top = out.get(i, ([], 0.0))
         for c, r in cols:
-            k = e / float(d.lev[r]) - e / u_max
+            k = _exit_coefficient(ell, float(d.D[i, h]), float(d.lev[r]), u_max)
             if k > 0.0:
                 terms.append((c, k))
                 top = max(top, k)
         out[i] = (terms, top)
     return out
+
+
+def _exit_coefficient(ell: float, dist: float, u: float, u_max: float) -> float:
+    """e / u - e / u_max, e = min(ell, dist): the exit beyond T of a leaver at u on a leg of ``dist`` (7.40')."""
+    e = min(ell, dist)
+    return e / u - e / u_max
 
 
 # --------------------------------------------------------------------------- thesis
@@ -937,8 +942,8 @@ def _thesis_berth_intervals(
     ell, u_max = float(inst.zone_exit_m), float(d.lev[-1])
     exits: dict[int, list[tuple[int, float]]] = {}
     for (i, h, _v), cols in (bvars or {}).items() if ell > 0.0 else ():
-        e = min(ell, d.dist(i, h))
-        exits.setdefault(i, []).extend((c, e / float(d.lev[r]) - e / u_max) for c, r in cols if e > 0.0)
+        exits.setdefault(i, []).extend((c, _exit_coefficient(ell, d.dist(i, h), float(d.lev[r]), u_max))
+                                       for c, r in cols if d.dist(i, h) > 0.0)
     sig, dep = sig_dep
     L = inst.node_berth
     T = inst.berth_interval_s

@@ -275,7 +275,7 @@ def _leaving_now(d: _SpeedData, mb: ModelBuilder, plans, state, stays) -> None:
 
 def _route_plan(
     d: _SpeedData, mb: ModelBuilder, k: int, v: int, route: Sequence[int], st: VesselState | None,
-    stays: dict[int, list[tuple[int, int, int, float, int]]], exits: dict[tuple[int, int], LegColumns] | None = None,
+    stays: dict[int, list[tuple[int, int, int, float, int]]], exits: dict[tuple[int, int], LegColumns],
 ) -> VesselPlan | None:
     """One vessel's route: its stays (:func:`_stay_columns`) and legs (7.35), the sojourn term
     of (7.34), c4 (last departure - start), and the propagated time bounds (:func:`_tighten_chain`).
@@ -313,8 +313,7 @@ def _route_plan(
             leg, link = _first_leg_from_state(d, mb, v, node, st, a, sg, wait_row, dep_col)
         else:
             leg, link = _route_leg(d, mb, v, prev, node, a)
-            if exits is not None:
-                exits[(k, prev[3])] = leg
+            exits[(k, prev[3])] = leg
         stay = RouteStay("node", node, a, sg, sv, dep_col)
         legs.append(leg)
         chain.append((a, sg, sv) + link + stay.dep)
@@ -417,7 +416,7 @@ def _route_leg(
 
 def _berth_order(
     d: _SpeedData, mb: ModelBuilder, stays: dict[int, list[tuple[int, int, int, float, int]]], vessels: list[int],
-    exits: dict[tuple[int, int], LegColumns] | None = None,
+    exits: dict[tuple[int, int], LegColumns],
 ) -> list[StayPair]:
     """Berth order between stays of different vessels at one berth (7.39)-(7.40):
 
@@ -429,7 +428,6 @@ def _berth_order(
     bounds allow one order only.
     """
     T = d.inst.berth_interval_s
-    exits = exits or {}
     pairs = []
     for items in stays.values():
         for x_ in range(len(items)):
