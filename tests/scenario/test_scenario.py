@@ -95,6 +95,18 @@ def test_base_is_valid(tmp_path):
     assert scn.requests[0].origin == "A" and scn.scheduling.capacity_teu == 4.0
 
 
+def test_announced_s(tmp_path):
+    """A request's announcement time (issue 14): default 0, read when given, refused at or after
+    its due time and below 0, with the key path."""
+    assert load_scenario(write(tmp_path, BASE)).requests[0].announced_s == 0.0
+    scn = load_scenario(write(tmp_path, BASE.replace("due_s = 900.0", "due_s = 900.0\nannounced_s = 250.0")))
+    assert scn.requests[0].announced_s == 250.0
+    msg = only_problem(tmp_path, BASE.replace("due_s = 900.0", "due_s = 900.0\nannounced_s = 900.0"))
+    assert "requests[0] (id '1').announced_s" in msg and "expected announced_s < due_s" in msg
+    msg = only_problem(tmp_path, BASE.replace("due_s = 900.0", "due_s = 900.0\nannounced_s = -5.0"))
+    assert "requests[0] (id '1').announced_s" in msg
+
+
 def test_unknown_berth(tmp_path):
     """A request naming a berth that does not exist: key path, the unknown id and the valid ones."""
     msg = only_problem(tmp_path, BASE.replace('destination = "B"', 'destination = "C"'))

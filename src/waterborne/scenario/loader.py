@@ -105,7 +105,7 @@ KEYS: dict[str, tuple[str, ...]] = {
     "berths": ("id", "name", "position", "lat_deg", "lon_deg", "holding_points"),
     "junction": ("position", "lat_deg", "lon_deg"),
     "lanes": ("from", "to", "via"),
-    "requests": ("id", "origin", "destination", "volume_teu", "release_s", "due_s"),
+    "requests": ("id", "origin", "destination", "volume_teu", "release_s", "due_s", "announced_s"),
     # the settings tables: their keys are stated with their dataclasses (waterborne.scenario.settings)
     "scheduling": tuple(TABLE_KEYS["scheduling"]),
     "weights": tuple(TABLE_KEYS["scheduling.weights"]),
@@ -987,9 +987,14 @@ def _read_requests(rd: _Reader, f: _File, berths: _Berths):
         if rel is not None and due is not None and due <= rel:
             rd.problem(f"{where}.due_s", f"due time {_fmt(due)} s is not after the release time {_fmt(rel)} s; expected due_s > release_s")
             due = None
-        if None in (rid, a, b, vol, rel, due):
+        ann = rd.number(q, "announced_s", where, default=0.0, minimum=0.0)
+        if ann is not None and due is not None and ann >= due:
+            rd.problem(f"{where}.announced_s", f"announced at {_fmt(ann)} s, not before the due time {_fmt(due)} s; "
+                       "expected announced_s < due_s")
+            ann = None
+        if None in (rid, a, b, vol, rel, due, ann):
             continue
-        requests.append(Request(rid, a, b, vol, rel, due))  # type: ignore[arg-type]
+        requests.append(Request(rid, a, b, vol, rel, due, ann))  # type: ignore[arg-type]
     if requests and "capacity_teu" not in vt_raw and not (capacity and capacity > 0) and not f.given("scheduling"):
         rd.problem("vessel_type.capacity_teu", "requests need a vessel capacity; expected capacity_teu > 0")
     cap_broken = (

@@ -76,6 +76,8 @@ class Request:
     volume_teu: float
     release_s: float
     due_s: float
+    #: when the request becomes known to the dispatcher (issue 14; 0: known in advance, the thesis's case)
+    announced_s: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
