@@ -336,6 +336,11 @@ def _run(args) -> int:
     print(f"non-performance: closed loop {100 * m['non_performance_rate']:.2f} %, "
           f"open loop {100 * m['open_loop']['non_performance_rate']:.2f} % (thesis: 0 % vs 41.67 %); "
           f"limit violations {m['constraint_violations']} / {m['open_loop']['constraint_violations']}")
+    if "baseline" in m:
+        b = m["baseline"]
+        print(f"rule-based dispatcher (baseline, {m['port_day']['announced_during_run']} requests announced during the run): "
+              f"non-performance {100 * b['non_performance_rate']:.2f} %, separation breaches {b['separation_breaches']}, "
+              f"limit violations {b['constraint_violations']}, {b['requests_delivered']} delivered")
     if "encounters" in m:
         print(_traffic_line(m, "traffic, closed loop"))
         print(_traffic_line(m["open_loop"], "traffic, open loop"))

@@ -25,6 +25,7 @@ from waterborne.report import itt as rep
 from waterborne.report.schedule import plot_berth_gantt, plot_cargo_on_board, plot_vessel_timeline
 from waterborne.scenario import default_scenario_path, load_scenario
 from waterborne.schedule import validate_schedule
+from waterborne.schedule.online import announcement_times, is_online, known_nodes, solve_known
 from waterborne.schedule.summary import run_solver
 from waterborne.sim.api import never_arrived
 from waterborne.schedule.travel_times import itt_instance
@@ -72,13 +73,19 @@ def _initial_schedule(scenario, inst, time_limit_s: float | None, log: Callable[
     else:
         log(f"scheduling {inst.n_requests} requests for {inst.n_vessels} vessels (MILP, HiGHS) ...")
     t0 = time.perf_counter()
-    # the schedule job's dispatch; the main job solves the MILP to its default gap (mip_gap None)
-    initial = run_solver(inst, st.solver, limit, None, seed=int(scenario.seed or 0),
-                         iterations=st.heuristic_iterations, evaluations=st.heuristic_evaluations)
+    # the schedule job's dispatch; the main job solves the MILP to its default gap (mip_gap None);
+    # with requests announced during the run, only those known at the start (issue 14)
+    announced = announcement_times(inst, scenario)
+    initial, known = solve_known(inst, announced, lambda i: run_solver(
+        i, st.solver, limit, None, seed=int(scenario.seed or 0), iterations=st.heuristic_iterations,
+        evaluations=st.heuristic_evaluations))
     t_sched = time.perf_counter() - t0
     if not initial.ok:
         raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")
-    violations = validate_schedule(inst, initial.schedule)
+    if len(known) < inst.n_requests:
+        log(f"  {inst.n_requests - len(known)} of {inst.n_requests} requests are announced during the run: "
+            f"the initial schedule has the {len(known)} known at the start")
+    violations = validate_schedule(inst, initial.schedule, nodes=known_nodes(inst, known))
     log(f"  {initial.status}, objective {initial.objective:.6g}, {t_sched:.1f} s, validator: {'ok' if not violations else violations}")
     return initial, t_sched, violations
 
@@ -88,11 +95,14 @@ def _run_loops(scenario, inst, profiles, initial, controller: str, progress: boo
     (the initial schedule's speeds) on the plant (:func:`waterborne.sim.itt.run_itt`).
     Returns ({mode: outcome}, {mode: wall s})."""
     outcomes, timings = {}, {}
-    for mode in ("closed", "open"):
-        log(f"{mode}-loop simulation ...")
+    # with requests announced during the run, the rule-based dispatcher runs beside (issue 14)
+    online = is_online(announcement_times(inst, scenario), float(inst.start_time_s))
+    for mode in ("closed", "open") + (("baseline",) if online else ()):
+        log(f"{mode}-loop simulation ..." if mode != "baseline" else "rule-based dispatcher (baseline) ...")
         t0 = time.perf_counter()
-        outcomes[mode] = run_itt(scenario, mode, initial=initial, controller=controller, progress=progress,
-                                 instance=inst, profiles=profiles)
+        outcomes[mode] = run_itt(scenario, "open" if mode == "baseline" else mode, initial=initial, controller=controller,
+                                 progress=progress, instance=inst, profiles=profiles,
+                                 dispatcher="rule" if mode == "baseline" else "plan")
         timings[mode] = time.perf_counter() - t0
     return outcomes, timings
 
@@ -106,6 +116,7 @@ def _job_metrics(scenario, inst, initial, t_sched: float, violations: list[str],
     loop's :func:`itt_metrics`, open loop's)."""
     closed, opened = outcomes["closed"], outcomes["open"]
     m_closed, m_open = itt_metrics(closed), itt_metrics(opened)
+    m_base = itt_metrics(outcomes["baseline"]) if "baseline" in outcomes else None
     sim_s = closed.sim.steps * closed.sim.sampling_time_s
     speed_s = sum(closed.speed_times_ms) / 1e3
     ctrl_s = sum(closed.sim.step_times_ms) / 1e3 - speed_s
@@ -119,19 +130,29 @@ def _job_metrics(scenario, inst, initial, t_sched: float, violations: list[str],
                        "validator_ok": not violations, "violations": violations,
                        "stopped_by": initial.stopped_by},
         "constraint_violations": limit_violations(m_closed),
-        "open_loop": {**{k: m_open[k] for k in ("non_performance_rate", "delayed_teu", "min_berth_interval_s",
-                                                "max_load_teu", "min_pairwise_distance_m", "separation_breaches",
-                                                "separation_episodes", "least_separation", "recoveries", "berth_waiting",
-                                                "requests")},
-                      **{k: m_open[k] for k in TRAFFIC_METRIC_KEYS if k in m_open},
-                      "constraint_violations": limit_violations(m_open)},
+        "open_loop": _loop_block(m_open),
         "timing_s": {"total": time.perf_counter() - t_job, "scheduling": t_sched, "closed_loop": timings["closed"],
                      "open_loop": timings["open"], "closed_speed_assignment": speed_s,
                      "closed_control": ctrl_s, "closed_plant_and_logging": timings["closed"] - speed_s - ctrl_s},
         "real_time_factor_closed": sim_s / max(timings["closed"], 1e-9),
         "complete": True,  # written only when both loops ended (an interrupted job writes nothing)
     })
+    if m_base is not None:
+        metrics["baseline"] = {**_loop_block(m_base), "dispatcher": "rule-based (nearest vessel, earliest due first, fixed cruise speed)"}
+        metrics["timing_s"]["baseline"] = timings["baseline"]
     return metrics, m_closed, m_open
+
+
+#: the figures of a loop other than the closed one that metrics.json keeps (``open_loop``, ``baseline``)
+LOOP_KEYS = ("non_performance_rate", "delayed_teu", "min_berth_interval_s", "max_load_teu", "min_pairwise_distance_m",
+             "separation_breaches", "separation_episodes", "least_separation", "recoveries", "berth_waiting",
+             "requests_delivered", "port_day", "requests")
+
+
+def _loop_block(m: dict) -> dict:
+    """metrics.json's block of a loop beside the closed one: :data:`LOOP_KEYS`, traffic, limit steps."""
+    return {**{k: m[k] for k in LOOP_KEYS if k in m}, **{k: m[k] for k in TRAFFIC_METRIC_KEYS if k in m},
+            "constraint_violations": limit_violations(m)}
 
 
 def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes: dict, timings: dict,
@@ -147,7 +168,13 @@ def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes:
     atomic_write_text(out / "open_loop" / "results.csv", table_csv(opened.sim))
     write_json(out / "schedule.json", {"status": initial.status, "objective": initial.objective,
                                        **initial.schedule.to_dict(inst)})
-    write_json(out / "requests.json", {"closed": m_closed["requests"], "open": m_open["requests"]})
+    base = outcomes.get("baseline")
+    loops = {"closed": m_closed["requests"], "open": m_open["requests"]}
+    if base is not None:
+        loops["baseline"] = metrics["baseline"]["requests"]
+        atomic_write_text(out / "baseline" / "results.csv", table_csv(base.sim))
+        write_json(out / "baseline" / "events.json", itt_events(base))
+    write_json(out / "requests.json", loops)
     write_json(out / "events.json", itt_events(closed))
     write_json(out / "open_loop" / "events.json", itt_events(opened))
     figs = _figures(out, inst, initial, outcomes)
@@ -156,6 +183,8 @@ def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes:
         figs += _encounter_figures(out, closed, records["closed"])
     write_json(out / "metrics.json", metrics)
     summary = _summary_rows(scenario, inst, initial, t_sched, timings, all_metrics, controller)
+    if base is not None:
+        summary += _baseline_rows(m_closed, metrics["baseline"])
     if records:
         summary += _traffic_summary_rows(m_closed, m_open)
     sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
@@ -276,6 +305,27 @@ def _summary_rows(scenario, inst, initial, t_sched: float, timings: dict, all_me
          "closed loop": f"{rt['validated'] - rt['failing']} of {rt['validated']}", "open loop": "none made", "thesis": "–"},
         {"figure": "travel time model of the initial schedule", "closed loop": travel, "open loop": travel,
          "thesis": "d / u"},
+    ]
+
+
+def _baseline_rows(m_closed: dict, m_base: dict) -> list[dict]:
+    """Summary rows of the rule-based dispatcher beside the closed loop (issue 14): its figure in the
+    'open loop' column, the closed loop's beside it."""
+    def day(m, key):
+        return m["port_day"][key]
+
+    def epk(m):
+        v = day(m, "energy_kJ_per_teu_km")
+        return "–" if v is None else f"{v:.4g} kJ"
+
+    return [
+        {"figure": "rule-based dispatcher (baseline) vs closed loop: non-performance", "closed loop": f"{100 * m_closed['non_performance_rate']:.2f} %",
+         "open loop": f"baseline {100 * m_base['non_performance_rate']:.2f} %", "thesis": "–"},
+        {"figure": "... separation breaches / limit steps", "closed loop": f"{m_closed['separation_breaches']} / {limit_violations(m_closed)}",
+         "open loop": f"baseline {m_base['separation_breaches']} / {m_base['constraint_violations']}", "thesis": "–"},
+        {"figure": "... TEU delivered per hour", "closed loop": f"{day(m_closed, 'teu_per_hour'):.1f}",
+         "open loop": f"baseline {day(m_base, 'teu_per_hour'):.1f}", "thesis": "–"},
+        {"figure": "... energy per TEU·km (Σ ½νᵀMν)", "closed loop": epk(m_closed), "open loop": f"baseline {epk(m_base)}", "thesis": "–"},
     ]
 
 

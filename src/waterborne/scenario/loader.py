@@ -1704,6 +1704,7 @@ def _scheduling(
         "heuristic_iterations": rd.integer(st, "heuristic_iterations", where, default=_MISSING, minimum=1),
         "heuristic_evaluations": rd.integer(st, "heuristic_evaluations", where, default=_MISSING, minimum=1),
         "realtime_order_window_s": rd.number(st, "realtime_order_window_s", where, default=_MISSING, positive=True),
+        "baseline_speed_mps": rd.number(st, "baseline_speed_mps", where, default=_MISSING, positive=True),
         "mip_gap": rd.number(st, "mip_gap", where, default=_MISSING, minimum=0.0),
         "travel_time_model": rd.choice(st, "travel_time_model", where, TRAVEL_TIME_MODELS, default=_MISSING),
         "solver": rd.choice(st, "solver", where, SCHEDULING_SOLVERS, default=_MISSING),

@@ -107,6 +107,8 @@ class SchedulingSettings:
     heuristic_iterations: int = HEURISTIC_ITERATIONS
     #: heuristic solver: route sets handed to the exact timing layer (7.34)-(7.42)
     heuristic_evaluations: int = HEURISTIC_EVALUATIONS
+    #: the rule-based baseline dispatcher (issue 14) sails this fixed cruise speed (None: u_max)
+    baseline_speed_mps: float | None = None
 
 
 # ====================================================================== ch. 3.1.2: [fleet]
@@ -452,6 +454,7 @@ TABLE_KEYS: dict[str, dict[str, Key]] = {
         "heuristic_evaluations": Key("heuristic_evaluations"),
         "mip_gap": Key("mip_gap", "none (the solver's)"),
         "realtime_order_window_s": Key("realtime_order_window_s", "none (every order re-decided)"),
+        "baseline_speed_mps": Key("baseline_speed_mps", "none (u_max)"),
         "travel_time_model": Key("travel_time_model"),
         "solver": Key("solver"),
         "waiting": Key("waiting"),

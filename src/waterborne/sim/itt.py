@@ -65,7 +65,15 @@ class ITTOutcome:
     no_plan_steps: int = 0
     #: real-time problems that needed a relaxation: "order_hint", "windows", "fallback" -> steps
     relaxations: dict = field(default_factory=dict)
+    #: online requests (issue 14): "plan" (insertion + speed assignment) or "rule" (the baseline),
+    #: each request's announcement time, and (t, request ids, vessels whose route changed) per dispatch
+    dispatcher: str = "plan"
+    announced_s: object = None
+    dispatches: list = field(default_factory=list)
 
+
+#: the online dispatchers of :class:`ITTController` (waterborne.schedule.online)
+DISPATCHERS = ("plan", "rule")
 
 #: a hull sailing to a holding point within this distance of it at under 1.5 m/s is handed to the
 #: station keeper (metres)
@@ -87,10 +95,25 @@ class ITTController:
     name = "itt"
 
     def __init__(self, scenario, instance, initial, inner, mode: str = "closed", snapshot_times=(750.0,),
-                 profiles: dict | None = None, zones: dict | None = None, start_holds: dict | None = None):
+                 profiles: dict | None = None, zones: dict | None = None, start_holds: dict | None = None,
+                 announced_s=None, dispatcher: str = "plan", baseline_speed_mps: float | None = None):
         if mode not in ("closed", "open"):
             raise WaterborneError(f"ITT mode {mode!r}: expected 'closed' or 'open'")
+        if dispatcher not in DISPATCHERS:
+            raise WaterborneError(f"ITT dispatcher {dispatcher!r}: expected one of {', '.join(DISPATCHERS)}")
         self.scn, self.inst, self.initial, self.inner, self.mode = scenario, instance, initial, inner, mode
+        # online requests (issue 14, waterborne.schedule.online): those announced after the start are
+        # in no route until their announcement; ``dispatcher`` "plan" inserts them (and re-times by the
+        # speed assignment), "rule" is the rule-based baseline (nearest vessel, fixed cruise speed)
+        self.dispatcher = dispatcher
+        self.announced_s = np.zeros(instance.n_requests) if announced_s is None else np.asarray(announced_s, float)
+        self.pending = sorted((r for r in range(instance.n_requests) if self.announced_s[r] > instance.start_time_s + 1e-9),
+                              key=lambda r: (self.announced_s[r], r))
+        self.baseline_speed_mps = float(baseline_speed_mps or instance.speed_range_mps[1])
+        #: where each vessel lies while it waits to leave (its start berth, then where it finished)
+        self._start_berth = np.asarray(instance.start_berth, int).copy()
+        #: (t, request ids, vessel ids whose route changed, routing ms) of each dispatch of announced requests
+        self.dispatches: list[tuple[float, list[str], list[str], float]] = []
         self.snapshot_times = sorted(snapshot_times)
         self.schedules: list[tuple[float, object]] = []
         self.speed_times_ms: list[float] = []
@@ -721,7 +744,7 @@ class ITTController:
         routes, vstates = self._vessel_states(t, states)
         if not any(routes):
             return
-        inst_now = self.rt_instance.with_settings(start_time_s=max(t, self.inst.start_time_s))
+        inst_now = self._instance_now(t)
         c0 = time.perf_counter()
         try:
             window = self.scn.scheduling.realtime_order_window_s
@@ -771,6 +794,107 @@ class ITTController:
             self.snapshot_times.pop(0)
             self.schedules.append((t, res.schedule))
 
+    def _instance_now(self, t: float):
+        """The real-time problem's instance at ``t``: planning from now, vessels waiting to leave
+        where they lie (a vessel given new work after it finished starts from its last berth)."""
+        return self.rt_instance.with_settings(start_time_s=max(t, self.inst.start_time_s), start_berth=self._start_berth.copy())
+
+    # ---------------------------------------------------------------- online requests (issue 14)
+    def _anchors(self, t: float) -> list:
+        """Per vessel the :class:`~waterborne.schedule.online.Anchor` after which its route may change:
+        the node it sails to, holds for or is served at is fixed; a vessel waiting to leave or done
+        has nothing fixed and starts from where it lies."""
+        from waterborne.schedule.online import Anchor
+
+        inst = self.inst
+        visit = {v.node: v for vs in self.current.vessels for v in vs.visits[1:]}
+        out = []
+        for k, vid in enumerate(inst.vessel_ids):
+            m = self.missions[vid]
+            waiting = m.phase in (AT_START, FINISHED) or (m.phase == PARKING and m.after_park in (AT_START, FINISHED))
+            if waiting or not m.nodes:
+                out.append(Anchor(int(self._start_berth[k]) if m.phase != FINISHED else inst.berths.index(m.berth), t, m.load_teu, 0))
+                continue
+            node = m.nodes[0]
+            srv = float(inst.node_service[node])
+            if m.service_start_s is not None:
+                ready = m.service_start_s + srv
+            elif node in visit:
+                ready = float(visit[node].departure_s)
+            else:
+                ready = max(float(self._arrival_of.get(node, t)), float(inst.node_release[node])) + srv
+            out.append(Anchor(int(inst.node_berth[node]), max(ready, t), m.load_teu + float(inst.node_load[node]), 1))
+        return out
+
+    def _dispatch(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
+        """Requests announced by ``t`` join the routes (:mod:`waterborne.schedule.online`); a vessel
+        that had finished is given work again; the new plan's speeds and times become the references."""
+        from waterborne.schedule.online import fixed_speed_schedule, insert_requests, nearest_vessel_routes
+
+        new = [r for r in self.pending if self.announced_s[r] <= t + 1e-9]
+        if not new:
+            return
+        c0 = time.perf_counter()
+        self.pending = [r for r in self.pending if r not in new]
+        inst = self.inst
+        anchors = self._anchors(t)
+        routes = [list(self.missions[vid].nodes) for vid in inst.vessel_ids]
+        if self.dispatcher == "rule":
+            routes2 = nearest_vessel_routes(inst, routes, anchors, new, self.baseline_speed_mps)
+        else:
+            routes2 = insert_requests(self.rt_instance, routes, anchors, new)
+        changed = []
+        for k, vid in enumerate(inst.vessel_ids):
+            m = self.missions[vid]
+            if routes2[k] == m.nodes:
+                continue
+            changed.append(vid)
+            m.nodes = list(routes2[k])
+            for n in m.nodes:
+                m.records.setdefault(n, NodeRecord(n))
+            for n in [n for n in m.records if n not in m.nodes and m.records[n].departure_s is None]:
+                del m.records[n]  # moved to another vessel before it began
+            if m.phase == FINISHED:
+                m.phase = AT_START
+                self._start_berth[k] = inst.berths.index(m.berth)
+            elif m.phase == PARKING and m.after_park == FINISHED:
+                m.after_park = AT_START
+                self._start_berth[k] = inst.berths.index(m.berth)
+        self.dispatches.append((t, [inst.request_ids[r] for r in new], changed, (time.perf_counter() - c0) * 1e3))
+        events.append(f"dispatch: request{'s' if len(new) > 1 else ''} {', '.join(inst.request_ids[r] for r in new)} "
+                      f"announced by t={t:.0f}s; routes of {', '.join(changed) or 'no vessel'} changed")
+        if self.dispatcher == "rule":
+            plan = fixed_speed_schedule(inst, routes2, anchors, self.baseline_speed_mps)
+        else:
+            plan = self._plan_once(t, states, events)
+        if plan is None:
+            return
+        self._speed_of.update(self._speeds_by_node(plan))
+        self._arrival_of.update(self._arrivals_by_node(plan))
+        for k, vid in enumerate(inst.vessel_ids):
+            m = self.missions[vid]
+            vs = plan.vessels[k]
+            if (m.phase == AT_START or (m.phase == PARKING and m.after_park == AT_START)) and vs.visits:
+                m.start_departure_s = max(float(vs.visits[0].departure_s), t)
+        self.current = plan
+
+    def _plan_once(self, t: float, states: dict[str, np.ndarray], events: list[str]):
+        """One real-time speed assignment on the routes as they are now (the plan of a dispatch);
+        None when it finds no schedule (the new nodes then sail at the top speed until the next plan)."""
+        from waterborne.schedule.speed_assignment import assign_speeds
+
+        routes, vstates = self._vessel_states(t, states)
+        try:
+            res = assign_speeds(self._instance_now(t), routes, vstates)
+        except Exception as exc:  # the recovery rule: log, keep going
+            res = None
+            events.append(f"recovery: dispatch plan failed at t={t:.0f}s ({exc})")
+        if res is None or not res.ok:
+            self.recoveries += 1
+            events.append(f"recovery: no plan for the dispatch at t={t:.0f}s; new legs at the top speed")
+            return None
+        return res.schedule
+
     # ---------------------------------------------------------------- the step
     def observe_traffic(self, t_s: float, observations) -> None:
         """Non-cooperative traffic (issue 15): handed on to the leg follower when it takes it."""
@@ -781,8 +905,10 @@ class ITTController:
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
         events: list[str] = []
         self._last_states = states
+        if self.pending:
+            self._dispatch(t_s, states, events)
         self._advance(t_s, states, events)
-        if self.mode == "closed":
+        if self.mode == "closed" and self.dispatcher == "plan":
             self._reassign(t_s, states, events)
         if self.traffic is not None and hasattr(self.inner, "reserve_berths"):
             self.inner.reserve_berths(self._berths_taken())
@@ -799,6 +925,8 @@ class ITTController:
             row["mass_kg"] = self.mass(t_s, vid)
             row["sailing"] = 1.0 if m.phase in UNDER_WAY else 0.0
             row["holding"] = 1.0 if m.phase == HOLDING or (m.phase in UNDER_WAY and m.stage == "to_hold") else 0.0
+            row["serving"] = 1.0 if m.phase == AT_BERTH and m.service_start_s is not None else 0.0
+            row["working"] = 1.0 if m.nodes else 0.0  # has work left (else idle, finished or not used yet)
             row["u_ref_mps"] = float(self._speed_of.get(m.leg_to, math.nan)) if m.phase == SAILING else 0.0
             row["on_lane"] = 1.0 if m.phase == SAILING and m.stage == "lane" else 0.0
             if m.phase in UNDER_WAY and m.leg_route is not None:
@@ -807,7 +935,7 @@ class ITTController:
                 after = np.any((s_leg >= m.leg_route.cumulative[1:-1]) & (s_leg <= m.leg_route.cumulative[1:-1] + OVERSHOOT_WINDOW_M))
                 row["leg_cross_track_m"] = e_leg
                 row["after_waypoint"] = 1.0 if after else 0.0
-        out.done = {vid: m.phase == FINISHED for vid, m in self.missions.items()}
+        out.done = {vid: m.phase == FINISHED and not self.pending for vid, m in self.missions.items()}
         return out
 
 
@@ -827,22 +955,33 @@ def run_itt(
     instance=None,
     travel_time_model: str | None = None,
     profiles: dict | None = None,
+    dispatcher: str = "plan",
 ) -> ITTOutcome:
     """Schedule (unless ``initial`` is given) and execute ``scenario`` in ``mode`` ('closed'/'open').
 
     ``instance`` is the scheduling instance ``initial`` was solved on (default:
     :func:`itt_instance` with ``travel_time_model``); ``profiles`` its lane profiles
-    (default: those of the leg follower).
+    (default: those of the leg follower). Requests announced after the start
+    (``announced_s``, issue 14) join the routes when they are announced: ``dispatcher``
+    "plan" inserts them and the speed assignment re-times (``initial``: the schedule of the
+    requests known at the start, :func:`~waterborne.schedule.online.solve_known`); "rule" is
+    the rule-based baseline (nearest vessel, ``[scheduling] baseline_speed_mps``), run open
+    loop on its own plan (``initial`` is ignored).
     """
     from waterborne.schedule import solve_milp
+    from waterborne.schedule.online import announcement_times, rule_initial, solve_known
     from waterborne.sim.harness import simulate
 
     if instance is None:
         instance, built = itt_instance(scenario, travel_time_model)
         profiles = built if profiles is None else profiles
     inst = instance
-    if initial is None:
-        initial = solve_milp(inst, time_limit_s=time_limit_s)
+    announced = announcement_times(inst, scenario)
+    u_rule = scenario.scheduling.baseline_speed_mps or float(inst.speed_range_mps[1])
+    if dispatcher == "rule":
+        initial, mode = rule_initial(inst, announced, u_rule), "open"
+    elif initial is None:
+        initial, _ = solve_known(inst, announced, lambda i: solve_milp(i, time_limit_s=time_limit_s))
     if not initial.ok:
         raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")
     inner = _leg_follower(scenario, controller)
@@ -853,10 +992,13 @@ def run_itt(
 
         zones = berth_zones(scenario, getattr(inner, "lane_settings", None) or lane_settings(scenario))
         scenario, starts = start_layout(scenario, zones, _start_priority(inst, initial.schedule))
-    ctrl = ITTController(scenario, inst, initial, inner, mode=mode, profiles=profiles, zones=zones, start_holds=starts)
+    ctrl = ITTController(scenario, inst, initial, inner, mode=mode, profiles=profiles, zones=zones, start_holds=starts,
+                         announced_s=announced, dispatcher=dispatcher, baseline_speed_mps=u_rule)
     end = itt_duration(scenario, initial.schedule) if duration_s is None else float(duration_s)
+    if ctrl.pending and duration_s is None:
+        end = max(end, inst.horizon_s + ITT_TAIL_S)  # the requests not known yet may end as late as that
     res = simulate(scenario, ctrl, progress=progress, duration_s=end, mass_fn=ctrl.mass)
-    res.controller = f"itt-{mode}-{controller}"
+    res.controller = f"itt-{'baseline' if dispatcher == 'rule' else mode}-{controller}"
     if res.steps * float(scenario.sampling_time_s) > float(scenario.duration_s) + 1e-9:
         # (in time order: every other event of the run after meta.duration_s comes after it)
         k = next((i for i, (te, _) in enumerate(res.events) if te > float(scenario.duration_s)), len(res.events))
@@ -870,6 +1012,7 @@ def run_itt(
         berth_log=ctrl.berth_log, speed_times_ms=ctrl.speed_times_ms, recoveries=ctrl.recoveries,
         rt_validated=ctrl.rt_validated, rt_violations=ctrl.rt_violations, separation_events=breaches,
         no_plan_steps=ctrl.no_plan_steps, relaxations={"+".join(k): v for k, v in ctrl.relaxations.items()},
+        dispatcher=dispatcher, announced_s=announced, dispatches=ctrl.dispatches,
     )
 
 
@@ -943,6 +1086,7 @@ def request_table(out: ITTOutcome) -> list[dict]:
             "volume_teu": float(inst.volume_teu[r]),
             "release_s": float(inst.release_s[r]),
             "due_s": float(inst.due_s[r]),
+            "announced_s": 0.0 if out.announced_s is None else float(out.announced_s[r]),
             "scheduled_start_s": sched_times.get(p, (None,))[0],
             "scheduled_end_s": sched_times.get(d, (None, None))[1],
             "actual_start_s": rp.arrival_s,
@@ -1024,9 +1168,55 @@ def itt_metrics(out: ITTOutcome) -> dict:
             "calls": len(out.speed_times_ms),
         },
         "recoveries": int(base["recoveries"]),
+        "port_day": port_day_metrics(out, rows, base),
         "requests": rows,
     })
     return base
+
+
+def port_day_metrics(out: ITTOutcome, rows: list[dict], base: dict) -> dict:
+    """The port-day figures of issue 14: TEU delivered per simulated hour, the lateness of the late
+    requests (count, median, 90th percentile, max), the fleet's time shares (sailing / serving /
+    waiting: holding, at a berth before service or before leaving / idle: no work left), energy
+    per TEU·km carried (Σ energy_kJ of the vessels / Σ delivered TEU × the lane length origin to
+    destination), and the online dispatches (how many, requests announced during the run, routing
+    time per dispatch)."""
+    inst = out.instance
+    sim_h = out.sim.steps * float(out.sim.sampling_time_s) / 3600.0
+    done = [r for r in rows if r["delivered"]]
+    teu = sum(r["volume_teu"] for r in done)
+    late = sorted(r["delay_s"] for r in done if r["delay_s"] > 1e-6)
+    c = out.sim.columns
+    sailing = np.asarray(c["sailing"], float)
+    serving = np.asarray(c.get("serving", np.zeros_like(sailing)), float)
+    working = np.asarray(c.get("working", np.ones_like(sailing)), float)
+    n = max(len(sailing), 1)
+    waiting = (working > 0) & (sailing == 0) & (serving == 0)
+    idle = (working == 0) & (sailing == 0) & (serving == 0)
+    teu_km = 0.0
+    for r in done:
+        k = inst.request_ids.index(r["request"])
+        teu_km += r["volume_teu"] * float(inst.distance_m[int(inst.origin[k]), int(inst.destination[k])]) / 1e3
+    energy = sum(float(v.get("energy_kJ", 0.0)) for v in base["vessels"].values())
+    disp_ms = [d[3] for d in out.dispatches]
+    ann = np.zeros(inst.n_requests) if out.announced_s is None else np.asarray(out.announced_s, float)
+    return {
+        "teu_delivered": teu,
+        "teu_per_hour": teu / sim_h if sim_h > 0 else 0.0,
+        "late_requests": len(late),
+        "delay_s": {"median": float(np.median(late)) if late else 0.0,
+                    "p90": float(np.percentile(late, 90)) if late else 0.0, "max": float(late[-1]) if late else 0.0},
+        "utilisation": {"sailing": float(np.sum(sailing > 0)) / n, "serving": float(np.sum(serving > 0)) / n,
+                        "waiting": float(np.sum(waiting)) / n, "idle": float(np.sum(idle)) / n},
+        "energy_kJ": energy,
+        "teu_km": teu_km,
+        "energy_kJ_per_teu_km": energy / teu_km if teu_km > 0 else None,
+        "dispatcher": out.dispatcher,
+        "announced_during_run": int(np.sum(ann > float(inst.start_time_s) + 1e-9)),
+        "dispatches": len(out.dispatches),
+        "dispatch_ms": {"median": float(np.median(disp_ms)) if disp_ms else None,
+                        "max": float(np.max(disp_ms)) if disp_ms else None},
+    }
 
 
 def berth_waiting(out: ITTOutcome) -> dict[str, dict]:
