@@ -74,6 +74,9 @@ class ITTOutcome:
 
 #: the online dispatchers of :class:`ITTController` (waterborne.schedule.online)
 DISPATCHERS = ("plan", "rule")
+#: online, the "plan" dispatcher also relocates requests not yet begun this often (s) between
+#: announcements, from the real-time schedule's times (a vessel that fell behind hands work on)
+REPLAN_PERIOD_S = 300.0
 
 #: a hull sailing to a holding point within this distance of it at under 1.5 m/s is handed to the
 #: station keeper (metres)
@@ -109,6 +112,8 @@ class ITTController:
         self.announced_s = np.zeros(instance.n_requests) if announced_s is None else np.asarray(announced_s, float)
         self.pending = sorted((r for r in range(instance.n_requests) if self.announced_s[r] > instance.start_time_s + 1e-9),
                               key=lambda r: (self.announced_s[r], r))
+        self.online = bool(self.pending)
+        self._last_replan_s = float(instance.start_time_s)
         self.baseline_speed_mps = float(baseline_speed_mps or instance.speed_range_mps[1])
         #: where each vessel lies while it waits to leave (its start berth, then where it finished)
         self._start_berth = np.asarray(instance.start_berth, int).copy()
@@ -832,8 +837,10 @@ class ITTController:
         from waterborne.schedule.online import fixed_speed_schedule, insert_requests, nearest_vessel_routes
 
         new = [r for r in self.pending if self.announced_s[r] <= t + 1e-9]
-        if not new:
+        periodic = (self.dispatcher == "plan" and self.online and t >= self._last_replan_s + REPLAN_PERIOD_S - 1e-9)
+        if not new and not periodic:
             return
+        self._last_replan_s = t
         c0 = time.perf_counter()
         self.pending = [r for r in self.pending if r not in new]
         inst = self.inst
@@ -843,6 +850,8 @@ class ITTController:
             routes2 = nearest_vessel_routes(inst, routes, anchors, new, self.baseline_speed_mps)
         else:
             routes2 = insert_requests(self.rt_instance, routes, anchors, new)
+        if not new and routes2 == routes:
+            return  # the periodic re-plan kept every route
         changed = []
         for k, vid in enumerate(inst.vessel_ids):
             m = self.missions[vid]
@@ -860,8 +869,11 @@ class ITTController:
             elif m.phase == PARKING and m.after_park == FINISHED:
                 m.after_park = AT_START
                 self._start_berth[k] = inst.berths.index(m.berth)
+        if not new:
+            events.append(f"re-plan: requests relocated at t={t:.0f}s; routes of {', '.join(changed)} changed")
         self.dispatches.append((t, [inst.request_ids[r] for r in new], changed, (time.perf_counter() - c0) * 1e3))
-        events.append(f"dispatch: request{'s' if len(new) > 1 else ''} {', '.join(inst.request_ids[r] for r in new)} "
+        if new:
+            events.append(f"dispatch: request{'s' if len(new) > 1 else ''} {', '.join(inst.request_ids[r] for r in new)} "
                       f"announced by t={t:.0f}s; routes of {', '.join(changed) or 'no vessel'} changed")
         if self.dispatcher == "rule":
             plan = fixed_speed_schedule(inst, routes2, anchors, self.baseline_speed_mps)
@@ -905,7 +917,7 @@ class ITTController:
     def step(self, t_s: float, states: dict[str, np.ndarray]) -> ControlOutput:
         events: list[str] = []
         self._last_states = states
-        if self.pending:
+        if self.online:
             self._dispatch(t_s, states, events)
         self._advance(t_s, states, events)
         if self.mode == "closed" and self.dispatcher == "plan":
@@ -1213,7 +1225,8 @@ def port_day_metrics(out: ITTOutcome, rows: list[dict], base: dict) -> dict:
         "energy_kJ_per_teu_km": energy / teu_km if teu_km > 0 else None,
         "dispatcher": out.dispatcher,
         "announced_during_run": int(np.sum(ann > float(inst.start_time_s) + 1e-9)),
-        "dispatches": len(out.dispatches),
+        "dispatches": sum(1 for d in out.dispatches if d[1]),
+        "replans": sum(1 for d in out.dispatches if not d[1]),  # periodic relocations that changed a route
         "dispatch_ms": {"median": float(np.median(disp_ms)) if disp_ms else None,
                         "max": float(np.max(disp_ms)) if disp_ms else None},
     }
