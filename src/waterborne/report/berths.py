@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from waterborne.report import save_figure  # noqa: E402
+from waterborne.report import loop_title, save_figure  # noqa: E402
 from waterborne.report.scale import (  # noqa: E402
     DETAIL_MAX_REQUESTS, DETAIL_MAX_VESSELS, legend_columns, legend_outside, lighter, vessel_colour,
 )
@@ -258,7 +258,7 @@ def plot_berth_waiting(outcomes: dict, path) -> Path:
         ax.set_xlim(left=0.0)
         ax.set_xlabel("wait before service [s]")
         ax.grid(True, axis="x", alpha=0.3)
-        ax.set_title(f"{mode} loop")
+        ax.set_title(loop_title(mode))
     handles = [Patch(color=col, label=f"mean wait: {text}") for _, text, col in WAIT_CAUSES]
     handles.append(Line2D([], [], ls="", marker="o", ms=4, color="k", alpha=0.45, label="one served node (its whole wait)"))
     fig.suptitle("waiting per berth: from reaching the berth (or its holding point) to the service start", fontsize=11)

@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from waterborne.io import atomic_write_text  # noqa: E402
-from waterborne.report import berths, fleet_gantt, requests, save_figure, traffic  # noqa: E402
+from waterborne.report import berths, fleet_gantt, loop_title, requests, save_figure, traffic  # noqa: E402
 from waterborne.sim.metrics import fleet_arrays  # noqa: E402
 
 
@@ -213,7 +213,7 @@ def write_report(out_dir, title: str, summary: list[dict], metrics: dict, figure
             parts.append(f"<h2>{html.escape(name)}</h2>{_img(Path(p))}")
     parts.append("<h2>Requests</h2>")
     for mode, rows in request_rows.items():
-        parts.append(f"<h3>{html.escape(mode)} loop</h3>")
+        parts.append(f"<h3>{html.escape(loop_title(mode))}</h3>")
         parts.append(_table(rows, ["request", "vessel", "volume_teu", "release_s", "due_s", "scheduled_start_s",
                                    "scheduled_end_s", "actual_start_s", "actual_end_s", "delay_s"]))
     parts.append("<h2>Initial schedule</h2>")

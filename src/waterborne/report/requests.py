@@ -21,7 +21,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
-from waterborne.report import save_figure  # noqa: E402
+from waterborne.report import loop_title, save_figure  # noqa: E402
 from waterborne.report.scale import DETAIL_MAX_REQUESTS, height_for, label_size  # noqa: E402
 
 WINDOW_COLOUR = "#f2b8b5"
@@ -45,8 +45,10 @@ def _non_performance(rows: list[dict]) -> float:
 
 
 def vessel_groups(out, rows: list[dict]) -> list[tuple[str, list[int]]]:
-    """(vessel id, row indices) in the fleet's order, each vessel's requests by scheduled pickup
-    (the initial schedule's assignment; requests it leaves out come last, by release)."""
+    """(vessel id, row indices) in the fleet's order, each vessel's requests by scheduled pickup.
+    The vessel is the one that served the request (the initial schedule's assignment unless an
+    online dispatch moved it, docs/online.md); requests no schedule had (announced during the run)
+    follow by actual start; those no vessel took come last ("none"), by release."""
     inst = out.instance
     sched: dict[str, tuple[str, float]] = {}
     for vs in out.initial.schedule.vessels:
@@ -54,12 +56,22 @@ def vessel_groups(out, rows: list[dict]) -> list[tuple[str, list[int]]]:
             r = inst.node_request(v.node)
             if r is not None and v.node == inst.pickup(r):
                 sched[inst.request_ids[r]] = (inst.vessel_ids[vs.vessel], float(v.arrival_s))
+    def who(r):
+        return r.get("vessel") or sched.get(r["request"], (None,))[0]
+
+    def when(r):
+        got = sched.get(r["request"])
+        if got is not None:
+            return (0, got[1])
+        start = r.get("actual_start_s")
+        return (1, float(r["release_s"] if start is None else start))
+
     groups = []
     for vid in inst.vessel_ids:
-        mine = [i for i, r in enumerate(rows) if sched.get(r["request"], (None,))[0] == vid]
+        mine = [i for i, r in enumerate(rows) if who(r) == vid]
         if mine:
-            groups.append((vid, sorted(mine, key=lambda i: sched[rows[i]["request"]][1])))
-    rest = [i for i, r in enumerate(rows) if r["request"] not in sched]
+            groups.append((vid, sorted(mine, key=lambda i: when(rows[i]))))
+    rest = [i for i, r in enumerate(rows) if who(r) is None]
     if rest:
         groups.append(("none", sorted(rest, key=lambda i: rows[i]["release_s"])))
     return groups
@@ -169,7 +181,7 @@ def plot_request_execution(outcomes: dict, path) -> Path:
                                  sharey=True, squeeze=False)
         for ax, m in zip(axes[0], modes):
             drawn |= _draw_detail(ax, outcomes[m], tables[m], t_end)
-            ax.set_title(f"{m} loop: non-performance {100 * _non_performance(tables[m]):.2f} %")
+            ax.set_title(f"{loop_title(m)}: non-performance {100 * _non_performance(tables[m]):.2f} %")
         handles = _detail_handles(drawn)
     else:
         nv = len(vessel_groups(outcomes[modes[0]], tables[modes[0]]))
@@ -178,7 +190,7 @@ def plot_request_execution(outcomes: dict, path) -> Path:
         for j, m in enumerate(modes):
             drawn |= _draw_summary(axes[0][j], axes[1][j], outcomes[m], tables[m])
             undelivered = sum(1 for r in tables[m] if not r["delivered"])
-            axes[0][j].set_title(f"{m} loop: {n} requests, non-performance {100 * _non_performance(tables[m]):.2f} %, "
+            axes[0][j].set_title(f"{loop_title(m)}: {n} requests, non-performance {100 * _non_performance(tables[m]):.2f} %, "
                                  f"{undelivered} not delivered", fontsize=9)
         kinds = [("on time", ON_TIME_COLOUR, "on time"), ("late", LATE_COLOUR, "late (ends after due)"),
                  ("undelivered", UNDELIVERED_COLOUR, "not delivered")]

@@ -23,7 +23,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
-from waterborne.report import save_figure  # noqa: E402
+from waterborne.report import loop_title, save_figure  # noqa: E402
 from waterborne.report.scale import (  # noqa: E402
     MAP_ONE_PANEL_MAX_VESSELS, MAP_PANELS_MAX_VESSELS, legend_columns, legend_outside, vessel_colour,
 )
@@ -190,7 +190,7 @@ def plot_separation(outcomes: dict, path, safety_distance_m: float | None = None
         t, d, pairs, below = separation_over_time(out.sim, ds)
         col = LOOP_COLOURS.get(mode, "C2")
         ax.plot(t, np.maximum(d, 0.1), "-", color=col, lw=0.9)
-        handles.append(Line2D([], [], color=col, lw=1.2, label=f"{mode} loop ({below} pair-steps < D_s)"))
+        handles.append(Line2D([], [], color=col, lw=1.2, label=f"{loop_title(mode)} ({below} pair-steps < D_s)"))
         if np.any(np.isfinite(d)):
             k = int(np.nanargmin(d))
             lows.append(d[k])
