@@ -1191,7 +1191,7 @@ def port_day_metrics(out: ITTOutcome, rows: list[dict], base: dict) -> dict:
     requests (count, median, 90th percentile, max), the fleet's time shares (sailing / serving /
     waiting: holding, at a berth before service or before leaving / idle: no work left), energy
     per TEU·km carried (Σ energy_kJ of the vessels / Σ delivered TEU × the lane length origin to
-    destination), and the online dispatches (how many, requests announced during the run, routing
+    destination), each berth's share of the run with a vessel berthed, and the online dispatches (how many, requests announced during the run, routing
     time per dispatch)."""
     inst = out.instance
     sim_h = out.sim.steps * float(out.sim.sampling_time_s) / 3600.0
@@ -1220,6 +1220,9 @@ def port_day_metrics(out: ITTOutcome, rows: list[dict], base: dict) -> dict:
                     "p90": float(np.percentile(late, 90)) if late else 0.0, "max": float(late[-1]) if late else 0.0},
         "utilisation": {"sailing": float(np.sum(sailing > 0)) / n, "serving": float(np.sum(serving > 0)) / n,
                         "waiting": float(np.sum(waiting)) / n, "idle": float(np.sum(idle)) / n},
+        # per berth: the share of the run a vessel was berthed there (its stays in the berth log)
+        "berth_utilisation": {b: sum(e - s for bb, _, s, e in out.berth_log if bb == b) / (sim_h * 3600.0) if sim_h > 0 else 0.0
+                              for b in inst.berths},
         "energy_kJ": energy,
         "teu_km": teu_km,
         "energy_kJ_per_teu_km": energy / teu_km if teu_km > 0 else None,

@@ -1,0 +1,103 @@
+"""The online closed loop of a port day against the rule-based dispatcher (issue 14).
+
+For one scenario: the initial schedule of the requests known at the start, then the closed loop
+(insertion + relocation at each announcement, real-time speed assignment every step) and the
+rule-based baseline (nearest vessel, earliest due first, fixed cruise speed). Per loop it prints
+the must-hold figures (separation breaches, least distance, ν/τ limit steps, steps without a plan,
+delivered), non-performance, TEU per hour, energy per TEU·km, and for the closed loop the
+real-time factor and the time per step split into dispatch, speed assignment, leg following
+(the fleet MPC) and plant/logging, and the peak RSS of the process.
+
+``--until S`` stops both loops at S simulated seconds (a window of a long day; requests not yet
+delivered then are counted undelivered, so figures of a cut run are not the day's).
+
+Usage: python bench/bench_port_day.py SCENARIO [--until S] [--no-baseline] [--append]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import append_benchmarks  # noqa: E402
+
+from waterborne.scenario import load_scenario  # noqa: E402
+from waterborne.schedule.online import announcement_times, solve_known  # noqa: E402
+from waterborne.schedule.summary import run_solver  # noqa: E402
+from waterborne.schedule.travel_times import itt_instance  # noqa: E402
+from waterborne.sim.itt import itt_metrics, limit_violations, run_itt  # noqa: E402
+
+
+def loop_figures(name: str, out, wall_s: float) -> dict:
+    m = itt_metrics(out)
+    pd = m["port_day"]
+    sim_s = out.sim.steps * float(out.sim.sampling_time_s)
+    step_s = sum(out.sim.step_times_ms) / 1e3
+    speed_s = sum(out.speed_times_ms) / 1e3
+    disp_s = sum(d[3] for d in out.dispatches) / 1e3
+    least = m["least_separation"]
+    return {
+        "loop": name, "np": 100 * m["non_performance_rate"], "delivered": m["requests_delivered"], "n": len(m["requests"]),
+        "breaches": m["separation_breaches"], "least": None if least is None else least["distance_m"],
+        "limits": limit_violations(m), "no_plan": m["no_plan_steps"], "rt_failing": m["realtime_schedules"]["failing"],
+        "recoveries": m["recoveries"], "teu_h": pd["teu_per_hour"], "e_teukm": pd["energy_kJ_per_teu_km"],
+        "util": pd["utilisation"], "sim_s": sim_s, "wall_s": wall_s, "rtf": sim_s / max(wall_s, 1e-9),
+        "split": {"dispatch": disp_s, "speed assignment": speed_s, "leg following": step_s - speed_s - disp_s,
+                  "plant and logging": wall_s - step_s},
+        "steps": out.sim.steps, "step_ms_median": float(np.median(out.sim.step_times_ms)) if out.sim.step_times_ms else 0.0,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("scenario")
+    ap.add_argument("--until", type=float, default=None, help="stop both loops at this simulated time (s)")
+    ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--append", action="store_true", help="append the table to BENCHMARKS.md")
+    a = ap.parse_args()
+    scn = load_scenario(a.scenario)
+    inst, prof = itt_instance(scn)
+    st = scn.scheduling
+    t0 = time.perf_counter()
+    initial, known = solve_known(inst, announcement_times(inst, scn), lambda i: run_solver(
+        i, st.solver, st.time_limit_s, None, seed=int(scn.seed or 0), iterations=st.heuristic_iterations,
+        evaluations=st.heuristic_evaluations))
+    t_sched = time.perf_counter() - t0
+    print(f"{scn.name}: {len(scn.vessels)} vessels, {inst.n_requests} requests ({inst.n_requests - len(known)} announced "
+          f"during the run); initial schedule of {len(known)}: {initial.status} in {t_sched:.1f} s", flush=True)
+    rows = []
+    for name, disp in (("closed loop", "plan"),) + ((() if a.no_baseline else (("rule-based", "rule"),))):
+        t0 = time.perf_counter()
+        out = run_itt(scn, "closed" if disp == "plan" else "open", initial=initial, controller="dppf-ata-fast", instance=inst,
+                      profiles=prof, dispatcher=disp, duration_s=a.until)
+        rows.append(loop_figures(name, out, time.perf_counter() - t0))
+        print(rows[-1], flush=True)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    lines = [f"`{scn.name}`: {len(scn.vessels)} vessels, {inst.n_requests} requests, {inst.n_requests - len(known)} announced "
+             f"during the run; initial schedule ({st.solver}) {t_sched:.1f} s" + (f"; both loops cut at {a.until:g} s" if a.until else ""),
+             "",
+             "| loop | non-performance | delivered | breach pair-steps | least m | limit steps | no-plan steps | recoveries "
+             "| TEU/h | energy kJ per TEU·km | sim s | wall s | RTF |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        e = "–" if r["e_teukm"] is None else f"{r['e_teukm']:.4g}"
+        least = "–" if r["least"] is None else f"{r['least']:.1f}"
+        lines.append(f"| {r['loop']} | {r['np']:.2f} % | {r['delivered']} / {r['n']} | {r['breaches']} | {least} | {r['limits']} "
+                     f"| {r['no_plan']} | {r['recoveries']} | {r['teu_h']:.1f} | {e} | {r['sim_s']:.0f} | {r['wall_s']:.0f} | {r['rtf']:.1f} |")
+    c = rows[0]
+    lines += ["", "Closed loop per step (" + f"{c['steps']} steps, median {c['step_ms_median']:.1f} ms controller step): "
+              + ", ".join(f"{k} {v:.1f} s" for k, v in c["split"].items()) + f"; peak RSS {rss:.0f} MB"]
+    print("\n".join(lines))
+    if a.append:
+        cmd = "python bench/bench_port_day.py " + " ".join(sys.argv[1:]).replace(" --append", "")
+        append_benchmarks(f"Port day: online closed loop vs the rule-based dispatcher ({scn.name})", cmd, lines)
+
+
+if __name__ == "__main__":
+    main()
