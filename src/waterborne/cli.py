@@ -89,7 +89,8 @@ def _add_make_port(sub) -> None:
     g.add_argument("port", help="port file: any scenario TOML with [[berths]], [[lanes]] and [scheduling]")
     g.add_argument("--out", required=True, help="scenario file to write (.toml)")
     g.add_argument("--vessels", type=_int_at_least(1), default=6, help="fleet size >= 1 (default 6)")
-    g.add_argument("--requests", type=_int_at_least(1), default=24, help="number of requests >= 1 (default 24)")
+    g.add_argument("--requests", type=_int_at_least(1), default=None,
+                   help="number of requests >= 1 (default 24; not with --teu-per-day)")
     g.add_argument("--horizon", type=_positive_seconds, default=3600.0, help="scheduling horizon in s (default 3600)")
     g.add_argument("--seed", type=_int_at_least(0), default=11, help="seed of the draws and meta.seed (default 11)")
     g.add_argument("--name", default=None, help="meta.name (default: the stem of --out)")
@@ -99,13 +100,29 @@ def _add_make_port(sub) -> None:
                    help="relative weight of berths as origins (unnamed berths 1, 0 excludes; default uniform)")
     g.add_argument("--destination-weights", type=_number_list, default=None, metavar="BERTH:W,...",
                    help="relative weight of berths as destinations (as --origin-weights)")
-    g.add_argument("--release-fraction", type=float, default=0.75,
+    g.add_argument("--release-fraction", type=float, default=None,
                    help="releases uniform in [0, FRACTION * horizon] (default 0.75)")
-    g.add_argument("--slack", type=_range_pair, default=(600.0, 1500.0), metavar="MIN:MAX",
+    g.add_argument("--slack", type=_range_pair, default=None, metavar="MIN:MAX",
                    help="due-time slack uniform in [MIN, MAX] s (default 600:1500)")
-    g.add_argument("--planning-speed", type=float, default=4.0,
+    g.add_argument("--planning-speed", type=float, default=None,
                    help="due times allow d_od / this speed in m/s of sailing (default 4)")
-    g.add_argument("--margin", type=float, default=120.0, help="due times add this many s (default 120)")
+    g.add_argument("--margin", type=float, default=None, help="due times add this many s (default 120)")
+    d = g.add_argument_group("port-day demand model (docs/port_generator.md; any of these options selects it, "
+                             "instead of --teu, --release-fraction, --slack, --planning-speed, --margin)")
+    d.add_argument("--port-day", action="store_true", help="the port-day model with the defaults below")
+    d.add_argument("--teu-per-day", type=float, default=None, metavar="TEU",
+                   help="daily TEU volume: requests = round(TEU * horizon / 86400 s / mean size) (instead of --requests)")
+    d.add_argument("--terminals", default=None, metavar="[NAME=]B[+B...][:SIZE],...",
+                   help="berths grouped into terminals with sizes (quay m, ha, TEU/year: only ratios matter), e.g. "
+                        "ECT=2+4:3600,HPD=3:1600; P(origin, destination) ~ size x size, never within one terminal "
+                        "(default: each berth a terminal of size 1; a size left out is the terminal's berth count)")
+    d.add_argument("--sizes", default="uniform", metavar="DIST",
+                   help="request sizes on 1..Q TEU (Q: vessel capacity): uniform (default), geometric:P "
+                        "(P(k) ~ (1-P)^(k-1)) or SIZE:WEIGHT,... e.g. 1:4,2:3,3:2,4:1")
+    d.add_argument("--lead-time", type=_range_pair, default=None, metavar="MIN:MAX",
+                   help="release - announced uniform in [MIN, MAX] s; announced_s = max(0, release - lead) (default 0:1800)")
+    d.add_argument("--window", type=_range_pair, default=None, metavar="MIN:MAX",
+                   help="due - release uniform in [MIN, MAX] s (default 1800:3600)")
     g.add_argument("--time-limit", type=_positive_seconds, default=None,
                    help="[scheduling] time_limit_s, the heuristic's safety cap (default max(60, 2.5 s per request))")
     g.add_argument("--max-wait", type=float, default=None, help="[scheduling] max_wait_s, w_max (default: the port file's)")
@@ -415,10 +432,41 @@ def _weights(items, option: str) -> dict[str, float] | None:
     return {label: w for label, w in items}
 
 
+#: make-port options of the uniform demand mix only, with their defaults
+MIX_ONLY = {"teu": None, "release_fraction": 0.75, "slack": (600.0, 1500.0), "planning_speed": 4.0, "margin": 120.0}
+
+
+def _port_day(args):
+    """The PortDay of make-port's port-day options, or None when none was given."""
+    from waterborne.scenario.generate import PortDay, parse_terminals
+
+    chosen = (args.port_day or args.teu_per_day is not None or args.terminals is not None or args.sizes != "uniform"
+              or args.lead_time is not None or args.window is not None)
+    if not chosen:
+        return None
+    mixed = [f"--{k.replace('_', '-')}" for k in MIX_ONLY if getattr(args, k) is not None]
+    if mixed:
+        raise WaterborneError(f"{', '.join(mixed)}: options of the uniform demand mix; the port-day model (--port-day, "
+                              "--teu-per-day, --terminals, --sizes, --lead-time, --window) draws sizes with --sizes and "
+                              "windows with --window; expected one model's options")
+    default = PortDay()
+    return PortDay(teu_per_day=args.teu_per_day,
+                   terminals=None if args.terminals is None else parse_terminals(args.terminals), sizes=args.sizes,
+                   lead_time_s=args.lead_time or default.lead_time_s, window_s=args.window or default.window_s,
+                   origin_weights=_weights(args.origin_weights, "--origin-weights"),
+                   destination_weights=_weights(args.destination_weights, "--destination-weights"))
+
+
 def _make_port(args) -> int:
-    from waterborne.jobs.make_port import make_port_job
     from waterborne.scenario.generate import DemandMix, SchedulingOverrides
 
+    day = _port_day(args)
+    if day is not None:
+        requests = args.requests if args.requests is not None or day.teu_per_day is not None else 24
+        return _write_port(args, requests, day, SchedulingOverrides(args.time_limit, args.max_wait, args.max_delay))
+    for k, v in MIX_ONLY.items():
+        if getattr(args, k) is None:
+            setattr(args, k, v)
     teu = {}
     if args.teu is not None:
         try:
@@ -434,7 +482,13 @@ def _make_port(args) -> int:
                        release_fraction=args.release_fraction, slack_s=args.slack,
                        planning_speed_mps=args.planning_speed, margin_s=args.margin)
     overrides = SchedulingOverrides(args.time_limit, args.max_wait, args.max_delay)
-    done = make_port_job(args.port, args.out, args.vessels, args.requests, args.horizon, args.seed, demand,
+    return _write_port(args, 24 if args.requests is None else args.requests, demand, overrides)
+
+
+def _write_port(args, requests, demand, overrides) -> int:
+    from waterborne.jobs.make_port import make_port_job
+
+    done = make_port_job(args.port, args.out, args.vessels, requests, args.horizon, args.seed, demand,
                          scheduling=overrides, name=args.name, overwrite=args.overwrite)
     for w in done.warnings:
         print(f"warning: {w}")

@@ -230,14 +230,17 @@ def test_ch4_exp2_is_a_warning_not_an_error(capsys):
 
 
 def test_only_ch4_exp2_of_the_committed_scenarios_warns():
-    """Every committed scenario validates; only ch4_exp2 carries a warning."""
+    """Every committed scenario validates; only ch4_exp2 carries a warning, and port_day_large (600
+    requests, 30 vessels) the size warning of the heuristic, measured up to 300 requests."""
     warned = set()
     for f in FILES:
         probs, warns = check_file(f)
         assert probs == [], f
         if warns:
             warned.add(f.stem)
-    assert warned == {"ch4_exp2"}
+            if f.stem == "port_day_large":
+                assert len(warns) == 1 and "measured up to 300 requests" in warns[0], warns
+    assert warned == {"ch4_exp2", "port_day_large"}
 
 
 def test_unreachable_task_arrival_warns_with_the_numbers():

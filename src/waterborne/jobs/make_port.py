@@ -16,7 +16,7 @@ from pathlib import Path
 from waterborne.errors import WaterborneError
 from waterborne.io import atomic_write_text
 from waterborne.scenario import load_scenario
-from waterborne.scenario.generate import DemandMix, SchedulingOverrides, generate_port_scenario
+from waterborne.scenario.generate import DemandMix, PortDay, SchedulingOverrides, generate_port_scenario
 
 
 @dataclass(frozen=True)
@@ -56,14 +56,15 @@ def _check_target(out: Path, overwrite: bool) -> None:
         raise WaterborneError(f"--out {out}: expected a .toml file name (scenarios are TOML files)")
 
 
-def make_port_job(port_file: str | os.PathLike, out: str | os.PathLike, vessels: int, requests: int,
-                  horizon_s: float, seed: int, demand: DemandMix | None = None,
+def make_port_job(port_file: str | os.PathLike, out: str | os.PathLike, vessels: int, requests: int | None,
+                  horizon_s: float, seed: int, demand: DemandMix | PortDay | None = None,
                   scheduling: SchedulingOverrides | None = None, name: str | None = None,
                   overwrite: bool = False) -> MakePortOutcome:
     """Generate the scenario (:func:`~waterborne.scenario.generate.generate_port_scenario`) and write it to ``out``.
 
     The header's regeneration command names ``port_file`` and ``out`` as given (normalised);
-    ``name`` defaults to the stem of ``out``. Raises WaterborneError on a bad argument, port
+    ``name`` defaults to the stem of ``out``. ``demand`` a :class:`~waterborne.scenario.generate.PortDay`
+    draws a port day (``requests`` None when it gives ``teu_per_day``). Raises WaterborneError on a bad argument, port
     file or output path, before anything is written.
     """
     target = Path(out)

@@ -20,6 +20,12 @@ The draws, request by request in this order (defaults of :class:`DemandMix`):
   ([600, 1500] s), s the service time, d_od the lane length, u_plan = 4 m/s: a request
   alone is feasible well below the top speed level (6.68 m/s on the ch. 7 port).
 
+A :class:`PortDay` instead of a :class:`DemandMix` draws a port day (:func:`draw_port_day`): a
+daily TEU volume (``teu_per_day``; the request count follows from the mean size), origin and
+destination in different terminals with P proportional to the product of the terminals' sizes,
+sizes 1..Q TEU, releases uniform over the horizon, announcement lead times and window lengths
+uniform in stated ranges; ``announced_s`` is written where it is > 0.
+
 Vessel k (k = 0, 1, ...) starts at berth k mod B of the file's berth order, facing its lane
 to the first other berth. The same inputs give the same text, byte for byte
 (``scenarios/ch7_busy_port.toml`` is ``scenarios/ch7_itt.toml`` with 6 vessels, 24
@@ -31,6 +37,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -42,7 +49,7 @@ from waterborne.errors import ScenarioError, WaterborneError
 from .loader import load_scenario, scenario_from_dict
 from .model import Scenario
 
-__all__ = ["DemandMix", "SchedulingOverrides", "generate_port_scenario", "heuristic_time_cap", "SIMULATION_TAIL_S"]
+__all__ = ["DemandMix", "PortDay", "draw_port_day", "parse_terminals", "SchedulingOverrides", "generate_port_scenario", "heuristic_time_cap", "SIMULATION_TAIL_S"]
 
 #: meta.duration_s = horizon + this: time for the last deliveries to end (s)
 SIMULATION_TAIL_S = 1800.0
@@ -196,6 +203,320 @@ def _num(v: float) -> str:
     """A number as the generated file and its header write it: 5400, 0.75, 1e-05."""
     v = float(v)
     return str(int(v)) if v.is_integer() and abs(v) < 1e15 else repr(v)
+
+
+# ====================================================================== the port-day demand model
+#: seconds in a day: --teu-per-day is a volume per 86400 s
+DAY_S = 86400.0
+#: PortDay field -> the ``waterborne make-port`` option that sets it
+DAY_OPTIONS = {"teu_per_day": "--teu-per-day", "terminals": "--terminals", "sizes": "--sizes",
+               "lead_time_s": "--lead-time", "window_s": "--window", "origin_weights": "--origin-weights",
+               "destination_weights": "--destination-weights"}
+_SIZE_SPEC = re.compile(r"^(uniform|geometric:([^,]+)|(\s*\d+\s*:\s*[^,]+)(,\s*\d+\s*:\s*[^,]+)*)$")
+
+
+def parse_terminals(text: str) -> tuple[tuple[str, tuple[str, ...], float | None], ...]:
+    """``--terminals`` text -> ((name, berths, size or None), ...).
+
+    Items are separated by commas, each ``[NAME=]BERTH[+BERTH...][:SIZE]``: ``ECT=2+4:3600``
+    is terminal ECT with berths 2 and 4 and size 3600; ``5:1500`` is berth 5 alone (named "5")
+    with size 1500; ``APM=1+6`` is a terminal of two berths without a size (its size is then
+    its number of berths). Raises WaterborneError naming ``--terminals`` on bad text."""
+    out = []
+    for item in text.split(","):
+        item = item.strip()
+        head, sep, size = item.partition(":")
+        name, eq, members = head.partition("=")
+        if not eq:
+            name, members = "", name
+        berths = tuple(b.strip() for b in members.split("+"))
+        if not item or not all(berths) or (eq and not name.strip()) or (sep and not size.strip()):
+            raise WaterborneError(f"--terminals: bad item {item!r} in {text!r}; expected [NAME=]BERTH[+BERTH...][:SIZE] "
+                                  "items separated by commas, e.g. ECT=2+4:3600,HPD=3:1600")
+        try:
+            value = float(size) if sep else None
+        except ValueError:
+            raise WaterborneError(f"--terminals: size {size!r} of {item!r} is not a number; expected a size > 0 "
+                                  "(quay length, area, TEU a year: only ratios matter)") from None
+        out.append((name.strip() or "+".join(berths), berths, value))
+    return tuple(out)
+
+
+def terminals_text(terminals) -> str:
+    """The ``--terminals`` text of parsed terminals (the inverse of :func:`parse_terminals`)."""
+    items = []
+    for name, berths, size in terminals:
+        members = "+".join(berths)
+        items.append(("" if name == members else f"{name}=") + members + ("" if size is None else f":{_num(size)}"))
+    return ",".join(items)
+
+
+@dataclass(frozen=True)
+class PortDay:
+    """The port-day demand model (docs/port_generator.md, "The port-day demand model").
+
+    ``teu_per_day``: the daily TEU volume; the request count over a horizon H is
+    round(teu_per_day * H / 86400 / E[size]) (None: the count is given). ``terminals``:
+    ((name, berths, size or None), ...) as :func:`parse_terminals` reads ``--terminals``
+    (None: terminals from the berth names, :meth:`terminal_of`); a berth in no terminal is a
+    terminal of its own, size 1. ``sizes``: the request size distribution on 1..Q TEU (Q: the vessel
+    capacity): "uniform", "geometric:P" (P(k) proportional to (1 - P)^(k - 1)) or weights
+    "1:4,2:3,3:2,4:1". ``lead_time_s`` (min, max): release - announced uniform in it;
+    ``window_s`` (min, max): due - release uniform in it. ``origin_weights`` /
+    ``destination_weights``: per-berth factors as in :class:`DemandMix`.
+    """
+
+    teu_per_day: float | None = None
+    terminals: tuple[tuple[str, tuple[str, ...], float | None], ...] | None = None
+    sizes: str = "uniform"
+    lead_time_s: tuple[float, float] = (0.0, 1800.0)
+    window_s: tuple[float, float] = (1800.0, 3600.0)
+    origin_weights: tuple[tuple[str, float], ...] | None = None
+    destination_weights: tuple[tuple[str, float], ...] | None = None
+
+    def __post_init__(self) -> None:
+        """Normalise: terminals, weights and ranges to tuples of floats, the size text without blanks."""
+        if isinstance(self.terminals, str):
+            object.__setattr__(self, "terminals", parse_terminals(self.terminals))
+        elif self.terminals is not None:
+            object.__setattr__(self, "terminals", tuple((str(n), tuple(str(b) for b in bs), None if s is None else float(s))
+                                                        for n, bs, s in self.terminals))
+        object.__setattr__(self, "sizes", re.sub(r"\s+", "", str(self.sizes)))
+        object.__setattr__(self, "lead_time_s", tuple(float(v) for v in self.lead_time_s))
+        object.__setattr__(self, "window_s", tuple(float(v) for v in self.window_s))
+        object.__setattr__(self, "origin_weights", _pairs(self.origin_weights))
+        object.__setattr__(self, "destination_weights", _pairs(self.destination_weights))
+        if self.teu_per_day is not None:
+            object.__setattr__(self, "teu_per_day", float(self.teu_per_day))
+
+    # ---------------------------------------------------------------- the distributions
+    def size_probabilities(self, capacity_teu: float) -> np.ndarray:
+        """P(size = k TEU), k = 1..Q with Q = floor(capacity_teu) (call :meth:`problems` first)."""
+        q = int(math.floor(capacity_teu + 1e-9))
+        k = np.arange(1, q + 1, dtype=float)
+        if self.sizes == "uniform":
+            w = np.ones(q)
+        elif self.sizes.startswith("geometric:"):
+            w = (1.0 - float(self.sizes.split(":", 1)[1])) ** (k - 1)
+        else:
+            given = {int(a): float(b) for a, b in (item.split(":") for item in self.sizes.split(","))}
+            w = np.array([given.get(int(s), 0.0) for s in k])
+        return w / w.sum()
+
+    def mean_size(self, capacity_teu: float) -> float:
+        """E[size] in TEU."""
+        p = self.size_probabilities(capacity_teu)
+        return float(np.dot(np.arange(1, len(p) + 1), p))
+
+    def request_count(self, horizon_s: float, capacity_teu: float) -> int:
+        """round(teu_per_day * horizon / 86400 / E[size]), at least 1 (needs ``teu_per_day``)."""
+        return max(1, int(math.floor(self.teu_per_day * horizon_s / DAY_S / self.mean_size(capacity_teu) + 0.5)))
+
+    def terminal_of(self, berths: Sequence[str], berth_names: Mapping[str, str] | None = None) -> tuple[list[str], np.ndarray]:
+        """Per berth (in ``berths`` order): its terminal's name, and the terminal's size.
+
+        With ``terminals`` given, as they say (a berth in none is a terminal of its own, size 1).
+        Without: berths whose ``berth_names`` agree once a trailing "(...)" is cut off form one
+        terminal ("ECT Delta (north)" and "ECT Delta (south)": terminal "ECT Delta"), of size its
+        number of berths; without names every berth is a terminal of size 1."""
+        if self.terminals is None:
+            name = {b: _terminal_name(b, (berth_names or {}).get(b)) for b in berths}
+            count = Counter(name.values())
+            return [name[b] for b in berths], np.array([float(count[name[b]]) for b in berths])
+        name = {b: b for b in berths}
+        size = {b: 1.0 for b in berths}
+        for t, members, s in self.terminals:
+            for b in members:
+                name[b], size[b] = t, (float(len(members)) if s is None else s)
+        return [name[b] for b in berths], np.array([size[b] for b in berths])
+
+    def pair_probabilities(self, berths: Sequence[str], berth_names: Mapping[str, str] | None = None) -> np.ndarray:
+        """P(origin = berths[i], destination = berths[j]) as a B x B matrix (call :meth:`problems` first).
+
+        a_i = size(terminal of i) / (its number of berths) x origin weight of i, b_j alike with
+        the destination weight; P(i, j) proportional to a_i b_j for i, j in different terminals, 0 within
+        one (moves inside a terminal are not inter-terminal transport); terminals by :meth:`terminal_of`."""
+        names, size = self.terminal_of(berths, berth_names)
+        count = Counter(names)
+        share = size / np.array([count[n] for n in names], dtype=float)
+        a = share * _factor(berths, self.origin_weights)
+        b = share * _factor(berths, self.destination_weights)
+        m = np.outer(a, b)
+        same = np.array([[x == y for y in names] for x in names])
+        m[same] = 0.0
+        return m / m.sum()
+
+    # ---------------------------------------------------------------- checks and words
+    def problems(self, berths: Sequence[str], capacity_teu: float | None, min_window_s: float | None,
+                 berth_names: Mapping[str, str] | None = None) -> list[str]:
+        """Every problem of this model on a port with ``berths``, vessels of ``capacity_teu`` and requests
+        that need ``min_window_s`` alone on the longest lane; each names its ``waterborne make-port`` option."""
+        out = []
+        v = self.teu_per_day
+        if v is not None and not (math.isfinite(v) and v > 0):
+            out.append(f"--teu-per-day = {v:g}: expected a daily volume > 0 TEU")
+        seen: dict[str, str] = {}
+        for t, members, s in self.terminals or ():
+            for b in members:
+                if b not in berths:
+                    out.append(f"--terminals: terminal '{t}' names unknown berth '{b}'; expected one of {', '.join(berths)}")
+                elif b in seen:
+                    out.append(f"--terminals: berth '{b}' is in terminals '{seen[b]}' and '{t}'; expected each berth in one terminal")
+                seen.setdefault(b, t)
+            if s is not None and not (math.isfinite(s) and s > 0):
+                out.append(f"--terminals: terminal '{t}' has size {s:g}; expected a size > 0")
+        if self.terminals and any(s is not None for *_, s in self.terminals):
+            if any(s is None for *_, s in self.terminals):
+                out.append("--terminals: give a size to every terminal (ECT=2+4:3600,HPD=3:1600) or to none (ECT=2+4,HPD=3)")
+            missing = [b for b in berths if b not in seen]
+            if missing:
+                out.append(f"--terminals: berth(s) {', '.join(missing)} in no terminal; with sizes given, expected every "
+                           "berth in a terminal (sizes of different terminals must be in one unit)")
+        out += [p.replace(f"demand.{k} ({DAY_OPTIONS[k]})", DAY_OPTIONS[k]) for k in ("origin_weights", "destination_weights")
+                for p in DemandMix(**{k: getattr(self, k)}).problems(berths, None)]
+        q = None if capacity_teu is None else int(math.floor(capacity_teu + 1e-9))
+        if q is not None and q < 1:
+            out.append(f"vessel_type.capacity_teu = {capacity_teu:g} of the port file: expected >= 1 TEU for requests of 1..Q TEU")
+        out += self._size_problems(q)
+        for opt, (lo, hi), what in (("--lead-time", self.lead_time_s, "lead times (release - announced)"),
+                                    ("--window", self.window_s, "windows (due - release)")):
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
+                out.append(f"{opt} {_num(lo)}:{_num(hi)}: expected MIN:MAX seconds with 0 <= MIN <= MAX ({what})")
+        lo = self.window_s[0]
+        if min_window_s is not None and math.isfinite(lo) and 0.0 <= lo < min_window_s:
+            out.append(f"--window {_num(lo)}:{_num(self.window_s[1])}: MIN below {min_window_s:.0f} s, the time a request "
+                       "alone needs on the longest lane (two services + its length at speed_max_mps); expected MIN >= that")
+        if not out and not self.pair_possible(berths, berth_names):
+            out.append("--terminals / --origin-weights / --destination-weights: no origin and destination with weight > 0 "
+                       "in different terminals; expected at least one such pair")
+        return out
+
+    def pair_possible(self, berths: Sequence[str], berth_names: Mapping[str, str] | None = None) -> bool:
+        """Whether some pair of berths in different terminals has origin and destination weight > 0."""
+        names, size = self.terminal_of(berths, berth_names)
+        a, b = size * _factor(berths, self.origin_weights), size * _factor(berths, self.destination_weights)
+        return any(a[i] > 0 and b[j] > 0 and names[i] != names[j] for i in range(len(berths)) for j in range(len(berths)))
+
+    def _size_problems(self, q: int | None) -> list[str]:
+        s = self.sizes
+        expected = "expected uniform, geometric:P with 0 < P <= 1, or SIZE:WEIGHT items (1:4,2:3,3:2,4:1)"
+        if not _SIZE_SPEC.match(s):
+            return [f"--sizes {s}: {expected}"]
+        if s.startswith("geometric:"):
+            try:
+                p = float(s.split(":", 1)[1])
+            except ValueError:
+                return [f"--sizes {s}: {expected}"]
+            return [] if 0.0 < p <= 1.0 else [f"--sizes {s}: P = {p:g}; {expected}"]
+        if s == "uniform":
+            return []
+        out, weights = [], {}
+        for item in s.split(","):
+            a, b = item.split(":")
+            try:
+                weights[int(a)] = float(b)
+            except ValueError:
+                return [f"--sizes {s}: weight {b!r} is not a number; {expected}"]
+        for k, w in weights.items():
+            if k < 1 or (q is not None and k > q):
+                out.append(f"--sizes {s}: size {k} TEU outside 1..{q if q is not None else 'Q'} "
+                           "(Q = vessel_type.capacity_teu of the port file); expected sizes 1..Q")
+            if not (math.isfinite(w) and w >= 0):
+                out.append(f"--sizes {s}: weight {w:g} of size {k}; expected weights >= 0")
+        if not out and not any(w > 0 for w in weights.values()):
+            out.append(f"--sizes {s}: all weights zero; expected at least one weight > 0")
+        return out
+
+    def cli_flags(self) -> str:
+        """The ``waterborne make-port`` options of this model (for the file header; --requests is the caller's)."""
+        d = PortDay()
+        flags = [] if self.teu_per_day is None else [f"--teu-per-day {_num(self.teu_per_day)}"]
+        if self.terminals:
+            flags.append(f"--terminals {terminals_text(self.terminals)}")
+        if self.sizes != d.sizes:
+            flags.append(f"--sizes {self.sizes}")
+        if self.lead_time_s != d.lead_time_s:
+            flags.append(f"--lead-time {_num(self.lead_time_s[0])}:{_num(self.lead_time_s[1])}")
+        if self.window_s != d.window_s:
+            flags.append(f"--window {_num(self.window_s[0])}:{_num(self.window_s[1])}")
+        for opt, pairs in (("--origin-weights", self.origin_weights), ("--destination-weights", self.destination_weights)):
+            if pairs:
+                flags.append(f"{opt} " + ",".join(f"{b}:{_num(w)}" for b, w in pairs))
+        if len(flags) == (self.teu_per_day is not None):
+            flags.append("--port-day")
+        return "".join(" " + f for f in flags)
+
+    def describe(self, horizon_s: float, capacity_teu: float, requests: int) -> list[str]:
+        """Header lines: how the port day was drawn."""
+        q = int(math.floor(capacity_teu + 1e-9))
+        sizes = {"uniform": f"uniform on 1..{q} TEU"}.get(self.sizes, f"{self.sizes} on 1..{q} TEU")
+        volume = (f"{_num(self.teu_per_day)} TEU/day -> {requests} requests of mean {self.mean_size(capacity_teu):.3g} TEU"
+                  if self.teu_per_day is not None else f"{requests} requests (mean size {self.mean_size(capacity_teu):.3g} TEU)")
+        terminals = ("terminals by berth name, size = number of berths" if self.terminals is None
+                     else f"terminals {terminals_text(self.terminals)}")
+        return [f"port day: {volume}; releases uniform in [0, {_num(horizon_s)}] s; sizes {sizes};",
+                f"origin -> destination in different terminals, P ~ size x size ({terminals});",
+                f"announced = max(0, release - U[{_num(self.lead_time_s[0])}, {_num(self.lead_time_s[1])}] s), written where > 0; "
+                f"due = release + U[{_num(self.window_s[0])}, {_num(self.window_s[1])}] s."]
+
+
+def _terminal_name(berth: str, name: str | None) -> str:
+    """The terminal a berth's name says: the name without a trailing "(...)"; the berth id without a name."""
+    t = re.sub(r"\s*\([^()]*\)\s*$", "", name or "").strip()
+    return t or berth
+
+
+def _factor(berths: Sequence[str], pairs: tuple[tuple[str, float], ...] | None) -> np.ndarray:
+    """Per-berth weights (a berth not named: 1)."""
+    given = dict(pairs or ())
+    return np.array([given.get(b, 1.0) for b in berths], dtype=float)
+
+
+def draw_port_day(berths: Sequence[str], n: int, horizon_s: float, capacity_teu: float, day: PortDay,
+                  rng: np.random.Generator, berth_names: Mapping[str, str] | None = None) -> dict[str, np.ndarray]:
+    """``n`` port-day requests, sorted by release: arrays ``origin``, ``destination`` (indices into
+    ``berths``), ``size`` (TEU), ``release``, ``lead``, ``window`` (s), in this order of draws from ``rng``:
+    n releases uniform in [0, horizon_s), n (origin, destination) pairs, n sizes, n lead times, n windows."""
+    release = np.sort(rng.uniform(0.0, horizon_s, n))
+    p = day.pair_probabilities(berths, berth_names).ravel()
+    pair = rng.choice(p.size, size=n, p=p)
+    p_size = day.size_probabilities(capacity_teu)
+    size = rng.choice(p_size.size, size=n, p=p_size) + 1
+    lead = rng.uniform(*day.lead_time_s, n)
+    window = rng.uniform(*day.window_s, n)
+    return {"origin": pair // len(berths), "destination": pair % len(berths), "size": size,
+            "release": release, "lead": lead, "window": window}
+
+
+def _port_day_lines(scn: Scenario, n: int, horizon_s: float, rng: np.random.Generator, day: PortDay) -> list[str]:
+    """The [[requests]] of a port day (:func:`draw_port_day`); announced_s only where > 0."""
+    berths = list(scn.berths)
+    d = draw_port_day(berths, n, horizon_s, float(scn.scheduling.capacity_teu), day, rng, _berth_names(scn))
+    lines = []
+    for r in range(n):
+        rel = round(float(d["release"][r]), 1)
+        ann = round(max(0.0, rel - float(d["lead"][r])), 1)
+        due = round(rel + float(d["window"][r]), 1)
+        lines += ["[[requests]]", f'id = "{r + 1}"', f'origin = "{berths[d["origin"][r]]}"',
+                  f'destination = "{berths[d["destination"][r]]}"']
+        if ann > 0.0:
+            lines.append(f"announced_s = {ann:.1f}")
+        lines += [f"release_s = {rel:.1f}", f"due_s = {due:.1f}", f"volume_teu = {int(d['size'][r])}"]
+    return lines
+
+
+def _berth_names(scn: Scenario) -> dict[str, str]:
+    return {b: scn.berths[b].name for b in scn.berths}
+
+
+def _min_window_s(scn: Scenario) -> float | None:
+    """Two services plus the longest lane at speed_max_mps: the shortest window every request can meet alone."""
+    if scn.scheduling is None or len(scn.berths) < 2 or not scn.lanes:
+        return None
+    berths = list(scn.berths)
+    longest = max(scn.route_between(a, b).length for a in berths for b in berths if a != b)
+    top = scn.scheduling.speed_max_mps or max(scn.scheduling.speed_levels_mps)
+    return 2.0 * float(scn.scheduling.service_time_s) + longest / float(top)
 
 
 @dataclass(frozen=True)
@@ -397,7 +718,12 @@ def _check_inputs(path: Path, scn: Scenario, sections: list[_Section], sizes: tu
     each naming the file and key or the argument."""
     vessels, requests, horizon_s, seed = sizes
     problems = scheduling.problems()
-    for key, v, lo in (("vessels", vessels, 1), ("requests", requests, 1), ("seed", seed, 0)):
+    by_volume = isinstance(demand, PortDay) and demand.teu_per_day is not None
+    if by_volume and requests is not None:
+        problems.append(f"requests = {requests!r} and teu_per_day = {demand.teu_per_day:g}: expected one of them "
+                        "(--requests or --teu-per-day; the daily volume sets the request count)")
+    checks = [("vessels", vessels, 1), ("seed", seed, 0)] + ([] if by_volume else [("requests", requests, 1)])
+    for key, v, lo in checks:
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
             problems.append(f"{key} = {v!r}: expected an integer >= {lo} (--{key})")
     if not (isinstance(horizon_s, (int, float)) and math.isfinite(horizon_s) and horizon_s > 0):
@@ -411,6 +737,12 @@ def _check_inputs(path: Path, scn: Scenario, sections: list[_Section], sizes: tu
         problems.append(f"{path}: [scheduling]: missing; expected a [scheduling] table (speeds, service time, berth "
                         "interval) for the generated requests, as in scenarios/ch7_itt.toml")
     capacity = None if scn.scheduling is None else float(scn.scheduling.capacity_teu)
+    if isinstance(demand, PortDay):
+        found = demand.problems(list(scn.berths), capacity, _min_window_s(scn), _berth_names(scn))
+        problems += [f"{path}: {p}" if "port file" in p else p for p in found]
+        if problems:
+            raise WaterborneError("cannot generate a port scenario:\n" + "\n".join(f"  - {p}" for p in problems))
+        return
     problems += [f"{path}: {p}" if "port file" in p else p for p in demand.problems(list(scn.berths), capacity)]
     if not problems and (demand.origin_weights or demand.destination_weights):
         problems += _pair_problems(list(scn.berths), demand)
@@ -431,8 +763,8 @@ def _pair_problems(berths: list[str], demand: DemandMix) -> list[str]:
             "an origin; expected weight > 0 on another berth" for b in bad]
 
 
-def generate_port_scenario(port_file: str | Path, vessels: int, requests: int, horizon_s: float, seed: int,
-                           demand: DemandMix | None = None, *, scheduling: SchedulingOverrides | None = None,
+def generate_port_scenario(port_file: str | Path, vessels: int, requests: int | None, horizon_s: float, seed: int,
+                           demand: DemandMix | PortDay | None = None, *, scheduling: SchedulingOverrides | None = None,
                            name: str | None = None, port_label: str | None = None, out_label: str | None = None) -> str:
     """The TOML text of the port of ``port_file`` with ``vessels`` vessels and ``requests`` requests.
 
@@ -441,14 +773,17 @@ def generate_port_scenario(port_file: str | Path, vessels: int, requests: int, h
     port_file
         Any scenario file with ``[[berths]]`` (at least two), ``[[lanes]]`` and ``[scheduling]``.
     vessels, requests
-        Fleet size and number of requests, each >= 1.
+        Fleet size and number of requests, each >= 1 (``requests`` None with a :class:`PortDay`
+        of a ``teu_per_day``: the daily volume sets the count).
     horizon_s
-        Scheduling horizon (s): releases lie in its first ``demand.release_fraction``; the file
-        simulates ``horizon_s + SIMULATION_TAIL_S``.
+        Scheduling horizon (s): releases lie in its first ``demand.release_fraction`` (a port
+        day: all of it); the file simulates ``horizon_s + SIMULATION_TAIL_S`` (a port day:
+        plus the longest window, ``window_s[1]``).
     seed
         Seeds the draws and is the file's ``meta.seed`` (>= 0).
     demand
-        The :class:`DemandMix` (default: uniform pairs, 1 or 2 TEU).
+        The :class:`DemandMix` (default: uniform pairs, 1 or 2 TEU), or a :class:`PortDay`:
+        the port-day demand model (terminal-weighted pairs, sizes 1..Q, announcements).
     scheduling
         :class:`SchedulingOverrides` (default: the heuristic's cap by :func:`heuristic_time_cap`,
         w_max and d_max of the port file).
@@ -474,9 +809,14 @@ def generate_port_scenario(port_file: str | Path, vessels: int, requests: int, h
     text = path.read_text(encoding="utf-8")
     sections = _sections(text)
     _check_inputs(path, scn, sections, (vessels, requests, horizon_s, seed), demand, scheduling)
+    day = demand if isinstance(demand, PortDay) else None
+    by_volume = day is not None and day.teu_per_day is not None
+    if by_volume:
+        requests = day.request_count(horizon_s, float(scn.scheduling.capacity_teu))
     port_label = port_label or path.as_posix()
     name = name or (Path(out_label).stem if out_label else f"{scn.name}_{vessels}v_{requests}r")
-    cmd = f"waterborne make-port {port_label} --vessels {vessels} --requests {requests} --horizon {_num(horizon_s)} --seed {seed}"
+    count = "" if by_volume else f" --requests {requests}"
+    cmd = f"waterborne make-port {port_label} --vessels {vessels}{count} --horizon {_num(horizon_s)} --seed {seed}"
     cmd += demand.cli_flags() + scheduling.cli_flags()
     if out_label is None or Path(out_label).stem != name:
         cmd += f" --name {name}"
@@ -486,18 +826,21 @@ def generate_port_scenario(port_file: str | Path, vessels: int, requests: int, h
         "# do not edit by hand (add --overwrite to regenerate it in place).",
         f"# The port of {port_label} (berths, lanes, vessel type, limits; its settings without comments)",
         f"# with {vessels} vessels and {requests} requests beyond the thesis's Table 7.1, drawn as docs/port_generator.md says:",
-        *(f"# {line}" for line in demand.describe(horizon_s)),
+        *(f"# {line}" for line in (demand.describe(horizon_s) if day is None else
+                                    day.describe(horizon_s, float(scn.scheduling.capacity_teu), requests))),
         "# The initial schedule comes from the heuristic; the closed loop re-solves (7.34)-(7.42) every step and",
         "# realtime_order_window_s fixes the berth orders of stays far apart in time (docs/scheduling.md).",
     ]
     meta = ["[meta]", f'name = "{name}"',
             f'description = "{scn.name} port, {vessels} vessels, {requests} requests over {_num(horizon_s)} s (generated)"',
-            f"seed = {seed}", f"duration_s = {_num(horizon_s + SIMULATION_TAIL_S)}", _sampling_line(scn, text), ""]
+            f"seed = {seed}", f"duration_s = {_num(horizon_s + (0.0 if day is None else day.window_s[1]) + SIMULATION_TAIL_S)}",
+            _sampling_line(scn, text), ""]
     port = "".join(s.text for s in sections if s.root in PORT_SECTIONS).rstrip("\n") + "\n\n"
     settings = _settings_text([s for s in sections if s.root not in PORT_SECTIONS + REGENERATED_SECTIONS], port_label,
                               scheduling.values(requests))
     rng = np.random.default_rng(seed)
-    body = "\n".join(_vessel_lines(scn, vessels)) + "\n\n" + "\n".join(_request_lines(scn, requests, horizon_s, rng, demand))
+    draws = _request_lines(scn, requests, horizon_s, rng, demand) if day is None else _port_day_lines(scn, requests, horizon_s, rng, day)
+    body = "\n".join(_vessel_lines(scn, vessels)) + "\n\n" + "\n".join(draws)
     out = "\n".join(header + meta) + "\n" + port + body + "\n\n" + settings
     _check_output(out, out_label or f"<{name}>")
     return out
