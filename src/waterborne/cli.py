@@ -115,8 +115,9 @@ def _add_make_port(sub) -> None:
     d.add_argument("--terminals", default=None, metavar="[NAME=]B[+B...][:SIZE],...",
                    help="berths grouped into terminals with sizes (quay m, ha, TEU/year: only ratios matter), e.g. "
                         "ECT=2+4:3600,HPD=3:1600; P(origin, destination) ~ size x size, never within one terminal "
-                        "(default: each berth a terminal of size 1; a size left out is the terminal's berth count)")
-    d.add_argument("--sizes", default="uniform", metavar="DIST",
+                        "(default: berths named alike up to a trailing '(...)' are one terminal, its size its number of "
+                        "berths; a size left out is the terminal's berth count)")
+    d.add_argument("--sizes", default=None, metavar="DIST",
                    help="request sizes on 1..Q TEU (Q: vessel capacity): uniform (default), geometric:P "
                         "(P(k) ~ (1-P)^(k-1)) or SIZE:WEIGHT,... e.g. 1:4,2:3,3:2,4:1")
     d.add_argument("--lead-time", type=_range_pair, default=None, metavar="MIN:MAX",
@@ -440,7 +441,7 @@ def _port_day(args):
     """The PortDay of make-port's port-day options, or None when none was given."""
     from waterborne.scenario.generate import PortDay, parse_terminals
 
-    chosen = (args.port_day or args.teu_per_day is not None or args.terminals is not None or args.sizes != "uniform"
+    chosen = (args.port_day or args.teu_per_day is not None or args.terminals is not None or args.sizes is not None
               or args.lead_time is not None or args.window is not None)
     if not chosen:
         return None
@@ -451,7 +452,8 @@ def _port_day(args):
                               "windows with --window; expected one model's options")
     default = PortDay()
     return PortDay(teu_per_day=args.teu_per_day,
-                   terminals=None if args.terminals is None else parse_terminals(args.terminals), sizes=args.sizes,
+                   terminals=None if args.terminals is None else parse_terminals(args.terminals),
+                   sizes=args.sizes or default.sizes,
                    lead_time_s=args.lead_time or default.lead_time_s, window_s=args.window or default.window_s,
                    origin_weights=_weights(args.origin_weights, "--origin-weights"),
                    destination_weights=_weights(args.destination_weights, "--destination-weights"))

@@ -119,6 +119,7 @@ def load_scenario_text(text: str):
 
 @pytest.mark.parametrize("teu, horizon, sizes, expected", [
     (1500.0, 3600.0, "uniform", 25),        # 1500 / 24 / 2.5
+    (1130.0, 3600.0, "uniform", 19),        # 18.83 rounds to 19, not down to 18
     (1500.0, 86400.0, "uniform", 600),
     (5500.0, 86400.0, "uniform", 2200),     # the low Maasvlakte estimate: 5500 / 2.5
     (1000.0, 3600.0, "geometric:0.5", 24),  # 1000 / 24 / (26 / 15) = 24.04
@@ -219,3 +220,29 @@ def test_committed_port_days_are_the_generator_output_within_berth_capacity(size
     load = berth_load(itt_instance(scn)[0])
     assert set(load) == set(BERTHS) and max(v["share"] for v in load.values()) < 0.8
     assert math.isclose(sum(r.volume_teu for r in scn.requests) / requests, 2.5, abs_tol=0.25)
+
+
+@pytest.mark.parametrize("bad, code, words", [
+    (["--teu-per-day", "0"], 1, ["--teu-per-day", "expected a daily volume > 0 TEU"]),
+    (["--teu-per-day", "100", "--requests", "5"], 1, ["--requests or --teu-per-day"]),
+    (["--port-day", "--terminals", "ECT=2+9"], 1, ["--terminals", "unknown berth '9'"]),
+    (["--port-day", "--sizes", "0:1"], 1, ["--sizes 0:1", "outside 1..4"]),
+    (["--port-day", "--window", "4000:3000"], 1, ["--window 4000:3000", "0 <= MIN <= MAX"]),
+    (["--port-day", "--teu", "1,2"], 1, ["--teu", "options of the uniform demand mix"]),
+    (["--port-day", "--lead-time", "soon"], 2, ["--lead-time", "expected MIN:MAX seconds"]),
+])  # fmt: skip
+def test_cli_bad_port_day_values_exit_naming_the_option(bad, code, words, tmp_path, capsys):
+    """A bad port-day value exits 1 (2 for text argparse cannot read) naming its option and what was expected;
+    nothing is written."""
+    out = tmp_path / "p.toml"
+    args = ["make-port", str(ITT), "--vessels", "2", "--out", str(out), *bad]
+    if code == 2:
+        with pytest.raises(SystemExit) as exc:
+            main(args)
+        assert exc.value.code == 2
+    else:
+        assert main(args) == 1
+    err = capsys.readouterr().err
+    for w in words:
+        assert w in err, (w, err)
+    assert not out.exists()
