@@ -16,6 +16,11 @@ each the same text as the command in its header, e.g.
         --terminals APM=1:1600,ECT=2+6:3600,HPD=3:1600,AMZ=4:1600,EMX=5:1500 \\
         --out scenarios/port_day_small.toml --overwrite
 
+For scale: the Port of Rotterdam has estimated Maasvlakte ITT volumes of 2-5 million TEU a
+year, about 5,500-13,700 TEU a day (issue 14); 1500 TEU a day is about a quarter of the low
+end, and more than half of what the six berths of the ch. 7 port can serve at all
+(~2,300 TEU a day at 100 % berth load, docs/port_generator.md).
+
 Terminal sizes are quay lengths (m): ECT Delta 3600, HPD-II 1600 and Euromax 1500 from
 ../shared/data/ports/maasvlakte_terminals.csv (berths 2, 3 and 5 of ch7_itt.toml sit on their
 quays); berths 1 and 4 are quays the CSV does not list, given its median, 1600 m (our
