@@ -197,7 +197,8 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("schedule", help="schedule the scenario's transport requests; writes schedule.json, metrics.json, PNGs")
     c.add_argument("scenario", help="scenario TOML file")
     c.add_argument("--out", default="out/schedule", help="output folder (default: out/schedule)")
-    c.add_argument("--solver", choices=["milp", "heuristic"], default="milp", help="exact MILP (HiGHS) or the large-scale heuristic")
+    c.add_argument("--solver", choices=["milp", "heuristic"], default=None,
+                   help="exact MILP (HiGHS) or the large-scale heuristic (default: the scenario's [scheduling] solver)")
     c.add_argument("--time-limit", type=_positive_seconds, default=None, help="solver time limit in seconds (the heuristic: a safety cap on its iteration budget)")
     c.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
 

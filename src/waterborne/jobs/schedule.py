@@ -110,7 +110,7 @@ def write_outputs(
     return metrics
 
 
-def schedule_job(scenario_path: str | Path, out_dir: str | Path, solver: str = "milp", time_limit_s: float | None = None,
+def schedule_job(scenario_path: str | Path, out_dir: str | Path, solver: str | None = None, time_limit_s: float | None = None,
                  travel_time_model: str | None = None, overwrite: bool = False) -> ScheduleOutcome:
     """Schedule a scenario's requests into ``out_dir``.
 
@@ -118,10 +118,13 @@ def schedule_job(scenario_path: str | Path, out_dir: str | Path, solver: str = "
     ``[scheduling] travel_time_model`` (or ``travel_time_model`` when given), recorded in
     metrics.json as ``travel_time_model``. ``out_dir`` is checked before solving and
     replaced whole at the end (:class:`~waterborne.jobs.folders.OutputFolder`; ``overwrite``
-    allows replacing a folder of another job or scenario). Requests that cannot be
+    allows replacing a folder of another job or scenario). ``solver`` None: the scenario's
+    ``[scheduling] solver``. Every request is scheduled, also those announced during the run
+    (``announced_s``): the plan with the whole day known in advance. Requests that cannot be
     scheduled at all raise :class:`~waterborne.errors.WaterborneError` naming them.
     """
     scn = load_scenario(scenario_path)
+    solver = solver or scn.scheduling.solver
     with OutputFolder(out_dir, job="schedule", scenario=scenario_path, overwrite=overwrite) as tmp:
         inst, _ = itt_instance(scn, travel_time_model)
         problems = diagnose_instance(inst)
