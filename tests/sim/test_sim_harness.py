@@ -64,6 +64,26 @@ def test_plant_saturates_commanded_forces(ch4):
     assert run_metrics(res)["vessels"]["V1"]["constraint_violations"] == 5
 
 
+def test_run_goes_on_while_a_done_vessel_has_new_work(ch4):
+    """A vessel done at step 3 and given work again (done False on steps 4-7, as an ITT vessel that
+    an announced request reactivates) keeps the run going until it is done again (step 8)."""
+    from waterborne.control.base import ControlOutput
+
+    class Flip:
+        name = "flip"
+
+        def reset(self, scenario, ids):
+            self.k = 0
+
+        def step(self, t, states):
+            self.k += 1
+            done = self.k == 3 or self.k >= 8
+            return ControlOutput(tau={v: np.zeros(3) for v in states}, done={v: done for v in states})
+
+    res = simulate(ch4, Flip(), duration_s=20 * ch4.sampling_time_s)
+    assert res.steps == 8
+
+
 def test_results_table_is_one_row_per_vessel_per_step(los_run):
     """The tidy table has the contract columns and one row per vessel per step."""
     cols = los_run.columns

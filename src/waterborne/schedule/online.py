@@ -21,8 +21,9 @@ and lasting s_i (berth conflicts are left to the speed assignment, which orders 
 its cost is that of (7.1) with the speeds at their least, as the route layer of the heuristic
 prices them (:mod:`waterborne.schedule.heuristic`): c1 for a vessel that had no route,
 c2 (m + m_c y) d + c3 u_min² d per leg, and c6 per second that a service ends after its due
-time (the least delay at the top speed). A route that breaks the capacity 0 <= y <= Q
-(7.16)-(7.18) is refused. A request is inserted where the cost rises least, over every
+time (the least delay at the top speed), all after a term per TEU that the estimate delivers
+later than its due time less a margin of 2 T (:class:`InsertionModel`): late TEU first, then
+(7.1). A route that breaks the capacity 0 <= y <= Q (7.16)-(7.18) is refused. A request is inserted where the cost rises least, over every
 vessel and every pair of positions (pickup before delivery) after the fixed part; one that
 cannot be on time anywhere goes where its delay is least: it is still delivered, as late as
 it must be, and counted. Then *relocation*: each request not yet picked up is taken out and
@@ -48,6 +49,10 @@ from waterborne.schedule.result import Schedule, ScheduleResult, Visit, VesselSc
 
 #: relocation rounds over the movable requests after an insertion (deterministic budget)
 RELOCATE_PASSES = 2
+#: insertion cost per TEU whose delivery the estimate ends after its due time less the margin
+#: (:class:`InsertionModel`): above any energy or delay term of a port day, so that the dispatcher
+#: minimises the late TEU (the non-performance of ch. 7.5.2) first and energy after
+LATE_TEU_COST = 1e16
 
 
 @dataclass(frozen=True)
@@ -105,9 +110,15 @@ def lift_result(inst: ITTInstance, result: ScheduleResult, requests: Sequence[in
 
 
 class InsertionModel:
-    """Timing and cost of one vessel's route from its :class:`Anchor` (module docstring)."""
+    """Timing and cost of one vessel's route from its :class:`Anchor` (module docstring).
 
-    def __init__(self, inst: ITTInstance) -> None:
+    ``margin_s`` (default 2 T, the heuristic's due-time margin): a delivery that ends later than
+    its due time less the margin counts as late, at :data:`LATE_TEU_COST` per TEU, before any
+    other term: the estimate sails at the top speed and leaves the berth order to the speed
+    assignment, so a route planned to the second is late once two stays meet at a berth.
+    """
+
+    def __init__(self, inst: ITTInstance, margin_s: float | None = None) -> None:
         self.inst = inst
         self.K, self.n = inst.n_vessels, inst.n_requests
         D = np.asarray(inst.distance_m, float)
@@ -125,6 +136,8 @@ class InsertionModel:
         self.per_m_teu = float(w.c2 * inst.container_mass_kg)
         self.c1, self.c6 = float(w.c1), float(w.c6)
         self.Q = float(inst.capacity_teu)
+        self.margin_s = 2.0 * float(inst.berth_interval_s) if margin_s is None else float(margin_s)
+        self.volume = [0.0] * self.K + [0.0] * self.n + [float(q) for q in inst.volume_teu]  # at deliveries
 
     def times(self, anchor: Anchor, nodes: Sequence[int]) -> list[tuple[float, float]] | None:
         """(service start, service end) of each node at the top speed; None if the load leaves [0, Q]."""
@@ -149,7 +162,7 @@ class InsertionModel:
         if tt is None:
             return None
         cost = 0.0 if anchor.fixed or anchor.load_teu > 0 else self.c1
-        delay = 0.0
+        delay = late_teu = 0.0
         b, y = anchor.berth, float(anchor.load_teu)
         for node, (_, end) in zip(nodes, tt):
             bn = self.berth[node]
@@ -157,7 +170,9 @@ class InsertionModel:
             y += self.load[node]
             b = bn
             delay += max(0.0, end - self.due[node])
-        return cost + self.c6 * delay, delay
+            if end > self.due[node] - self.margin_s:
+                late_teu += self.volume[node]
+        return LATE_TEU_COST * late_teu + cost + self.c6 * delay, delay
 
     def best_insertion(self, anchor: Anchor, free: list[int], r: int, base: float | None = None):
         """(cost increase, new free part) of inserting request ``r`` (pickup and delivery) into

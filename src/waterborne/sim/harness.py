@@ -214,7 +214,9 @@ def simulate(
                 on_step(t, states, out)
             if bar is not None:
                 bar.update(round((k + 1) * ts) - bar.n)
-            if ids and all(res.arrival_time_s[v] is not None for v in ids):
+            # every vessel arrived and is done now (an ITT vessel that finished may be given new work
+            # when a request is announced, docs/online.md: the run goes on until it is done again)
+            if ids and all(res.arrival_time_s[v] is not None and out.done.get(v) for v in ids):
                 break
     finally:
         if bar is not None:
