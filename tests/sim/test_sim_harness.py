@@ -64,23 +64,26 @@ def test_plant_saturates_commanded_forces(ch4):
     assert run_metrics(res)["vessels"]["V1"]["constraint_violations"] == 5
 
 
-def test_run_goes_on_while_a_done_vessel_has_new_work(ch4):
-    """A vessel done at step 3 and given work again (done False on steps 4-7, as an ITT vessel that
-    an announced request reactivates) keeps the run going until it is done again (step 8)."""
+def test_run_goes_on_while_a_done_vessel_has_new_work():
+    """A vessel done at step 2 and given work again (not done on steps 3-7, as an ITT vessel that an
+    announced request reactivates) keeps the run going after the others are done (step 5) until it
+    is done again (step 8)."""
     from waterborne.control.base import ControlOutput
+
+    scn = load_scenario(ROOT / "scenarios" / "ch5_five_vessels.toml")
 
     class Flip:
         name = "flip"
 
         def reset(self, scenario, ids):
-            self.k = 0
+            self.k, self.first = 0, ids[0]
 
         def step(self, t, states):
             self.k += 1
-            done = self.k == 3 or self.k >= 8
-            return ControlOutput(tau={v: np.zeros(3) for v in states}, done={v: done for v in states})
+            done = {v: (self.k == 2 or self.k >= 8) if v == self.first else self.k >= 5 for v in states}
+            return ControlOutput(tau={v: np.zeros(3) for v in states}, done=done)
 
-    res = simulate(ch4, Flip(), duration_s=20 * ch4.sampling_time_s)
+    res = simulate(scn, Flip(), duration_s=20 * scn.sampling_time_s)
     assert res.steps == 8
 
 
