@@ -863,12 +863,16 @@ class ITTController:
                 m.records.setdefault(n, NodeRecord(n))
             for n in [n for n in m.records if n not in m.nodes and m.records[n].departure_s is None]:
                 del m.records[n]  # moved to another vessel before it began
-            if m.phase == FINISHED:
+            if m.phase == FINISHED and m.nodes:
                 m.phase = AT_START
                 self._start_berth[k] = inst.berths.index(m.berth)
-            elif m.phase == PARKING and m.after_park == FINISHED:
+            elif m.phase == PARKING and m.after_park == FINISHED and m.nodes:
                 m.after_park = AT_START
                 self._start_berth[k] = inst.berths.index(m.berth)
+            elif m.phase == AT_START and not m.nodes:
+                m.phase = FINISHED  # all its work moved to other vessels before it left
+            elif m.phase == PARKING and m.after_park == AT_START and not m.nodes:
+                m.after_park = FINISHED
         if not new:
             events.append(f"re-plan: requests relocated at t={t:.0f}s; routes of {', '.join(changed)} changed")
         self.dispatches.append((t, [inst.request_ids[r] for r in new], changed, (time.perf_counter() - c0) * 1e3))
