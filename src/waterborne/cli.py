@@ -193,6 +193,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="travel times of the initial schedule: d/u (thesis) or d/u + each lane's time loss "
                         "(default: the scenario's [scheduling] travel_time_model)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--format", choices=("auto", "csv", "parquet"), default="auto",
+                   help="results tables: csv (written at the end), parquet (written as the run goes), or auto: "
+                        "parquet for a loop that may log over 50,000 rows, else csv (default; docs/outputs.md)")
     r.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
 
     w = sub.add_parser("sweep", help="run many variants of a scenario (--set KEY=VALUES) in parallel; writes sweep.csv, sweep.png")
@@ -322,7 +325,7 @@ def _run(args) -> int:
     from waterborne.jobs import run_main
 
     done = run_main(args.scenario, args.out, controller=args.controller, travel_time_model=args.travel_time,
-                    progress=not args.quiet, overwrite=args.overwrite)
+                    progress=not args.quiet, overwrite=args.overwrite, table_format=args.format)
     m = done.metrics
     if done.baseline_only:
         if "encounters" in m:

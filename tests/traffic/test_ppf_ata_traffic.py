@@ -48,7 +48,7 @@ def test_head_on_is_classified_and_judged_compliant(head_on):
     assert rec.cls == "head-on" and rec.role == "give-way" and rec.acted and rec.action_side == "starboard"
     assert rec.compliant, rec.reason
     assert m["encounters"]["total"] == 1 and m["encounters"]["compliant"] == 1
-    assert res.columns["kind"].count("traffic") > 0 and set(res.columns["kind"]) == {"agv", "traffic"}
+    assert list(res.columns["kind"]).count("traffic") > 0 and set(res.columns["kind"]) == {"agv", "traffic"}
 
 
 def test_crossing_give_way_passes_astern():

@@ -11,11 +11,13 @@ tasks instead.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from waterborne import interrupt
 from waterborne.errors import WaterborneError
 from waterborne.io import atomic_write_text, write_json
 from waterborne.jobs.folders import OutputFolder
@@ -32,12 +34,13 @@ from waterborne.schedule.travel_times import itt_instance
 from waterborne.control.registry import LEG_FOLLOWERS, check_controller
 from waterborne.sim.encounters import TRAFFIC_METRIC_KEYS, evaluate_encounters
 from waterborne.sim.itt import itt_events, itt_metrics, limit_violations, run_itt, undelivered
-from waterborne.sim.results import encounters_csv, table_csv
+from waterborne.sim.harness import stream_results
+from waterborne.sim.results import ParquetSink, encounters_csv, parquet_wanted, table_csv
 
 
 def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: str = "dppf-ata-fast",
             time_limit_s: float | None = None, log: Callable[[str], None] = print,
-            travel_time_model: str | None = None) -> dict:
+            travel_time_model: str | None = None, table_format: str = "csv") -> dict:
     """The main job: schedule once, run the closed and the open loop, write the report folder.
 
     Folder layout: ``results.csv`` (closed loop), ``open_loop/results.csv``,
@@ -45,6 +48,12 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     ``schedule.json`` (initial schedule), ``requests.json``, PNG figures and
     ``report.html`` (with an interactive replay); with traffic also ``traffic/encounters.csv``
     and ``open_loop/traffic/encounters.csv`` and the encounter figures. Returns the metrics.
+
+    ``table_format`` ("auto", "csv", "parquet"; docs/outputs.md): each loop's table as
+    ``results.csv`` written at the end, or ``results.parquet`` streamed while the loop runs
+    (:func:`_table_sinks`); "auto" streams a loop that may log more than
+    :data:`~waterborne.sim.results.PARQUET_MIN_ROWS` rows. "csv" by default: the sweeps' summaries
+    read ``results.csv`` (:mod:`waterborne.jobs.sweep`); ``waterborne run`` passes "auto".
 
     Steps: :func:`_initial_schedule`, :func:`_run_loops`, :func:`_job_metrics`,
     :func:`_write_outputs`.
@@ -54,10 +63,37 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     t_job = time.perf_counter()
     inst, profiles = itt_instance(scenario, travel_time_model)
     initial, t_sched, violations = _initial_schedule(scenario, inst, time_limit_s, log)
-    outcomes, timings = _run_loops(scenario, inst, profiles, initial, controller, progress, log)
+    with stream_results(_table_sinks(out, table_format)):
+        outcomes, timings = _run_loops(scenario, inst, profiles, initial, controller, progress, log)
     metrics, m_closed, m_open = _job_metrics(scenario, inst, initial, t_sched, violations, outcomes, timings, controller, t_job)
     _write_outputs(out, scenario, inst, initial, t_sched, outcomes, timings, (metrics, m_closed, m_open), controller)
     return metrics
+
+
+#: each loop's folder inside the output folder, by (ITT mode, dispatcher)
+LOOP_FOLDERS = {"closed": "", "open": "open_loop", "baseline": "baseline"}
+
+
+def _loop_name(ctrl) -> str:
+    """"closed", "open" or "baseline" for the ITT controller of a loop (its mode and dispatcher)."""
+    return "baseline" if getattr(ctrl, "dispatcher", "plan") == "rule" else getattr(ctrl, "mode", "closed")
+
+
+def _table_sinks(out: Path, table_format: str):
+    """The factory :func:`~waterborne.sim.harness.stream_results` asks at the start of each loop: a
+    :class:`~waterborne.sim.results.ParquetSink` into the loop's folder when its table is to be
+    Parquet (:func:`~waterborne.sim.results.parquet_wanted` on steps x hulls), else None (CSV at the end)."""
+    parquet_wanted(table_format, 0)  # a bad format fails before anything runs
+
+    def factory(scenario, ctrl, ids, n_steps):
+        traffic = getattr(scenario, "traffic", None)
+        hulls = len(ids) + (len(traffic.vessels) if traffic is not None else 0)
+        if not parquet_wanted(table_format, n_steps * hulls):
+            return None
+        name = _loop_name(ctrl)
+        return ParquetSink(out / LOOP_FOLDERS[name], label=name)
+
+    return factory
 
 
 def _initial_schedule(scenario, inst, time_limit_s: float | None, log: Callable[[str], None]):
@@ -164,15 +200,15 @@ def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes:
     interactive replay."""
     closed, opened = outcomes["closed"], outcomes["open"]
     metrics, m_closed, m_open = all_metrics
-    atomic_write_text(out / "results.csv", table_csv(closed.sim))
-    atomic_write_text(out / "open_loop" / "results.csv", table_csv(opened.sim))
+    for name, outcome in outcomes.items():
+        _write_table(out / LOOP_FOLDERS[name], outcome.sim)
+    metrics["resources"] = _resources(out, outcomes)
     write_json(out / "schedule.json", {"status": initial.status, "objective": initial.objective,
                                        **initial.schedule.to_dict(inst)})
     base = outcomes.get("baseline")
     loops = {"closed": m_closed["requests"], "open": m_open["requests"]}
     if base is not None:
         loops["baseline"] = metrics["baseline"]["requests"]
-        atomic_write_text(out / "baseline" / "results.csv", table_csv(base.sim))
         write_json(out / "baseline" / "events.json", itt_events(base))
     write_json(out / "requests.json", loops)
     write_json(out / "events.json", itt_events(closed))
@@ -190,6 +226,43 @@ def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes:
     sched_rows = [dict(visit, vessel=v["vessel"]) for v in initial.schedule.to_dict(inst)["vessels"] for visit in v["visits"]]
     rep.write_report(out, f"waterborne: {scenario.name}", summary, metrics, figs, sched_rows,
                      {"closed": m_closed["requests"], "open": m_open["requests"]}, replay=rep.replay_html(closed))
+
+
+def _write_table(folder: Path, sim) -> None:
+    """A loop's results table: already streamed to ``results.parquet`` (nothing left to do), or
+    ``results.csv`` now."""
+    if sim.results_file is None:
+        atomic_write_text(folder / "results.csv", table_csv(sim))
+
+
+def _resources(out: Path, outcomes: dict) -> dict:
+    """metrics.json's ``resources``: the process's peak resident memory so far (``ru_maxrss``, every
+    loop held in memory), and per loop its table's rows, in-memory size, file and file size."""
+    import resource
+    import sys
+
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    rss_mb = rss / (1024.0 * 1024.0) if sys.platform == "darwin" else rss / 1024.0  # bytes on macOS, KiB on Linux
+    tables = {}
+    for name, o in outcomes.items():
+        cols = o.sim.columns
+        nbytes = cols.nbytes() if hasattr(cols, "nbytes") else None
+        file = "results.parquet" if o.sim.results_file is not None else "results.csv"
+        path = out / LOOP_FOLDERS[name] / file
+        tables[name] = {"rows": len(cols["t_s"]), "columns": len(cols),
+                        "memory_mb": None if nbytes is None else nbytes / 2**20, "file": file,
+                        "file_mb": path.stat().st_size / 2**20 if path.exists() else None,
+                        "step_wall_ms_by_tenth": _tenths(o.sim.step_wall_ms)}
+    return {"peak_rss_mb": rss_mb, "tables": tables}
+
+
+def _tenths(samples: list[float]) -> list[float] | None:
+    """Median of each tenth of a loop's steps, in order (step time against simulated time)."""
+    if len(samples) < 10:
+        return None
+    import numpy as np
+
+    return [float(np.median(part)) for part in np.array_split(np.asarray(samples, float), 10)]
 
 
 def _figures(out: Path, inst, initial, outcomes: dict) -> list[tuple[str, Path]]:
@@ -404,10 +477,12 @@ class RunOutcome:
 
 def run_main(scenario_path: str | Path | None = None, out_dir: str | Path = "out/run", controller: str | None = None,
              travel_time_model: str | None = None, progress: bool = False, overwrite: bool = False,
-             log: Callable[[str], None] = print) -> RunOutcome:
+             log: Callable[[str], None] = print, table_format: str = "auto") -> RunOutcome:
     """``waterborne run``: the main job on a scenario file (default: the embedded ch. 7 scenario).
 
-    The leg follower and the output folder are checked before anything is computed.
+    The leg follower, the table format and the output folder are checked before anything is
+    computed. A run that streamed its tables to Parquet and stopped early (Ctrl-C, an error)
+    leaves what it wrote in ``OUT.partial`` (:func:`keep_partial`); ``OUT`` itself stays as it was.
     """
     controller = controller or LEG_FOLLOWERS[0]
     check_controller(controller, leg_follower=True)
@@ -415,6 +490,7 @@ def run_main(scenario_path: str | Path | None = None, out_dir: str | Path = "out
     scn = load_scenario(path)
     for w in scn.warnings:
         log(f"warning: {w}")
+    parquet_wanted(table_format, 0)
     folder = OutputFolder(out_dir, job="run", scenario=path, overwrite=overwrite)
     if not scn.requests:
         log(f"{scn.name}: no transport requests, running the LOS baseline on its tasks")
@@ -422,5 +498,57 @@ def run_main(scenario_path: str | Path | None = None, out_dir: str | Path = "out
             _, metrics = run_simulation(scn, "los", out_dir=tmp, progress=progress)
         return RunOutcome(scn.name, metrics, True, {v: [] for v in never_arrived(scn, metrics, "los")})
     with folder as tmp:
-        metrics = run_job(scn, tmp, progress=progress, controller=controller, travel_time_model=travel_time_model, log=log)
+        remove = interrupt.on_hard_exit(lambda: keep_partial(tmp, folder.target))
+        try:
+            metrics = run_job(scn, tmp, progress=progress, controller=controller, travel_time_model=travel_time_model,
+                              log=log, table_format=table_format)
+        except BaseException as exc:
+            if isinstance(exc, KeyboardInterrupt):
+                interrupt.acknowledge()
+            where = keep_partial(tmp, folder.target)
+            if where is not None:
+                interrupt.set_note(f"partial results in {where} (results.partial.json says up to which simulated time); "
+                                   + ("previous output in " + folder.shown + " kept" if folder.previous else f"nothing in {folder.shown}"))
+            raise
+        finally:
+            remove()
     return RunOutcome(scn.name, metrics, False, undelivered(metrics))
+
+
+#: the marker of a folder of partial results (``OUT.partial``)
+PARTIAL_MARKER = ".waterborne-partial.json"
+
+
+def keep_partial(tmp: Path, target: Path) -> Path | None:
+    """Move the streamed tables of a run that stopped early out of its temporary folder (which the
+    output folder then removes, :mod:`waterborne.jobs.folders`) into ``TARGET.partial``: each
+    loop's ``results.parquet`` (complete, or partial with its ``results.partial.json``) and a
+    ``metrics.json`` with ``"complete": false`` and, per loop, up to which simulated time its table
+    goes. An older ``TARGET.partial`` of this project is replaced; a folder of that name that this
+    project did not write is left alone (and nothing is kept). Returns the folder, or None when
+    no table had been streamed."""
+    import shutil
+
+    from waterborne.sim.results import PARQUET_NAME, read_partial
+
+    tmp, target = Path(tmp), Path(target)
+    found = {name: tmp / sub for name, sub in LOOP_FOLDERS.items() if (tmp / sub / PARQUET_NAME).is_file()}
+    if not found:
+        return None
+    dest = target.with_name(target.name + ".partial")
+    if dest.exists():
+        if not (dest / PARTIAL_MARKER).is_file():
+            return None
+        shutil.rmtree(dest)
+    loops = {}
+    for name, folder in found.items():
+        marker = read_partial(folder) or {"complete": True, "loop": name, "file": PARQUET_NAME}
+        (dest / LOOP_FOLDERS[name]).mkdir(parents=True, exist_ok=True)
+        os.replace(folder / PARQUET_NAME, dest / LOOP_FOLDERS[name] / PARQUET_NAME)
+        if not marker.get("complete", False):
+            write_json(dest / LOOP_FOLDERS[name] / "results.partial.json", marker)
+        loops[name] = marker
+    write_json(dest / PARTIAL_MARKER, {"job": "run", "complete": False})
+    write_json(dest / "metrics.json", {"complete": False, "loops": loops,
+                                       "note": "a run stopped before its end: only the streamed results tables are here"})
+    return dest

@@ -116,10 +116,11 @@ _REPLAY_JS = """
 (function(){
 const D = REPLAY_DATA, cv = document.getElementById('replay'), ctx = cv.getContext('2d');
 const sl = document.getElementById('replay_t'), lab = document.getElementById('replay_label'), btn = document.getElementById('replay_play');
-let xs = [], ys = [];
-D.lanes.forEach(l => l.forEach(p => {xs.push(p[0]); ys.push(p[1]);}));
-Object.values(D.tracks).forEach(t => {xs = xs.concat(t.x); ys = ys.concat(t.y);});
-const x0 = Math.min(...xs) - 60, x1 = Math.max(...xs) + 60, y0 = Math.min(...ys) - 60, y1 = Math.max(...ys) + 60;
+let bx = [Infinity, -Infinity], by = [Infinity, -Infinity];  // loops, not Math.min(...): a long run has 10^5 points
+const grow = (x, y) => {bx = [Math.min(bx[0], x), Math.max(bx[1], x)]; by = [Math.min(by[0], y), Math.max(by[1], y)];};
+D.lanes.forEach(l => l.forEach(p => grow(p[0], p[1])));
+Object.values(D.tracks).forEach(t => t.x.forEach((x, j) => grow(x, t.y[j])));
+const x0 = bx[0] - 60, x1 = bx[1] + 60, y0 = by[0] - 60, y1 = by[1] + 60;
 const sc = Math.min(cv.width / (x1 - x0), cv.height / (y1 - y0));
 const X = x => (x - x0) * sc, Y = y => cv.height - (y - y0) * sc;
 const cols = ['#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b', '#e377c2', '#7f7f7f', '#bcbd22', '#17becf'];
@@ -143,7 +144,7 @@ function draw(k) {
     h.forEach((p, j) => j ? ctx.lineTo(p[0], p[1]) : ctx.moveTo(p[0], p[1])); ctx.closePath(); ctx.fill(); ctx.stroke();
     ctx.fillStyle = '#000'; ctx.fillText(v + ' ' + t.load[n] + ' TEU', h[0][0] + 6, h[0][1]);
   });
-  lab.textContent = 't = ' + D.t[Math.min(k, D.t.length - 1)].toFixed(0) + ' s';
+  lab.textContent = 't = ' + D.t[Math.min(k, D.t.length - 1)].toFixed(0) + ' s' + (D.stride > 1 ? ' (every ' + D.stride + ' steps)' : '');
 }
 sl.max = D.t.length - 1; sl.oninput = () => draw(+sl.value);
 let timer = null;
@@ -154,18 +155,40 @@ draw(0);
 """
 
 
-def replay_html(out) -> str:
-    """An interactive replay of the fleet over the port (canvas + slider, data inline, no network)."""
+#: the replay shows at most this many frames: a run of more steps is decimated to every
+#: ceil(steps / REPLAY_MAX_FRAMES)-th step, the last step always kept (docs/outputs.md). A 24 h day at
+#: Ts = 4.18 s (20,700 steps) is shown every 6th step (25 s); ch7_itt and ch7_busy_port are shown whole
+REPLAY_MAX_FRAMES = 4000
+
+
+def replay_frames(n_steps: int, max_frames: int = REPLAY_MAX_FRAMES) -> tuple[np.ndarray, int]:
+    """(step indices shown, stride): every ``stride``-th of ``n_steps`` steps, the last one included."""
+    if n_steps <= 0:
+        return np.zeros(0, dtype=int), 1
+    stride = max(1, -(-n_steps // max_frames))
+    idx = np.arange(0, n_steps, stride)
+    if idx[-1] != n_steps - 1:
+        idx = np.append(idx, n_steps - 1)
+    return idx, stride
+
+
+def replay_html(out, max_frames: int = REPLAY_MAX_FRAMES) -> str:
+    """An interactive replay of the fleet over the port (canvas + slider, data inline, no network),
+    decimated to at most ``max_frames`` frames (+ the last step; :func:`replay_frames`)."""
     scn = out.sim.scenario
     tracks = {}
-    t = None
+    t = np.zeros(0)
+    stride = 1
     for vid in out.missions:
         rows = out.sim.vessel(vid)
-        t = rows["t_s"]
-        tracks[vid] = {k: [round(float(v), 2) for v in rows[c]] for k, c in (("x", "x_m"), ("y", "y_m"), ("psi", "psi_rad"))}
-        tracks[vid]["load"] = [int(round(float(v))) for v in rows.get("load_teu", np.zeros(len(t)))]
+        idx, stride = replay_frames(len(rows["t_s"]), max_frames)
+        t = rows["t_s"][idx]
+        tracks[vid] = {k: np.round(rows[c][idx], 2).tolist() for k, c in (("x", "x_m"), ("y", "y_m"), ("psi", "psi_rad"))}
+        load = rows["load_teu"][idx] if "load_teu" in rows else np.zeros(len(idx))
+        tracks[vid]["load"] = np.round(load).astype(int).tolist()
     data = {
-        "t": [round(float(v), 1) for v in t],
+        "stride": int(stride),
+        "t": np.round(t, 1).tolist(),
         "tracks": tracks,
         "lanes": [[[round(float(a), 1), round(float(b), 1)] for a, b in r.waypoints] for r in scn.lanes.values()],
         "berths": {b: [round(float(v), 1) for v in berth.position] for b, berth in scn.berths.items()},

@@ -950,6 +950,23 @@ class ITTController:
         out.done = {vid: m.phase == FINISHED and not self.pending for vid, m in self.missions.items()}
         return out
 
+    def progress_info(self, t_s: float) -> dict:
+        """For the progress bar (:func:`waterborne.sim.harness.simulate`): requests delivered so far
+        (delivery service ended), of how many, and the non-performance so far: the TEU delivered
+        late or already past their due time undelivered, over all TEU (ch. 7.5.2); it only grows and
+        ends at the run's non-performance rate."""
+        inst = self.inst
+        ended = {n: r.departure_s for m in self.missions.values() for n, r in m.records.items() if r.departure_s is not None}
+        done, late = 0, 0.0
+        for r in range(inst.n_requests):
+            end, due = ended.get(inst.delivery(r)), float(inst.due_s[r])
+            done += end is not None
+            if (end is not None and end > due + 1e-6) or (end is None and t_s > due + 1e-6):
+                late += float(inst.volume_teu[r])
+        total = float(np.sum(inst.volume_teu))
+        return {"t_s": float(t_s), "requests_done": done, "requests": int(inst.n_requests),
+                "non_performance": late / total if total else 0.0}
+
 
 def _leg_follower(scn, name: str):
     """The leg follower called ``name`` (:data:`~waterborne.control.registry.LEG_FOLLOWERS`)."""
