@@ -16,7 +16,9 @@ command runs inside :func:`sigint_guard`:
   registered with :func:`on_hard_exit`, prints the one-line message and exits with
   :data:`EXIT_CODE` itself.
 
-The one line says what was left: :func:`set_note` is kept current by the output folder.
+The one line says what was left: :func:`set_note` is kept current by the output folder (and by
+``waterborne run``, whose tables streamed to Parquet are kept in ``OUT.partial``: a sink
+registered with :func:`on_hard_exit` closes its file on the row groups written, docs/outputs.md).
 Where ``pthread_sigmask`` does not exist (Windows), Python's default handling stays.
 """
 

@@ -81,8 +81,11 @@ def test_chunked_table_equals_the_list_version(ch4, monkeypatch):
     monkeypatch.setattr(table_mod, "CHUNK_ROWS", 7)
     monkeypatch.setattr(harness, "ResultsTable", Recording)
     Recording.rows = []
-    res = simulate(ch4, LateLogger(late_from=10), duration_s=60 * ch4.sampling_time_s)
-    assert len(res.columns.chunks) > 5
+    seen = SimpleNamespace(chunks=0, closed=None)
+    counting = SimpleNamespace(write=lambda table, chunk: setattr(seen, "chunks", seen.chunks + 1),
+                               close=lambda table, complete, t_s: setattr(seen, "closed", complete))
+    res = simulate(ch4, LateLogger(late_from=10), duration_s=60 * ch4.sampling_time_s, sink=counting)
+    assert seen.chunks > 5 and seen.closed is True and len(res.columns.chunks) == 1  # joined at the end
     ref = SimResult(scenario=ch4, controller=res.controller, sampling_time_s=res.sampling_time_s,
                     columns=_list_version(Recording.rows, harness.BASE_COLUMNS), steps=res.steps)
     assert list(res.columns) == list(ref.columns)
@@ -250,3 +253,49 @@ def test_replay_of_a_24h_run_stays_under_20_mb():
     assert len(data["t"]) <= REPLAY_MAX_FRAMES + 1 and data["t"][-1] == pytest.approx(round((n - 1) * 4.18, 1))
     assert data["stride"] == -(-n // REPLAY_MAX_FRAMES)
     assert len(replay_html(out, max_frames=n).encode()) > 4 * size  # every step: over 4 times larger
+
+
+def test_hard_exit_closes_the_file_or_removes_it(ch4, tmp_path, monkeypatch):
+    """The Ctrl-C watcher's clean-up: the row groups written so far become a valid, partial
+    results.parquet; with the writer busy (its lock held) the unfinished file is removed instead."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    monkeypatch.setattr(table_mod, "CHUNK_ROWS", 8)
+    for busy in (False, True):
+        folder = tmp_path / str(busy)
+        sink = ParquetSink(folder)
+        tab = ResultsTable(harness.BASE_COLUMNS, sink=sink.write)
+        for k in range(20):
+            tab.append({"t_s": float(k), "vessel": "V1", "kind": "agv", "x_m": 1.0})
+            tab.end_step()
+        if busy:
+            sink._lock.acquire()
+        sink._hard_close()
+        sink._remove()  # (a real hard exit ends the process; here the clean-up list is left as it was)
+        if busy:
+            sink._lock.release()
+            assert not (folder / PARQUET_NAME).exists() and not list(folder.glob(".*inprogress"))
+            continue
+        assert pq.read_table(folder / PARQUET_NAME).num_rows == 16  # two closed chunks of 8
+        assert json.loads((folder / PARTIAL_NAME).read_text())["simulated_until_s"] == 15.0
+
+
+def test_keep_partial_replaces_its_own_folder_only(tmp_path):
+    """OUT.partial of an earlier interrupted run is replaced; a folder of that name this project did
+    not write is left alone and nothing is kept."""
+    from waterborne.jobs.run import PARTIAL_MARKER, keep_partial
+
+    def tmp_run():
+        tmp = tmp_path / ".run.tmp"
+        tmp.mkdir(exist_ok=True)
+        (tmp / PARQUET_NAME).write_bytes(b"PAR1")
+        return tmp
+
+    target = tmp_path / "run"
+    dest = keep_partial(tmp_run(), target)
+    assert dest == tmp_path / "run.partial" and (dest / PARTIAL_MARKER).is_file()
+    (dest / "stale.txt").write_text("old")
+    assert keep_partial(tmp_run(), target) == dest and not (dest / "stale.txt").exists()
+    foreign = tmp_path / "other.partial"
+    foreign.mkdir()
+    (foreign / "mine.txt").write_text("keep")
+    assert keep_partial(tmp_run(), tmp_path / "other") is None and (foreign / "mine.txt").read_text() == "keep"

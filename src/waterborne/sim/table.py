@@ -135,10 +135,28 @@ class ResultsTable(Mapping):
             self.sink(self, chunk)
 
     def finish(self) -> None:
-        """The run is over: close the open chunk and give back the open buffers' room."""
+        """The run is over: close the open chunk, give back the open buffers' room and join the
+        chunks into one, column by column (so reading a column later copies nothing and the
+        table is never held twice). The joined columns are read-only: a reader that wants to
+        change one works on a copy."""
         self.flush()
         self._cap = 0
         self._buf = {k: self._empty(k, 0) for k in self._names}
+        if len(self._chunks) <= 1:
+            for c in self._chunks:
+                for a in c.data.values():
+                    a.flags.writeable = False
+            return
+        n = self.n_rows
+        data = {}
+        for name in self._names:
+            parts = [c.data.pop(name, None) for c in self._chunks]
+            col = np.concatenate([p if p is not None else self._empty(name, c.n) for p, c in zip(parts, self._chunks)])
+            col.flags.writeable = False
+            data[name] = col
+            del parts
+        self._chunks = [Chunk(data, n, list(self._names))]
+        self._cache.clear()
 
     # ---------------------------------------------------------------- reading
     @property
@@ -170,9 +188,12 @@ class ResultsTable(Mapping):
             return col
         if name not in self._buf:
             raise KeyError(name)
+        if len(self._chunks) == 1 and self._n == 0 and name not in self.text and name in self._chunks[0].data:
+            return self._chunks[0].data[name]  # a finished table: the column itself
         parts = [self.chunk_column(c, name) for c in self._chunks] + [self._buf[name][: self._n]]
         raw = np.concatenate(parts) if len(parts) > 1 else parts[0].copy()
         col = self.decode(name, raw) if name in self.text else raw
+        col.flags.writeable = False
         self._cache[name] = col
         return col
 
