@@ -125,3 +125,14 @@ def test_insertion_is_deterministic(passes):
     a = insert_requests(inst, [[], []], anchors, list(range(8)), passes=passes)
     assert a == insert_requests(inst, [[], []], anchors, list(range(8)), passes=passes)
     assert sorted(x for r in a for x in r) == list(range(2, 2 + 16))
+
+
+def test_relocation_leaves_requests_that_are_not_movable():
+    """Only the requests in ``movable`` (and the new ones) are relocated: a request of the initial
+    schedule on the far vessel stays there."""
+    inst = line_port([req(1, "D", "C", due=2000.0), req(2, "A", "B", due=900.0)], vessels=("A", "D"))
+    K, n = 2, 2
+    routes = [[K + 0, K + n + 0], []]
+    out = insert_requests(inst, routes, [Anchor(0, 0.0), Anchor(3, 0.0)], [1], movable=[])
+    assert out[0][out[0].index(K + 0):].count(K + n + 0) == 1 and K + 0 in out[0]
+    assert K + 0 in insert_requests(inst, routes, [Anchor(0, 0.0), Anchor(3, 0.0)], [1], movable=[0])[1]

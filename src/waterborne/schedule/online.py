@@ -198,10 +198,14 @@ def _split(routes: Sequence[Sequence[int]], anchors: Sequence[Anchor]) -> tuple[
 
 
 def insert_requests(inst: ITTInstance, routes: Sequence[Sequence[int]], anchors: Sequence[Anchor], new: Sequence[int],
-                    passes: int = RELOCATE_PASSES) -> list[list[int]]:
+                    passes: int = RELOCATE_PASSES, movable: Sequence[int] | None = None) -> list[list[int]]:
     """The vessels' routes with the requests ``new`` inserted and the movable requests relocated
     (module docstring). ``routes`` are the remaining node lists per vessel, their first
-    ``anchors[v].fixed`` nodes fixed."""
+    ``anchors[v].fixed`` nodes fixed. ``movable``: the requests relocation may move (None: every
+    request not yet begun); ``new`` ones always may. The executor passes those it dispatched
+    online: the initial schedule, timed exactly with the berth intervals, is not undone on the
+    insertion's top-speed estimate (on ch7_itt with three requests announced, moving a request of
+    the initial schedule made it 458 s late, 58.33 % against 25.00 %)."""
     model = InsertionModel(inst)
     fixed, free = _split(routes, anchors)
     K, n = inst.n_vessels, inst.n_requests
@@ -225,10 +229,11 @@ def insert_requests(inst: ITTInstance, routes: Sequence[Sequence[int]], anchors:
     for r in order:
         place(r)
     # relocation: requests whose pickup is in a free part (not picked up yet)
+    allowed = None if movable is None else set(movable) | set(new)
     for _ in range(max(int(passes), 0)):
         improved = False
-        movable = sorted({node - K for f in free for node in f if K <= node < K + n})
-        for r in movable:
+        pick = sorted({node - K for f in free for node in f if K <= node < K + n and (allowed is None or node - K in allowed)})
+        for r in pick:
             v = next(k for k, f in enumerate(free) if K + r in f)
             without = [x for x in free[v] if x not in (K + r, K + n + r)]
             c = model.cost(anchors[v], without)

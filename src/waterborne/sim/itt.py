@@ -113,6 +113,7 @@ class ITTController:
         self.pending = sorted((r for r in range(instance.n_requests) if self.announced_s[r] > instance.start_time_s + 1e-9),
                               key=lambda r: (self.announced_s[r], r))
         self.online = bool(self.pending)
+        self._online: set[int] = set()  # requests dispatched during the run (relocation may move them)
         self._last_replan_s = float(instance.start_time_s)
         self.baseline_speed_mps = float(baseline_speed_mps or instance.speed_range_mps[1])
         #: where each vessel lies while it waits to leave (its start berth, then where it finished)
@@ -849,7 +850,8 @@ class ITTController:
         if self.dispatcher == "rule":
             routes2 = nearest_vessel_routes(inst, routes, anchors, new, self.baseline_speed_mps)
         else:
-            routes2 = insert_requests(self.rt_instance, routes, anchors, new)
+            self._online |= set(new)
+            routes2 = insert_requests(self.rt_instance, routes, anchors, new, movable=sorted(self._online))
         if not new and routes2 == routes:
             return  # the periodic re-plan kept every route
         changed = []
