@@ -300,3 +300,27 @@ def test_a_vessel_stuck_short_of_its_berth_is_taken_in_by_the_station_keeper(cas
     assert m.phase == SAILING
     ctrl._berth_capture(60.0, m, np.array([p[0] - 5.0, p[1], 0.0, 0.1, 0.0, 0.0]), events)
     assert m.phase == AT_BERTH and m.berth == "3" and m.records[node].arrival_s == 60.0
+
+
+def test_a_vessel_cleared_in_the_step_its_run_to_a_holding_point_ends_is_not_taken_for_arrived():
+    """V2 sails to a holding point of berth 3 and is cleared into the zone in the step the follower reports
+    that run done: the approach is a new leg, and that "done" must not read as its end (a variant of the
+    executor on a generated 6-vessel port, seed 7, had V2 arrive at berth 3 and be served there while its
+    hull lay at the holding point, 293 m away)."""
+    from waterborne.sim.berth_service import SAILING, BerthService, Mission, NodeRecord
+
+    scn, inst, ctrl, held = _busy_port_controller()
+    node = next(n for n in range(inst.n_vessels, len(inst.node_berth)) if inst.berths[inst.node_berth[n]] == "3")
+    key, hold_xy = ctrl.traffic.reserve_hold("V2", "3", scn.berths["3"].position)
+    m = Mission(vessel="V2", index=1, nodes=[node], berth="1", phase=SAILING, leg_to=node)
+    m.records = {node: NodeRecord(node)}
+    m.stage, m.bound_for, m.hold_key, m.hold_xy = "to_hold", "3", key, hold_xy
+    ctrl.missions = {"V2": m}
+    ctrl.berths = BerthService(inst, ctrl.missions, 1.0, 1.0)
+    x = np.array([hold_xy[0] + 60.0, hold_xy[1], np.pi, 2.0, 0.0, 0.0])  # 60 m short of it, under way
+    ctrl._last_states = {"V2": x}
+    ctrl._inner_done = {"V2": True}  # the follower found the run to the holding point ended in this step
+    events = []
+    ctrl._advance(10.0, {"V2": x}, events)
+    assert m.stage == "approach" and m.cleared and "V2" in ctrl.inner.legs
+    assert m.phase == SAILING and m.arrived_s is None and not any(e.startswith("arrival") for e in events)

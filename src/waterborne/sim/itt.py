@@ -242,6 +242,17 @@ class ITTController:
         self.inner.hold(vid, self._berth_xy(m.berth), self._next_heading(m))
         events.append(f"arrival: vessel {vid} at berth {m.berth}")
 
+    def _assign(self, vid: str, leg: Leg) -> None:
+        """Give ``vid`` a new leg. The follower's "done" of this step (``_inner_done``) was about the leg
+        or the hold before, and is dropped, so that :meth:`_advance` does not read it as the end of the new
+        one: a vessel cleared into its zone in the step its run to a holding point ended (:meth:`_approach`)
+        was otherwise taken for arrived at the berth and served there, its hull at the holding point (a
+        variant of the executor on a generated 6-vessel port, seed 7: V2 "arrived" at berth 3 293 m from it)."""
+        self.inner.assign_leg(vid, leg)
+        done = getattr(self, "_inner_done", None)
+        if done is not None:
+            done[vid] = False
+
     # ---------------------------------------------------------------- berth approach protocol
     def _request_distance(self, u: float) -> float:
         """Distance to go at which a vessel at surge ``u`` asks for its berth's zone
@@ -329,7 +340,7 @@ class ITTController:
             return
         route = Route(self._around_zones(x[:2], m.hold_xy, lead=(x, berth)))
         m.phase, m.stage, m.leg_route, m.leg_key = SAILING, "to_hold", route, None
-        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
+        self._assign(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"to hold: vessel {m.vessel} turns off for berth {berth} (zone held by {self.traffic.holder[berth]})")
 
     def _unblock(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
@@ -410,7 +421,7 @@ class ITTController:
         m.stall_since_s = None
         route = Route(self._around_zones(here, m.hold_xy))
         m.phase, m.stage, m.leg_route, m.leg_key = SAILING, "to_hold", route, None
-        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
+        self._assign(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"to hold: vessel {m.vessel} sails on from where it stood to a holding point of berth {m.bound_for}")
 
     def _berth_capture(self, t: float, m: Mission, x: np.ndarray, events: list[str]) -> None:
@@ -455,7 +466,7 @@ class ITTController:
         if m.leg_to is None or self.berths.berth_of(m.leg_to) != berth:
             m.leg_to = m.nodes[0]
         # in as soon as it can: the zone is its own now, and the others wait for it
-        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
+        self._assign(m.vessel, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
         events.append(f"approach: vessel {m.vessel} cleared into berth {berth}'s zone")
 
     def _berths_taken(self) -> dict[str, np.ndarray]:
@@ -543,7 +554,7 @@ class ITTController:
             m.hold_key, m.hold_xy = got
             route = Route(self._around_zones(states[vid][:2], m.hold_xy, skip=berth))
             m.after_park, m.phase, m.leg_route, m.leg_key = m.phase, PARKING, route, None
-            self.inner.assign_leg(vid, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
+            self._assign(vid, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
             events.append(f"parking: vessel {vid} frees berth {berth}'s zone for {waiting}")
         self.traffic.wanted.clear()
 
@@ -636,7 +647,7 @@ class ITTController:
         m.leg_route, m.leg_to, m.leg_s = route, to_node, 0.0
         m.stage, m.bound_for, m.cleared = "lane", dest, False
         speed = self._speed_of.get(to_node)
-        self.inner.assign_leg(m.vessel, Leg(route=route, departure_s=t, speed_mps=speed,
+        self._assign(m.vessel, Leg(route=route, departure_s=t, speed_mps=speed,
                                             preferred_arrival_s=self._arrival_of.get(to_node)))
         events.append(f"departure: vessel {m.vessel} {m.berth} -> {dest} at {speed or 0:.2f} m/s")
 
