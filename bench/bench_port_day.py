@@ -28,8 +28,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import append_benchmarks  # noqa: E402
 
 from waterborne.scenario import load_scenario  # noqa: E402
-from waterborne.schedule.online import announcement_times, solve_known  # noqa: E402
-from waterborne.schedule.summary import run_solver  # noqa: E402
+from waterborne.schedule.online import scenario_initial  # noqa: E402
 from waterborne.schedule.travel_times import itt_instance  # noqa: E402
 from waterborne.sim.itt import itt_metrics, limit_violations, run_itt  # noqa: E402
 
@@ -65,9 +64,7 @@ def main() -> None:
     inst, prof = itt_instance(scn)
     st = scn.scheduling
     t0 = time.perf_counter()
-    initial, known = solve_known(inst, announcement_times(inst, scn), lambda i: run_solver(
-        i, st.solver, st.time_limit_s, None, seed=int(scn.seed or 0), iterations=st.heuristic_iterations,
-        evaluations=st.heuristic_evaluations))
+    initial, known = scenario_initial(inst, scn)
     t_sched = time.perf_counter() - t0
     print(f"{scn.name}: {len(scn.vessels)} vessels, {inst.n_requests} requests ({inst.n_requests - len(known)} announced "
           f"during the run); initial schedule of {len(known)}: {initial.status} in {t_sched:.1f} s", flush=True)

@@ -26,8 +26,7 @@ from _common import ROOT, append_benchmarks  # noqa: E402
 from waterborne.jobs.make_port import make_port_job  # noqa: E402
 from waterborne.scenario import load_scenario  # noqa: E402
 from waterborne.scenario.generate import PortDay, SchedulingOverrides  # noqa: E402
-from waterborne.schedule.online import announcement_times, solve_known  # noqa: E402
-from waterborne.schedule.summary import run_solver  # noqa: E402
+from waterborne.schedule.online import scenario_initial  # noqa: E402
 from waterborne.schedule.travel_times import itt_instance  # noqa: E402
 from waterborne.sim.itt import itt_metrics, limit_violations, run_itt  # noqa: E402
 
@@ -45,10 +44,7 @@ def one_size(v: int, until: float, folder: Path) -> dict:
                   scheduling=SchedulingOverrides(max_wait_s=MAX_WAIT_S))
     scn = load_scenario(out)
     inst, prof = itt_instance(scn)
-    st = scn.scheduling
-    initial, known = solve_known(inst, announcement_times(inst, scn), lambda i: run_solver(
-        i, st.solver, st.time_limit_s, None, seed=int(scn.seed or 0), iterations=st.heuristic_iterations,
-        evaluations=st.heuristic_evaluations))
+    initial, known = scenario_initial(inst, scn)
     t0 = time.perf_counter()
     res = run_itt(scn, "closed", initial=initial, controller="dppf-ata-fast", instance=inst, profiles=prof, duration_s=until)
     wall = time.perf_counter() - t0

@@ -11,8 +11,7 @@ from pathlib import Path
 import pytest
 
 from waterborne.scenario import load_scenario
-from waterborne.schedule.online import announcement_times, solve_known
-from waterborne.schedule.summary import run_solver
+from waterborne.schedule.online import scenario_initial
 from waterborne.schedule.travel_times import itt_instance
 from waterborne.sim.itt import itt_metrics, limit_violations, run_itt
 
@@ -23,10 +22,7 @@ SMALL = Path(__file__).resolve().parents[2] / "scenarios" / "port_day_small.toml
 def day():
     scn = load_scenario(SMALL)
     inst, prof = itt_instance(scn)
-    st = scn.scheduling
-    initial, known = solve_known(inst, announcement_times(inst, scn), lambda i: run_solver(
-        i, st.solver, st.time_limit_s, None, seed=int(scn.seed or 0), iterations=st.heuristic_iterations,
-        evaluations=st.heuristic_evaluations))
+    initial, known = scenario_initial(inst, scn)
     return scn, inst, prof, initial, known
 
 

@@ -27,8 +27,7 @@ from waterborne.report import itt as rep
 from waterborne.report.schedule import plot_berth_gantt, plot_cargo_on_board, plot_vessel_timeline
 from waterborne.scenario import default_scenario_path, load_scenario
 from waterborne.schedule import validate_schedule
-from waterborne.schedule.online import announcement_times, is_online, known_nodes, solve_known
-from waterborne.schedule.summary import run_solver
+from waterborne.schedule.online import announcement_times, is_online, known_nodes, scenario_initial
 from waterborne.sim.api import never_arrived
 from waterborne.schedule.travel_times import itt_instance
 from waterborne.control.registry import LEG_FOLLOWERS, check_controller
@@ -111,10 +110,7 @@ def _initial_schedule(scenario, inst, time_limit_s: float | None, log: Callable[
     t0 = time.perf_counter()
     # the schedule job's dispatch; the main job solves the MILP to its default gap (mip_gap None);
     # with requests announced during the run, only those known at the start (issue 14)
-    announced = announcement_times(inst, scenario)
-    initial, known = solve_known(inst, announced, lambda i: run_solver(
-        i, st.solver, limit, None, seed=int(scenario.seed or 0), iterations=st.heuristic_iterations,
-        evaluations=st.heuristic_evaluations))
+    initial, known = scenario_initial(inst, scenario, limit)
     t_sched = time.perf_counter() - t0
     if not initial.ok:
         raise WaterborneError(f"{scenario.name}: no initial schedule ({initial.status}: {initial.message})")

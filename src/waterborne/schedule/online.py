@@ -341,3 +341,15 @@ def rule_initial(inst: ITTInstance, announced_s: np.ndarray, speed_mps: float) -
     anchors = [Anchor(int(b), t) for b in inst.start_berth]
     routes = nearest_vessel_routes(inst, [[] for _ in anchors], anchors, known_requests(announced_s, t), speed_mps)
     return ScheduleResult("feasible", fixed_speed_schedule(inst, routes, anchors, speed_mps), solver="rule-based dispatcher")
+
+
+def scenario_initial(inst: ITTInstance, scenario, time_limit_s: float | None = None) -> tuple[ScheduleResult, list[int]]:
+    """:func:`solve_known` with the scenario's ``[scheduling]`` solver, budget and seed (the main job's
+    initial schedule; ``time_limit_s`` None: the scenario's). Returns (result, the known requests)."""
+    from waterborne.schedule.summary import run_solver
+
+    st = scenario.scheduling
+    limit = st.time_limit_s if time_limit_s is None else time_limit_s
+    return solve_known(inst, announcement_times(inst, scenario), lambda i: run_solver(
+        i, st.solver, limit, None, seed=int(scenario.seed or 0), iterations=st.heuristic_iterations,
+        evaluations=st.heuristic_evaluations))
