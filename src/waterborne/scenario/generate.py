@@ -841,9 +841,22 @@ def generate_port_scenario(port_file: str | Path, vessels: int, requests: int | 
     rng = np.random.default_rng(seed)
     draws = _request_lines(scn, requests, horizon_s, rng, demand) if day is None else _port_day_lines(scn, requests, horizon_s, rng, day)
     body = "\n".join(_vessel_lines(scn, vessels)) + "\n\n" + "\n".join(draws)
-    out = "\n".join(header + meta) + "\n" + port + body + "\n\n" + settings
+    out = "\n".join(header + meta) + "\n" + port + body + "\n\n" + settings + _holding_text(scn, vessels, sections)
     _check_output(out, out_label or f"<{name}>")
     return out
+
+
+def _holding_text(scn: Scenario, vessels: int, sections: list[_Section]) -> str:
+    """A ``[berth_zones]`` table with enough holding points per berth for the start layout (one vessel
+    moored at each berth, the others of that berth at its holding points: ceil(V / B) - 1), where the
+    port file's are too few; "" otherwise (the file is then as before). A port file with its own
+    ``[berth_zones]`` table keeps it (the generator refuses nothing there: the run's start layout says
+    what is missing)."""
+    need = -(-vessels // len(scn.berths)) - 1
+    if need <= scn.berth_zones.holding_points or any(s.root == "berth_zones" for s in sections):
+        return ""
+    return (f"\n# {vessels} vessels on {len(scn.berths)} berths: up to {need + 1} start at one berth, one moored and the others at\n"
+            f"# its holding points (docs/berth_zones.md)\n[berth_zones]\nholding_points = {need}\n")
 
 
 def _sampling_line(scn: Scenario, text: str) -> str:
