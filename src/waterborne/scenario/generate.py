@@ -167,9 +167,7 @@ class DemandMix:
                 flags.append("--teu " + ",".join(_num(s) for s in self.teu_sizes))
             else:
                 flags.append("--teu " + ",".join(f"{_num(s)}:{_num(w)}" for s, w in zip(self.teu_sizes, self.teu_weights)))
-        for opt, pairs in (("--origin-weights", self.origin_weights), ("--destination-weights", self.destination_weights)):
-            if pairs:
-                flags.append(f"{opt} " + ",".join(f"{b}:{_num(w)}" for b, w in pairs))
+        flags += _weight_flags(self.origin_weights, self.destination_weights)
         if self.release_fraction != d.release_fraction:
             flags.append(f"--release-fraction {_num(self.release_fraction)}")
         if self.slack_s != d.slack_s:
@@ -197,6 +195,12 @@ def _weight_problems(key: str, weights: Sequence[float], allow_empty: bool = Fal
     if not out and weights and not any(w > 0 for w in weights) and not allow_empty:
         out.append(f"{key}: all zero; expected at least one weight > 0")
     return out
+
+
+def _weight_flags(origin, destination) -> list[str]:
+    """The ``--origin-weights`` / ``--destination-weights`` options of a demand model's (berth, weight) pairs."""
+    return [f"{opt} " + ",".join(f"{b}:{_num(w)}" for b, w in pairs)
+            for opt, pairs in (("--origin-weights", origin), ("--destination-weights", destination)) if pairs]
 
 
 def _num(v: float) -> str:
@@ -439,9 +443,7 @@ class PortDay:
             flags.append(f"--lead-time {_num(self.lead_time_s[0])}:{_num(self.lead_time_s[1])}")
         if self.window_s != d.window_s:
             flags.append(f"--window {_num(self.window_s[0])}:{_num(self.window_s[1])}")
-        for opt, pairs in (("--origin-weights", self.origin_weights), ("--destination-weights", self.destination_weights)):
-            if pairs:
-                flags.append(f"{opt} " + ",".join(f"{b}:{_num(w)}" for b, w in pairs))
+        flags += _weight_flags(self.origin_weights, self.destination_weights)
         if len(flags) == (self.teu_per_day is not None):
             flags.append("--port-day")
         return "".join(" " + f for f in flags)

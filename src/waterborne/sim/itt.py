@@ -1240,8 +1240,9 @@ def port_day_metrics(out: ITTOutcome, rows: list[dict], base: dict) -> dict:
     waiting = (working > 0) & (sailing == 0) & (serving == 0)
     idle = (working == 0) & (sailing == 0) & (serving == 0)
     teu_km = 0.0
+    index = {rid: k for k, rid in enumerate(inst.request_ids)}
     for r in done:
-        k = inst.request_ids.index(r["request"])
+        k = index[r["request"]]
         teu_km += r["volume_teu"] * float(inst.distance_m[int(inst.origin[k]), int(inst.destination[k])]) / 1e3
     energy = sum(float(v.get("energy_kJ", 0.0)) for v in base["vessels"].values())
     disp_ms = [d[3] for d in out.dispatches]
