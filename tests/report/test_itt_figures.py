@@ -12,10 +12,11 @@ from matplotlib.colors import to_rgb
 from matplotlib.lines import Line2D
 
 from fake_itt import fake_run
-from waterborne.report import berths, fleet_gantt, itt, requests, scale, traffic
+from waterborne.report import berths, fleet_gantt, itt, port_day, requests, scale, traffic
 from waterborne.report import schedule as sched_figs
 from waterborne.sim.berth_service import Mission, NodeRecord
 from waterborne.sim.harness import SimResult
+from waterborne.sim.itt import itt_metrics
 from waterborne.sim.metrics import separation_metrics
 
 #: (requests, vessels, horizon s) of the synthetic runs
@@ -40,7 +41,8 @@ def captured(monkeypatch):
     """Figures handed to save_figure by the report modules (still open, for inspection)."""
     figs = []
     for mod, name in ((berths, "save_figure"), (requests, "save_figure"), (traffic, "save_figure"),
-                      (fleet_gantt, "save_figure"), (itt, "save_figure"), (sched_figs, "_save")):
+                      (fleet_gantt, "save_figure"), (itt, "save_figure"), (port_day, "save_figure"),
+                      (sched_figs, "_save")):
         original = getattr(mod, name)
 
         def keep(fig, path, _original=original, **kw):
@@ -118,6 +120,8 @@ FIGURES = {
     "windows": lambda inst, initial, outs, p: sched_figs.plot_request_windows(inst, initial.schedule, p),
     "cargo_scheduled": lambda inst, initial, outs, p: sched_figs.plot_cargo_on_board(inst, initial.schedule, p),
     "cargo_actual": lambda inst, initial, outs, p: itt.plot_cargo(outs["closed"], p),
+    "port_day": lambda inst, initial, outs, p: port_day.plot_port_day({m: itt_metrics(o) for m, o in outs.items()}, p,
+                                                                      float(inst.start_time_s)),
 }
 #: figures that say what a colour means with a colour bar, not a legend (beyond a few vessels)
 COLOUR_BAR = {"cargo_scheduled", "cargo_actual"}

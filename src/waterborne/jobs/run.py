@@ -24,6 +24,7 @@ from waterborne.jobs.folders import OutputFolder
 from waterborne.jobs.simulate import run_simulation
 from waterborne.report import encounters as encounter_figures
 from waterborne.report import itt as rep
+from waterborne.report.port_day import plot_port_day
 from waterborne.report.schedule import plot_berth_gantt, plot_cargo_on_board, plot_vessel_timeline
 from waterborne.scenario import default_scenario_path, load_scenario
 from waterborne.schedule import validate_schedule
@@ -209,7 +210,8 @@ def _write_outputs(out: Path, scenario, inst, initial, t_sched: float, outcomes:
     write_json(out / "requests.json", loops)
     write_json(out / "events.json", itt_events(closed))
     write_json(out / "open_loop" / "events.json", itt_events(opened))
-    figs = _figures(out, inst, initial, outcomes)
+    loop_metrics = {"closed": m_closed, "open": m_open, **({"baseline": metrics["baseline"]} if base is not None else {})}
+    figs = _figures(out, inst, initial, outcomes, loop_metrics)
     records = _write_traffic(out, outcomes)
     if records:
         figs += _encounter_figures(out, closed, records["closed"])
@@ -261,8 +263,10 @@ def _tenths(samples: list[float]) -> list[float] | None:
     return [float(np.median(part)) for part in np.array_split(np.asarray(samples, float), 10)]
 
 
-def _figures(out: Path, inst, initial, outcomes: dict) -> list[tuple[str, Path]]:
-    """The report's figures of ch. 7 (7.4, 7.6-7.8, 7.10-7.14), written into ``out``, with their captions."""
+def _figures(out: Path, inst, initial, outcomes: dict, loop_metrics: dict | None = None) -> list[tuple[str, Path]]:
+    """The report's figures of ch. 7 (7.4, 7.6-7.8, 7.10-7.14), written into ``out``, with their captions;
+    given the loops' metrics ({mode: metrics object}), the port-day figure too (issue 14,
+    :func:`~waterborne.report.port_day.plot_port_day`)."""
     closed, opened = outcomes["closed"], outcomes["open"]
     figs = [
         ("Fleet tracks (closed loop)", rep.plot_fleet_map(closed, out / "fleet_map.png")),
@@ -282,6 +286,9 @@ def _figures(out: Path, inst, initial, outcomes: dict) -> list[tuple[str, Path]]
         ("Separation over time (hulls not both moored) against D_s", rep.plot_separation(outcomes, out / "separation.png")),
         ("Waiting per berth before service", rep.plot_berth_waiting(outcomes, out / "berth_waiting.png")),
     ]
+    if loop_metrics:
+        figs.append(("Port day: TEU delivered, lateness, fleet time and berths, per loop",
+                     plot_port_day(loop_metrics, out / "port_day.png", start_s=float(inst.start_time_s))))
     return figs
 
 
