@@ -216,6 +216,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="results tables: csv (written at the end), parquet (written as the run goes), or auto: "
                         "parquet for a loop that may log over 50,000 rows, else csv (default; docs/outputs.md)")
     r.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+    r.add_argument("--jobs", type=int, default=None,
+                   help="worker processes for the loops (closed, open, baseline) at once; 1: one after the other "
+                        "(default: one per loop, at most one per CPU)")
 
     w = sub.add_parser("sweep", help="run many variants of a scenario (--set KEY=VALUES) in parallel; writes sweep.csv, sweep.png")
     w.add_argument("scenario", help="scenario TOML file")
@@ -341,10 +344,12 @@ def _schedule(args) -> int:
 
 
 def _run(args) -> int:
+    if args.jobs is None or args.jobs > 1:
+        _one_blas_thread()
     from waterborne.jobs import run_main
 
     done = run_main(args.scenario, args.out, controller=args.controller, travel_time_model=args.travel_time,
-                    progress=not args.quiet, overwrite=args.overwrite, table_format=args.format)
+                    progress=not args.quiet, overwrite=args.overwrite, table_format=args.format, jobs=args.jobs)
     m = done.metrics
     if done.baseline_only:
         if "encounters" in m:
@@ -389,10 +394,15 @@ def _one_thread_per_worker(args) -> None:
     with OMP_NUM_THREADS=1.
     """
     if args.engine == "local" and (args.jobs is None or args.jobs > 1):
-        import os
+        _one_blas_thread()
 
-        for var in _ONE_THREAD:
-            os.environ.setdefault(var, "1")
+
+def _one_blas_thread() -> None:
+    """:data:`_ONE_THREAD` set to 1 unless the user set them (before numpy is first imported)."""
+    import os
+
+    for var in _ONE_THREAD:
+        os.environ.setdefault(var, "1")
 
 
 def _sweep(args) -> int:

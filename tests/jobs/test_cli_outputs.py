@@ -311,6 +311,30 @@ def test_ctrl_c_during_the_main_jobs_closed_loop(tmp_path):
     assert not out.exists() and _siblings(out) == []
 
 
+def test_ctrl_c_with_the_loops_in_worker_processes_keeps_their_partial_tables(tmp_path):
+    """`waterborne run --jobs 2 --format parquet`: the closed and the open loop run in two worker
+    processes at once; Ctrl-C in the closed loop stops both within seconds (exit 130, one line, no
+    traceback), OUT is not written, and OUT.partial holds each loop's results.parquet, readable and
+    marked partial at the time its worker stopped."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = tmp_path / "run"
+    proc = _start(["run", "--out", str(out), "--jobs", "2", "--format", "parquet"])
+    took, stdout, stderr = _interrupt_when(proc, "itt: 10 %")
+    assert proc.returncode == 130, stdout + stderr
+    assert took < 10.0
+    assert "2 processes at once" in stdout
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1].startswith("interrupted: partial results in")
+    assert not out.exists()
+    part = tmp_path / "run.partial"
+    m = json.loads((part / "metrics.json").read_text())
+    assert m["complete"] is False and set(m["loops"]) == {"closed", "open"}
+    for loop, sub in (("closed", part), ("open", part / "open_loop")):
+        tab = pq.read_table(sub / "results.parquet")
+        assert tab.num_rows > 0 and m["loops"][loop]["complete"] is False
+        assert m["loops"][loop]["simulated_until_s"] == pytest.approx(max(tab.column("t_s").to_pylist()))
+
+
 def test_ctrl_c_during_simulate_keeps_the_previous_output(tmp_path):
     """Ctrl-C during `waterborne simulate` into a folder with an earlier complete run: that run stays whole."""
     out = tmp_path / "sim"

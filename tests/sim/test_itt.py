@@ -107,10 +107,38 @@ def test_closed_loop_meets_every_window(runs):
     assert metrics["closed"]["non_performance_rate"] == 0.0
 
 
-def test_run_job_writes_the_report(tmp_path, runs):
+@pytest.fixture(scope="module")
+def los_job(tmp_path_factory, runs):
+    """The main job on ch. 7 with the LOS leg follower, its loops one after the other: (folder, metrics)."""
+    out = tmp_path_factory.mktemp("los_job")
+    return out, run_job(runs[0], out, progress=False, controller="los", log=lambda s: None)
+
+
+def _figures_only(m):
+    """A metrics object without what depends on the wall clock (timings, real-time factors, memory)."""
+    if isinstance(m, dict):
+        return {k: _figures_only(v) for k, v in m.items()
+                if k not in ("timing_s", "resources", "solve_time_s") and not k.startswith("real_time_factor")
+                and not k.endswith("_ms") and "wall" not in k}
+    if isinstance(m, list):
+        return [_figures_only(v) for v in m]
+    return m
+
+
+def test_run_job_in_worker_processes_gives_the_same_figures(tmp_path, los_job):
+    """`waterborne run --jobs 2`: the closed and the open loop in two worker processes give every
+    figure of metrics.json the sequential job gives, and the same results tables."""
+    seq_dir, seq = los_job
+    par = run_job(load_scenario(CH7), tmp_path, progress=False, controller="los", log=lambda s: None, jobs=2)
+    assert _figures_only(par) == _figures_only(seq)
+    assert par["resources"]["peak_rss_mb_worker"] > 0
+    for sub in ("", "open_loop"):
+        assert (tmp_path / sub / "results.csv").read_text() == (seq_dir / sub / "results.csv").read_text()
+
+
+def test_run_job_writes_the_report(los_job):
     """`waterborne run` writes results, metrics with the run keys, figures and report.html."""
-    scn = runs[0]
-    metrics = run_job(scn, tmp_path, progress=False, controller="los", log=lambda s: None)
+    tmp_path, metrics = los_job
     assert 0.0 <= metrics["non_performance_rate"] <= 1.0
     html = (tmp_path / "report.html").read_text()
     assert "data:image/png;base64," in html and "non-performance" in html

@@ -40,7 +40,7 @@ from waterborne.sim.results import ParquetSink, encounters_csv, parquet_wanted, 
 
 def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: str = "dppf-ata-fast",
             time_limit_s: float | None = None, log: Callable[[str], None] = print,
-            travel_time_model: str | None = None, table_format: str = "csv") -> dict:
+            travel_time_model: str | None = None, table_format: str = "csv", jobs: int = 1) -> dict:
     """The main job: schedule once, run the closed and the open loop, write the report folder.
 
     Folder layout: ``results.csv`` (closed loop), ``open_loop/results.csv``,
@@ -54,6 +54,8 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     (:func:`_table_sinks`); "auto" streams a loop that may log more than
     :data:`~waterborne.sim.results.PARQUET_MIN_ROWS` rows. "csv" by default: the sweeps' summaries
     read ``results.csv`` (:mod:`waterborne.jobs.sweep`); ``waterborne run`` passes "auto".
+    ``jobs``: worker processes for the loops (1: one after the other in this process; the loops
+    share nothing, so their figures do not depend on it).
 
     Steps: :func:`_initial_schedule`, :func:`_run_loops`, :func:`_job_metrics`,
     :func:`_write_outputs`.
@@ -63,8 +65,8 @@ def run_job(scenario, out_dir: str | Path, progress: bool = True, controller: st
     t_job = time.perf_counter()
     inst, profiles = itt_instance(scenario, travel_time_model)
     initial, t_sched, violations = _initial_schedule(scenario, inst, time_limit_s, log)
-    with stream_results(_table_sinks(out, table_format)):
-        outcomes, timings = _run_loops(scenario, inst, profiles, initial, controller, progress, log)
+    outcomes, timings = _run_loops(scenario, inst, profiles, initial, controller, progress, log,
+                                   sinks=_table_sinks(out, table_format), jobs=jobs)
     metrics, m_closed, m_open = _job_metrics(scenario, inst, initial, t_sched, violations, outcomes, timings, controller, t_job)
     _write_outputs(out, scenario, inst, initial, t_sched, outcomes, timings, (metrics, m_closed, m_open), controller)
     return metrics
@@ -84,16 +86,23 @@ def _table_sinks(out: Path, table_format: str):
     :class:`~waterborne.sim.results.ParquetSink` into the loop's folder when its table is to be
     Parquet (:func:`~waterborne.sim.results.parquet_wanted` on steps x hulls), else None (CSV at the end)."""
     parquet_wanted(table_format, 0)  # a bad format fails before anything runs
+    return _TableSinks(Path(out), table_format)
 
-    def factory(scenario, ctrl, ids, n_steps):
+
+@dataclass(frozen=True)
+class _TableSinks:
+    """:func:`_table_sinks`'s factory; a plain object, so that a loop run in a worker process takes it along."""
+
+    out: Path
+    table_format: str
+
+    def __call__(self, scenario, ctrl, ids, n_steps):
         traffic = getattr(scenario, "traffic", None)
         hulls = len(ids) + (len(traffic.vessels) if traffic is not None else 0)
-        if not parquet_wanted(table_format, n_steps * hulls):
+        if not parquet_wanted(self.table_format, n_steps * hulls):
             return None
         name = _loop_name(ctrl)
-        return ParquetSink(out / LOOP_FOLDERS[name], label=name)
-
-    return factory
+        return ParquetSink(self.out / LOOP_FOLDERS[name], label=name)
 
 
 def _initial_schedule(scenario, inst, time_limit_s: float | None, log: Callable[[str], None]):
@@ -123,21 +132,111 @@ def _initial_schedule(scenario, inst, time_limit_s: float | None, log: Callable[
     return initial, t_sched, violations
 
 
-def _run_loops(scenario, inst, profiles, initial, controller: str, progress: bool, log: Callable[[str], None]):
-    """The closed loop (real-time speed assignment (7.34)-(7.42) every step) and the open loop
-    (the initial schedule's speeds) on the plant (:func:`waterborne.sim.itt.run_itt`).
-    Returns ({mode: outcome}, {mode: wall s})."""
-    outcomes, timings = {}, {}
+def _run_loops(scenario, inst, profiles, initial, controller: str, progress: bool, log: Callable[[str], None],
+               sinks=None, jobs: int = 1):
+    """The closed loop (real-time speed assignment (7.34)-(7.42) every step), the open loop (the
+    initial schedule's speeds) and, when requests are announced during the run, the rule-based
+    dispatcher, each on the plant (:func:`waterborne.sim.itt.run_itt`), their tables streamed by
+    ``sinks`` (:func:`_table_sinks`). With ``jobs`` > 1 the loops run in that many worker processes
+    at once (:func:`_run_loops_parallel`): the loops share nothing, so each gives what it gives
+    alone. Returns ({mode: outcome}, {mode: wall s})."""
     # with requests announced during the run, the rule-based dispatcher runs beside (issue 14)
     online = is_online(announcement_times(inst, scenario), float(inst.start_time_s))
-    for mode in ("closed", "open") + (("baseline",) if online else ()):
-        log(f"{mode}-loop simulation ..." if mode != "baseline" else "rule-based dispatcher (baseline) ...")
-        t0 = time.perf_counter()
-        outcomes[mode] = run_itt(scenario, "open" if mode == "baseline" else mode, initial=initial, controller=controller,
-                                 progress=progress, instance=inst, profiles=profiles,
-                                 dispatcher="rule" if mode == "baseline" else "plan")
-        timings[mode] = time.perf_counter() - t0
+    modes = ("closed", "open") + (("baseline",) if online else ())
+    tasks = [_LoopTask(scenario, mode, initial, controller, progress, inst, profiles, sinks) for mode in modes]
+    if jobs > 1:
+        return _run_loops_parallel(tasks, min(jobs, len(tasks)), log)
+    outcomes, timings = {}, {}
+    for task in tasks:
+        log(_LOOP_LINES[task.mode])
+        outcomes[task.mode], timings[task.mode] = task()
     return outcomes, timings
+
+
+_LOOP_LINES = {"closed": "closed-loop simulation ...", "open": "open-loop simulation ...",
+               "baseline": "rule-based dispatcher (baseline) ..."}
+#: seconds the workers of an interrupted job get to close their streamed tables before they are killed
+WORKER_CLOSE_S = 20.0
+
+
+@dataclass(frozen=True)
+class _LoopTask:
+    """One loop of the main job, complete in itself (a worker process gets it pickled)."""
+
+    scenario: object
+    mode: str  # "closed", "open" or "baseline" (the rule-based dispatcher on the open loop's speeds)
+    initial: object
+    controller: str
+    progress: bool
+    inst: object
+    profiles: object
+    sinks: object = None
+
+    def __call__(self):
+        """(outcome, wall s) of the loop, its table streamed by ``sinks``."""
+        global _LOOP_RUNNING
+        t0 = time.perf_counter()
+        _LOOP_RUNNING = True
+        try:
+            with stream_results(self.sinks):
+                out = run_itt(self.scenario, "open" if self.mode == "baseline" else self.mode, initial=self.initial,
+                              controller=self.controller, progress=self.progress, instance=self.inst,
+                              profiles=self.profiles, dispatcher="rule" if self.mode == "baseline" else "plan")
+        finally:
+            _LOOP_RUNNING = False
+        return out, time.perf_counter() - t0
+
+
+#: in a worker process: a loop is running (SIGTERM then unwinds it; an idle worker just exits)
+_LOOP_RUNNING = False
+
+
+def _worker_start() -> None:
+    """A loop's worker process: SIGTERM (sent by the job when it is interrupted) unwinds a running
+    loop as Ctrl-C would, so that its streamed table is closed as partial; an idle worker exits
+    quietly. (SIGINT itself stays blocked in workers, :mod:`waterborne.interrupt`.)"""
+    import signal
+
+    def stop(signum, frame):
+        if not _LOOP_RUNNING:
+            os._exit(0)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+
+
+def _run_loops_parallel(tasks: list, jobs: int, log: Callable[[str], None]):
+    """The loops in ``jobs`` worker processes; the closed loop alone shows a progress bar. The pool
+    waits in short slices so that Ctrl-C reaches the main thread; on Ctrl-C or an error each worker
+    gets SIGTERM (:func:`_worker_start`) and up to :data:`WORKER_CLOSE_S` to close its table."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from dataclasses import replace
+
+    from waterborne.jobs.engines import _terminate_workers
+
+    log(f"{', '.join(_LOOP_LINES[t.mode].split(' ...')[0] for t in tasks)}: {jobs} processes at once ...")
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker_start)
+    futures = {pool.submit(replace(t, progress=t.progress and t.mode == "closed")): t.mode for t in tasks}
+    results = {}
+    try:
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            for fut in done:
+                results[futures[fut]] = fut.result()
+    except BaseException as exc:
+        if isinstance(exc, KeyboardInterrupt):
+            interrupt.acknowledge()  # the workers' tables are closed next, then the job unwinds
+        _terminate_workers(pool)  # SIGTERM: each loop unwinds and closes its table
+        wait(set(futures), timeout=WORKER_CLOSE_S)
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            if proc.is_alive():
+                proc.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+    modes = [t.mode for t in tasks]
+    return {m: results[m][0] for m in modes}, {m: results[m][1] for m in modes}
 
 
 def _job_metrics(scenario, inst, initial, t_sched: float, violations: list[str], outcomes: dict, timings: dict,
@@ -235,12 +334,16 @@ def _write_table(folder: Path, sim) -> None:
 
 def _resources(out: Path, outcomes: dict) -> dict:
     """metrics.json's ``resources``: the process's peak resident memory so far (``ru_maxrss``, every
-    loop held in memory), and per loop its table's rows, in-memory size, file and file size."""
+    loop held in memory) and, when the loops ran in worker processes, the largest worker's
+    (``peak_rss_mb_worker``); per loop its table's rows, in-memory size, file and file size."""
     import resource
     import sys
 
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    rss_mb = rss / (1024.0 * 1024.0) if sys.platform == "darwin" else rss / 1024.0  # bytes on macOS, KiB on Linux
+    def mb(who) -> float:
+        rss = resource.getrusage(who).ru_maxrss
+        return rss / (1024.0 * 1024.0) if sys.platform == "darwin" else rss / 1024.0  # bytes on macOS, KiB on Linux
+
+    rss_mb, worker_mb = mb(resource.RUSAGE_SELF), mb(resource.RUSAGE_CHILDREN)
     tables = {}
     for name, o in outcomes.items():
         cols = o.sim.columns
@@ -251,7 +354,7 @@ def _resources(out: Path, outcomes: dict) -> dict:
                         "memory_mb": None if nbytes is None else nbytes / 2**20, "file": file,
                         "file_mb": path.stat().st_size / 2**20 if path.exists() else None,
                         "step_wall_ms_by_tenth": _tenths(o.sim.step_wall_ms)}
-    return {"peak_rss_mb": rss_mb, "tables": tables}
+    return {"peak_rss_mb": rss_mb, **({"peak_rss_mb_worker": worker_mb} if worker_mb > 0 else {}), "tables": tables}
 
 
 def _tenths(samples: list[float]) -> list[float] | None:
@@ -478,17 +581,31 @@ class RunOutcome:
     not_arrived: dict[str, list[str]] = field(default_factory=dict)
 
 
+def default_jobs() -> int:
+    """Worker processes of ``waterborne run`` by default: one per loop (at most three: closed, open,
+    baseline), at most one per CPU of this process."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    return max(1, min(3, cpus))
+
+
 def run_main(scenario_path: str | Path | None = None, out_dir: str | Path = "out/run", controller: str | None = None,
              travel_time_model: str | None = None, progress: bool = False, overwrite: bool = False,
-             log: Callable[[str], None] = print, table_format: str = "auto") -> RunOutcome:
+             log: Callable[[str], None] = print, table_format: str = "auto", jobs: int | None = 1) -> RunOutcome:
     """``waterborne run``: the main job on a scenario file (default: the embedded ch. 7 scenario).
 
     The leg follower, the table format and the output folder are checked before anything is
-    computed. A run that streamed its tables to Parquet and stopped early (Ctrl-C, an error)
+    computed; ``jobs`` worker processes run the loops (:func:`run_job`; None: one per loop, at most
+    one per CPU, :func:`default_jobs`). A run that streamed its tables to Parquet and stopped early (Ctrl-C, an error)
     leaves what it wrote in ``OUT.partial`` (:func:`keep_partial`); ``OUT`` itself stays as it was.
     """
     controller = controller or LEG_FOLLOWERS[0]
     check_controller(controller, leg_follower=True)
+    jobs = default_jobs() if jobs is None else jobs
+    if int(jobs) < 1:
+        raise WaterborneError(f"--jobs {jobs}: expected a number of worker processes >= 1")
     path = scenario_path or default_scenario_path()
     scn = load_scenario(path)
     for w in scn.warnings:
@@ -504,7 +621,7 @@ def run_main(scenario_path: str | Path | None = None, out_dir: str | Path = "out
         remove = interrupt.on_hard_exit(lambda: keep_partial(tmp, folder.target))
         try:
             metrics = run_job(scn, tmp, progress=progress, controller=controller, travel_time_model=travel_time_model,
-                              log=log, table_format=table_format)
+                              log=log, table_format=table_format, jobs=jobs)
         except BaseException as exc:
             if isinstance(exc, KeyboardInterrupt):
                 interrupt.acknowledge()

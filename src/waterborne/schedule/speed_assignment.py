@@ -764,7 +764,8 @@ def assign_speeds(
     When the problem has no solution, it is relaxed in the order of :data:`RELAXATIONS`,
     each step recorded in the result's ``relaxed`` (and ``message``, and logged):
     "order_hint", the hinted orders freed (every I_ij free again, windows kept);
-    "windows", w_max and d_max dropped; "fallback", the solver still returned nothing (time
+    "windows", w_max and d_max dropped (the hinted orders fixed again where that has a solution:
+    every order does without windows); "fallback", the solver still returned nothing (time
     limit, failure), so the schedule is :func:`fallback_plan` (status "feasible", solver
     "fallback"). The status of a relaxed solve stays "optimal"/"feasible".
     """
@@ -788,8 +789,15 @@ def assign_speeds(
         model, sol = _solve_windows_kept(inst, builder(False), time_limit_s, tighten)
     if sol.x is None:
         relaxed.append("windows")
-        model = builder(False)(inst, relax_windows=True)
+        # w_max and d_max dropped, with the hinted berth orders fixed again: without windows every
+        # order admits a schedule, and the problem with every order free is a MIP of dozens of
+        # binaries that ran into its time limit at every step of a congested hour (the medium port
+        # day: 96 % of the run's time in that solve); every order free only if that has no solution
+        model = builder(hinted)(inst, relax_windows=True)
         sol = _safe_solve(model, time_limit_s)
+        if sol.x is None and hinted:
+            model = builder(False)(inst, relax_windows=True)
+            sol = _safe_solve(model, time_limit_s)
     size = {"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer}
     if hinted:
         size["fixed_orders"] = fixed[0]

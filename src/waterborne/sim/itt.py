@@ -756,17 +756,13 @@ class ITTController:
         return max(0.0, up + down + cruise - d / u_hi)
 
     def _reassign(self, t: float, states: dict[str, np.ndarray], events: list[str]) -> None:
-        from waterborne.schedule.speed_assignment import assign_speeds, order_hint
-
         routes, vstates = self._vessel_states(t, states)
         if not any(routes):
             return
         inst_now = self._instance_now(t)
         c0 = time.perf_counter()
         try:
-            window = self.scn.scheduling.realtime_order_window_s
-            hint = None if window is None else order_hint(self.current)
-            res = assign_speeds(inst_now, routes, vstates, order_hint=hint, order_window_s=window)
+            res = self._assign_speeds(inst_now, routes, vstates)
         except Exception as exc:  # a solver crash must not stop the run (recovery rule)
             res = None
             events.append(f"recovery: speed assignment failed at t={t:.0f}s ({exc}); previous speeds kept")
@@ -810,6 +806,15 @@ class ITTController:
         if self.snapshot_times and t + 1e-9 >= self.snapshot_times[0]:
             self.snapshot_times.pop(0)
             self.schedules.append((t, res.schedule))
+
+    def _assign_speeds(self, inst_now, routes, vstates):
+        """The real-time speed assignment (7.34)-(7.42) of ``routes`` from ``vstates``, berth orders
+        far apart in the current plan fixed to it (``[scheduling] realtime_order_window_s``)."""
+        from waterborne.schedule.speed_assignment import assign_speeds, order_hint
+
+        window = self.scn.scheduling.realtime_order_window_s
+        hint = None if window is None else order_hint(self.current)
+        return assign_speeds(inst_now, routes, vstates, order_hint=hint, order_window_s=window)
 
     def _instance_now(self, t: float):
         """The real-time problem's instance at ``t``: planning from now, vessels waiting to leave
@@ -909,12 +914,12 @@ class ITTController:
 
     def _plan_once(self, t: float, states: dict[str, np.ndarray], events: list[str]):
         """One real-time speed assignment on the routes as they are now (the plan of a dispatch);
-        None when it finds no schedule (the new nodes then sail at the top speed until the next plan)."""
-        from waterborne.schedule.speed_assignment import assign_speeds
-
+        None when it finds no schedule (the new nodes then sail at the top speed until the next plan).
+        The berth orders of nodes already planned are hinted by the plan before the dispatch, as at
+        every step; the new nodes' are free."""
         routes, vstates = self._vessel_states(t, states)
         try:
-            res = assign_speeds(self._instance_now(t), routes, vstates)
+            res = self._assign_speeds(self._instance_now(t), routes, vstates)
         except Exception as exc:  # the recovery rule: log, keep going
             res = None
             events.append(f"recovery: dispatch plan failed at t={t:.0f}s ({exc})")
