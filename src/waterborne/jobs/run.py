@@ -334,8 +334,9 @@ def _write_table(folder: Path, sim) -> None:
 
 def _resources(out: Path, outcomes: dict) -> dict:
     """metrics.json's ``resources``: the process's peak resident memory so far (``ru_maxrss``, every
-    loop held in memory) and, when the loops ran in worker processes, the largest worker's
-    (``peak_rss_mb_worker``); per loop its table's rows, in-memory size, file and file size."""
+    loop held in memory) and the largest child process's (``peak_rss_mb_worker``: the loops'
+    workers when they ran in worker processes; absent when the process never had a child); per
+    loop its table's rows, in-memory size, file and file size."""
     import resource
     import sys
 

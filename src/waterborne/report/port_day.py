@@ -104,15 +104,18 @@ def plot_port_day(loops: dict[str, dict], path, start_s: float = 0.0) -> Path:
     berths = list(loops[modes[0]]["port_day"]["berth_utilisation"])
     x = np.arange(len(berths))
     width = 0.8 / len(modes)
+    top = 0.0
     for k, m in enumerate(modes):
         use = [100.0 * loops[m]["port_day"]["berth_utilisation"][b] for b in berths]
         held = [loops[m].get("berth_waiting", {}).get(b, {}).get("held", 0) for b in berths]
         xs = x - 0.4 + width * (k + 0.5)
         ax_berth.bar(xs, use, width=width, color=LOOP_COLOURS[m], label=loop_title(m))
+        top = max(top, max(use, default=0.0))
         for xk, uk, hk in zip(xs, use, held):
             if hk:
                 ax_berth.text(xk, uk + 0.5, str(hk), ha="center", va="bottom", fontsize=7)
     ax_berth.set_xticks(x, berths, rotation=45 if len(berths) > 8 else 0, ha="right" if len(berths) > 8 else "center")
+    ax_berth.set_ylim(0.0, 1.3 * top + 1.0)  # room for the legend above the bars
     ax_berth.set_ylabel("share of the run with a vessel berthed [%]")
     ax_berth.set_title("Berths (number over a bar: services after a wait at a holding point)")
     ax_berth.legend(fontsize=8)
