@@ -22,18 +22,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import append_benchmarks  # noqa: E402
 
 from waterborne.jobs import run_job  # noqa: E402
+from waterborne.jobs.run import wall_clock_free  # noqa: E402
 from waterborne.scenario import default_scenario_path, load_scenario  # noqa: E402
-
-
-def figures_only(m):
-    """metrics.json without what depends on the wall clock."""
-    if isinstance(m, dict):
-        return {k: figures_only(v) for k, v in m.items()
-                if k not in ("timing_s", "resources", "solve_time_s") and not k.startswith("real_time_factor")
-                and not k.endswith("_ms") and "wall" not in k}
-    if isinstance(m, list):
-        return [figures_only(v) for v in m]
-    return m
 
 
 def main() -> None:
@@ -53,7 +43,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 m = run_job(scn, d, progress=False, controller=a.controller, log=lambda s: None, jobs=jobs)
                 walls[jobs].append(time.perf_counter() - t0)
-                figures.setdefault(jobs, figures_only(m))
+                figures.setdefault(jobs, wall_clock_free(m))
             print(f"jobs={jobs}: {walls[jobs][-1]:.1f} s", flush=True)
     med = {j: float(np.median(w)) for j, w in walls.items()}
     same = figures[1] == figures[a.jobs]

@@ -11,6 +11,7 @@ import pytest
 from waterborne.scenario import load_scenario
 from waterborne.schedule import ITTInstance, solve_milp, validate_schedule
 from waterborne.jobs import run_job
+from waterborne.jobs.run import wall_clock_free
 from waterborne.sim.itt import itt_metrics, request_table, run_itt
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -114,23 +115,12 @@ def los_job(tmp_path_factory, runs):
     return out, run_job(runs[0], out, progress=False, controller="los", log=lambda s: None)
 
 
-def _figures_only(m):
-    """A metrics object without what depends on the wall clock (timings, real-time factors, memory)."""
-    if isinstance(m, dict):
-        return {k: _figures_only(v) for k, v in m.items()
-                if k not in ("timing_s", "resources", "solve_time_s") and not k.startswith("real_time_factor")
-                and not k.endswith("_ms") and "wall" not in k}
-    if isinstance(m, list):
-        return [_figures_only(v) for v in m]
-    return m
-
-
 def test_run_job_in_worker_processes_gives_the_same_figures(tmp_path, los_job):
     """`waterborne run --jobs 2`: the closed and the open loop in two worker processes give every
     figure of metrics.json the sequential job gives, and the same results tables."""
     seq_dir, seq = los_job
     par = run_job(load_scenario(CH7), tmp_path, progress=False, controller="los", log=lambda s: None, jobs=2)
-    assert _figures_only(par) == _figures_only(seq)
+    assert wall_clock_free(par) == wall_clock_free(seq)
     assert par["resources"]["peak_rss_mb_worker"] > 0
     for sub in ("", "open_loop"):
         assert (tmp_path / sub / "results.csv").read_text() == (seq_dir / sub / "results.csv").read_text()

@@ -246,12 +246,13 @@ class LocalEngine:
             remove()
 
 
-def _terminate_workers(pool) -> None:
+def _terminate_workers(pool, kill: bool = False) -> None:
+    """SIGTERM (``kill``: SIGKILL) to each live worker of ``pool``."""
     # the standard library offers no public way to stop a pool's running workers (Ctrl-C):
     # its private process table, where this Python version has one
     for proc in list((getattr(pool, "_processes", None) or {}).values()):
         if proc.is_alive():
-            proc.terminate()
+            proc.kill() if kill else proc.terminate()
 
 
 def import_ray():

@@ -148,13 +148,13 @@ def _run_loops(scenario, inst, profiles, initial, controller: str, progress: boo
         return _run_loops_parallel(tasks, min(jobs, len(tasks)), log)
     outcomes, timings = {}, {}
     for task in tasks:
-        log(_LOOP_LINES[task.mode])
+        log(f"{_LOOP_NAMES[task.mode]} ...")
         outcomes[task.mode], timings[task.mode] = task()
     return outcomes, timings
 
 
-_LOOP_LINES = {"closed": "closed-loop simulation ...", "open": "open-loop simulation ...",
-               "baseline": "rule-based dispatcher (baseline) ..."}
+_LOOP_NAMES = {"closed": "closed-loop simulation", "open": "open-loop simulation",
+               "baseline": "rule-based dispatcher (baseline)"}
 #: seconds the workers of an interrupted job get to close their streamed tables before they are killed
 WORKER_CLOSE_S = 20.0
 
@@ -214,7 +214,7 @@ def _run_loops_parallel(tasks: list, jobs: int, log: Callable[[str], None]):
 
     from waterborne.jobs.engines import _terminate_workers
 
-    log(f"{', '.join(_LOOP_LINES[t.mode].split(' ...')[0] for t in tasks)}: {jobs} processes at once ...")
+    log(f"{', '.join(_LOOP_NAMES[t.mode] for t in tasks)}: {jobs} processes at once ...")
     pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker_start)
     futures = {pool.submit(replace(t, progress=t.progress and t.mode == "closed")): t.mode for t in tasks}
     results = {}
@@ -229,9 +229,7 @@ def _run_loops_parallel(tasks: list, jobs: int, log: Callable[[str], None]):
             interrupt.acknowledge()  # the workers' tables are closed next, then the job unwinds
         _terminate_workers(pool)  # SIGTERM: each loop unwinds and closes its table
         wait(set(futures), timeout=WORKER_CLOSE_S)
-        for proc in list((getattr(pool, "_processes", None) or {}).values()):
-            if proc.is_alive():
-                proc.kill()
+        _terminate_workers(pool, kill=True)  # those still running after that
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown()
@@ -273,6 +271,20 @@ def _job_metrics(scenario, inst, initial, t_sched: float, violations: list[str],
         metrics["baseline"] = {**_loop_block(m_base), "dispatcher": "rule-based (nearest vessel, earliest due first, fixed cruise speed)"}
         metrics["timing_s"]["baseline"] = timings["baseline"]
     return metrics, m_closed, m_open
+
+
+def wall_clock_free(metrics):
+    """A metrics object (or any part of one) without the entries that depend on the wall clock:
+    ``timing_s``, ``resources``, ``solve_time_s``, real-time factors and every key ending in ``_ms``
+    or naming ``wall``. Two runs of one file must agree on the rest, however they were run
+    (``--jobs``, the machine's load)."""
+    if isinstance(metrics, dict):
+        return {k: wall_clock_free(v) for k, v in metrics.items()
+                if k not in ("timing_s", "resources", "solve_time_s") and not k.startswith("real_time_factor")
+                and not k.endswith("_ms") and "wall" not in k}
+    if isinstance(metrics, list):
+        return [wall_clock_free(v) for v in metrics]
+    return metrics
 
 
 #: the figures of a loop other than the closed one that metrics.json keeps (``open_loop``, ``baseline``)
