@@ -10,8 +10,12 @@ real-time factor and the time per step split into dispatch, speed assignment, le
 
 ``--until S`` stops both loops at S simulated seconds (a window of a long day; requests not yet
 delivered then are counted undelivered, so figures of a cut run are not the day's).
+``--admm-stats`` prints, per loop, what the fleet MPC's coupled subgraphs did, read from the
+results table (one solve per subgraph and step: its size, ADMM iterations, whether it needed the
+recovery, its wall time). ``--episodes`` prints every separation episode (the pair, when, how
+near, and both vessels' states at the least distance).
 
-Usage: python bench/bench_port_day.py SCENARIO [--until S] [--no-baseline] [--append]
+Usage: python bench/bench_port_day.py SCENARIO [--until S] [--no-baseline] [--admm-stats] [--episodes] [--append]
 """
 
 from __future__ import annotations
@@ -53,11 +57,46 @@ def loop_figures(name: str, out, wall_s: float) -> dict:
     }
 
 
+def admm_stats(out) -> list[str]:
+    """The coupled subgraph solves of a loop, from its results table (module docstring)."""
+    c = out.sim.columns
+    size = np.asarray(c["subgraph_size"], float) if "subgraph_size" in c else np.zeros(0)
+    keep = size > 1.5
+    if not np.any(keep):
+        return ["no coupled subgraph solves"]
+    t = np.asarray(c["t_s"], float)[keep]
+    label = np.asarray(c["subgraph"], float)[keep]
+    it = np.asarray(c["admm_iterations"], float)[keep]
+    wall = np.asarray(c["admm_wall_ms"], float)[keep] if "admm_wall_ms" in c else np.full(len(t), np.nan)
+    rec = np.asarray(c["recovery"], float)[keep] if "recovery" in c else np.zeros(len(t))
+    _, first = np.unique(np.stack([t, label], axis=1), axis=0, return_index=True)  # one row per (step, subgraph)
+    size, it, wall, rec = size[keep][first], it[first], wall[first], np.nan_to_num(rec[first]) > 0.5
+    sizes = np.bincount(size.astype(int))
+    return [f"coupled subgraph solves {len(it)}; iterations median / p90 / p99 / max "
+            + " / ".join(f"{v:.0f}" for v in np.percentile(it, [50, 90, 99, 100]))
+            + f"; recovered (no consensus) {int(rec.sum())} ({100 * rec.mean():.1f} %); ADMM wall {np.nansum(wall) / 1e3:.1f} s, "
+            f"of it recovered solves {np.nansum(wall[rec]) / 1e3:.1f} s",
+            "solves by subgraph size: " + ", ".join(f"{k}: {int(n)}" for k, n in enumerate(sizes) if n)]
+
+
+def episode_lines(out) -> list[str]:
+    """Every separation episode of a loop: pair, start–end, steps, least distance, both states."""
+    lines = []
+    for e in out.separation_events:
+        states = "; ".join(f"{v} ({s['x_m']:.0f}, {s['y_m']:.0f}) u {s['u_mps']:.2f} m/s"
+                           + (" sailing" if s.get("sailing") else " stationary") for v, s in e["states"].items())
+        lines.append(f"{'–'.join(e['vessels'])} {e['start_s']:.0f}–{e['end_s']:.0f} s, {e['steps']} steps, "
+                     f"least {e['distance_m']:.1f} m: {states}")
+    return lines or ["no separation episode"]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("scenario")
     ap.add_argument("--until", type=float, default=None, help="stop both loops at this simulated time (s)")
     ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--admm-stats", action="store_true", help="print the coupled subgraph solves of each loop")
+    ap.add_argument("--episodes", action="store_true", help="print every separation episode of each loop")
     ap.add_argument("--append", action="store_true", help="append the table to BENCHMARKS.md")
     a = ap.parse_args()
     scn = load_scenario(a.scenario)
@@ -75,6 +114,9 @@ def main() -> None:
                       profiles=prof, dispatcher=disp, duration_s=a.until)
         rows.append(loop_figures(name, out, time.perf_counter() - t0))
         print(rows[-1], flush=True)
+        for flag, lines in ((a.admm_stats, admm_stats), (a.episodes, episode_lines)):
+            if flag:
+                print("\n".join(f"{name}: {line}" for line in lines(out)), flush=True)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     lines = [f"`{scn.name}`: {len(scn.vessels)} vessels, {inst.n_requests} requests, {inst.n_requests - len(known)} announced "
              f"during the run; initial schedule ({st.solver}) {t_sched:.1f} s" + (f"; both loops cut at {a.until:g} s" if a.until else ""),

@@ -27,7 +27,11 @@ quays); berths 1 and 4 are quays the CSV does not list, given its median, 1600 m
 choice). Berth 6, an unnamed Beerkanaal quay like berth 2, is ECT Delta's second berth (our
 choice): with ECT Delta on berth 2 alone, 53 % of the requests would use that one berth, 98 %
 of its capacity on the large day. The medium and large days raise w_max (``--max-wait``) to
-the horizon plus the longest window: vessels wait long between sparse requests.
+the horizon plus the longest window: vessels wait long between sparse requests. The medium and
+large days cap the fleet MPC's ADMM at j_max = 150 (``--admm-max-iterations``; the thesis's 1000
+elsewhere): on the medium day 99.6 % of the coupled solves that converge do so within 150
+iterations (median 6), and one crowded subgraph without consensus took about 2 min a step at
+j_max = 1000 before its recovery (BENCHMARKS.md, "The medium day end to end").
 
 Writes ``scenarios/port_day_*.toml`` and ``src/waterborne/data/scenarios/port_day_*.toml``
 (the copies a test keeps identical), or only into ``--out-dir``. Run it after
@@ -40,23 +44,24 @@ import argparse
 from pathlib import Path
 
 from waterborne.io import atomic_write_text
-from waterborne.scenario.generate import PortDay, SchedulingOverrides, generate_port_scenario
+from waterborne.scenario.generate import ControllerOverrides, PortDay, SchedulingOverrides, generate_port_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PORT, SEED, TEU_PER_DAY = "scenarios/ch7_itt.toml", 14, 1500.0
 TERMINALS = "APM=1:1600,ECT=2+6:3600,HPD=3:1600,AMZ=4:1600,EMX=5:1500"
 PACKAGED = "src/waterborne/data/scenarios"
-#: name -> (vessels, horizon_s, w_max or None for the port file's)
-DAYS = {"small": (6, 3600.0, None), "medium": (12, 21600.0, 25200.0), "large": (30, 86400.0, 90000.0)}
+#: name -> (vessels, horizon_s, w_max or None for the port file's, ADMM j_max or None for the port file's)
+DAYS = {"small": (6, 3600.0, None, None), "medium": (12, 21600.0, 25200.0, 150), "large": (30, 86400.0, 90000.0, 150)}
 
 
 def port_day_text(size: str) -> str:
     """The text of scenarios/port_day_<size>.toml, generated from the repository's scenarios/ch7_itt.toml."""
-    vessels, horizon_s, max_wait = DAYS[size]
+    vessels, horizon_s, max_wait, j_max = DAYS[size]
     out = f"scenarios/port_day_{size}.toml"
     return generate_port_scenario(ROOT / PORT, vessels, None, horizon_s, SEED,
                                   PortDay(teu_per_day=TEU_PER_DAY, terminals=TERMINALS),
-                                  scheduling=SchedulingOverrides(max_wait_s=max_wait), port_label=PORT, out_label=out)
+                                  scheduling=SchedulingOverrides(max_wait_s=max_wait),
+                                  controller=ControllerOverrides(admm_max_iterations=j_max), port_label=PORT, out_label=out)
 
 
 def main() -> None:

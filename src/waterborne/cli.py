@@ -128,6 +128,8 @@ def _add_make_port(sub) -> None:
                    help="[scheduling] time_limit_s, the heuristic's safety cap (default max(60, 2.5 s per request))")
     g.add_argument("--max-wait", type=float, default=None, help="[scheduling] max_wait_s, w_max (default: the port file's)")
     g.add_argument("--max-delay", type=float, default=None, help="[scheduling] max_delay_s, d_max (default: the port file's)")
+    g.add_argument("--admm-max-iterations", type=int, default=None, metavar="J",
+                   help="[controller.admm] and [controller.fast_admm] max_iterations, j_max (default: the port file's)")
     g.add_argument("--overwrite", action="store_true", help="replace --out when it exists")
 
 
@@ -509,8 +511,11 @@ def _make_port(args) -> int:
 def _write_port(args, requests, demand, overrides) -> int:
     from waterborne.jobs.make_port import make_port_job
 
+    from waterborne.scenario.generate import ControllerOverrides
+
     done = make_port_job(args.port, args.out, args.vessels, requests, args.horizon, args.seed, demand,
-                         scheduling=overrides, name=args.name, overwrite=args.overwrite)
+                         scheduling=overrides, name=args.name, overwrite=args.overwrite,
+                         controller=ControllerOverrides(args.admm_max_iterations))
     for w in done.warnings:
         print(f"warning: {w}")
     print(f"wrote {done.path}: {done.name}, {done.vessels} vessels, {done.requests} requests")

@@ -70,6 +70,22 @@ def test_a_lane_passes_a_stationary_hull_on_the_far_side_of_its_centre_line():
     assert clear.length < plain.length + 120.0  # tapered, not a sharp detour
 
 
+@pytest.mark.parametrize("radius", [30.0, 60.0, 100.0])
+def test_a_hull_beside_a_corner_is_passed_on_one_side(radius):
+    """A hull holding 12 m from a route near the corner where it turns (the large port day: V21 at a holding
+    point, V3's route to a holding point of berth 3) lies to the right of some samples of the rounded corner
+    and to the left of others; the path still passes it at the clearance, without the loop that an offset
+    of 130 m to the inside of the corner makes. (Taking the side sample by sample squeezed the path between
+    the hull and itself: 27–32 m; the loop had radii of 1–3 m, where the speed profile stops a vessel.)"""
+    w = np.array([[539.0, 208.0], [510.0, 310.0], [506.0, 377.0], [474.0, 436.0], [418.0, 475.0], [352.0, 485.0],
+                  [-388.0, 1650.0]])
+    hull = np.array([295.0, 552.0])
+    path = RoundedPath(w, radius, keep_right_m=60.0, obstacles=[hull], obstacle_clearance_m=130.0)
+    assert float(np.min(np.hypot(*(path.centre - hull).T))) < 15.0
+    assert float(np.min(np.hypot(*(path.xy - hull).T))) >= 129.0
+    assert float(np.max(np.abs(path.curvature))) < 1.0 / 20.0  # no loop, no kink: radius > 20 m
+
+
 def test_berth_clearance_of_the_lanes_never_moves_towards_a_berth():
     """``lane_clearance_m`` (cross=False): the starboard offset is only reduced near a berth on the
     starboard side, never beyond the centre line nor beyond the keep-right offset."""

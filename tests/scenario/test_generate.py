@@ -16,7 +16,7 @@ import pytest
 from waterborne.cli import main
 from waterborne.errors import WaterborneError
 from waterborne.scenario import load_scenario, scenario_from_dict, validate_file
-from waterborne.scenario.generate import DemandMix, SchedulingOverrides, _sections, generate_port_scenario
+from waterborne.scenario.generate import ControllerOverrides, DemandMix, SchedulingOverrides, _sections, generate_port_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "scenarios"
@@ -112,6 +112,20 @@ def test_header_names_non_default_options():
         assert flag in line, flag
     st = tomllib.loads(text)["scheduling"]
     assert (st["time_limit_s"], st["max_wait_s"], st["solver"]) == (30.0, 4000.0, "heuristic")
+
+
+def test_controller_override_sets_j_max_and_is_in_the_header():
+    """--admm-max-iterations sets max_iterations of the ADMM table(s) the port file has, the
+    loaded fleet MPC runs with that j_max, and the header's command names the option."""
+    base = load_scenario_text(_gen())
+    text = _gen(controller=ControllerOverrides(admm_max_iterations=150))
+    assert "--admm-max-iterations 150" in text.splitlines()[0]
+    assert tomllib.loads(text)["controller"]["fast_admm"]["max_iterations"] == 150
+    scn = load_scenario_text(text)
+    assert scn.controller.fast_admm.admm.j_max == 150 != base.controller.fast_admm.admm.j_max
+    assert _gen() == _gen(controller=ControllerOverrides())
+    with pytest.raises(WaterborneError, match="--admm-max-iterations"):
+        _gen(controller=ControllerOverrides(admm_max_iterations=0))
 
 
 def test_default_time_cap_grows_with_the_requests():

@@ -250,8 +250,9 @@ def test_cli_bad_port_day_values_exit_naming_the_option(bad, code, words, tmp_pa
 
 def test_a_fleet_larger_than_the_holding_points_gets_enough_of_them():
     """24 vessels on the 6 berths of ch7_itt: 4 start at each berth, one moored and 3 at holding points,
-    so the file asks for 3 holding points and the run's start layout places every vessel; 6 vessels
-    (one per berth) leave the port file's settings alone."""
+    so the file asks for 3 + 2 spare holding points (HOLDING_SPARE) and the run's start layout places every
+    vessel, leaving 2 free at each berth; 6 vessels (one per berth: 0 + 2 needed, the port file's 2) leave
+    the port file's settings alone."""
     from waterborne.guidance.berth_zones import berth_zones
     from waterborne.schedule.travel_times import lane_settings
     from waterborne.scenario.generate import generate_port_scenario
@@ -259,10 +260,12 @@ def test_a_fleet_larger_than_the_holding_points_gets_enough_of_them():
 
     port = Path(__file__).resolve().parents[2] / "scenarios" / "ch7_itt.toml"
     big = generate_port_scenario(port, 24, 30, 3600.0, 1)
-    assert "[berth_zones]\nholding_points = 3\n" in big
+    assert "[berth_zones]\nholding_points = 5\n" in big
     from waterborne.scenario.loader import scenario_from_dict
 
     scn = scenario_from_dict(tomllib.loads(big), "<big>")
-    _, starts = start_layout(scn, berth_zones(scn, lane_settings(scn)), {v.id: 0.0 for v in scn.vessels})
+    zones = berth_zones(scn, lane_settings(scn))
+    _, starts = start_layout(scn, zones, {v.id: 0.0 for v in scn.vessels})
     assert len(starts) == 18
+    assert all(len(z.holding_points) - sum(k[0] == b for k in starts.values()) == 2 for b, z in zones.items())
     assert "[berth_zones]" not in generate_port_scenario(port, 6, 10, 3600.0, 1)

@@ -27,6 +27,31 @@ PATH_DS_M = 2.0
 CLEARANCE_TAPER = 0.15
 #: ... and after a stationary hull it passes (a manoeuvre while the hull is there: steeper, ~19°)
 OBSTACLE_TAPER = 0.35
+#: half width (samples) of the moving average that rounds the cut where a loop was taken out of a path
+UNTANGLE_HALF = 10
+
+def _untangled(xy: np.ndarray, along: np.ndarray) -> np.ndarray:
+    """The offset path ``xy`` without its loops: an offset to the inside of a corner larger than the
+    corner's radius runs the path backwards (a swallowtail), where the turn-rate bound of the speed
+    profile stops a vessel. Samples that do not advance along the centre line's direction ``along``
+    past the last one kept are dropped, and the samples kept are averaged over ±``UNTANGLE_HALF``
+    neighbours (the ends stay), which rounds the corner that the cut leaves. A path without a loop
+    is returned as it is."""
+    if not np.any(np.einsum("ij,ij->i", np.diff(xy, axis=0), along[1:]) <= 0.0):
+        return xy
+    keep = [0]
+    for j in range(1, len(xy)):
+        if float((xy[j] - xy[keep[-1]]) @ along[j]) > 0.0:
+            keep.append(j)
+    pts = xy[keep]
+    h = UNTANGLE_HALF
+    if len(pts) > 2 * h + 2:
+        win = np.ones(2 * h + 1) / (2 * h + 1)
+        inner = np.column_stack([np.convolve(np.pad(pts[:, i], h, mode="edge"), win, mode="valid") for i in range(2)])
+        inner[0], inner[-1] = pts[0], pts[-1]
+        pts = inner
+    return pts
+
 
 class RoundedPath:
     """A polyline whose corners are rounded by tangent circular arcs, sampled every ~2 m.
@@ -104,7 +129,8 @@ class RoundedPath:
             # stationary hulls beside the lane (moored, holding): passed on the far side, either way
             off = self._clear_of(off, obstacles, obstacle_clearance_m, cross=True)
             right = np.column_stack([np.sin(self.heading), -np.cos(self.heading)])
-            self.xy = self.xy + off[:, None] * right
+            along = np.column_stack([np.cos(self.heading), np.sin(self.heading)])
+            self.xy = _untangled(self.xy + off[:, None] * right, along)
             self._arc_length()
             # curvature of the shifted path dψ/ds, smoothed over ±5 samples
             k = np.gradient(self.heading, self.s)
@@ -125,7 +151,21 @@ class RoundedPath:
         ``cross=True`` (hulls moored or holding beside the lane, the leg follower's obstacles):
         the path passes each point on the side of the centre line away from it, across the
         centre line if need be: o_j ≤ l − √(c² − a²) for a point on the right, o_j ≥ l + √(c² − a²)
-        for one on the left; squeezed between two, midway.
+        for one on the left; squeezed between two, midway. Where the point lies within c of a
+        sample sideways (|l| < c), the side is one per point, the side of the centre line's nearest
+        sample it lies on: near a corner the point lies to the right of some samples and to the
+        left of others, and a side per sample squeezed the path between the point and itself,
+        through it (a hull holding 12 m from a corner of a route was passed at 27 m with a
+        clearance of 130 m asked); farther sideways, the side it lies on of that sample. An offset that large to the inside of a corner
+        makes a loop, which :func:`_untangled` takes out. The path reaches its end on the centre
+        line: within c / ``OBSTACLE_TAPER`` of the end the bounds give way to |o_j| ≤
+        ``OBSTACLE_TAPER`` · (distance to the end), so a hull holding beside a berth's approach is
+        passed as near as that allows (the QP's obstacle rows keep the distance there) rather than
+        the path ending beside the berth (a vessel bound for berth 1, with three hulls holding 150 m
+        round it, had its path end 350 m from the berth). Its start may lie off the vessel (the
+        tracking MPC steers onto it from where the vessel is), except beside a hull within c of
+        the start, which the path leaves at the taper too (a vessel that sets off beside a hull
+        cannot put the clearance between them at once).
 
         The bounds taper at ``CLEARANCE_TAPER`` (``OBSTACLE_TAPER`` for hulls) per metre either side (the path leaves and
         rejoins its offset gently: a sharp S-bend has a curvature the turn rate limits the speed
@@ -145,11 +185,19 @@ class RoundedPath:
             a, lat = np.einsum("ij,ij->i", rel, t), np.einsum("ij,ij->i", rel, n)
             half = np.sqrt(np.maximum(clearance_m**2 - a**2, 0.0))
             near = np.abs(a) < clearance_m
-            right = near & (lat > 0.0)
-            hi = np.where(right, np.minimum(hi, lat - half if cross else np.maximum(lat - half, 0.0)), hi)
-            if cross:
-                lo = np.where(near & (lat <= 0.0), np.maximum(lo, lat + half), lo)
+            if cross:  # inside the clearance band, one side per point: the nearest sample's
+                on_right = bool(lat[int(np.argmin(rel[:, 0] ** 2 + rel[:, 1] ** 2))] > 0.0)
+                right = np.where(np.abs(lat) < clearance_m, on_right, lat > 0.0)
+                # a hull the vessel sets off beside (within c of the start) is left at the taper
+                give = OBSTACLE_TAPER * self.s if np.hypot(*(p - self.xy[0])) < clearance_m else np.inf
+                hi = np.where(near & right, np.minimum(hi, np.maximum(lat - half, -give)), hi)
+                lo = np.where(near & ~right, np.maximum(lo, np.minimum(lat + half, give)), lo)
+            else:
+                hi = np.where(near & (lat > 0.0), np.minimum(hi, np.maximum(lat - half, 0.0)), hi)
         ds = np.diff(self.s) * (OBSTACLE_TAPER if cross else CLEARANCE_TAPER)
+        if cross:  # the path ends on the centre line (at the berth, the holding point), rejoining it at the taper
+            reach = OBSTACLE_TAPER * (self.length - self.s)
+            hi, lo = np.maximum(hi, -reach), np.minimum(lo, reach)
         for j in range(1, len(hi)):  # forward taper, then backward
             hi[j] = min(hi[j], hi[j - 1] + ds[j - 1])
             lo[j] = max(lo[j], lo[j - 1] - ds[j - 1])

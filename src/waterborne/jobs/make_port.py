@@ -16,7 +16,7 @@ from pathlib import Path
 from waterborne.errors import WaterborneError
 from waterborne.io import atomic_write_text
 from waterborne.scenario import load_scenario
-from waterborne.scenario.generate import DemandMix, PortDay, SchedulingOverrides, generate_port_scenario
+from waterborne.scenario.generate import ControllerOverrides, DemandMix, PortDay, SchedulingOverrides, generate_port_scenario
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ def _check_target(out: Path, overwrite: bool) -> None:
 def make_port_job(port_file: str | os.PathLike, out: str | os.PathLike, vessels: int, requests: int | None,
                   horizon_s: float, seed: int, demand: DemandMix | PortDay | None = None,
                   scheduling: SchedulingOverrides | None = None, name: str | None = None,
-                  overwrite: bool = False) -> MakePortOutcome:
+                  overwrite: bool = False, controller: ControllerOverrides | None = None) -> MakePortOutcome:
     """Generate the scenario (:func:`~waterborne.scenario.generate.generate_port_scenario`) and write it to ``out``.
 
     The header's regeneration command names ``port_file`` and ``out`` as given (normalised);
@@ -69,8 +69,8 @@ def make_port_job(port_file: str | os.PathLike, out: str | os.PathLike, vessels:
     """
     target = Path(out)
     _check_target(target, overwrite)
-    text = generate_port_scenario(port_file, vessels, requests, horizon_s, seed, demand, scheduling=scheduling, name=name,
-                                  port_label=_label(port_file), out_label=_label(out))
+    text = generate_port_scenario(port_file, vessels, requests, horizon_s, seed, demand, scheduling=scheduling,
+                                  controller=controller, name=name, port_label=_label(port_file), out_label=_label(out))
     try:
         atomic_write_text(target, text)
     except OSError as exc:

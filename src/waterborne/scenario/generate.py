@@ -49,8 +49,13 @@ from waterborne.errors import ScenarioError, WaterborneError
 from .loader import load_scenario, scenario_from_dict
 from .model import Scenario
 
-__all__ = ["DemandMix", "PortDay", "draw_port_day", "parse_terminals", "SchedulingOverrides", "generate_port_scenario", "heuristic_time_cap", "SIMULATION_TAIL_S"]
+__all__ = ["DemandMix", "PortDay", "draw_port_day", "parse_terminals", "SchedulingOverrides", "ControllerOverrides", "generate_port_scenario", "heuristic_time_cap", "SIMULATION_TAIL_S"]
 
+#: holding points per berth beyond those the start layout fills: where a vessel bound for a held zone
+#: waits. With none spare (30 vessels, 6 berths, 4 holding points each: every point filled at the start),
+#: vessels found every point of their berth taken and held where they stood, on the lanes: on the large
+#: port day's first hour one stopped 22 m from another doing so, and later sailed past it at 7.6 m.
+HOLDING_SPARE = 2
 #: meta.duration_s = horizon + this: time for the last deliveries to end (s)
 SIMULATION_TAIL_S = 1800.0
 #: [scheduling] time_limit_s of a generated file unless one is given: the heuristic stops on its
@@ -559,6 +564,41 @@ class SchedulingOverrides:
         return out
 
 
+@dataclass(frozen=True)
+class ControllerOverrides:
+    """[controller.*] keys a generated file sets instead of copying them (None: the port file's).
+
+    ``admm_max_iterations``: j_max of the ADMM exchange, ``max_iterations`` of
+    [controller.admm] and [controller.fast_admm]. The thesis's j_max = 1000 suits a few
+    vessels; on a port day a crowded subgraph of 7–10 vessels that finds no consensus runs all
+    1000 iterations (7–10 local QPs each, about 2 min of wall time a step) before the
+    recovery's centralized QP is tried (BENCHMARKS.md, "The medium day end to end").
+    """
+
+    admm_max_iterations: int | None = None
+
+    def problems(self) -> list[str]:
+        v = self.admm_max_iterations
+        return [] if v is None or (isinstance(v, int) and v >= 1) else [
+            f"controller.fast_admm.max_iterations (--admm-max-iterations) = {v}: expected a whole number >= 1"]
+
+    def cli_flags(self) -> str:
+        """The ``waterborne make-port`` options for the values given (for the file header)."""
+        return "" if self.admm_max_iterations is None else f" --admm-max-iterations {self.admm_max_iterations}"
+
+    def apply(self, key: str, body: str) -> str:
+        """The body of table ``key`` with the overridden keys set (a comment says why)."""
+        if self.admm_max_iterations is None or key not in ("controller.admm", "controller.fast_admm"):
+            return body
+        line = f"max_iterations = {self.admm_max_iterations}"
+        why = "# j_max for a port day: a crowded subgraph without consensus goes to the recovery sooner (docs/port_generator.md)\n"
+        if re.search(r"^\s*max_iterations\s*=", body, flags=re.M):
+            return re.sub(r"^(\s*)max_iterations\s*=\s*[^\s#]+[^\n]*\n", lambda m: why + m.group(1) + line + "\n", body,
+                          count=1, flags=re.M)
+        head, _, rest = body.partition("\n")
+        return head + "\n" + why + line + "\n" + rest
+
+
 # ====================================================================== the port file's sections
 _HEADER = re.compile(r"\s*\[(\[?)\s*([^\[\]#]+?)\s*\]\]?\s*(#.*)?$")
 _KEY = re.compile(r"""\s*("([^"]*)"|'([^']*)'|[A-Za-z0-9_-]+)""")
@@ -630,8 +670,10 @@ def _sections(text: str) -> list[_Section]:
     return [_Section(key, root, "".join(lines[a:b])) for (_, key, root), a, b in zip(heads, starts, ends)]
 
 
-def _settings_text(sections: list[_Section], port_label: str, values: dict[str, float]) -> str:
-    """The settings tables without their comment lines, [scheduling] set up for the heuristic."""
+def _settings_text(sections: list[_Section], port_label: str, values: dict[str, float],
+                   controller: ControllerOverrides | None = None) -> str:
+    """The settings tables without their comment lines, [scheduling] set up for the heuristic,
+    the [controller.*] keys of ``controller`` set."""
     roots = list(dict.fromkeys(s.root for s in sections))
     names = ", ".join(f"[{r}]" for r in roots[:-1]) + (" and " if len(roots) > 1 else "") + f"[{roots[-1]}]"
     out = [f"# {names} as in {port_label} (its comments say why)\n"]
@@ -643,6 +685,8 @@ def _settings_text(sections: list[_Section], port_label: str, values: dict[str, 
         elif s.root == "scheduling" and not scheduling_header:
             body = _heuristic_scheduling("[scheduling]\n\n", values) + body
             scheduling_header = True
+        elif controller is not None:
+            body = controller.apply(s.key, body)
         out.append(body)
     text = "".join(out)
     return text if text.endswith("\n") else text + "\n"
@@ -767,6 +811,7 @@ def _pair_problems(berths: list[str], demand: DemandMix) -> list[str]:
 
 def generate_port_scenario(port_file: str | Path, vessels: int, requests: int | None, horizon_s: float, seed: int,
                            demand: DemandMix | PortDay | None = None, *, scheduling: SchedulingOverrides | None = None,
+                           controller: ControllerOverrides | None = None,
                            name: str | None = None, port_label: str | None = None, out_label: str | None = None) -> str:
     """The TOML text of the port of ``port_file`` with ``vessels`` vessels and ``requests`` requests.
 
@@ -789,6 +834,8 @@ def generate_port_scenario(port_file: str | Path, vessels: int, requests: int | 
     scheduling
         :class:`SchedulingOverrides` (default: the heuristic's cap by :func:`heuristic_time_cap`,
         w_max and d_max of the port file).
+    controller
+        :class:`ControllerOverrides` (default: the port file's [controller.*] keys).
     name
         ``meta.name`` (default: the stem of ``out_label``, else "<port name>_<V>v_<R>r").
     port_label, out_label
@@ -807,6 +854,10 @@ def generate_port_scenario(port_file: str | Path, vessels: int, requests: int | 
     """
     path = Path(port_file)
     demand, scheduling = demand or DemandMix(), scheduling or SchedulingOverrides()
+    controller = controller or ControllerOverrides()
+    bad = controller.problems()
+    if bad:
+        raise WaterborneError("; ".join(bad))
     scn = load_scenario(path)
     text = path.read_text(encoding="utf-8")
     sections = _sections(text)
@@ -819,7 +870,7 @@ def generate_port_scenario(port_file: str | Path, vessels: int, requests: int | 
     name = name or (Path(out_label).stem if out_label else f"{scn.name}_{vessels}v_{requests}r")
     count = "" if by_volume else f" --requests {requests}"
     cmd = f"waterborne make-port {port_label} --vessels {vessels}{count} --horizon {_num(horizon_s)} --seed {seed}"
-    cmd += demand.cli_flags() + scheduling.cli_flags()
+    cmd += demand.cli_flags() + scheduling.cli_flags() + controller.cli_flags()
     if out_label is None or Path(out_label).stem != name:
         cmd += f" --name {name}"
     cmd += f" --out {out_label or 'FILE'}"
@@ -839,7 +890,7 @@ def generate_port_scenario(port_file: str | Path, vessels: int, requests: int | 
             _sampling_line(scn, text), ""]
     port = "".join(s.text for s in sections if s.root in PORT_SECTIONS).rstrip("\n") + "\n\n"
     settings = _settings_text([s for s in sections if s.root not in PORT_SECTIONS + REGENERATED_SECTIONS], port_label,
-                              scheduling.values(requests))
+                              scheduling.values(requests), controller)
     rng = np.random.default_rng(seed)
     draws = _request_lines(scn, requests, horizon_s, rng, demand) if day is None else _port_day_lines(scn, requests, horizon_s, rng, day)
     body = "\n".join(_vessel_lines(scn, vessels)) + "\n\n" + "\n".join(draws)
@@ -850,15 +901,17 @@ def generate_port_scenario(port_file: str | Path, vessels: int, requests: int | 
 
 def _holding_text(scn: Scenario, vessels: int, sections: list[_Section]) -> str:
     """A ``[berth_zones]`` table with enough holding points per berth for the start layout (one vessel
-    moored at each berth, the others of that berth at its holding points: ceil(V / B) - 1), where the
-    port file's are too few; "" otherwise (the file is then as before). A port file with its own
-    ``[berth_zones]`` table keeps it (the generator refuses nothing there: the run's start layout says
-    what is missing)."""
-    need = -(-vessels // len(scn.berths)) - 1
+    moored at each berth, the others of that berth at its holding points: ceil(V / B) - 1) and
+    ``HOLDING_SPARE`` more for vessels that wait for a held zone, where the port file's are too few;
+    "" otherwise (the file is then as before). A port file with its own ``[berth_zones]`` table keeps
+    it (the generator refuses nothing there: the run's start layout says what is missing)."""
+    start = -(-vessels // len(scn.berths)) - 1
+    need = start + HOLDING_SPARE
     if need <= scn.berth_zones.holding_points or any(s.root == "berth_zones" for s in sections):
         return ""
-    return (f"\n# {vessels} vessels on {len(scn.berths)} berths: up to {need + 1} start at one berth, one moored and the others at\n"
-            f"# its holding points (docs/berth_zones.md)\n[berth_zones]\nholding_points = {need}\n")
+    return (f"\n# {vessels} vessels on {len(scn.berths)} berths: up to {start + 1} start at one berth, one moored and the others at\n"
+            f"# its holding points, and {HOLDING_SPARE} more for vessels waiting for a zone (docs/berth_zones.md)\n"
+            f"[berth_zones]\nholding_points = {need}\n")
 
 
 def _sampling_line(scn: Scenario, text: str) -> str:

@@ -198,6 +198,50 @@ def test_safety_net_applies_the_centralized_plan_at_j_max():
     assert min(d) >= pb.safety_distance_m
 
 
+def _too_close_step():
+    """Local QPs of a head-on pair 60 m apart: (3.19) at the first prediction steps cannot be met."""
+    states = {"A": np.array([0.0, 0.0, 0.0, 1.4, 0.0, 0.0]), "B": np.array([60.0, 5.0, np.pi, 1.4, 0.0, 0.0])}
+    ends = {"A": (900.0, 0.0), "B": (-600.0, 0.0)}
+    qps = {}
+    for vid, x in states.items():
+        pl = TrackingPlanner(vid, PARAMS, LIMITS, Environment(), TS, 20, np.vstack([x[:2], ends[vid]]), 0.0, None, 10.0)
+        pl.u_plan = np.tile([1.2e5, 0.0, 0.0], (20, 1))
+        qps[vid] = pl.prepare(0.0, x)
+    return qps, [("A", "B")]
+
+
+def test_softened_central_problem_is_one_plan_that_keeps_the_vessels_own_limits():
+    """Where (5.1)–(5.5) is infeasible, the softened problem is solved, keeps every local row
+    (5.3)–(5.4), and moves the pair apart at every step where the inputs can (the seeds close to 5 m)."""
+    qps, edges = _too_close_step()
+    solver = CentralSolver(PLAN, 0.7)
+    assert not solver.solve(qps, edges).ok
+    soft = solver.solve(qps, edges, soft=True)
+    assert soft.ok and soft.max_slack_m > 10.0
+    for p in qps:
+        r = qps[p].A @ soft.z[p]
+        assert np.all(r >= qps[p].l - 1e-2) and np.all(r <= qps[p].u + 1e-2)
+    d = np.hypot(*(qps["A"].positions(soft.z["A"]) - qps["B"].positions(soft.z["B"])).T)
+    d0 = np.hypot(*(qps["A"].seed_positions - qps["B"].seed_positions).T)
+    assert np.all(d[3:] > d0[3:] + 5.0)
+    assert d.min() > 20.0 and d[-1] >= DS
+
+
+def test_safety_net_takes_the_softened_plan_when_the_centralized_qp_is_infeasible():
+    """Two vessels 60 m apart, each bound for the other's start, no consensus (j_max = 1) and an
+    infeasible centralized QP: the softened plan backs them off beyond D_s. (Applying the last
+    local plans, which disagree, closed them to 20 m in 30 steps.)"""
+    vs = head_on(L=60.0, arrival_s=300.0)
+    pb = problem(vs, admm=ADMMSettings(parallel=False, j_max=1, eps_abs_m=1e-6, eps_rel=0.0))
+    ctrl = FleetController(pb, "admm")
+    ctrl.reset(None, ["A", "B"])
+    hist, outs = run(ctrl, vs, 30)
+    events = [e for o in outs for e in o.events]
+    assert any("softened centralized solution applied" in e for e in events)
+    d = [np.hypot(*(h["A"][:2] - h["B"][:2])) for h in hist]
+    assert min(d) > 55.0 and d[-1] >= pb.safety_distance_m
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_exact_projection_agrees_with_the_osqp_projection(seed):
     """(5.11) per prediction step (active-set guesses + least distance) = one QP over the horizon."""

@@ -9,6 +9,20 @@ For a subgraph G_s(k) = (V_s, E_s) the problem is
 with r_p = pos_sel_p z_p + pos_off_p and C_pq(i) the unit direction between the seed
 positions (see :mod:`waterborne.control.fleet.warm_qp`). One QP over the stacked z = (z_p)_p:
 block-diagonal P and A plus one coupling row per edge and prediction step.
+
+**Softened problem (the recovery's last resort).** When ADMM found no consensus and the
+problem above is primal infeasible (the rows (3.19) of a crowded subgraph, linearised about
+seeds that already run inside D_s, ask for more than the speed and force boxes allow), the
+fleet does not apply local plans that disagree: it solves the same QP with one slack
+σ_e(i) ≥ 0 per coupling row,
+
+    min Σ_p J_p(z_p) + Σ_{e,i} (w₁ σ_e(i) + ½ w₂ σ_e(i)²)
+    s.t. (5.3)–(5.4) as above,  C_pq(i)·(r_p(i) − r_q(i)) + σ_pq(i) ≥ D_s,  σ ≥ 0,
+
+feasible whenever every vessel's own problem is (σ large enough meets every coupling row).
+The weights (``SLACK_L1``, ``SLACK_L2``, per metre) dwarf the tracking cost, so the plan is the
+one that falls short of D_s the least in the linearised model, agreed by the whole subgraph,
+and it keeps every vessel's own limits. The largest σ is reported with the recovery.
 """
 
 from __future__ import annotations
@@ -21,6 +35,11 @@ import scipy.sparse as sp
 
 from waterborne.control.fleet.messages import LocalQP
 from waterborne.control.fleet.warm_qp import QPResult, WarmQP, selection_layout, edge_directions
+
+#: linear weight w₁ of a coupling row's slack in the softened problem (cost units per metre)
+SLACK_L1 = 1e4
+#: quadratic weight w₂ of a coupling row's slack in the softened problem (cost units per m²)
+SLACK_L2 = 1e2
 
 
 @dataclass
@@ -36,12 +55,16 @@ class CentralQP:
     slices: dict[str, slice]
     n_local_rows: int
     const: float
+    #: number of slack variables at the end of z (the softened problem; 0 otherwise)
+    n_slack: int = 0
 
 
 def build_central_qp(
-    qps: dict[str, LocalQP], edges: list[tuple[str, str]], safety_distance_m: float, pass_bias_rad: float = 0.0
+    qps: dict[str, LocalQP], edges: list[tuple[str, str]], safety_distance_m: float, pass_bias_rad: float = 0.0,
+    soft: bool = False,
 ) -> CentralQP:
-    """Stack the local QPs of a subgraph and add the linearised coupling rows (3.19)."""
+    """Stack the local QPs of a subgraph and add the linearised coupling rows (3.19); with
+    ``soft`` each coupling row gets its slack σ ≥ 0 (the softened problem of the module docstring)."""
     members = list(qps)
     slices: dict[str, slice] = {}
     off = 0
@@ -73,15 +96,26 @@ def build_central_qp(
         coup = sp.csr_matrix(
             (np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))), shape=(len(edges) * Np, n)
         )
-        A = sp.vstack([A_loc, coup], format="csc")
         rel = S0[pe] - S0[qe]
         lo.append((safety_distance_m - np.einsum("eij,eij->ei", C, rel)).ravel())
         hi.append(np.full(len(edges) * Np, np.inf))
+        n_slack = len(edges) * Np if soft else 0
+        if soft:  # [A_loc 0; coup I; 0 I] with σ ≥ 0
+            eye = sp.identity(n_slack, format="csr")
+            A = sp.bmat([[A_loc, None], [coup, eye], [None, eye]], format="csc")
+            A_loc = sp.hstack([A_loc, sp.csr_matrix((A_loc.shape[0], n_slack))], format="csr")
+            lo.append(np.zeros(n_slack))
+            hi.append(np.full(n_slack, np.inf))
+            P = sp.block_diag([P, SLACK_L2 * sp.identity(n_slack)], format="csc")
+        else:
+            A = sp.vstack([A_loc, coup], format="csc")
     else:
         A = A_loc.tocsc()
+        n_slack = 0
+    q = np.concatenate([qps[p].q for p in members] + [np.full(n_slack, SLACK_L1)])
     return CentralQP(
         P=P,
-        q=np.concatenate([qps[p].q for p in members]),
+        q=q,
         A=A,
         l=np.concatenate(lo),
         u=np.concatenate(hi),
@@ -89,6 +123,7 @@ def build_central_qp(
         slices=slices,
         n_local_rows=A_loc.shape[0],
         const=float(sum(qps[p].const for p in members)),
+        n_slack=n_slack,
     )
 
 
@@ -102,6 +137,8 @@ class CentralResult:
     status: str
     solve_time_s: float
     qp: QPResult
+    #: the largest coupling-row slack σ of the softened problem (m; 0 for the exact problem)
+    max_slack_m: float = 0.0
 
 
 class CentralSolver:
@@ -112,14 +149,17 @@ class CentralSolver:
         self.pass_bias_rad = float(pass_bias_rad)
         self._cache: dict[tuple, WarmQP] = {}
 
-    def solve(self, qps: dict[str, LocalQP], edges: list[tuple[str, str]]) -> CentralResult:
-        """Build and solve the subgraph QP; the cost is Σ_p J_p(z_p) (5.2)."""
+    def solve(self, qps: dict[str, LocalQP], edges: list[tuple[str, str]], soft: bool = False) -> CentralResult:
+        """Build and solve the subgraph QP; the cost is Σ_p J_p(z_p) (5.2) (without the slack
+        penalty of the softened problem, ``soft``)."""
         t0 = time.perf_counter()
-        cq = build_central_qp(qps, edges, self.safety_distance_m, self.pass_bias_rad)
-        key = (tuple(cq.members), tuple(edges))
+        cq = build_central_qp(qps, edges, self.safety_distance_m, self.pass_bias_rad, soft=soft)
+        key = (tuple(cq.members), tuple(edges), soft)
         wq = self._cache.setdefault(key, WarmQP())
         wq.load(cq.P, cq.q, cq.A, cq.l, cq.u)
         res = wq.solve()
         z = {p: res.x[cq.slices[p]] for p in cq.members}
         cost = float(sum(qps[p].cost(z[p]) for p in cq.members)) if res.ok else float("nan")
-        return CentralResult(z=z, cost=cost, ok=res.ok, status=res.status, solve_time_s=time.perf_counter() - t0, qp=res)
+        slack = float(np.max(res.x[len(res.x) - cq.n_slack:], initial=0.0)) if res.ok and cq.n_slack else 0.0
+        return CentralResult(z=z, cost=cost, ok=res.ok, status=res.status, solve_time_s=time.perf_counter() - t0, qp=res,
+                             max_slack_m=max(slack, 0.0))

@@ -10,8 +10,11 @@ Every control step k, (ch. 3.1.2 and 5.3):
    solved by the centralized QP (5.1)–(5.5), by ADMM (5.6)–(5.17) or by fast ADMM
    (5.18)–(5.19) with the vessel that has the smallest index as the coordinator;
 4. safety net: when ADMM stops at j_max without consensus, the subgraph is solved by the
-   centralized QP (``recovery = "central"``) and, should that fail too, every vessel keeps
-   its previous plan; each such step is logged as a ``recovery:`` event.
+   centralized QP (``recovery = "central"``); should that be infeasible, by the softened
+   centralized QP (one slack per coupling row, :mod:`waterborne.control.fleet.central`): one
+   plan the whole subgraph agrees on, short of D_s by the least it can be in the linearised
+   model, instead of local plans that disagree. Only when that fails too does every vessel
+   keep its previous plan. Each such step is logged as a ``recovery:`` event.
 
 The collision constraints are planned at D_s + ``safety_margin_m``: the ADMM tolerance
 lets the local trajectories differ from the coordinated (collision-free) copies by up to
@@ -328,7 +331,7 @@ class FleetController:
                 z = cr.z
                 central_cost = cr.cost
             else:
-                recovery = f"central QP {cr.status}"
+                z, recovery = self._softened(qps, edges, f"central QP {cr.status}")
         else:
             warm = None
             if self.problem.admm.warm_start_dual:
@@ -351,6 +354,8 @@ class FleetController:
                     if self.problem.admm.recovery == "central" and cr.ok:
                         z = cr.z
                         recovery = f"ADMM stopped at j_max={trace.iterations} without consensus; centralized solution applied"
+                    elif self.problem.admm.recovery == "central":
+                        z, recovery = self._softened(qps, edges, f"ADMM stopped at j_max={trace.iterations}; centralized {cr.status}")
                     else:
                         recovery = f"ADMM stopped at j_max={trace.iterations}; centralized {cr.status}; last local solutions applied"
             trace.recovery = recovery
@@ -371,6 +376,14 @@ class FleetController:
         )  # fmt: skip
         self.records.append(rec)
         return rec
+
+    def _softened(self, qps: dict[str, LocalQP], edges: list[tuple[str, str]], why: str):
+        """The softened centralized QP of the subgraph (module docstring, step 4): its plans and
+        the recovery text, or (None, text) when it fails too (previous plans kept)."""
+        sr = self.central.solve(qps, edges, soft=True)
+        if sr.ok:
+            return sr.z, f"{why}; softened centralized solution applied (coupling rows short by up to {sr.max_slack_m:.1f} m)"
+        return None, f"{why}; softened centralized {sr.status}"
 
     def close(self) -> None:
         """Stop the worker threads."""

@@ -291,8 +291,9 @@ class LegPlanner(TrackingPlanner):
         The reference is rebuilt (:class:`~waterborne.guidance.lanes.RoundedPath` with
         ``obstacles``) to pass every hull within ``clearance_m`` of the lane's centre line at
         ``clearance_m``, on the side of the centre line away from it (a berth lies on the quay:
-        the lane runs on the water beside it), whenever that set of hulls changes; the nearest
-        ``MAX_OBSTACLES`` become rows of the QP that keep ``distance_m`` (:meth:`_obstacle_rows`).
+        the lane runs on the water beside it), whenever that set of hulls changes; of all of them,
+        the ``MAX_OBSTACLES`` that the step's seed comes nearest to become rows of the QP that keep
+        ``distance_m`` (:meth:`_obstacle_rows`).
         ``rows_only``: indices into ``points`` that are rows only and leave the reference as it is
         (berth points another vessel is about to moor at, :meth:`FleetLegFollower.reserve_berths`).
         """
@@ -310,7 +311,8 @@ class LegPlanner(TrackingPlanner):
             self.path, self.v_lim = self.profile.path, self.profile.v_lim
             if self._last_state is not None:  # the same place on the new path
                 self._s_prev = self.path.project(self._last_state[:2], s_old - 100.0, s_old + 100.0)
-        self.obstacles = pts[:MAX_OBSTACLES]
+        self.obstacle_candidates = pts
+        self.obstacles = pts[:MAX_OBSTACLES]  # until :meth:`_obstacle_rows` picks them by the seed
         self.obstacle_distance_m = float(distance_m)
 
     def _obstacle_rows(self, qp):
@@ -325,11 +327,24 @@ class LegPlanner(TrackingPlanner):
         of ``OBSTACLE_PUSH_MPS2`` reaches by step i, ½ a ((i − 2)⁺ T_s)² beyond the seed (r(1)
         does not depend on the inputs, r(2) hardly), so that the rows never make the QP infeasible. Unused
         rows (fewer hulls than ``MAX_OBSTACLES``) have infinite bounds: the pattern stays.
+
+        The hulls that get rows are the ``MAX_OBSTACLES`` candidates (:meth:`set_obstacles`) with
+        the least distance min_i ‖r⁰(i) − p‖ to the seed over the horizon, not the nearest to the
+        hull now: a vessel leaving a berth with a hull moored beside it and another one holding
+        ahead on its way needs the rows for the one ahead. (On the large port day's first hour,
+        V3 had rows, nearest-now, for two hulls 104 and 132 m from it while it sailed at 6.4 m/s
+        towards a third, holding 234 m ahead, which it passed at 29.8 m.)
         """
         from waterborne.control.fleet.admm import with_position_rows
 
         Np = self.Np
         r0 = qp.pos_off.reshape(Np, 2)
+        cands = getattr(self, "obstacle_candidates", self.obstacles)
+        if len(cands) > MAX_OBSTACLES:
+            reach = [float(np.min(np.hypot(r0[:, 0] - p[0], r0[:, 1] - p[1]))) for p in cands]
+            self.obstacles = [cands[k] for k in np.argsort(reach, kind="stable")[:MAX_OBSTACLES]]
+        else:
+            self.obstacles = list(cands)
         C = np.zeros((MAX_OBSTACLES, Np, 2))
         C[:, :, 0] = 1.0
         lo = np.full((MAX_OBSTACLES, Np), -np.inf)
