@@ -106,8 +106,10 @@ def test_follower_without_traffic_builds_the_qp_of_a_port_without_traffic():
     pl, qp = _follower_qp(False)
     assert not pl.traffic_enabled and pl.traffic == []
     n_obstacle_rows = 2 * pl.Np  # MAX_OBSTACLES stationary-hull rows per stage
+    # ... and the bounds σ ≥ 0 of their slacks (LegPlanner._soft_obstacle_rows)
     assert qp.A.shape[0] == qp.l.shape[0] == qp.u.shape[0]
-    assert qp.A.shape[0] == pl.m + n_obstacle_rows
+    assert qp.A.shape[0] == pl.m + 2 * n_obstacle_rows
+    assert qp.n == pl.n + n_obstacle_rows
 
 
 def test_follower_with_a_barge_ahead_carries_its_rows():
@@ -115,8 +117,8 @@ def test_follower_with_a_barge_ahead_carries_its_rows():
     pl, qp = _follower_qp(True)
     assert pl.traffic_enabled and len(pl.traffic) == 1
     Np = pl.Np
-    assert qp.A.shape[0] == pl.m + 2 * Np + MAX_TRAFFIC * Np
-    rows = qp.l[pl.m + 2 * Np:]
+    assert qp.A.shape[0] == pl.m + 2 * Np + MAX_TRAFFIC * Np + 2 * Np  # the last: the obstacle slacks' σ ≥ 0
+    rows = qp.l[pl.m + 2 * Np:pl.m + 2 * Np + MAX_TRAFFIC * Np]
     assert np.all(np.isfinite(rows[:Np])) and np.all(np.isneginf(rows[Np:]))
 
 

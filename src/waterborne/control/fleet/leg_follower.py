@@ -34,7 +34,8 @@ What the ch. 7 legs need beyond the ch. 5 planner (:class:`LegPlanner`):
   the LOS baseline (and turn to face their next departure), not with the tracking MPC.
 * **Moored and holding hulls are obstacles** (issue 13, docs/berth_zones.md): a sailing vessel's
   reference is rebuilt to pass each within reach at D_s + 30 m on the water side of its lane,
-  and QP rows keep D_s + 10 m from the two nearest (:meth:`LegPlanner.set_obstacles`).
+  and QP rows keep D_s + 10 m from the two the seed comes nearest to, each row with a slack
+  priced far above the tracking cost (:meth:`LegPlanner.set_obstacles`).
 * **Non-cooperative traffic** (issue 15, docs/traffic.md): every traffic vessel that can come
   within its ship domain inside the horizon is predicted at constant velocity (or along its known
   track) and kept at the domain by linearised distance rows (3.19) about the predicted positions,
@@ -55,6 +56,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from waterborne.control.base import ControlOutput, Leg
 from waterborne.control.fleet.controller import FleetController, FleetProblem, problem_from_scenario
@@ -80,8 +82,11 @@ LEG_WEIGHTS = TrackingWeights(heading=0.03, input_rate=5.0)
 MAX_OBSTACLES = 2
 #: a leg assigned to a vessel at rest starts once its heading is this close to the leg's first one
 PRE_TURN_DEG = 30.0
-#: outward acceleration the obstacle rows ask for where the seed is already too close (m/s²)
+#: outward acceleration the traffic rows ask for at least where the seed is already too close (m/s²)
 OBSTACLE_PUSH_MPS2 = 0.05
+#: price of an obstacle row's slack (:meth:`LegPlanner._soft_obstacle_rows`): per metre, and ½ this per m²
+OBSTACLE_SLACK_L1 = 1e3
+OBSTACLE_SLACK_L2 = 1e1
 #: distance the QP rows keep from a stationary hull beyond D_s: linearisation error (metres)
 OBSTACLE_MARGIN_M = 10.0
 #: distance the reference passes a stationary hull at beyond D_s: tracking error (metres)
@@ -323,10 +328,12 @@ class LegPlanner(TrackingPlanner):
         there an inner approximation (n̂ is a unit vector, so n̂·(r − p) ≥ D implies ‖r − p‖ ≥ D at
         every prediction step). The reference already passes the hull at the clearance
         (:meth:`set_obstacles`), so the seed does too and the rows are the safety net for the
-        tracking error. Where the seed is inside D the bound is lowered to what an outward push
-        of ``OBSTACLE_PUSH_MPS2`` reaches by step i, ½ a ((i − 2)⁺ T_s)² beyond the seed (r(1)
-        does not depend on the inputs, r(2) hardly), so that the rows never make the QP infeasible. Unused
-        rows (fewer hulls than ``MAX_OBSTACLES``) have infinite bounds: the pattern stays.
+        tracking error. The rows ask for the whole distance D at every step, and each has a slack
+        (:meth:`_soft_obstacle_rows`), so that they never make the QP infeasible. (Until session
+        15 the bound was lowered, where the seed was inside D, to what an outward push of
+        ``OBSTACLE_PUSH_MPS2`` reaches by step i, ½ a ((i − 2)⁺ T_s)² beyond the seed; that still
+        made the QP infeasible where the hull was near, and the vessel then kept its previous plan.)
+        Unused rows (fewer hulls than ``MAX_OBSTACLES``) have infinite bounds: the pattern stays.
 
         The hulls that get rows are the ``MAX_OBSTACLES`` candidates (:meth:`set_obstacles`) with
         the least distance min_i ‖r⁰(i) − p‖ to the seed over the horizon, not the nearest to the
@@ -348,17 +355,41 @@ class LegPlanner(TrackingPlanner):
         C = np.zeros((MAX_OBSTACLES, Np, 2))
         C[:, :, 0] = 1.0
         lo = np.full((MAX_OBSTACLES, Np), -np.inf)
-        push = 0.5 * OBSTACLE_PUSH_MPS2 * (self.Ts * np.maximum(np.arange(Np) - 1, 0)) ** 2  # 0 at i = 1, 2
         for k, p in enumerate(self.obstacles):
             rel = r0 - p[None, :]
             d = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-6)
             C[k] = rel / d[:, None]
             need = self.obstacle_distance_m - d
-            lo[k] = np.where(need > 0.0, np.minimum(need, push), need)
+            lo[k] = need  # the full distance: the rows are soft (:meth:`_soft_obstacle_rows`)
+        self._obstacle_row0 = qp.A.shape[0]
         qp.A = with_position_rows(qp.A, qp.pos_sel, C)
         qp.l = np.concatenate([qp.l, lo.ravel()])
         qp.u = np.concatenate([qp.u, np.full(MAX_OBSTACLES * Np, np.inf)])
         return qp
+
+    def _soft_obstacle_rows(self, qp):
+        """One slack σ ≥ 0 per obstacle row (:meth:`_obstacle_rows`): n̂·Δr(i) + σ(i) ≥ lo(i), priced at
+        ``OBSTACLE_SLACK_L1`` per metre plus ½ ``OBSTACLE_SLACK_L2`` per m², far above the tracking cost.
+        The rows keep their bounds, but a row the boxes and the dynamics cannot meet no longer makes
+        the vessel's QP infeasible (the vessel then kept its previous plan, ``fallback``): it falls
+        short by the least it can. (A vessel steering back to its lane at 6 m/s towards a hull 190 m
+        ahead had a primal infeasible QP at every step and passed the hull at 57 m.) The slacks are
+        the last variables of z; :meth:`inputs` reads the inputs before them, and they take no part
+        in the positions, so the coupling rows and ADMM see the QP as before."""
+        m0, ns = self._obstacle_row0, MAX_OBSTACLES * self.Np
+        m = qp.A.shape[0]
+        S = sp.csr_matrix((np.ones(ns), (np.arange(m0, m0 + ns), np.arange(ns))), shape=(m, ns))
+        qp.A = sp.bmat([[qp.A, S], [None, sp.identity(ns, format="csr")]], format="csc")
+        qp.l = np.concatenate([qp.l, np.zeros(ns)])
+        qp.u = np.concatenate([qp.u, np.full(ns, np.inf)])
+        qp.P = sp.block_diag([qp.P, OBSTACLE_SLACK_L2 * sp.identity(ns)], format="csc")
+        qp.q = np.concatenate([qp.q, np.full(ns, OBSTACLE_SLACK_L1)])
+        qp.pos_sel = sp.hstack([qp.pos_sel, sp.csr_matrix((qp.pos_sel.shape[0], ns))], format="csr")
+        return qp
+
+    def inputs(self, z: np.ndarray) -> np.ndarray:
+        """The input sequence of a solution (without the obstacle rows' slacks at its end)."""
+        return super().inputs(np.asarray(z, float)[: self.nxv + NU * self.Np])
 
     def time_to_go(self, s0: float, u0: float, v_c: float) -> float:
         """Time to sail the rest of the path with cruise speed v_c (:class:`LaneProfile`)."""
@@ -463,7 +494,7 @@ class LegPlanner(TrackingPlanner):
             self.seed_repairs += 1
         else:
             self.lin.keep(x, u_seed, seed)
-        qp = self._traffic_rows(self._obstacle_rows(super().prepare(t_s, x)))
+        qp = self._soft_obstacle_rows(self._traffic_rows(self._obstacle_rows(super().prepare(t_s, x))))
         return self.refine_seed(t_s, x, qp) if self.traffic else qp
 
     def _traffic_shortfall(self, qp) -> float:
@@ -516,7 +547,7 @@ class LegPlanner(TrackingPlanner):
             self.lin.keep(x, u_seed, seed)
             self.u_plan = plan
             self.seed_refinements = getattr(self, "seed_refinements", 0) + 1
-            qp = self._traffic_rows(self._obstacle_rows(TrackingPlanner.prepare(self, t_s, x)))
+            qp = self._soft_obstacle_rows(self._traffic_rows(self._obstacle_rows(TrackingPlanner.prepare(self, t_s, x))))
         return qp
 
     def surge_guard(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
