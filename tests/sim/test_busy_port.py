@@ -194,10 +194,10 @@ def test_a_generated_six_vessel_port_keeps_the_must_hold_list(six):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "session 15: closed 2.63 % (request 22, V4, 4.9 s late) against 0 % planned and 0 % open, since the leg "
-    "follower's obstacle rows are soft and ask for the whole distance: V4 reached berth 1 17 s later than "
-    "before and the delay went down its chain. Safety holds (the test above); closed <= plan held on 8 of "
-    "seeds 1-12 before (BENCHMARKS.md)"))
+    "session 15: closed 7.89 % (V4: request 22 71.8 s, request 15 20.0 s late) against 0 % planned and 2.63 % "
+    "open, since the leg follower's obstacle rows are soft and ask for the whole distance (priced at 10^3 per "
+    "metre: closed 2.63 %, request 22 4.9 s late, V4 at berth 1 17 s later than before, open 0 %). Safety holds "
+    "(the test above); closed <= plan held on 8 of seeds 1-12 before (BENCHMARKS.md)"))
 def test_a_generated_six_vessel_port_closed_loop_no_worse_than_plan_and_open(six):
     """Closed no worse than the plan and the open loop on the seed-2 port. Its closed loop was 2.63 % late (0 %
     planned) while the executor also kept T at the berth, 23.68 % with T = 94 s."""

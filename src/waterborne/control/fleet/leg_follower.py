@@ -34,8 +34,8 @@ What the ch. 7 legs need beyond the ch. 5 planner (:class:`LegPlanner`):
   the LOS baseline (and turn to face their next departure), not with the tracking MPC.
 * **Moored and holding hulls are obstacles** (issue 13, docs/berth_zones.md): a sailing vessel's
   reference is rebuilt to pass each within reach at D_s + 30 m on the water side of its lane,
-  and QP rows keep D_s + 10 m from the two the seed comes nearest to, each row with a slack
-  priced far above the tracking cost (:meth:`LegPlanner.set_obstacles`).
+  and QP rows keep D_s + 10 m from the two the seed comes nearest to, each row with a priced
+  slack (:meth:`LegPlanner.set_obstacles`, :meth:`LegPlanner._soft_obstacle_rows`).
 * **Non-cooperative traffic** (issue 15, docs/traffic.md): every traffic vessel that can come
   within its ship domain inside the horizon is predicted at constant velocity (or along its known
   track) and kept at the domain by linearised distance rows (3.19) about the predicted positions,
@@ -84,8 +84,11 @@ MAX_OBSTACLES = 2
 PRE_TURN_DEG = 30.0
 #: outward acceleration the traffic rows ask for at least where the seed is already too close (m/s²)
 OBSTACLE_PUSH_MPS2 = 0.05
-#: price of an obstacle row's slack (:meth:`LegPlanner._soft_obstacle_rows`): per metre, and ½ this per m²
-OBSTACLE_SLACK_L1 = 1e3
+#: price of an obstacle row's slack (:meth:`LegPlanner._soft_obstacle_rows`): per metre, and ½ the second per m².
+#: 10³ per metre made the detours round moored hulls wide enough to leave Table 7.1's request 6 1.5 s late
+#: in open loop (ch7_itt, 16.67 %); with 10² it is 0 % / 0 % again and the hull in the way of
+#: ``tests/control/fleet/test_leg_obstacle_choice.py`` is still passed beyond D_s (106.6 m; 107 m with 10³)
+OBSTACLE_SLACK_L1 = 1e2
 OBSTACLE_SLACK_L2 = 1e1
 #: distance the QP rows keep from a stationary hull beyond D_s: linearisation error (metres)
 OBSTACLE_MARGIN_M = 10.0
@@ -369,7 +372,7 @@ class LegPlanner(TrackingPlanner):
 
     def _soft_obstacle_rows(self, qp):
         """One slack σ ≥ 0 per obstacle row (:meth:`_obstacle_rows`): n̂·Δr(i) + σ(i) ≥ lo(i), priced at
-        ``OBSTACLE_SLACK_L1`` per metre plus ½ ``OBSTACLE_SLACK_L2`` per m², far above the tracking cost.
+        ``OBSTACLE_SLACK_L1`` per metre plus ½ ``OBSTACLE_SLACK_L2`` per m².
         The rows keep their bounds, but a row the boxes and the dynamics cannot meet no longer makes
         the vessel's QP infeasible (the vessel then kept its previous plan, ``fallback``): it falls
         short by the least it can. (A vessel steering back to its lane at 6 m/s towards a hull 190 m
