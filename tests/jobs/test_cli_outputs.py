@@ -315,7 +315,9 @@ def test_ctrl_c_with_the_loops_in_worker_processes_keeps_their_partial_tables(tm
     """`waterborne run --jobs 2 --format parquet`: the closed and the open loop run in two worker
     processes at once; Ctrl-C in the closed loop stops both within seconds (exit 130, one line, no
     traceback), OUT is not written, and OUT.partial holds each loop's results.parquet, readable and
-    marked partial at the time its worker stopped."""
+    marked partial at the time its worker stopped. The open loop, which re-plans nothing, may have
+    ended before the Ctrl-C (in a `.ci/run` on a quiet machine it was complete, 1,491 rows, when the
+    closed loop printed 10 %): it is then marked complete, its table whole."""
     pq = pytest.importorskip("pyarrow.parquet")
     out = tmp_path / "run"
     proc = _start(["run", "--out", str(out), "--jobs", "2", "--format", "parquet"])
@@ -329,10 +331,12 @@ def test_ctrl_c_with_the_loops_in_worker_processes_keeps_their_partial_tables(tm
     part = tmp_path / "run.partial"
     m = json.loads((part / "metrics.json").read_text())
     assert m["complete"] is False and set(m["loops"]) == {"closed", "open"}
+    assert m["loops"]["closed"]["complete"] is False
     for loop, sub in (("closed", part), ("open", part / "open_loop")):
         tab = pq.read_table(sub / "results.parquet")
-        assert tab.num_rows > 0 and m["loops"][loop]["complete"] is False
-        assert m["loops"][loop]["simulated_until_s"] == pytest.approx(max(tab.column("t_s").to_pylist()))
+        assert tab.num_rows > 0
+        if not m["loops"][loop]["complete"]:
+            assert m["loops"][loop]["simulated_until_s"] == pytest.approx(max(tab.column("t_s").to_pylist()))
 
 
 def test_ctrl_c_during_simulate_keeps_the_previous_output(tmp_path):
