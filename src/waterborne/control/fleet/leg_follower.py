@@ -235,6 +235,8 @@ class LegPlanner(TrackingPlanner):
         #: stationary hulls to keep clear of: (position, water-side unit vector), set every step
         #: by the follower (:meth:`set_obstacles`); ``obstacle_distance_m`` the distance kept
         self.obstacles: list[tuple[np.ndarray, np.ndarray]] = []
+        #: every stationary hull within reach (:meth:`set_obstacles`), of which ``obstacles`` are the rows
+        self.obstacle_candidates: list[np.ndarray] = []
         self.obstacle_distance_m = 0.0
         #: non-cooperative traffic to keep clear of: (predicted positions (Np, 2) at t + i T_s,
         #: distances D(i) (Np,)), set every step by the follower (:meth:`set_traffic`)
@@ -349,7 +351,7 @@ class LegPlanner(TrackingPlanner):
 
         Np = self.Np
         r0 = qp.pos_off.reshape(Np, 2)
-        cands = getattr(self, "obstacle_candidates", self.obstacles)
+        cands = self.obstacle_candidates
         if len(cands) > MAX_OBSTACLES:
             reach = [float(np.min(np.hypot(r0[:, 0] - p[0], r0[:, 1] - p[1]))) for p in cands]
             self.obstacles = [cands[k] for k in np.argsort(reach, kind="stable")[:MAX_OBSTACLES]]
