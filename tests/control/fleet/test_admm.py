@@ -300,3 +300,37 @@ def test_stacked_neighbour_rows_equal_the_coupling_rows_of_each_neighbour():
         ref = sp.vstack([qa.A] + [coupling_rows(Cj, qa.pos_sel, None) for Cj in C])
         assert got.shape == ref.shape and abs(got - ref).max() == 0.0
         assert got.has_sorted_indices
+
+
+def test_workspace_cache_keeps_the_most_recent_workspaces_only():
+    """A port day meets thousands of subgraphs: the cache drops the least recently used one
+    beyond its size, keeps the one just used, and a dropped key gets a new workspace."""
+    from waterborne.control.fleet.warm_qp import WorkspaceCache
+
+    cache = WorkspaceCache(3)
+    first = cache.get("a")
+    cache.get("b")
+    cache.get("c")
+    assert cache.get("a") is first  # a hit moves "a" to the recent end
+    cache.get("d")  # drops "b", the least recently used
+    assert len(cache) == 3 and "b" not in cache and "a" in cache
+    assert cache.get("b") is not None and "c" not in cache
+    with pytest.raises(ValueError, match="maxsize"):
+        WorkspaceCache(0)
+
+
+def test_centralized_solver_memory_is_bounded_over_many_subgraphs():
+    """Solving many different memberships keeps at most WORKSPACES_KEPT warm workspaces, and a
+    recurring subgraph still solves to the same plan after the others were met."""
+    from waterborne.control.fleet.warm_qp import WORKSPACES_KEPT
+
+    qps, edges = _coupled_step(3)
+    solver = CentralSolver(PLAN, 0.7)
+    ref = solver.solve(qps, edges)
+    for k in range(WORKSPACES_KEPT + 5):
+        ids = [f"{vid}{k}" for vid in qps]
+        renamed = dict(zip(ids, qps.values()))
+        solver.solve(renamed, [(f"{p}{k}", f"{q}{k}") for p, q in edges])
+    assert len(solver._cache) == WORKSPACES_KEPT
+    again = solver.solve(qps, edges)
+    assert again.ok and abs(again.cost - ref.cost) <= 1e-3 * abs(ref.cost)

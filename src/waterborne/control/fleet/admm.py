@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from waterborne.control.fleet.messages import ADMMSettings, ADMMTrace, CoordinatorBroadcast, LocalQP, LocalUpdate, SeedMessage
-from waterborne.control.fleet.warm_qp import OSQP_SETTINGS, QPResult, WarmQP, selection_layout, edge_directions, project_least_distance
+from waterborne.control.fleet.warm_qp import OSQP_SETTINGS, QPResult, WarmQP, WorkspaceCache, selection_layout, edge_directions, project_least_distance
 
 #: The projection (5.11) is tiny (P = I): solve it tightly, so that the copies
 #: lie in the coupling set to the millimetre.
@@ -199,7 +199,7 @@ class VesselAgent:
         #: fast ADMM: weight (cost per metre) of the one slack σ ≥ 0 that softens the local
         #: copies (5.18) as C·(r_p − r̂_q) + σ ≥ D_s − β; 0 keeps them hard (see ADMMSettings)
         self.slack_weight = float(slack_weight)
-        self._solvers: dict[tuple, WarmQP] = {}
+        self._solvers = WorkspaceCache()
         self.qp: LocalQP | None = None
         self.z: np.ndarray | None = None
         self._S_src = None  # the position map the cached sparse copies below belong to
@@ -235,7 +235,7 @@ class VesselAgent:
         self._soft = self._C_rows and self.slack_weight > 0.0
         K = len(self.neighbours) * qp.horizon
         key = (qp.n, qp.A.shape[0], K, self._soft)
-        self._qp_solver = self._solvers.setdefault(key, WarmQP())
+        self._qp_solver = self._solvers.get(key)
         if self._C_rows:
             A = _with_neighbour_rows(qp.A, qp.pos_sel, np.stack([nb.C for nb in self.neighbours]))
         else:
@@ -339,7 +339,7 @@ class VesselAgent:
     def solve_alone(self, qp: LocalQP) -> tuple[np.ndarray | None, QPResult]:
         """A singleton subgraph: the plain local problem, no coupling."""
         key = ("alone", qp.n, qp.A.shape[0])
-        s = self._solvers.setdefault(key, WarmQP())
+        s = self._solvers.get(key)
         s.load(qp.P, qp.q, qp.A, qp.l, qp.u)
         s.warm(np.zeros(qp.n))
         res = s.solve()
@@ -354,7 +354,7 @@ class Coordinator:
         self.safety_distance_m = float(safety_distance_m)
         #: the local trajectories must keep this distance (3.19) before the iteration stops
         self.required_distance_m = float(safety_distance_m if required_distance_m is None else required_distance_m)
-        self._solvers: dict[tuple, WarmQP] = {}
+        self._solvers = WorkspaceCache()
         self._nb: tuple | None = None  # (the coupling rows C, neighbour lists) they were built from
 
     def begin(
@@ -453,7 +453,7 @@ class Coordinator:
         if self._proj is None:
             n = 2 * Np * ns
             key = (tuple(self.members), tuple(self.edges))
-            self._proj = self._solvers.setdefault(key, WarmQP(PROJECTION_SETTINGS))
+            self._proj = self._solvers.get(key, lambda: WarmQP(PROJECTION_SETTINGS))
             # one row per edge and step: +C(i) on r̂_p(i), −C(i) on r̂_q(i), r̂ stacked per vessel
             E = len(self.edges)
             row = np.repeat(np.arange(E * Np), 2)

@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from waterborne.control.fleet.messages import LocalQP
-from waterborne.control.fleet.warm_qp import QPResult, WarmQP, selection_layout, edge_directions
+from waterborne.control.fleet.warm_qp import QPResult, WorkspaceCache, selection_layout, edge_directions
 
 #: linear weight w₁ of a coupling row's slack in the softened problem (cost units per metre)
 SLACK_L1 = 1e4
@@ -142,12 +142,12 @@ class CentralResult:
 
 
 class CentralSolver:
-    """Solves (5.1)–(5.5) per subgraph; one warm OSQP workspace per membership/edge set."""
+    """Solves (5.1)–(5.5) per subgraph; one warm OSQP workspace per membership/edge set (the 32 most recent)."""
 
     def __init__(self, safety_distance_m: float, pass_bias_rad: float = 0.0) -> None:
         self.safety_distance_m = float(safety_distance_m)
         self.pass_bias_rad = float(pass_bias_rad)
-        self._cache: dict[tuple, WarmQP] = {}
+        self._cache = WorkspaceCache()
 
     def solve(self, qps: dict[str, LocalQP], edges: list[tuple[str, str]], soft: bool = False) -> CentralResult:
         """Build and solve the subgraph QP; the cost is Σ_p J_p(z_p) (5.2) (without the slack
@@ -155,7 +155,7 @@ class CentralSolver:
         t0 = time.perf_counter()
         cq = build_central_qp(qps, edges, self.safety_distance_m, self.pass_bias_rad, soft=soft)
         key = (tuple(cq.members), tuple(edges), soft)
-        wq = self._cache.setdefault(key, WarmQP())
+        wq = self._cache.get(key)
         wq.load(cq.P, cq.q, cq.A, cq.l, cq.u)
         res = wq.solve()
         z = {p: res.x[cq.slices[p]] for p in cq.members}

@@ -17,6 +17,8 @@ distance ≥ D_s at every prediction step.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,6 +132,40 @@ class WarmQP:
         x = res.x.copy() if ok else np.full(self._P.shape[0], np.nan)
         y = res.y.copy() if ok else np.full(self._A.shape[0], np.nan)
         return QPResult(x=x, y=y, status=str(res.info.status), ok=bool(ok), solve_time_s=dt, obj=float(res.info.obj_val))
+
+
+#: warm workspaces kept per cache (coordinator, centralized solver, vessel); a port day meets
+#: thousands of different subgraphs, of which only the recent ones recur
+WORKSPACES_KEPT = 32
+
+
+class WorkspaceCache:
+    """The ``maxsize`` most recently used :class:`WarmQP` workspaces by key (least recently
+    used dropped first), so that a long run's memory stays bounded however many different
+    subgraphs (memberships, edge sets) it meets."""
+
+    def __init__(self, maxsize: int = WORKSPACES_KEPT) -> None:
+        if maxsize < 1:
+            raise ValueError(f"WorkspaceCache: maxsize must be at least 1, got {maxsize}")
+        self.maxsize = int(maxsize)
+        self._items: OrderedDict[Hashable, WarmQP] = OrderedDict()
+
+    def get(self, key: Hashable, make: Callable[[], WarmQP] = lambda: WarmQP()) -> WarmQP:
+        """The workspace kept under ``key``, or a new one from ``make()``."""
+        wq = self._items.get(key)
+        if wq is None:
+            wq = self._items[key] = make()
+            while len(self._items) > self.maxsize:
+                self._items.popitem(last=False)
+        else:
+            self._items.move_to_end(key)
+        return wq
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __contains__(self, key: Hashable) -> bool:
+        return key in self._items
 
 
 _SEL_CACHE: dict[int, tuple] = {}
