@@ -591,7 +591,7 @@ class ControllerOverrides:
         if self.admm_max_iterations is None or key not in ("controller.admm", "controller.fast_admm"):
             return body
         line = f"max_iterations = {self.admm_max_iterations}"
-        why = "# j_max for a port day: a crowded subgraph without consensus goes to the recovery sooner (docs/port_generator.md)\n"
+        why = "# j_max set by make-port: a crowded subgraph without consensus goes to the recovery sooner (docs/port_generator.md)\n"
         if re.search(r"^\s*max_iterations\s*=", body, flags=re.M):
             return re.sub(r"^(\s*)max_iterations\s*=\s*[^\s#]+[^\n]*\n", lambda m: why + m.group(1) + line + "\n", body,
                           count=1, flags=re.M)

@@ -160,6 +160,17 @@ def passing_normals(rel: np.ndarray, dist: np.ndarray, ts: float) -> np.ndarray:
     return normal / np.hypot(normal[:, 0], normal[:, 1])[:, None]
 
 
+def _with_lower_rows(qp, C: np.ndarray, lo: np.ndarray):
+    """``qp`` with the rows C_k(i)·r(i) ≥ lo_k(i) appended (C (k, Np, 2), lo (k, Np); no upper bound),
+    on the positions r = pos_sel z + pos_off: the traffic and obstacle rows of :class:`LegPlanner`."""
+    from waterborne.control.fleet.admm import with_position_rows
+
+    qp.A = with_position_rows(qp.A, qp.pos_sel, C)
+    qp.l = np.concatenate([qp.l, lo.ravel()])
+    qp.u = np.concatenate([qp.u, np.full(lo.size, np.inf)])
+    return qp
+
+
 class _SeedOnce:
     """The planner's :class:`~waterborne.vessel.Linearizer` with a one-entry memo: the seed
     that :meth:`LegPlanner.prepare` already computed to check is not computed twice."""
@@ -273,8 +284,6 @@ class LegPlanner(TrackingPlanner):
         overtaking a barge at 6.8 m/s passed it at 6 m (ch7_itt_traffic). Unused rows (fewer vessels than
         ``MAX_TRAFFIC``) have infinite bounds: the sparsity pattern stays.
         """
-        from waterborne.control.fleet.admm import with_position_rows
-
         if not self.traffic_enabled:
             return qp
         Np = self.Np
@@ -290,10 +299,7 @@ class LegPlanner(TrackingPlanner):
             C[k] = passing_normals(r0 - r_q, dist, self.Ts)
             need = dist - np.einsum("ij,ij->i", C[k], r0 - r_q)
             lo[k] = np.where(need > 0.0, np.minimum(need, push), need)
-        qp.A = with_position_rows(qp.A, qp.pos_sel, C)
-        qp.l = np.concatenate([qp.l, lo.ravel()])
-        qp.u = np.concatenate([qp.u, np.full(MAX_TRAFFIC * Np, np.inf)])
-        return qp
+        return _with_lower_rows(qp, C, lo)
 
     def set_obstacles(self, points, distance_m: float, clearance_m: float, rows_only=()) -> None:
         """Keep clear of the stationary hulls (moored, holding) at ``points``.
@@ -347,8 +353,6 @@ class LegPlanner(TrackingPlanner):
         V3 had rows, nearest-now, for two hulls 104 and 132 m from it while it sailed at 6.4 m/s
         towards a third, holding 234 m ahead, which it passed at 29.8 m.)
         """
-        from waterborne.control.fleet.admm import with_position_rows
-
         Np = self.Np
         r0 = qp.pos_off.reshape(Np, 2)
         cands = self.obstacle_candidates
@@ -367,10 +371,7 @@ class LegPlanner(TrackingPlanner):
             need = self.obstacle_distance_m - d
             lo[k] = need  # the full distance: the rows are soft (:meth:`_soft_obstacle_rows`)
         self._obstacle_row0 = qp.A.shape[0]
-        qp.A = with_position_rows(qp.A, qp.pos_sel, C)
-        qp.l = np.concatenate([qp.l, lo.ravel()])
-        qp.u = np.concatenate([qp.u, np.full(MAX_OBSTACLES * Np, np.inf)])
-        return qp
+        return _with_lower_rows(qp, C, lo)
 
     def _soft_obstacle_rows(self, qp):
         """One slack σ ≥ 0 per obstacle row (:meth:`_obstacle_rows`): n̂·Δr(i) + σ(i) ≥ lo(i), priced at
