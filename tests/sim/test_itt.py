@@ -122,6 +122,9 @@ def test_run_job_in_worker_processes_gives_the_same_figures(tmp_path, los_job):
     par = run_job(load_scenario(CH7), tmp_path, progress=False, controller="los", log=lambda s: None, jobs=2)
     assert wall_clock_free(par) == wall_clock_free(seq)
     assert par["resources"]["peak_rss_mb_worker"] > 0
+    # the worker's own memory samples came back with its loop (t = 0 only: the run is under an hour)
+    assert len(par["resources"]["tables"]["closed"]["rss_mb_by_hour"]) == 1
+    assert par["resources"]["tables"]["closed"]["rss_mb_by_hour"][0] > 20.0
     for sub in ("", "open_loop"):
         assert (tmp_path / sub / "results.csv").read_text() == (seq_dir / sub / "results.csv").read_text()
 

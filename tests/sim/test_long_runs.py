@@ -299,3 +299,14 @@ def test_keep_partial_replaces_its_own_folder_only(tmp_path):
     foreign.mkdir()
     (foreign / "mine.txt").write_text("keep")
     assert keep_partial(tmp_run(), tmp_path / "other") is None and (foreign / "mine.txt").read_text() == "keep"
+
+
+def test_harness_samples_its_memory_every_sampling_period(ch4, monkeypatch):
+    """The harness records its resident memory at t = 0 and every MEMORY_SAMPLE_S of simulated
+    time (an hour; here 10 steps): metrics.json's ``resources.tables.<loop>.rss_mb_by_hour``."""
+    ts = ch4.sampling_time_s
+    monkeypatch.setattr(harness, "MEMORY_SAMPLE_S", 10 * ts)
+    res = simulate(ch4, LOSController(), duration_s=45 * ts)
+    times = [t for t, _ in res.memory_mb]
+    np.testing.assert_allclose(times, [0.0, 10 * ts, 20 * ts, 30 * ts, 40 * ts])
+    assert all(20.0 < mb < 1e5 for _, mb in res.memory_mb)  # a Python process with numpy: tens of MB at least

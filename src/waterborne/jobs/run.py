@@ -348,7 +348,9 @@ def _resources(out: Path, outcomes: dict) -> dict:
     """metrics.json's ``resources``: the process's peak resident memory so far (``ru_maxrss``, every
     loop held in memory) and the largest child process's (``peak_rss_mb_worker``: the loops'
     workers when they ran in worker processes; absent when the process never had a child); per
-    loop its table's rows, in-memory size, file and file size."""
+    loop its table's rows, in-memory size, file and file size, the median step wall time of each
+    tenth of the loop and the resident memory of the loop's process at the start of each simulated
+    hour (``rss_mb_by_hour``, :data:`~waterborne.sim.harness.MEMORY_SAMPLE_S`)."""
     import resource
     import sys
 
@@ -366,7 +368,8 @@ def _resources(out: Path, outcomes: dict) -> dict:
         tables[name] = {"rows": len(cols["t_s"]), "columns": len(cols),
                         "memory_mb": None if nbytes is None else nbytes / 2**20, "file": file,
                         "file_mb": path.stat().st_size / 2**20 if path.exists() else None,
-                        "step_wall_ms_by_tenth": _tenths(o.sim.step_wall_ms)}
+                        "step_wall_ms_by_tenth": _tenths(o.sim.step_wall_ms),
+                        "rss_mb_by_hour": [round(mb, 1) for _, mb in o.sim.memory_mb]}
     return {"peak_rss_mb": rss_mb, **({"peak_rss_mb_worker": worker_mb} if worker_mb > 0 else {}), "tables": tables}
 
 

@@ -39,6 +39,26 @@ from waterborne.vessel.model import INPUT_NAMES, NU, STATE_NAMES
 BASE_COLUMNS = ("t_s", "vessel", "kind") + STATE_NAMES + INPUT_NAMES + ("env_force_N",)
 
 
+#: the harness samples its process's resident memory every this many simulated seconds
+MEMORY_SAMPLE_S = 3600.0
+
+
+def resident_memory_mb() -> float:
+    """The process's resident memory now (MB): /proc/self/statm where there is one (Linux), else
+    the peak so far (``ru_maxrss``), which can only be an upper bound of it."""
+    try:
+        with open("/proc/self/statm", encoding="ascii") as f:
+            pages = int(f.read().split()[1])
+        import os
+
+        return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError, AttributeError):
+        import resource
+
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return rss / 2**20 if sys.platform == "darwin" else rss / 1024.0  # bytes on macOS, KiB elsewhere
+
+
 @dataclass
 class SimResult:
     """Everything a run produced: the tidy table, events, timings.
@@ -56,6 +76,9 @@ class SimResult:
     step_times_ms: list[float] = field(default_factory=list)
     #: wall time of each whole step (controller, plant, logging, streaming), ms
     step_wall_ms: list[float] = field(default_factory=list)
+    #: (simulated time s, resident memory MB) at the start and every simulated hour
+    #: (:data:`MEMORY_SAMPLE_S`): whether a long run's memory stays bounded
+    memory_mb: list[tuple[float, float]] = field(default_factory=list)
     wall_time_s: float = 0.0
     steps: int = 0
     arrival_time_s: dict[str, float | None] = field(default_factory=dict)
@@ -279,6 +302,8 @@ def _run_steps(scenario, controller, res: SimResult, table: ResultsTable, n_step
             w0 = time.perf_counter()
             if traffic is not None and observe is not None:
                 observe(t, traffic.observe(t))
+            if t >= len(res.memory_mb) * MEMORY_SAMPLE_S:
+                res.memory_mb.append((t, resident_memory_mb()))
             c0 = time.perf_counter()
             out = controller.step(t, {vid: s.copy() for vid, s in states.items()})
             res.step_times_ms.append((time.perf_counter() - c0) * 1e3)
