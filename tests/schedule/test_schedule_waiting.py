@@ -264,6 +264,48 @@ def test_hinted_orders_are_freed_before_the_windows_are_relaxed():
     assert out.message.index("hinted berth orders freed") < out.message.index("windows relaxed")
 
 
+def test_skipping_the_search_over_every_order_relaxes_the_windows_with_the_hinted_orders():
+    """free_orders=False (the real-time loop while that search keeps failing): a hint that admits no
+    schedule goes to the windows at once, recorded as "order_hint_skipped"; the default frees
+    the orders first and keeps the windows."""
+    inst = _busy_berth()
+    routes, states = _busy_problem(inst)
+    wrong = {n: 0.0 for r in routes for n in r}
+    wrong[inst.pickup(3)] = -100.0
+    skipped = assign_speeds(inst, routes, states, order_hint=wrong, order_window_s=10.0, free_orders=False)
+    assert skipped.ok and skipped.relaxed[:2] == ("order_hint_skipped", "windows")
+    assert "search over every order" in skipped.message
+    freed = assign_speeds(inst, routes, states, order_hint=wrong, order_window_s=10.0)
+    assert freed.relaxed == ("order_hint",)
+
+
+def test_node_limit_reaches_highs_as_mip_max_nodes(monkeypatch):
+    """With more than 24 berth-order binaries the speed assignment goes to HiGHS; ``node_limit``
+    is handed to it as ``mip_max_nodes`` (a deterministic work limit), and without one HiGHS
+    gets none. Two calls with the limit give the same schedule."""
+    from waterborne.schedule.backends import HighsBackend
+
+    seen = []
+    real = HighsBackend.solve
+
+    def spy(self, model, *args, **kw):
+        seen.append((model.n_integer, self.options.get("mip_max_nodes")))
+        return real(self, model, *args, **kw)
+
+    monkeypatch.setattr(HighsBackend, "solve", spy)
+    inst = random_instance(np.random.default_rng(0), 12, 3, 2)
+    routes = [[inst.pickup(r), inst.delivery(r)] for r in range(inst.n_requests)]
+    routes = [sum(routes[k::3], []) for k in range(3)]
+    a = assign_speeds(inst, routes, node_limit=7)
+    assert a.ok and any(n > 24 and lim == 7 for n, lim in seen)
+    seen.clear()
+    b = assign_speeds(inst, routes, node_limit=7)
+    assert b.schedule == a.schedule
+    seen.clear()
+    assign_speeds(inst, routes)
+    assert seen and all(lim is None for _, lim in seen if _ > 24)
+
+
 @pytest.mark.parametrize("failure", ["no_solution", "exception"])
 def test_solver_without_answer_gives_the_fallback_plan(monkeypatch, failure):
     """When every solve returns nothing (time limit) or raises, the fallback plan is returned
@@ -271,7 +313,7 @@ def test_solver_without_answer_gives_the_fallback_plan(monkeypatch, failure):
     inst = three_berth_instance()
     p1, d1, p2, d2 = inst.pickup(0), inst.delivery(0), inst.pickup(1), inst.delivery(1)
 
-    def nothing(model, time_limit_s, incumbent=None):
+    def nothing(model, time_limit_s, incumbent=None, node_limit=None):
         if failure == "exception":
             raise RuntimeError("HiGHS crashed")
         return MilpSolution("no_solution", None, None, None, None, 0.0, "highs", "time limit reached")

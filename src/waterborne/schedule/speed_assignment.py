@@ -645,18 +645,23 @@ def solve_by_branching(
     return "optimal", best_x, best, nodes
 
 
-def _solve(model, time_limit_s, incumbent=None):
-    """Own branching for few binaries (the I_ij); HiGHS MIP for many or past the node limit."""
-    from waterborne.schedule.backends import MilpSolution
+def _solve(model, time_limit_s, incumbent=None, node_limit=None):
+    """Own branching for few binaries (the I_ij); HiGHS MIP for many or past the node limit.
+    ``node_limit``: HiGHS stops after that many branch-and-bound nodes (``mip_max_nodes``), a
+    deterministic work limit beside the time cap; None: the time cap only."""
+    from waterborne.schedule.backends import HighsBackend, MilpSolution
 
+    backend = BACKEND
+    if node_limit is not None and isinstance(BACKEND, HighsBackend):
+        backend = HighsBackend(threads=BACKEND.threads, options={"mip_max_nodes": int(node_limit), **BACKEND.options})
     t0 = time.perf_counter()
     if model.n_integer > 24:
-        return BACKEND.solve(model, time_limit_s, 1e-6, None if incumbent is None else incumbent[1])
+        return backend.solve(model, time_limit_s, 1e-6, None if incumbent is None else incumbent[1])
     status, x, obj, nodes = solve_by_branching(model, incumbent=incumbent)
     if status in ("optimal", "infeasible"):
         return MilpSolution(status, x, obj, obj, 0.0 if x is not None else None, time.perf_counter() - t0,
                             "highs-lp-bnb", f"{status}, {nodes} LP nodes")
-    return BACKEND.solve(model, time_limit_s, 1e-6, x)
+    return backend.solve(model, time_limit_s, 1e-6, x)
 
 
 def order_hint(schedule: Schedule) -> dict[int, float]:
@@ -686,23 +691,24 @@ def _fix_far_orders(model, hint: Mapping[int, float], window_s: float) -> int:
 
 
 #: The relaxations :func:`assign_speeds` applies in turn when the problem has no solution, as
-#: recorded in ``ScheduleResult.relaxed``: the hinted berth orders freed, w_max and d_max
-#: dropped, the deterministic :func:`fallback_plan`.
-RELAXATIONS = ("order_hint", "windows", "fallback")
+#: recorded in ``ScheduleResult.relaxed``: the hinted berth orders freed (or, asked by the
+#: caller, that search skipped: "order_hint_skipped"), w_max and d_max dropped, the
+#: deterministic :func:`fallback_plan`.
+RELAXATIONS = ("order_hint", "order_hint_skipped", "windows", "fallback")
 
 
-def _safe_solve(model, time_limit_s, incumbent=None):
+def _safe_solve(model, time_limit_s, incumbent=None, node_limit=None):
     """:func:`_solve`, a solver exception reported as status "error" (the caller relaxes next)."""
     from waterborne.schedule.backends import MilpSolution
 
     try:
-        return _solve(model, time_limit_s, incumbent)
+        return _solve(model, time_limit_s, incumbent, node_limit)
     except Exception as exc:  # noqa: BLE001 - solver trouble at run time: the next relaxation decides
         log.error("speed assignment: the solver failed (%s)", exc)
         return MilpSolution("error", None, None, None, None, 0.0, "highs/speed", f"solver failed: {exc}")
 
 
-def _solve_windows_kept(inst: ITTInstance, build, time_limit_s, tighten: bool):
+def _solve_windows_kept(inst: ITTInstance, build, time_limit_s, tighten: bool, node_limit=None):
     """(7.34)-(7.42) with w_max and d_max kept; returns (model, solution).
 
     With ``tighten``, exact window tightening as in :func:`~waterborne.schedule.milp.solve_milp`:
@@ -714,7 +720,7 @@ def _solve_windows_kept(inst: ITTInstance, build, time_limit_s, tighten: bool):
 
     if tighten and (inst.max_wait_s > 0 or inst.max_delay_s > 0):
         model_a = build(inst.with_settings(max_wait_s=0.0, max_delay_s=0.0))
-        sol_a = _safe_solve(model_a, time_limit_s)
+        sol_a = _safe_solve(model_a, time_limit_s, node_limit=node_limit)
         if sol_a.status == "optimal":
             w = inst.weights
             lp = build(inst.with_settings(weights=replace(w, c5=0.0, c6=0.0)))
@@ -727,11 +733,11 @@ def _solve_windows_kept(inst: ITTInstance, build, time_limit_s, tighten: bool):
                 if wcap <= 1e-9 and dcap <= 1e-9:
                     return model_a, sol_a
                 model = build(inst.with_settings(max_wait_s=wcap, max_delay_s=dcap))
-                sol = _safe_solve(model, time_limit_s, incumbent=(float(sol_a.objective), sol_a.x))
+                sol = _safe_solve(model, time_limit_s, incumbent=(float(sol_a.objective), sol_a.x), node_limit=node_limit)
                 if sol.x is not None:
                     return model, sol
     model = build(inst)
-    return model, _safe_solve(model, time_limit_s)
+    return model, _safe_solve(model, time_limit_s, node_limit=node_limit)
 
 
 def assign_speeds(
@@ -746,6 +752,8 @@ def assign_speeds(
     tighten: bool = True,
     order_hint: Mapping[int, float] | None = None,
     order_window_s: float | None = None,
+    node_limit: int | None = None,
+    free_orders: bool = True,
 ) -> ScheduleResult:
     """Solve (7.34)-(7.42) for fixed routes; see :func:`build_speed_assignment` for arguments.
 
@@ -768,6 +776,13 @@ def assign_speeds(
     every order does without windows); "fallback", the solver still returned nothing (time
     limit, failure), so the schedule is :func:`fallback_plan` (status "feasible", solver
     "fallback"). The status of a relaxed solve stays "optimal"/"feasible".
+
+    ``node_limit``: every HiGHS MIP of the call stops after that many branch-and-bound nodes
+    (a deterministic work limit; ``time_limit_s`` stays a cap); None: the time cap only.
+    ``free_orders=False`` (with a hint): when the hinted orders admit no schedule, the windows
+    are relaxed with the hinted orders at once, without the search over every order
+    (``relaxed`` "order_hint_skipped" instead of "order_hint"); the real-time loop asks for this
+    while that search keeps finding nothing (:class:`~waterborne.sim.itt.ITTController`).
     """
     t0 = time.perf_counter()
     kw = dict(speeds=speeds, n_tangents=n_tangents, vessels=vessels)
@@ -783,10 +798,12 @@ def assign_speeds(
         return build
 
     relaxed: list[str] = []
-    model, sol = _solve_windows_kept(inst, builder(hinted), time_limit_s, tighten)
-    if sol.x is None and hinted:
+    model, sol = _solve_windows_kept(inst, builder(hinted), time_limit_s, tighten, node_limit)
+    if sol.x is None and hinted and not free_orders:
+        relaxed.append("order_hint_skipped")
+    elif sol.x is None and hinted:
         relaxed.append("order_hint")
-        model, sol = _solve_windows_kept(inst, builder(False), time_limit_s, tighten)
+        model, sol = _solve_windows_kept(inst, builder(False), time_limit_s, tighten, node_limit)
     if sol.x is None:
         relaxed.append("windows")
         # w_max and d_max dropped, with the hinted berth orders fixed again: without windows every
@@ -794,10 +811,10 @@ def assign_speeds(
         # binaries that ran into its time limit at every step of a congested hour (the medium port
         # day: 96 % of the run's time in that solve); every order free only if that has no solution
         model = builder(hinted)(inst, relax_windows=True)
-        sol = _safe_solve(model, time_limit_s)
+        sol = _safe_solve(model, time_limit_s, node_limit=node_limit)
         if sol.x is None and hinted:
             model = builder(False)(inst, relax_windows=True)
-            sol = _safe_solve(model, time_limit_s)
+            sol = _safe_solve(model, time_limit_s, node_limit=node_limit)
     size = {"columns": model.n_cols, "rows": model.n_rows, "integers": model.n_integer}
     if hinted:
         size["fixed_orders"] = fixed[0]
@@ -830,6 +847,7 @@ def assign_speeds(
 
 _RELAXED_MESSAGES = {
     "order_hint": "hinted berth orders freed: the fixed orders admit no schedule",
+    "order_hint_skipped": "hinted berth orders kept: they admit no schedule, and the search over every order found none at the last tries",
     "windows": "windows relaxed: the maximum wait or delay cannot be kept",
     "fallback": "fallback plan: the solver returned no schedule; routes kept, earliest times in the hinted berth order",
 }

@@ -81,6 +81,16 @@ REPLAN_PERIOD_S = 300.0
 #: a hull sailing to a holding point within this distance of it at under 1.5 m/s is handed to the
 #: station keeper (metres)
 HOLD_CAPTURE_M = 40.0
+#: the real-time speed assignment's HiGHS MIPs (more than 24 berth-order binaries) stop after this
+#: many branch-and-bound nodes, a deterministic work limit (the 5 s time limit stays a cap): on the
+#: large port day's third hour a 105-178-binary problem with every order free ran into the 5 s limit
+#: at every step, and what it found then depended on the machine; 100 nodes took 2-3.5 s there
+REALTIME_NODE_LIMIT = 100
+#: once the search over every berth order has found no schedule that keeps the windows (so they
+#: were relaxed), the next FREE_ORDER_RETRY_CALLS - 1 real-time problems whose hinted orders admit
+#: none relax the windows with the hinted orders at once; every FREE_ORDER_RETRY_CALLS-th tries
+#: every order again (the large port day: the search failed at 21 steps in a row, 5 s each)
+FREE_ORDER_RETRY_CALLS = 10
 #: a vessel turning off to a holding point that stands (surge under STALL_SPEED_MPS) for STALL_S within
 #: D_s + STALL_RANGE_M of a sailing vessel stops and keeps station where it is (:meth:`ITTController._unblock`)
 STALL_SPEED_MPS, STALL_S, STALL_RANGE_M = 0.3, 30.0, 50.0
@@ -163,6 +173,8 @@ class ITTController:
         #: real-time problems solved only after relaxing (schedule.speed_assignment.assign_speeds):
         #: the relaxations used -> how many steps
         self.relaxations: dict[tuple[str, ...], int] = {}
+        #: real-time problems left that skip the search over every berth order (FREE_ORDER_RETRY_CALLS)
+        self._free_order_skip = 0
 
     # ---------------------------------------------------------------- set-up
     def _speeds_by_node(self, schedule) -> dict[int, float]:
@@ -809,12 +821,23 @@ class ITTController:
 
     def _assign_speeds(self, inst_now, routes, vstates):
         """The real-time speed assignment (7.34)-(7.42) of ``routes`` from ``vstates``, berth orders
-        far apart in the current plan fixed to it (``[scheduling] realtime_order_window_s``)."""
+        far apart in the current plan fixed to it (``[scheduling] realtime_order_window_s``), with
+        a deterministic node limit (REALTIME_NODE_LIMIT) and the search over every order skipped
+        while it keeps failing (FREE_ORDER_RETRY_CALLS)."""
         from waterborne.schedule.speed_assignment import assign_speeds, order_hint
 
         window = self.scn.scheduling.realtime_order_window_s
         hint = None if window is None else order_hint(self.current)
-        return assign_speeds(inst_now, routes, vstates, order_hint=hint, order_window_s=window)
+        res = assign_speeds(inst_now, routes, vstates, order_hint=hint, order_window_s=window,
+                            node_limit=REALTIME_NODE_LIMIT, free_orders=self._free_order_skip == 0)
+        relaxed = tuple(getattr(res, "relaxed", ()) or ())
+        if "order_hint" in relaxed and "windows" in relaxed:  # every order tried, none kept the windows
+            self._free_order_skip = FREE_ORDER_RETRY_CALLS - 1
+        elif "order_hint_skipped" in relaxed:
+            self._free_order_skip -= 1
+        else:  # the hinted orders (or some order) kept the windows again
+            self._free_order_skip = 0
+        return res
 
     def _instance_now(self, t: float):
         """The real-time problem's instance at ``t``: planning from now, vessels waiting to leave
