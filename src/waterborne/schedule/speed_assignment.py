@@ -777,12 +777,9 @@ def assign_speeds(
     limit, failure), so the schedule is :func:`fallback_plan` (status "feasible", solver
     "fallback"). The status of a relaxed solve stays "optimal"/"feasible".
 
-    ``node_limit``: every HiGHS MIP of the call stops after that many branch-and-bound nodes
-    (a deterministic work limit; ``time_limit_s`` stays a cap); None: the time cap only.
-    ``free_orders=False`` (with a hint): when the hinted orders admit no schedule, the windows
-    are relaxed with the hinted orders at once, without the search over every order
-    (``relaxed`` "order_hint_skipped" instead of "order_hint"); the real-time loop asks for this
-    while that search keeps finding nothing (:class:`~waterborne.sim.itt.ITTController`).
+    ``node_limit``: HiGHS stops after that many nodes (deterministic; the time limit stays a cap).
+    ``free_orders=False``: hinted orders that admit no schedule go to the windows at once
+    ("order_hint_skipped"; the ITT loop asks this while the search over every order fails).
     """
     t0 = time.perf_counter()
     kw = dict(speeds=speeds, n_tangents=n_tangents, vessels=vessels)
