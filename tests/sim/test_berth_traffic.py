@@ -1,5 +1,6 @@
 """The berth approach protocol's bookkeeping: zone holders, holding points, the start layout (issue 13)."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -324,3 +325,46 @@ def test_a_vessel_cleared_in_the_step_its_run_to_a_holding_point_ends_is_not_tak
     ctrl._advance(10.0, {"V2": x}, events)
     assert m.stage == "approach" and m.cleared and "V2" in ctrl.inner.legs
     assert m.phase == SAILING and m.arrived_s is None and not any(e.startswith("arrival") for e in events)
+
+
+def test_a_vessel_that_yields_its_zone_between_two_services_gives_up_the_berth():
+    """V7, served at berth 3, waits there for its next request at the same berth (not released for
+    5000 s) and yields the zone to V8: it parks at a holding point, and the berth is no longer its, so
+    V8, once in, is served. (The occupancy stayed V7's: on the medium port day V8 then stood at
+    berth 3 from 15,516 s to the end of the run, holding the zone, and nine vessels queued for it.)"""
+    from waterborne.sim.berth_service import AT_BERTH, PARKING, BerthService, Mission, NodeRecord
+
+    scn, inst, ctrl, held = _busy_port_controller()
+    at3 = [n for n in range(inst.n_vessels, len(inst.node_berth)) if inst.berths[inst.node_berth[n]] == "3"]
+    a, b, c = at3[:3]
+    req = lambda node: (node - inst.n_vessels) % inst.n_requests  # noqa: E731
+    release = np.zeros(inst.n_requests)
+    release[req(b)] = 5000.0
+    inst = ctrl.inst = replace(inst, release_s=release)
+    p = np.asarray(scn.berths["3"].position, float)
+    v7 = Mission(vessel="V7", index=6, nodes=[a, b], berth="3", phase=AT_BERTH, arrived_s=0.0)
+    v8 = Mission(vessel="V8", index=7, nodes=[c], berth="1", phase=AT_BERTH, arrived_s=0.0)
+    v7.records = {a: NodeRecord(a), b: NodeRecord(b)}
+    v8.records = {c: NodeRecord(c)}
+    ctrl.missions = {"V7": v7, "V8": v8}
+    ctrl.berths = BerthService(inst, ctrl.missions, 1.0, 1.0, berth_interval_s=0.0)
+    ctrl.mode = "closed"
+    states = {"V7": np.array([p[0], p[1], 0.0, 0.0, 0.0, 0.0]), "V8": np.array([p[0] + 900.0, p[1], 0.0, 0.0, 0.0, 0.0])}
+    ctrl._last_states = states
+    ctrl.traffic.take("V7", "3")
+    events = []
+    ctrl.berths.serve(v7, 0.0, lambda m, t: None, events)
+    t_end = float(inst.node_service[a]) + 1.0
+    ctrl.berths.serve(v7, t_end, lambda m, t: None, events)
+    assert v7.nodes == [b] and v7.service_start_s is None and v7.phase == AT_BERTH  # waits at the berth
+    v8.berth = "3"  # (as if V8 were in the zone at the berth point)
+    assert not ctrl.berths.free_for("3", "V8", t_end)
+    v8.berth = "1"
+    ctrl.traffic.wanted["3"] = "V8"
+    ctrl._vacate(t_end, states, events)
+    assert v7.phase == PARKING and any(e.startswith("parking: vessel V7 frees berth 3") for e in events)
+    assert ctrl.berths.free_for("3", "V8", t_end)
+    assert ("3", "V7", 0.0, t_end) in ctrl.berths.berth_log
+    v8.berth = "3"
+    ctrl.berths.serve(v8, t_end + 50.0, lambda m, t: None, events)
+    assert v8.service_start_s == t_end + 50.0

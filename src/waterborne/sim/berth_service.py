@@ -108,6 +108,22 @@ class BerthService:
         last = self._last_departure.get(berth)
         return last is None or last[0] == vid or t >= last[1] + self.berth_interval_s - 1e-9
 
+    def give_up(self, m: Mission, t: float) -> None:
+        """The vessel moves off its berth before its stay there is over (it yields the berth's zone
+        to another vessel and waits at a holding point, :meth:`~waterborne.sim.itt.ITTController._vacate`):
+        the berth is no longer its. Between two of its services there (the next one's request not
+        yet released) the occupancy stayed its own, and the vessel it had made way for then
+        arrived, could never start its service, and kept the zone, while the first one waited
+        outside for that zone: on the medium port day V8 stood at berth 3 from 15,516 s to the end
+        of the run, and nine vessels queued for it. The stay so far goes into the berth log."""
+        if self._occupant.get(m.berth) != m.vessel:
+            return
+        self._occupant.pop(m.berth)
+        self._last_departure[m.berth] = (m.vessel, t)
+        if m.stay_start_s is not None:
+            self.berth_log.append((m.berth, m.vessel, m.stay_start_s, t))
+        m.stay_start_s = None
+
     def arrive(self, m: Mission, t: float) -> None:
         """The vessel reached the berth of its next node (at the start berth or after a leg)."""
         m.phase = AT_BERTH

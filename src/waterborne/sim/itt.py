@@ -593,6 +593,7 @@ class ITTController:
             if got is None:
                 continue
             m.hold_key, m.hold_xy = got
+            self.berths.give_up(m, t)
             route = Route(self._around_zones(states[vid][:2], m.hold_xy, skip=berth))
             m.after_park, m.phase, m.leg_route, m.leg_key = m.phase, PARKING, route, None
             self._assign(vid, Leg(route=route, departure_s=t, speed_mps=None, preferred_arrival_s=None))
