@@ -34,7 +34,7 @@ from waterborne.schedule.travel_times import itt_instance
 from waterborne.control.registry import LEG_FOLLOWERS, check_controller
 from waterborne.sim.encounters import TRAFFIC_METRIC_KEYS, evaluate_encounters
 from waterborne.sim.itt import itt_events, itt_metrics, limit_violations, run_itt, undelivered
-from waterborne.sim.harness import stream_results
+from waterborne.sim.harness import peak_memory_mb, stream_results
 from waterborne.sim.results import ParquetSink, encounters_csv, parquet_wanted, table_csv
 
 
@@ -351,14 +351,7 @@ def _resources(out: Path, outcomes: dict) -> dict:
     loop its table's rows, in-memory size, file and file size, the median step wall time of each
     tenth of the loop and the resident memory of the loop's process at the start of each simulated
     hour (``rss_mb_by_hour``, :data:`~waterborne.sim.harness.MEMORY_SAMPLE_S`)."""
-    import resource
-    import sys
-
-    def mb(who) -> float:
-        rss = resource.getrusage(who).ru_maxrss
-        return rss / (1024.0 * 1024.0) if sys.platform == "darwin" else rss / 1024.0  # bytes on macOS, KiB on Linux
-
-    rss_mb, worker_mb = mb(resource.RUSAGE_SELF), mb(resource.RUSAGE_CHILDREN)
+    rss_mb, worker_mb = peak_memory_mb(), peak_memory_mb(children=True)
     tables = {}
     for name, o in outcomes.items():
         cols = o.sim.columns

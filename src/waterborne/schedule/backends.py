@@ -256,6 +256,11 @@ class HighsBackend:
         self.threads = threads
         self.options = dict(options or {})
 
+    def with_node_limit(self, nodes: int) -> "HighsBackend":
+        """A copy that stops after ``nodes`` branch-and-bound nodes (``mip_max_nodes``, a deterministic
+        work limit); options set on this backend take precedence."""
+        return HighsBackend(threads=self.threads, options={"mip_max_nodes": int(nodes), **self.options})
+
     def solve(
         self,
         model: MilpModel,

@@ -816,8 +816,7 @@ def _node_limited_solve(backend, model, time_limit_s: float | None):
     if not isinstance(backend, HighsBackend):
         return backend.solve(model, time_limit_s, 1e-6)
     for nodes in (EXACT_NODE_LIMIT, 10 * EXACT_NODE_LIMIT, None):
-        opts = dict(backend.options) if nodes is None else {"mip_max_nodes": nodes, **backend.options}
-        sol = HighsBackend(threads=backend.threads, options=opts).solve(model, time_limit_s, 1e-6)
+        sol = (backend if nodes is None else backend.with_node_limit(nodes)).solve(model, time_limit_s, 1e-6)
         if sol.x is not None or sol.status == "infeasible":
             return sol
     return sol

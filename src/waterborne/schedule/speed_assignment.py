@@ -653,7 +653,7 @@ def _solve(model, time_limit_s, incumbent=None, node_limit=None):
 
     backend = BACKEND
     if node_limit is not None and isinstance(BACKEND, HighsBackend):
-        backend = HighsBackend(threads=BACKEND.threads, options={"mip_max_nodes": int(node_limit), **BACKEND.options})
+        backend = BACKEND.with_node_limit(node_limit)
     t0 = time.perf_counter()
     if model.n_integer > 24:
         return backend.solve(model, time_limit_s, 1e-6, None if incumbent is None else incumbent[1])

@@ -116,9 +116,12 @@ class BerthService:
         arrived, could never start its service, and kept the zone, while the first one waited
         outside for that zone: on the medium port day V8 stood at berth 3 from 15,516 s to the end
         of the run, and nine vessels queued for it. The stay so far goes into the berth log."""
-        if self._occupant.get(m.berth) != m.vessel:
-            return
-        self._occupant.pop(m.berth)
+        if self._occupant.get(m.berth) == m.vessel:
+            self._leave(m, t)
+
+    def _leave(self, m: Mission, t: float) -> None:
+        """The berth is free of ``m`` from ``t`` on: occupancy, last departure, the stay in the berth log."""
+        self._occupant.pop(m.berth, None)
         self._last_departure[m.berth] = (m.vessel, t)
         if m.stay_start_s is not None:
             self.berth_log.append((m.berth, m.vessel, m.stay_start_s, t))
@@ -158,11 +161,7 @@ class BerthService:
             if m.nodes and self.berth_of(m.nodes[0]) == m.berth:
                 m.records[m.nodes[0]].arrival_s = end
                 continue
-            # leave the berth
-            self._occupant.pop(m.berth, None)
-            self._last_departure[m.berth] = (vid, end)
-            self.berth_log.append((m.berth, vid, m.stay_start_s, end))
-            m.stay_start_s = None
+            self._leave(m, end)
             if m.nodes:
                 m.phase = SAILING
                 depart(m, t)

@@ -43,9 +43,17 @@ BASE_COLUMNS = ("t_s", "vessel", "kind") + STATE_NAMES + INPUT_NAMES + ("env_for
 MEMORY_SAMPLE_S = 3600.0
 
 
+def peak_memory_mb(children: bool = False) -> float:
+    """Peak resident memory (MB, ``ru_maxrss``) of this process, or of its largest child process."""
+    import resource
+
+    rss = resource.getrusage(resource.RUSAGE_CHILDREN if children else resource.RUSAGE_SELF).ru_maxrss
+    return rss / 2**20 if sys.platform == "darwin" else rss / 1024.0  # bytes on macOS, KiB elsewhere
+
+
 def resident_memory_mb() -> float:
     """The process's resident memory now (MB): /proc/self/statm where there is one (Linux), else
-    the peak so far (``ru_maxrss``), which can only be an upper bound of it."""
+    the peak so far (:func:`peak_memory_mb`), which can only be an upper bound of it."""
     try:
         with open("/proc/self/statm", encoding="ascii") as f:
             pages = int(f.read().split()[1])
@@ -53,10 +61,7 @@ def resident_memory_mb() -> float:
 
         return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
     except (OSError, ValueError, IndexError, AttributeError):
-        import resource
-
-        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        return rss / 2**20 if sys.platform == "darwin" else rss / 1024.0  # bytes on macOS, KiB elsewhere
+        return peak_memory_mb()
 
 
 @dataclass

@@ -393,6 +393,10 @@ class LegPlanner(TrackingPlanner):
         qp.pos_sel = sp.hstack([qp.pos_sel, sp.csr_matrix((qp.pos_sel.shape[0], ns))], format="csr")
         return qp
 
+    def _with_hull_rows(self, qp):
+        """The tracking QP with the obstacle rows, the traffic rows and the obstacle rows' slacks."""
+        return self._soft_obstacle_rows(self._traffic_rows(self._obstacle_rows(qp)))
+
     def inputs(self, z: np.ndarray) -> np.ndarray:
         """The input sequence of a solution (without the obstacle rows' slacks at its end)."""
         return super().inputs(np.asarray(z, float)[: self.nxv + NU * self.Np])
@@ -500,7 +504,7 @@ class LegPlanner(TrackingPlanner):
             self.seed_repairs += 1
         else:
             self.lin.keep(x, u_seed, seed)
-        qp = self._soft_obstacle_rows(self._traffic_rows(self._obstacle_rows(super().prepare(t_s, x))))
+        qp = self._with_hull_rows(super().prepare(t_s, x))
         return self.refine_seed(t_s, x, qp) if self.traffic else qp
 
     def _traffic_shortfall(self, qp) -> float:
@@ -553,7 +557,7 @@ class LegPlanner(TrackingPlanner):
             self.lin.keep(x, u_seed, seed)
             self.u_plan = plan
             self.seed_refinements = getattr(self, "seed_refinements", 0) + 1
-            qp = self._soft_obstacle_rows(self._traffic_rows(self._obstacle_rows(TrackingPlanner.prepare(self, t_s, x))))
+            qp = self._with_hull_rows(TrackingPlanner.prepare(self, t_s, x))
         return qp
 
     def surge_guard(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
