@@ -24,7 +24,7 @@ def test_holding_points_are_outside_the_zone_and_clear_of_lanes_berths_and_each_
     """ch. 7 port: two holding points per berth, each >= 1.5 R_z from its berth and >= 1.15 D_s from every
     lane reference path (both directions), >= 1.15 D_s from every other berth's zone (R_z + 1.15 D_s from its
     point: berth 3's second point was 163 m from berth 4, where hulls sail in and out of berth 4's zone), and
-    >= 2 D_s from every other holding point."""
+    >= 2 x 1.15 D_s from every other holding point (a hull passes between two at 1.15 D_s)."""
     ls = lane_settings(scn)
     zones = berth_zones(scn, ls)
     ds = scn.fleet.safety_distance_m
@@ -39,7 +39,32 @@ def test_holding_points_are_outside_the_zone_and_clear_of_lanes_berths_and_each_
         assert min(np.hypot(*(bb.position - h)) for bb in scn.berths.values()) >= 1.15 * ds
         assert min(zones[c].distance(h) for c in zones if c != b) >= zones[b].radius_m + 1.15 * ds
         others = [g for c, g in holds if g is not h]
-        assert min(np.hypot(*(g - h)) for g in others) >= 2.0 * ds
+        assert min(np.hypot(*(g - h)) for g in others) >= 2.0 * 1.15 * ds
+
+
+def _to_segment(q, a, b):
+    d = b - a
+    u = np.clip((q - a) @ d / (d @ d), 0.0, 1.0)
+    return float(np.hypot(*(a + u * d - q)))
+
+
+@pytest.mark.parametrize("name", ["ch7_itt", "port_day_medium"])
+def test_the_way_in_from_each_holding_point_keeps_clear_of_the_others(name):
+    """The spoke of every holding point (the straight way in from it to its berth point) keeps 1.15 D_s from
+    every other holding point, and every two are 2 x 1.15 D_s apart: a hull cleared in from one, or sailing
+    between two, passes the hulls holding there at 1.15 D_s. (On the large port day berth 5's outer point
+    lay behind two inner ones 221 m apart, and a hull cleared in from it crept 92-100 m from both for 300 s;
+    on the 12-vessel day two spokes passed other points at 96 and 100 m.)"""
+    s = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    zones = berth_zones(s, lane_settings(s))
+    c = 1.15 * s.fleet.safety_distance_m
+    holds = [(b, h) for b, z in zones.items() for h in z.holding_points]
+    assert len(holds) >= 12
+    for b, h in holds:
+        for _, g in holds:
+            if g is not h:
+                assert np.hypot(*(g - h)) >= 2.0 * c - 1e-6
+                assert _to_segment(g, h, zones[b].position) >= c - 1e-6
 
 
 def test_holding_points_a_berth_gives_are_kept_and_the_rest_derived(scn):

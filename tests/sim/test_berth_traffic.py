@@ -207,7 +207,7 @@ def _stall_controller():
     return ctrl, m, p, held
 
 
-@pytest.mark.parametrize("case", ["blocked", "moving", "alone", "in_the_way"])
+@pytest.mark.parametrize("case", ["blocked", "moving", "alone", "in_the_way", "by_the_berth"])
 def test_a_vessel_turning_off_that_stands_next_to_a_sailing_one_waits_where_it_stands(case):
     """V3 turns off for berth 4 while V1 leaves it; V3 stands (u < 0.3 m/s) 110 m from V1, which sails: after
     30 s it stops where it is and waits for its zone there, a stationary hull the other's reference passes
@@ -218,7 +218,8 @@ def test_a_vessel_turning_off_that_stands_next_to_a_sailing_one_waits_where_it_s
     from waterborne.sim.berth_service import HOLDING, SAILING
 
     ctrl, m, p, held = _stall_controller()
-    x3 = np.array([p[0] + 40.0, p[1] - 205.0, 0.0, 0.0 if case != "moving" else 2.0, 0.0, 0.0])
+    x3 = np.array([p[0] + 40.0, p[1] - (205.0 if case != "by_the_berth" else 110.0), 0.0,
+                   0.0 if case != "moving" else 2.0, 0.0, 0.0])  # by_the_berth: outside the zone, within D_s + 30 m
     x1 = np.array([p[0] + 40.0, p[1] - 95.0 if case != "alone" else p[1] + 60.0, 0.0, 0.5, 0.0, 0.0])
     # V1's leg: away from V3 (north-east), or (in_the_way) on past V3 at 60 m
     end = x3[:2] + np.array([60.0, -300.0]) if case == "in_the_way" else x1[:2] + np.array([300.0, 300.0])
@@ -365,6 +366,16 @@ def test_a_vessel_that_yields_its_zone_between_two_services_gives_up_the_berth()
     assert v7.phase == PARKING and any(e.startswith("parking: vessel V7 frees berth 3") for e in events)
     assert ctrl.berths.free_for("3", "V8", t_end)
     assert ("3", "V7", 0.0, t_end) in ctrl.berths.berth_log
+    # to the real-time problem V7 now sails to berth 3 by way of its holding point, not at the berth
+    # (taken for at the berth, it was there at the same time as V8 once V8 was in: no schedule)
+    from waterborne.schedule.travel_times import lane_settings
+
+    ctrl.profiles = {}  # (no lane profiles: the leg to the holding point is off the lanes)
+    ctrl.inner.lane_settings = lane_settings(scn)  # the ramps of a run from rest to rest
+    route, st7 = ctrl._vessel_state(t_end, v7, states)
+    back = float(np.hypot(*(v7.hold_xy - p)))
+    assert route == [b]
+    assert not st7.at_berth and st7.remaining_distance_m >= 2.0 * back - 1.0 and st7.remaining_loss_s > 0.0
     v8.berth = "3"
     ctrl.berths.serve(v8, t_end + 50.0, lambda m, t: None, events)
     assert v8.service_start_s == t_end + 50.0

@@ -33,11 +33,13 @@ import numpy as np
 from waterborne.guidance.lanes import LaneProfileSettings, RoundedPath
 
 #: ring radii of the holding-point search, as multiples of the holding distance R_h
-HOLDING_RINGS = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
+HOLDING_RINGS = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 #: angular step of the holding-point search (degrees)
 HOLDING_STEP_DEG = 5.0
-#: holding points are this many D_s apart where the port leaves room (a vessel sailing into one
-#: passes the others)
+#: holding points are this many lane clearances c apart where the port leaves room: a vessel sailing
+#: in or out between two occupied ones passes both at c (with 2 D_s, berth 5's two inner points on
+#: the large port day lay 221 m apart, and a hull cleared in from the outer ring between their
+#: holding hulls crept at 0.04 m/s 92-100 m from them for 300 s, its obstacle rows asking 110 m)
 HOLD_SPACING = 2.0
 
 
@@ -149,6 +151,7 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
     lanes = lane_paths(scn, settings)
     lane_pts = np.vstack(lanes) if lanes else np.zeros((0, 2))
     chosen: list[np.ndarray] = [np.asarray(h, float) for b in scn.berths.values() for h in b.holding_points]
+    spokes = [(np.asarray(h, float), np.asarray(b.position, float)) for b in scn.berths.values() for h in b.holding_points]
     angles = np.deg2rad(np.arange(0.0, 360.0, HOLDING_STEP_DEG))
     out = {}
     for bid, b in scn.berths.items():
@@ -163,8 +166,11 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
                                   _clearance(cands, others) - r_z])
         ahead = (cands - p[None, :]) @ _lanes_out(scn, bid) > 0.0
         while len(holds) < bz.holding_points:
-            # other holding points count at HOLD_SPACING D_s: a vessel sailing into one passes the next
-            score = np.minimum(base, _clearance(cands, np.array(chosen).reshape(-1, 2)) * want / (HOLD_SPACING * ds))
+            # other holding points count at HOLD_SPACING c (a vessel passes between two at c), and the
+            # way in from a holding point to its berth (its spoke) keeps c from the others both ways
+            pts = np.array(chosen).reshape(-1, 2)
+            score = np.minimum.reduce([base, _clearance(cands, pts) / HOLD_SPACING,
+                                       _spoke_clearance(cands, p, pts), _to_spokes(cands, spokes)])
             ring = np.repeat(np.arange(len(HOLDING_RINGS)), len(angles))
             ok = score >= want
             if np.any(ok):
@@ -177,6 +183,7 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
                 k = int(np.argmax(score))
             holds.append(cands[k].copy())
             chosen.append(cands[k].copy())
+            spokes.append((cands[k].copy(), p.copy()))
         out[bid] = BerthZone(bid, p.copy(), r_z, tuple(holds))
     return out
 
@@ -193,6 +200,31 @@ def _lanes_out(scn, bid: str) -> np.ndarray:
         return np.zeros(2)
     m = np.mean(dirs, axis=0)
     return m / max(float(np.hypot(*m)), 1e-9)
+
+
+def _segment_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least distance of points ``q`` (..., 2) to the segments from ``a`` to ``b`` (broadcast, ..., 2)."""
+    d = b - a
+    den = np.maximum(np.einsum("...i,...i->...", d, d), 1e-12)
+    u = np.clip(np.einsum("...i,...i->...", q - a, d) / den, 0.0, 1.0)
+    return np.hypot(*np.moveaxis(a + u[..., None] * d - q, -1, 0))
+
+
+def _spoke_clearance(cands: np.ndarray, p: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """For each candidate (k, 2), the least distance of the points ``pts`` (n, 2) to its spoke, the
+    segment from the candidate to its berth point ``p`` (the way in from there)."""
+    if pts.size == 0:
+        return np.full(len(cands), np.inf)
+    return _segment_distance(pts[None, :, :], cands[:, None, :], p[None, None, :]).min(axis=1)
+
+
+def _to_spokes(cands: np.ndarray, spokes) -> np.ndarray:
+    """For each candidate (k, 2), its least distance to the spokes (holding point, berth point) chosen so far."""
+    if not spokes:
+        return np.full(len(cands), np.inf)
+    a = np.array([h for h, _ in spokes])[None, :, :]
+    b = np.array([q for _, q in spokes])[None, :, :]
+    return _segment_distance(cands[:, None, :], a, b).min(axis=1)
 
 
 def _rings(p: np.ndarray, r_h: float, angles: np.ndarray) -> np.ndarray:

@@ -394,7 +394,12 @@ class ITTController:
         here = np.asarray(x[:2], float)
         turning = getattr(self.inner, "turning", lambda v: False)
         near = self._near_under_way(m.vessel, here)
-        if float(x[U]) >= STALL_SPEED_MPS or not near or turning(m.vessel) or any(z.inside(here) for z in self.zones.values()):
+        clear = float(self.scn.fleet.safety_distance_m) + STAND_CLEAR_M
+        if float(x[U]) >= STALL_SPEED_MPS or not near or turning(m.vessel) or any(
+                z.distance(here) < max(z.radius_m, clear) for z in self.zones.values()):
+            # not within D_s + STAND_CLEAR_M of a berth point either: a vessel cleared in there
+            # passes it (the follower leaves out hulls within D_s of its destination), and on the
+            # large port day V14 came in at 5.5 m/s past V23, standing 99 m from berth 5, at 45.9 m
             m.stall_since_s = None
             return
         if self._in_the_way(here, near):
@@ -695,29 +700,39 @@ class ITTController:
 
     # ---------------------------------------------------------------- real-time speed assignment
     def _vessel_states(self, t: float, states: dict[str, np.ndarray]):
+        """Every vessel's route (its nodes to go) and state for the real-time problem, in vessel order."""
+        pairs = [self._vessel_state(t, self.missions[vid], states) for vid in self.inst.vessel_ids]
+        return [r for r, _ in pairs], [st for _, st in pairs]
+
+    def _vessel_state(self, t: float, m: Mission, states: dict[str, np.ndarray]):
+        """(route, state) of one vessel: None from its start, under way (a holding vessel, and one
+        that gave up its berth for a while, count as sailing to its next berth), or at its berth."""
         from waterborne.schedule.speed_assignment import VesselState
 
-        routes, vstates = [], []
-        for vid in self.inst.vessel_ids:
-            m = self.missions[vid]
-            if m.phase == FINISHED or not m.nodes:
-                routes.append([])
-                vstates.append(VesselState(time_s=t))
-                continue
-            routes.append(list(m.nodes))
-            if m.phase == AT_START or (m.phase == PARKING and m.after_park == AT_START):
-                vstates.append(None)
-            elif m.phase in (SAILING, HOLDING):
-                x = states[vid]
-                rem = self._distance_to_go(m, x)
-                zb, ze = self._zone_left(m, x)
-                vstates.append(VesselState(time_s=t, remaining_distance_m=rem, remaining_loss_s=self._loss_ahead(m, x, rem),
-                                           load_teu=m.load_teu, zone_berth=zb, zone_exit_m=ze))
-            else:
-                elapsed = 0.0 if m.service_start_s is None else t - m.service_start_s
-                # elapsed 0 (service starting now) reads as "waiting", service start >= now: the same
-                vstates.append(VesselState(time_s=t, at_berth=True, arrival_s=m.arrived_s, service_elapsed_s=elapsed, load_teu=m.load_teu))
-        return routes, vstates
+        if m.phase == FINISHED or not m.nodes:
+            return [], VesselState(time_s=t)
+        if m.phase == AT_START or (m.phase == PARKING and m.after_park == AT_START):
+            return list(m.nodes), None
+        if m.phase in (SAILING, HOLDING) or self._gave_up(m):
+            x = states[m.vessel]
+            rem = self._distance_to_go(m, x)
+            zb, ze = self._zone_left(m, x)
+            return list(m.nodes), VesselState(time_s=t, remaining_distance_m=rem, remaining_loss_s=self._loss_ahead(m, x, rem),
+                                              load_teu=m.load_teu, zone_berth=zb, zone_exit_m=ze)
+        elapsed = 0.0 if m.service_start_s is None else t - m.service_start_s
+        # elapsed 0 (service starting now) reads as "waiting", service start >= now: the same
+        return list(m.nodes), VesselState(time_s=t, at_berth=True, arrival_s=m.arrived_s, service_elapsed_s=elapsed,
+                                          load_teu=m.load_teu)
+
+    @staticmethod
+    def _gave_up(m: Mission) -> bool:
+        """Whether ``m`` has given up its berth for a while and is on its way to a holding point,
+        to come back for its next service there (:meth:`_vacate`): to the real-time problem it is
+        sailing to that berth, by way of the holding point, not at the berth. (Taken for at the berth,
+        it was there at the same time as the vessel it had made way for, once that one was in: a
+        problem with no solution, whose fallback plan failed the validator; the large port day had
+        27 such steps at 5,275-5,384 s.)"""
+        return m.phase == PARKING and m.after_park == AT_BERTH
 
     def _zone_left(self, m: Mission, x: np.ndarray) -> tuple[int | None, float]:
         """(berth index, metres to go) of the zone a sailing vessel still holds after leaving its
@@ -736,8 +751,8 @@ class ITTController:
             return float(np.hypot(*(np.asarray(x[:2], float) - self._berth_xy(m.bound_for or m.berth))))
         s, _, _ = m.leg_route.project((x[X], x[Y]))
         rem = max(m.leg_route.length - s, 0.0)
-        if m.stage == "to_hold":
-            rem += float(np.hypot(*(m.hold_xy - self._berth_xy(m.bound_for))))
+        if m.stage == "to_hold" or self._gave_up(m):
+            rem += float(np.hypot(*(m.hold_xy - self._berth_xy(m.bound_for or m.berth))))
         return rem
 
     def _loss_ahead(self, m: Mission, x: np.ndarray, remaining_m: float) -> float:
@@ -746,6 +761,9 @@ class ITTController:
         from a holding point) the loss of a straight run from rest to rest."""
         prof = self.profiles.get(m.leg_key)
         if prof is None:
+            if self._gave_up(m):  # to the holding point, then back in from rest
+                back = float(np.hypot(*(m.hold_xy - self._berth_xy(m.berth))))
+                return self._straight_loss(remaining_m - back, float(x[U])) + self._straight_loss(back, 0.0)
             if m.phase == HOLDING or m.stage in ("to_hold", "approach"):
                 return self._straight_loss(remaining_m, 0.0 if m.phase == HOLDING else float(x[U]))
             return 0.0
