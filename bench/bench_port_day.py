@@ -15,7 +15,7 @@ results table (one solve per subgraph and step: its size, ADMM iterations, wheth
 recovery, its wall time). ``--episodes`` prints every separation episode (the pair, when, how
 near, and both vessels' states at the least distance).
 
-Usage: python bench/bench_port_day.py SCENARIO [--until S] [--no-baseline] [--admm-stats] [--episodes] [--append]
+Usage: python bench/bench_port_day.py SCENARIO [--until S] [--no-baseline] [--admm-stats] [--episodes] [--progress] [--append]
 """
 
 from __future__ import annotations
@@ -98,6 +98,7 @@ def main() -> None:
     ap.add_argument("--admm-stats", action="store_true", help="print the coupled subgraph solves of each loop")
     ap.add_argument("--episodes", action="store_true", help="print every separation episode of each loop")
     ap.add_argument("--append", action="store_true", help="append the table to BENCHMARKS.md")
+    ap.add_argument("--progress", action="store_true", help="print each loop's progress (simulated time, requests done)")
     a = ap.parse_args()
     scn = load_scenario(a.scenario)
     inst, prof = itt_instance(scn)
@@ -111,7 +112,7 @@ def main() -> None:
     for name, disp in (("closed loop", "plan"),) + ((() if a.no_baseline else (("rule-based", "rule"),))):
         t0 = time.perf_counter()
         out = run_itt(scn, "closed" if disp == "plan" else "open", initial=initial, controller="dppf-ata-fast", instance=inst,
-                      profiles=prof, dispatcher=disp, duration_s=a.until)
+                      profiles=prof, dispatcher=disp, duration_s=a.until, progress=a.progress)
         rows.append(loop_figures(name, out, time.perf_counter() - t0))
         print(rows[-1], flush=True)
         for flag, lines in ((a.admm_stats, admm_stats), (a.episodes, episode_lines)):
