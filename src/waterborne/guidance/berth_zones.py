@@ -11,15 +11,17 @@ waiting hull from the one being served. The approach protocol gives each berth
   further out, off the lanes: a vessel bound for a held zone keeps station at one.
 
 Holding points not given in the scenario (``[[berths]] holding_points``) are chosen here:
-candidates on rings of radius R_h, 1.25 R_h, …, 3 R_h every 5° about the berth point; a
-candidate's clearance is its least distance to every lane reference path (both directions,
+candidates on rings of radius R_h, 1.25 R_h, …, 4 R_h every 5° about the berth point; a
+candidate's clearance is the least of its distance to every lane reference path (both directions,
 as the leg follower sails them), to its berth point and to every other berth's zone (another berth
-point's distance less R_z), and 1.15 / 2 of its distance to the
-holding points chosen so far (so those are 2 D_s apart); the first candidate (smallest ring, then largest clearance) whose clearance reaches the
-lane clearance c (default 1.15 D_s) is taken, preferring the side the berth's lanes leave by (a
-vessel cleared from there, or leaving from there, does not cross the berth), else the one with
-the largest clearance. So two
-holding vessels, a holding and a moored one, and a holding and a passing one are c apart
+point's distance less R_z), half its distance to the holding points chosen so far (so those are
+2c apart), the distance of every chosen point to its spoke (the straight way in from it to its
+berth point) and its distance to every chosen point's spoke; the first candidate (smallest ring,
+then largest clearance) whose clearance reaches the lane clearance c (default 1.15 D_s) is taken,
+preferring the side the berth's lanes leave by (a vessel cleared from there, or leaving from there,
+does not cross the berth), else the one with the largest clearance. So two holding vessels, a
+holding and a moored one, a holding and a passing one, and a holding one and one sailing in from
+or between other holding points are c apart
 wherever the port leaves room for it.
 """
 
@@ -150,7 +152,7 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
     r_z, r_h, want = bz.radius(ds), bz.holding_distance(ds), bz.holding_clearance(ds)
     lanes = lane_paths(scn, settings)
     lane_pts = np.vstack(lanes) if lanes else np.zeros((0, 2))
-    chosen: list[np.ndarray] = [np.asarray(h, float) for b in scn.berths.values() for h in b.holding_points]
+    # (holding point, its berth point) of every point chosen so far, the given ones first
     spokes = [(np.asarray(h, float), np.asarray(b.position, float)) for b in scn.berths.values() for h in b.holding_points]
     angles = np.deg2rad(np.arange(0.0, 360.0, HOLDING_STEP_DEG))
     out = {}
@@ -168,7 +170,7 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
         while len(holds) < bz.holding_points:
             # other holding points count at HOLD_SPACING c (a vessel passes between two at c), and the
             # way in from a holding point to its berth (its spoke) keeps c from the others both ways
-            pts = np.array(chosen).reshape(-1, 2)
+            pts = np.array([h for h, _ in spokes]).reshape(-1, 2)
             score = np.minimum.reduce([base, _clearance(cands, pts) / HOLD_SPACING,
                                        _spoke_clearance(cands, p, pts), _to_spokes(cands, spokes)])
             ring = np.repeat(np.arange(len(HOLDING_RINGS)), len(angles))
@@ -182,7 +184,6 @@ def berth_zones(scn, settings: LaneProfileSettings) -> dict[str, BerthZone]:
             else:
                 k = int(np.argmax(score))
             holds.append(cands[k].copy())
-            chosen.append(cands[k].copy())
             spokes.append((cands[k].copy(), p.copy()))
         out[bid] = BerthZone(bid, p.copy(), r_z, tuple(holds))
     return out
